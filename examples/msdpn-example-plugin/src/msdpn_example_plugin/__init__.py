@@ -1,0 +1,1 @@
+"""An example msdpn model plugin."""

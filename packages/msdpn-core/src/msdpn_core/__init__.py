@@ -1,0 +1,35 @@
+"""msdpn-core: the geometry of a camera + 2D LiDAR rig.
+
+Where things live: ``camera`` (intrinsics), ``transform`` (SE(3)), ``scan`` (2D laser scans),
+``projection`` (points to pixels, ``proj-d``), ``reference`` (``ref-d``), ``dropout`` (scan
+dropout), ``calibration`` (file readers and the msdpn rig file).
+"""
+
+from msdpn_core.camera import PinholeCamera
+from msdpn_core.errors import CalibrationError, GeometryError, MsdpnError
+from msdpn_core.projection import (
+    ProjectedPoints,
+    depth_image,
+    project_points,
+    project_scan,
+    projected_depth,
+)
+from msdpn_core.scan import LaserScan
+from msdpn_core.transform import RigidTransform
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CalibrationError",
+    "GeometryError",
+    "LaserScan",
+    "MsdpnError",
+    "PinholeCamera",
+    "ProjectedPoints",
+    "RigidTransform",
+    "__version__",
+    "depth_image",
+    "project_points",
+    "project_scan",
+    "projected_depth",
+]
