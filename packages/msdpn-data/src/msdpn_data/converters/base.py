@@ -1,0 +1,295 @@
+"""What every dataset converter shares.
+
+A converter turns a dataset's own layout into :class:`SequenceJob` s: one per sequence, with the
+calibration and a list of :class:`FrameJob` s whose ``load`` reads and converts one frame.
+:func:`run_conversion` then writes them into a store: it shows a progress bar, skips frames the
+store already holds (so an interrupted run continues where it stopped), records the frames it
+skips and why, and returns a :class:`ConversionSummary`.
+
+Bad input raises a :class:`ConverterError` subclass (or core's ``CalibrationError``) whose
+message names the file and the problem, so the CLI prints it as one line.
+"""
+
+from __future__ import annotations
+
+import shlex
+from collections import Counter
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import click
+import cv2
+import numpy as np
+from msdpn_core.camera import PinholeCamera
+from msdpn_core.errors import CalibrationError, MsdpnError
+from msdpn_core.scan import LaserScan
+from msdpn_core.transform import RigidTransform
+from tqdm import tqdm
+
+
+class ConverterError(MsdpnError):
+    """A source file is missing, malformed or inconsistent. The message names the file."""
+
+    def __init__(self, path: object, problem: str) -> None:
+        super().__init__(f"{path}: {problem}")
+        self.path = path
+        self.problem = problem
+
+
+class MissingSourceError(ConverterError):
+    """A file or folder the dataset layout requires does not exist."""
+
+
+class TruncatedFileError(ConverterError):
+    """A binary file ends in the middle of a record."""
+
+
+class EmptyScanError(ConverterError):
+    """A scan file (or a whole scan log) holds no measurement."""
+
+
+class SourceFormatError(ConverterError):
+    """A text or image file cannot be parsed."""
+
+
+#: Why a frame whose 2D scan has no valid beam is skipped (an input a model cannot use).
+NO_RETURN = "2D scan has no valid return"
+
+
+class SkipFrame(Exception):
+    """Raised by a :class:`FrameJob` loader: the frame is left out, for ``reason``."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One converted frame: ``rgb`` ``(H, W, 3)`` uint8, ``depth`` ``(H, W)`` float32 metres
+    (0 = none), the 2D ``scan``."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    scan: LaserScan
+
+
+@dataclass(frozen=True)
+class FrameJob:
+    """A frame to convert. ``load`` reads it (raising :class:`SkipFrame` to leave it out);
+    ``skip_reason`` set means the frame is known unusable without reading it."""
+
+    key: str
+    timestamp: float
+    load: Callable[[], Frame] | None = None
+    skip_reason: str | None = None
+
+
+@dataclass
+class SequenceJob:
+    """One sequence: its calibration, split and frames."""
+
+    name: str
+    split: str
+    camera: PinholeCamera
+    laser_to_camera: RigidTransform
+    frames: Sequence[FrameJob]
+    gravity: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class ConversionSummary:
+    """Frames written now, frames found already in the store, and frames skipped by reason."""
+
+    written: int = 0
+    already_present: int = 0
+    skipped: Counter[str] = field(default_factory=Counter)
+    notes: list[str] = field(default_factory=list)
+
+    def format(self) -> str:
+        lines = [f"frames written: {self.written}"]
+        if self.already_present:
+            lines.append(f"frames already in the store (resumed): {self.already_present}")
+        lines.append(f"frames skipped: {sum(self.skipped.values())}")
+        lines += [f"  {count:>8}  {reason}" for reason, count in sorted(self.skipped.items())]
+        lines += self.notes
+        return "\n".join(lines)
+
+
+def run_conversion(writer: Any, jobs: Iterable[SequenceJob], *, progress: bool | None = None) -> ConversionSummary:
+    """Write every job's frames into an open ``StoreWriter``.
+
+    Args:
+        writer: an open ``msdpn_data.store.StoreWriter``.
+        jobs: the sequences, in order.
+        progress: show a tqdm bar; ``None`` shows it only on a terminal.
+    """
+    summary = ConversionSummary()
+    for job in jobs:
+        writer.add_sequence(
+            job.name, camera=job.camera, laser_to_camera=job.laser_to_camera,
+            gravity=job.gravity, provenance=job.provenance,
+        )
+        bar = tqdm(job.frames, desc=job.name, unit="frame", disable=_disable(progress))
+        for item in bar:
+            if writer.has_frame(job.name, item.key):
+                summary.already_present += 1
+                continue
+            reason = item.skip_reason
+            frame = None
+            if reason is None:
+                try:
+                    frame = item.load()  # type: ignore[misc]
+                except SkipFrame as skip:
+                    reason = skip.reason
+            if frame is not None and not frame.scan.valid.any():
+                frame, reason = None, NO_RETURN
+            if frame is None:
+                writer.skip(reason)
+                summary.skipped[reason] += 1
+                continue
+            check_frame_size(frame, job.camera, f"{job.name}/{item.key}")
+            writer.add_frame(
+                job.name, key=item.key, rgb=frame.rgb, depth=frame.depth, scan=frame.scan,
+                timestamp=item.timestamp, split=job.split,
+            )
+            summary.written += 1
+    return summary
+
+
+def _disable(progress: bool | None) -> bool | None:
+    return None if progress is None else not progress
+
+
+def check_frame_size(frame: Frame, camera: PinholeCamera, where: str) -> None:
+    """Refuse a frame whose image size differs from the sequence's camera."""
+    if frame.rgb.shape[:2] != camera.size or frame.depth.shape != camera.size:
+        raise CalibrationError(
+            where,
+            f"image is {frame.rgb.shape[1]}x{frame.rgb.shape[0]} but the sequence's camera is "
+            f"{camera.width}x{camera.height}",
+        )
+
+
+def match_nearest(query: np.ndarray, reference: np.ndarray, tolerance: float) -> np.ndarray:
+    """For each query time, the index of the nearest reference time within ``tolerance``.
+
+    Args:
+        query: ``(N,)`` times, seconds.
+        reference: ``(M,)`` times, seconds, any order.
+        tolerance: largest accepted ``|query - reference|``, seconds (inclusive).
+
+    Returns:
+        ``(N,)`` int64 indices into ``reference``; ``-1`` where nothing is within tolerance.
+    """
+    q = np.asarray(query, dtype=np.float64).reshape(-1)
+    r = np.asarray(reference, dtype=np.float64).reshape(-1)
+    out = np.full(q.size, -1, dtype=np.int64)
+    if r.size == 0 or q.size == 0:
+        return out
+    order = np.argsort(r, kind="stable")
+    rs = r[order]
+    right = np.clip(np.searchsorted(rs, q), 0, rs.size - 1)
+    left = np.clip(right - 1, 0, rs.size - 1)
+    pick = np.where(np.abs(rs[left] - q) <= np.abs(rs[right] - q), left, right)
+    ok = np.abs(rs[pick] - q) <= tolerance + 1e-12
+    out[ok] = order[pick[ok]]
+    return out
+
+
+def require_dir(path: Path, what: str) -> Path:
+    """``path`` if it is a folder, else :class:`MissingSourceError` naming ``what``."""
+    if not Path(path).is_dir():
+        raise MissingSourceError(path, f"{what} folder not found")
+    return Path(path)
+
+
+def require_file(path: Path, what: str) -> Path:
+    """``path`` if it is a file, else :class:`MissingSourceError` naming ``what``."""
+    if not Path(path).is_file():
+        raise MissingSourceError(path, f"{what} not found")
+    return Path(path)
+
+
+def read_color_image(path: Path) -> np.ndarray:
+    """Read an image file as ``(H, W, 3)`` uint8 RGB (grey images are replicated)."""
+    path = require_file(path, "image")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise SourceFormatError(path, "not a readable image")
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    if img.ndim == 2:
+        return np.repeat(img[:, :, None], 3, axis=2)
+    if img.shape[2] == 4:
+        img = img[:, :, :3]
+    return np.ascontiguousarray(img[:, :, ::-1])
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """``(width, height)`` of an image file, read from the image itself."""
+    h, w = read_color_image(path).shape[:2]
+    return w, h
+
+
+def resume_command(ctx: click.Context) -> str:
+    """The shell command that re-runs this click invocation (shown to resume a store).
+
+    The program is always spelled ``msdpn-data``, however it was started (``python -m ...``).
+    """
+    names, c = [], ctx
+    while c.parent is not None:
+        names.append(c.info_name or "")
+        c = c.parent
+    parts = ["msdpn-data", *reversed(names)]
+    for param in ctx.command.params:
+        value = ctx.params.get(param.name)
+        if isinstance(param, click.Argument):
+            parts += [str(v) for v in (value if param.nargs != 1 else [value])]
+            continue
+        if value is None or value == () or param.name in ("help",):
+            continue
+        flag = max(param.opts, key=len)
+        if getattr(param, "is_flag", False):
+            if value:
+                parts.append(param.opts[0])
+            elif param.secondary_opts:
+                parts.append(param.secondary_opts[0])
+            continue
+        for v in value if getattr(param, "multiple", False) else [value]:
+            parts += [flag, str(v)]
+    return shlex.join(parts)
+
+
+def parse_groups(spec: Sequence[str], option: str) -> dict[str, str]:
+    """Parse ``NAME=ITEM,ITEM-ITEM`` specs into ``{item: NAME}``; ranges of digits expand.
+
+    ``("train=00-02,05", "test=03")`` gives ``{"00": "train", "01": "train", ..., "03": "test"}``.
+    Items keep the zero padding of the range's first bound. A pattern item (with ``*``) is kept
+    as is, to be matched with :func:`fnmatch.fnmatch`.
+    """
+    out: dict[str, str] = {}
+    for entry in spec:
+        name, sep, items = entry.partition("=")
+        if not sep or not name or not items:
+            raise click.BadParameter(f"expected NAME=ITEMS, got {entry!r}", param_hint=option)
+        for item in expand_items(items, option):
+            out[item] = name
+    return out
+
+
+def expand_items(items: str, option: str) -> list[str]:
+    """``"00-02,05"`` -> ``["00", "01", "02", "05"]``; non-numeric items are kept verbatim."""
+    out: list[str] = []
+    for part in filter(None, (p.strip() for p in items.split(","))):
+        lo, dash, hi = part.partition("-")
+        if dash and lo.isdigit() and hi.isdigit():
+            if int(hi) < int(lo):
+                raise click.BadParameter(f"empty range {part!r}", param_hint=option)
+            out += [f"{i:0{len(lo)}d}" for i in range(int(lo), int(hi) + 1)]
+        else:
+            out.append(part)
+    return out

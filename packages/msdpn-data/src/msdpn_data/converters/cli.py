@@ -1,0 +1,145 @@
+"""``msdpn-data convert DATASET SOURCE --out PATH [options]``.
+
+Each dataset is a subcommand of :data:`convert`. What they share lives here: the store options
+(:func:`store_options`), writing the jobs and printing the summary (:func:`write_jobs`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import click
+
+from msdpn_data.converters.base import (
+    SequenceJob,
+    expand_items,
+    parse_groups,
+    resume_command,
+    run_conversion,
+)
+
+
+@click.group("convert")
+def convert() -> None:
+    """Convert a dataset from its own layout into an msdpn store (resumable: re-run to continue)."""
+
+
+def store_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """The options every ``convert`` subcommand has: the output store and how it is written."""
+    for option in reversed([
+        click.option("--out", "out", required=True, type=click.Path(path_type=Path),
+                     help="The store to write: *.h5 (HDF5) or *.zarr."),
+        click.option("--backend", type=click.Choice(["hdf5", "zarr"]), default=None,
+                     help="Override the backend chosen by the --out suffix."),
+        click.option("--batch-frames", type=click.IntRange(min=1), default=64, show_default=True,
+                     help="Frames per committed batch: at most this much work is lost to a kill."),
+        click.option("--progress/--no-progress", default=None,
+                     help="Show a progress bar (default: only on a terminal)."),
+    ]):
+        fn = option(fn)
+    return fn
+
+
+def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_frames: int,
+               progress: bool | None, dataset: str, depth_units: str,
+               depth_range: tuple[float, float], options: dict[str, Any],
+               jobs: Sequence[SequenceJob], notes: Sequence[str] = ()) -> None:
+    """Write ``jobs`` into the store at ``out`` and print the summary."""
+    from msdpn_data.store import StoreWriter
+
+    with StoreWriter.open(
+        out, dataset=dataset, depth_units=depth_units, depth_range=depth_range,
+        command=resume_command(ctx), options=options, backend=backend, batch_frames=batch_frames,
+    ) as writer:
+        summary = run_conversion(writer, jobs, progress=progress)
+    summary.notes.extend(notes)
+    click.echo(f"{out}: {dataset} store complete")
+    click.echo(summary.format())
+
+
+def split_option(fn: Callable[..., Any]) -> Callable[..., Any]:
+    return click.option(
+        "--split", "split", multiple=True, metavar="NAME=ITEMS",
+        help="Assign sequences to a split, e.g. --split train=00-08 --split test=09,10 "
+             "(repeatable; items may be ranges of numbers or glob patterns). Replaces the default.",
+    )(fn)
+
+
+def _list(value: str | None, option: str) -> tuple[str, ...]:
+    return tuple(expand_items(value, option)) if value else ()
+
+
+@convert.command("kitti")
+@click.argument("source", type=click.Path(path_type=Path))
+@store_options
+@click.option("--layout", type=click.Choice(["auto", "odometry", "raw"]), default="auto", show_default=True,
+              help="Source layout; auto finds dataset/sequences (odometry) or DATE/calib_cam_to_cam.txt (raw).")
+@click.option("--sequences", default=None, metavar="LIST",
+              help="Sequences (odometry: 00-10,13) or drives (raw: 2011_09_26_drive_0001) to convert; default all.")
+@split_option
+@click.option("--slice-elevation", type=float, default=0.0, show_default=True,
+              help="Elevation (deg) of the 2D slice plane: the Velodyne ring nearest it becomes the scan.")
+@click.option("--slice-height", type=float, default=None, metavar="M",
+              help="Height (m) the Velodyne's lasers fire from; default: estimated per sequence.")
+@click.option("--scan-resolution", type=click.FloatRange(min=0.01, max=10.0), default=0.25, show_default=True,
+              help="Angular resolution (deg) of the simulated 2D scan.")
+@click.option("--scan-fov", type=click.FloatRange(min=1.0, max=360.0), default=360.0, show_default=True,
+              help="Field of view (deg) of the simulated 2D scan, centred straight ahead.")
+@click.pass_context
+def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | None, batch_frames: int,
+                  progress: bool | None, layout: str, sequences: str | None, split: tuple[str, ...],
+                  slice_elevation: float, slice_height: float | None, scan_resolution: float,
+                  scan_fov: float) -> None:
+    """KITTI odometry (dataset/sequences/NN) or raw (DATE/DATE_drive_NNNN_sync) into a store."""
+    from msdpn_data.converters.kitti import DEPTH_RANGE, KittiOptions, kitti_jobs
+    from msdpn_data.converters.velodyne import SliceConfig
+
+    opts = KittiOptions(
+        layout=layout, sequences=_list(sequences, "--sequences"),
+        split=parse_groups(split, "--split") or None,
+        slice=SliceConfig(elevation_deg=slice_elevation, height=slice_height, resolution_deg=scan_resolution,
+                          fov_deg=scan_fov),
+    )
+    found, jobs = kitti_jobs(source, opts)
+    write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
+               dataset=f"kitti-{found}", depth_units="m", depth_range=DEPTH_RANGE,
+               options=opts.as_options(found), jobs=jobs)
+
+
+@convert.command("nclt")
+@click.argument("source", type=click.Path(path_type=Path))
+@store_options
+@click.option("--dates", default=None, metavar="LIST",
+              help="Dates to convert, e.g. 2012-01-08,2012-01-15; default the paper's seven that are present.")
+@split_option
+@click.option("--calib", "calib_dir", type=click.Path(path_type=Path), default=None,
+              help="Folder with K_camN.csv, x_lb3_cN.csv (and the U2D map); default SOURCE/cam_params.")
+@click.option("--camera", type=click.IntRange(0, 5), default=5, show_default=True, help="Ladybug3 camera.")
+@click.option("--laser", type=click.Choice(["30m", "4m"]), default="30m", show_default=True,
+              help="Which Hokuyo is the 2D laser: UTM-30LX (hokuyo_30m.bin) or URG-04LX (hokuyo_4m.bin).")
+@click.option("--tolerance-ms", type=click.FloatRange(min=0.0), default=12.5, show_default=True,
+              help="Largest image-to-scan time difference; frames without a scan that close are skipped.")
+@click.option("--gt-tolerance-ms", type=click.FloatRange(min=0.0), default=50.0, show_default=True,
+              help="Largest image-to-velodyne_sync time difference.")
+@click.option("--velodyne-frame", type=click.Choice(["body", "velodyne"]), default="body", show_default=True,
+              help="Frame of the velodyne_sync points (see docs/datasets/nclt.md).")
+@click.pass_context
+def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | None, batch_frames: int,
+                 progress: bool | None, dates: str | None, split: tuple[str, ...], calib_dir: Path | None,
+                 camera: int, laser: str, tolerance_ms: float, gt_tolerance_ms: float,
+                 velodyne_frame: str) -> None:
+    """NCLT (Ladybug3 + Hokuyo + velodyne_sync, by date) into a store."""
+    from msdpn_data.converters.nclt import DEPTH_RANGE, NcltOptions, nclt_jobs
+
+    opts = NcltOptions(
+        dates=tuple(d.strip() for d in dates.split(",") if d.strip()) if dates else (),
+        split=parse_groups(split, "--split") or None, camera=camera, laser=laser,
+        tolerance=tolerance_ms / 1e3, gt_tolerance=gt_tolerance_ms / 1e3,
+        velodyne_frame=velodyne_frame, calib_dir=calib_dir,
+    )
+    jobs, notes = nclt_jobs(source, opts)
+    write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
+               dataset="nclt", depth_units="m", depth_range=DEPTH_RANGE,
+               options=opts.as_options(), jobs=jobs, notes=notes)
