@@ -5,7 +5,9 @@ Where things live: ``camera`` (intrinsics), ``transform`` (SE(3)), ``scan`` (2D 
 dropout), ``calibration`` (file readers and the msdpn rig file).
 """
 
+from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
 from msdpn_core.camera import PinholeCamera
+from msdpn_core.dropout import decimate_scan, random_beam_dropout
 from msdpn_core.errors import CalibrationError, GeometryError, MsdpnError
 from msdpn_core.projection import (
     ProjectedPoints,
@@ -14,6 +16,7 @@ from msdpn_core.projection import (
     project_scan,
     projected_depth,
 )
+from msdpn_core.reference import reference_depth
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
@@ -23,13 +26,20 @@ __all__ = [
     "CalibrationError",
     "GeometryError",
     "LaserScan",
+    "LaserSpec",
     "MsdpnError",
     "PinholeCamera",
     "ProjectedPoints",
     "RigidTransform",
+    "Rig",
     "__version__",
+    "decimate_scan",
     "depth_image",
     "project_points",
     "project_scan",
     "projected_depth",
+    "random_beam_dropout",
+    "read_rig",
+    "reference_depth",
+    "write_rig",
 ]

@@ -65,9 +65,7 @@ class PinholeCamera:
     @property
     def K(self) -> np.ndarray:  # noqa: N802 - the paper's name
         """The 3x3 intrinsic matrix, float64."""
-        return np.array(
-            [[self.fx, self.skew, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]]
-        )
+        return np.array([[self.fx, self.skew, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     @property
     def size(self) -> tuple[int, int]:
@@ -149,8 +147,13 @@ class PinholeCamera:
                 f"crop {width}x{height}+{left}+{top} exceeds the {self.width}x{self.height} image"
             )
         return PinholeCamera(
-            fx=self.fx, fy=self.fy, cx=self.cx - left, cy=self.cy - top, skew=self.skew,
-            width=width, height=height,
+            fx=self.fx,
+            fy=self.fy,
+            cx=self.cx - left,
+            cy=self.cy - top,
+            skew=self.skew,
+            width=width,
+            height=height,
         )
 
     def flip_horizontal(self) -> PinholeCamera:
@@ -160,6 +163,11 @@ class PinholeCamera:
         skew changes sign.
         """
         return PinholeCamera(
-            fx=self.fx, fy=self.fy, cx=self.width - 1 - self.cx, cy=self.cy, skew=-self.skew,
-            width=self.width, height=self.height,
+            fx=self.fx,
+            fy=self.fy,
+            cx=self.width - 1 - self.cx,
+            cy=self.cy,
+            skew=-self.skew,
+            width=self.width,
+            height=self.height,
         )

@@ -50,22 +50,50 @@ def project_points(
         The surviving hits, one per pixel (the nearest), ordered by flat pixel index.
     """
     p = np.asarray(points_camera, dtype=np.float64).reshape(-1, 3)
-    z = p[:, 2]
-    front = np.flatnonzero(np.isfinite(z) & (z > min_depth))
-    pf, zf = p[front], z[front]
-    xn, yn = pf[:, 0] / zf, pf[:, 1] / zf
-    u = np.rint(camera.fx * xn + camera.skew * yn + camera.cx)
-    v = np.rint(camera.fy * yn + camera.cy)
-    inside = (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
-    u, v, zf, idx = u[inside].astype(np.int64), v[inside].astype(np.int64), zf[inside], front[inside]
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    # Whole-array arithmetic in place, then one compaction: fresh large temporaries (page
+    # faults) and compacting the front points first both cost more than the arithmetic.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.divide(x, z)
+        v = np.divide(y, z)
+        u *= camera.fx  # u = fx * x/z + skew * y/z + cx, in that order of operations
+        if camera.skew != 0:  # without skew the term adds exactly 0: skipping it changes nothing
+            u += camera.skew * v
+        u += camera.cx
+        np.rint(u, out=u)
+        v *= camera.fy
+        v += camera.cy
+        np.rint(v, out=v)
+        keep = (z > min_depth) & (z < np.inf) & (u >= 0) & (u < camera.width)
+        keep &= (v >= 0) & (v < camera.height)
+    idx = np.flatnonzero(keep)  # comparisons with nan are False: non-finite points drop out
+    u, v, zf = u[idx].astype(np.int64), v[idx].astype(np.int64), z[idx]
     flat = v * camera.width + u
-    # z-buffer: sort by pixel, then depth; the first of each pixel run is the nearest.
-    order = np.lexsort((zf, flat))
-    flat_sorted = flat[order]
-    first = np.ones(order.size, dtype=bool)
-    first[1:] = flat_sorted[1:] != flat_sorted[:-1]
-    keep = order[first]
+    keep = _nearest_per_pixel(flat, zf)
     return ProjectedPoints(u[keep], v[keep], zf[keep].astype(np.float32), idx[keep])
+
+
+def _nearest_per_pixel(flat: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Positions of the z-buffer winners, ordered by pixel.
+
+    The winner of a pixel is its smallest ``z``; among equal ``z``, the earliest point (what a
+    stable ``np.lexsort((z, flat))`` picks). One unstable integer sort by pixel (numpy's SIMD
+    sort, several times faster than lexsort), a per-run minimum of ``z``, then the smallest
+    position among the points that attain it.
+    """
+    if flat.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.argsort(flat)
+    fs, zs = flat[order], z[order]
+    starts = np.ones(fs.size, dtype=bool)
+    starts[1:] = fs[1:] != fs[:-1]
+    run = np.cumsum(starts) - 1
+    run_min = np.minimum.reduceat(zs, np.flatnonzero(starts))
+    cand = np.flatnonzero(zs == run_min[run])
+    cand_run = run[cand]
+    first = np.ones(cand.size, dtype=bool)
+    first[1:] = cand_run[1:] != cand_run[:-1]
+    return np.minimum.reduceat(order[cand], np.flatnonzero(first))
 
 
 def depth_image(hits: ProjectedPoints, camera: PinholeCamera) -> np.ndarray:

@@ -36,9 +36,15 @@ class LaserScan:
     range_max: float = float("inf")
 
     def __post_init__(self) -> None:
-        r = np.array(self.ranges, dtype=np.float32).reshape(-1) if np.ndim(self.ranges) <= 1 else None
+        r = (
+            np.array(self.ranges, dtype=np.float32).reshape(-1)
+            if np.ndim(self.ranges) <= 1
+            else None
+        )
         if r is None:
-            raise GeometryError(f"scan ranges must be one-dimensional, got shape {np.shape(self.ranges)}")
+            raise GeometryError(
+                f"scan ranges must be one-dimensional, got shape {np.shape(self.ranges)}"
+            )
         if r.size == 0:
             raise GeometryError("scan has no beams")
         for name in ("angle_min", "angle_increment", "range_min"):
@@ -87,21 +93,27 @@ class LaserScan:
         """
         a = self.angles
         r = np.where(self.valid, self.ranges, np.nan).astype(np.float64)
-        pts = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(r)], axis=1)
+        pts = np.stack([r * np.cos(a), r * np.sin(a), r * 0.0], axis=1)  # z: 0, or nan with r
         return pts if keep_invalid else pts[self.valid]
 
     def with_ranges(self, ranges: np.ndarray) -> LaserScan:
         """The same scan geometry with other ranges (same length)."""
         ranges = np.asarray(ranges)
         if ranges.shape != self.ranges.shape:
-            raise GeometryError(f"ranges shape {ranges.shape} does not match the scan's {self.ranges.shape}")
-        return LaserScan(ranges, self.angle_min, self.angle_increment, self.range_min, self.range_max)
+            raise GeometryError(
+                f"ranges shape {ranges.shape} does not match the scan's {self.ranges.shape}"
+            )
+        return LaserScan(
+            ranges, self.angle_min, self.angle_increment, self.range_min, self.range_max
+        )
 
     def masked(self, keep: np.ndarray) -> LaserScan:
         """Beams where ``keep`` is False become no-returns (NaN); the beam layout is kept."""
         keep = np.asarray(keep, dtype=bool)
         if keep.shape != self.ranges.shape:
-            raise GeometryError(f"mask shape {keep.shape} does not match the scan's {self.ranges.shape}")
+            raise GeometryError(
+                f"mask shape {keep.shape} does not match the scan's {self.ranges.shape}"
+            )
         return self.with_ranges(np.where(keep, self.ranges, np.float32(np.nan)))
 
     def mirrored(self) -> LaserScan:
@@ -110,6 +122,9 @@ class LaserScan:
         Beam angles negate; the beams are reversed so that the increment keeps its sign.
         """
         return LaserScan(
-            self.ranges[::-1].copy(), -self.angle_max, self.angle_increment, self.range_min,
+            self.ranges[::-1].copy(),
+            -self.angle_max,
+            self.angle_increment,
+            self.range_min,
             self.range_max,
         )

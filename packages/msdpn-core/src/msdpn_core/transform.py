@@ -6,8 +6,8 @@ the paper's Eq. 1). ``T_c_b @ T_b_a`` is ``T_c_a``: apply the right-hand one fir
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -25,6 +25,28 @@ def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
     return rz @ ry @ rx
+
+
+def rotation_from_quaternion(q: Sequence[float], *, tol: float = 1e-3) -> np.ndarray:
+    """Rotation of a unit quaternion ``[x, y, z, w]`` (ROS / Eigen coefficient order).
+
+    The norm must be within ``tol`` of 1 (hand-typed values carry few digits); the quaternion
+    is then normalised. Returns ``(3, 3)``.
+    """
+    v = np.asarray(q, dtype=np.float64).reshape(-1)
+    if v.size != 4 or not np.all(np.isfinite(v)):
+        raise GeometryError(f"a quaternion needs 4 finite numbers [x, y, z, w], got {v.tolist()}")
+    n = float(np.linalg.norm(v))
+    if abs(n - 1.0) > tol:
+        raise GeometryError(f"quaternion [x, y, z, w] must have unit norm, got norm {n:.6f}")
+    x, y, z, w = v / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,7 +84,9 @@ class RigidTransform:
         m = np.asarray(matrix, dtype=np.float64)
         if m.shape == (4, 4):
             if np.abs(m[3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-9:
-                raise GeometryError(f"last row of a 4x4 rigid transform must be 0 0 0 1, got {m[3]}")
+                raise GeometryError(
+                    f"last row of a 4x4 rigid transform must be 0 0 0 1, got {m[3]}"
+                )
             m = m[:3]
         if m.shape != (3, 4):
             raise GeometryError(f"rigid transform must be 4x4 or 3x4, got shape {m.shape}")
@@ -84,7 +108,9 @@ class RigidTransform:
         """
         v = np.asarray(ssc, dtype=np.float64).reshape(-1)
         if v.size != 6:
-            raise GeometryError(f"an ssc pose needs 6 numbers [x, y, z, roll, pitch, yaw], got {v.size}")
+            raise GeometryError(
+                f"an ssc pose needs 6 numbers [x, y, z, roll, pitch, yaw], got {v.size}"
+            )
         roll, pitch, yaw = np.deg2rad(v[3:])
         return cls(rotation_from_rpy(roll, pitch, yaw), v[:3])
 
@@ -111,8 +137,9 @@ class RigidTransform:
 
     def apply(self, points: np.ndarray) -> np.ndarray:
         """Transform points: ``(N, 3)`` (or ``(3,)``) in, same shape out, float64."""
-        p = np.asarray(points, dtype=np.float64)
-        return p @ self.rotation.T + self.translation
+        out = np.asarray(points, dtype=np.float64) @ self.rotation.T
+        out += self.translation  # in place: a second large temporary costs more than the matmul
+        return out
 
     def apply_direction(self, vectors: np.ndarray) -> np.ndarray:
         """Rotate direction vectors (no translation): ``(N, 3)`` or ``(3,)``."""
