@@ -1,0 +1,135 @@
+"""Dataset names: what ``--dataset NAME`` means everywhere a dataset is accepted.
+
+- an existing path is a store, used as it is;
+- ``synthetic`` (and the other names in :data:`SYNTHETIC_PRESETS`) is generated on first use
+  into the cache folder (``$MSDPN_CACHE``, default ``~/.cache/msdpn``), under a file name keyed
+  by the generator configuration's hash and the generator version, and reused afterwards; an
+  interrupted generation resumes on the next use (the store writer keeps its partial work);
+- ``kitti``, ``nclt``, ``kaist`` are ``<data root>/<name>.h5``, where the data root is the
+  argument, else ``$MSDPN_DATA_ROOT``, else ``~/msdpn-data``; they are converted once by the
+  user with ``msdpn-data convert``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+from msdpn_core.errors import MsdpnError
+
+from msdpn_data.store import StoreError, open_store
+from msdpn_data.synthetic.generate import GENERATOR_VERSION, SynthConfig, write_synthetic
+
+#: Named synthetic configurations.
+SYNTHETIC_PRESETS: dict[str, SynthConfig] = {
+    "synthetic": SynthConfig(),
+    "synthetic-quick": SynthConfig(frames=600, test_frames=100),
+    "synthetic-street": SynthConfig(family="street"),
+}
+
+#: Real datasets: name -> (what it is, the command that creates its store; {path} = the store).
+REAL_DATASETS: dict[str, tuple[str, str]] = {
+    "kitti": ("KITTI odometry / raw, 2D scans sliced from the Velodyne",
+              "msdpn-data convert kitti SOURCE --out {path}"),
+    "nclt": ("NCLT (Michigan North Campus), Ladybug3 camera + Hokuyo 2D laser",
+             "msdpn-data convert nclt SOURCE --out {path}"),
+    "kaist": ("KAIST RGBD-scan, RealSense D435i + Hokuyo UST-20LX",
+              "msdpn-data convert kaist SOURCE --out {path}"),
+}
+
+
+class UnknownDatasetError(MsdpnError):
+    """A dataset name that is neither a path, a synthetic preset nor a known real dataset."""
+
+
+class DatasetNotFoundError(MsdpnError):
+    """A known real dataset whose store has not been converted yet."""
+
+
+def cache_dir() -> Path:
+    """Where generated synthetic stores live: ``$MSDPN_CACHE`` or ``~/.cache/msdpn``."""
+    return Path(os.environ.get("MSDPN_CACHE") or Path.home() / ".cache" / "msdpn").expanduser()
+
+
+def data_root_dir(root: str | Path | None = None) -> Path:
+    """Where converted real stores live: ``root``, else ``$MSDPN_DATA_ROOT``, else ``~/msdpn-data``."""
+    return Path(root or os.environ.get("MSDPN_DATA_ROOT") or Path.home() / "msdpn-data").expanduser()
+
+
+def known_datasets() -> dict[str, str]:
+    """Every dataset name with a one-line description (and, for real ones, how to create it)."""
+    out = {}
+    for name, cfg in SYNTHETIC_PRESETS.items():
+        out[name] = (f"synthetic {cfg.family}, {cfg.frames} train + {cfg.test_frames} test frames at "
+                     f"{cfg.width}x{cfg.height}, generated on first use")
+    for name, (what, command) in REAL_DATASETS.items():
+        out[name] = f"{what}; create with: {command.format(path=f'<data root>/{name}.h5')}"
+    return out
+
+
+def synthetic_config(name: str = "synthetic", **overrides: object) -> SynthConfig:
+    """The configuration of a synthetic preset, with fields replaced by ``overrides``."""
+    unknown = sorted(set(overrides) - set(SynthConfig.field_names()))
+    if unknown:
+        raise UnknownDatasetError(f"unknown synthetic option(s) {', '.join(unknown)}; "
+                                  f"known: {', '.join(SynthConfig.field_names())}")
+    return dataclasses.replace(SYNTHETIC_PRESETS[name], **overrides)
+
+
+def synthetic_store_path(config: SynthConfig, cache: str | Path | None = None) -> Path:
+    """The cache file of a configuration: ``synthetic-<family>-v<version>-<hash>.h5``."""
+    folder = Path(cache).expanduser() if cache is not None else cache_dir()
+    return folder / f"synthetic-{config.family}-v{GENERATOR_VERSION}-{config.digest()}.h5"
+
+
+def resolve_dataset(name_or_path: str | Path, *, data_root: str | Path | None = None,
+                    progress: bool | None = None, workers: int = 1, **synth_overrides: object) -> Path:
+    """The store path for a dataset name or path, generating a synthetic one if needed.
+
+    Args:
+        name_or_path: an existing store path, or a name from :func:`known_datasets`.
+        data_root: folder of the converted real stores (see :func:`data_root_dir`).
+        progress: progress bar while generating (``None``: only on a terminal).
+        workers: rendering processes while generating.
+        **synth_overrides: :class:`SynthConfig` fields replacing the preset's (synthetic only),
+            e.g. ``frames=100, seed=3``; they change the cache file name.
+
+    Raises:
+        DatasetNotFoundError: a real dataset that has not been converted (says how to).
+        UnknownDatasetError: neither a path nor a known name (lists the names).
+    """
+    path = Path(name_or_path).expanduser()
+    if path.exists():
+        return path
+    name = str(name_or_path)
+    key = name.lower()
+    if key in SYNTHETIC_PRESETS:
+        config = synthetic_config(key, **synth_overrides)
+        store = synthetic_store_path(config)
+        if not _complete(store):
+            store.parent.mkdir(parents=True, exist_ok=True)
+            write_synthetic(config, store, progress=progress, workers=workers)
+        return store
+    if synth_overrides:
+        raise UnknownDatasetError(f"synthetic options ({', '.join(sorted(synth_overrides))}) "
+                                  f"apply only to synthetic datasets, not {name!r}")
+    if key in REAL_DATASETS:
+        store = data_root_dir(data_root) / f"{key}.h5"
+        if store.exists():
+            return store
+        command = REAL_DATASETS[key][1].format(path=store)
+        raise DatasetNotFoundError(f"{store}: the {key} store does not exist; create it with: {command}")
+    choices = "; ".join(f"{n} ({d})" for n, d in known_datasets().items())
+    raise UnknownDatasetError(f"{name}: neither an existing store nor a known dataset; known: {choices}")
+
+
+def _complete(store: Path) -> bool:
+    """Whether ``store`` is a complete store (an unfinished one resumes when written again)."""
+    if not store.exists():
+        return False
+    try:
+        open_store(store).close()
+    except StoreError:
+        return False
+    return True

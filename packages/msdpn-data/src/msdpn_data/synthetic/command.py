@@ -1,0 +1,68 @@
+"""``msdpn-data synth --out PATH [options]``: generate a synthetic store (resumable)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from msdpn_data.synthetic.generate import SynthConfig, SynthConfigError, write_synthetic
+
+_D = SynthConfig()
+
+
+def _size(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"expected WIDTHxHEIGHT such as 304x228, got {value!r}") from None
+    return w, h
+
+
+@click.command("synth")
+@click.option("--out", required=True, type=click.Path(path_type=Path),
+              help="The store to write: *.h5 (HDF5) or *.zarr.")
+@click.option("--frames", type=click.IntRange(min=0), default=_D.frames, show_default=True, help="Train frames.")
+@click.option("--test-frames", type=click.IntRange(min=0), default=_D.test_frames, show_default=True,
+              help="Test frames (from scenes no train frame sees).")
+@click.option("--seed", type=click.IntRange(min=0), default=_D.seed, show_default=True,
+              help="Master seed; the same seed gives byte-identical frames.")
+@click.option("--family", type=click.Choice(["indoor", "street"]), default=_D.family, show_default=True,
+              help="Scene family.")
+@click.option("--size", "size", default=f"{_D.width}x{_D.height}", show_default=True, callback=_size,
+              metavar="WxH", help="Stored image size (the 640x480 camera, resized).")
+@click.option("--laser-noise", type=click.FloatRange(min=0.0), default=_D.laser_noise, show_default=True,
+              help="Laser range noise, 1 sigma, metres.")
+@click.option("--depth-noise/--no-depth-noise", default=_D.depth_noise, show_default=True,
+              help="Degrade the ground truth like a RealSense (noise and holes).")
+@click.option("--sequences-per-scene", type=click.IntRange(min=1), default=_D.sequences_per_scene,
+              show_default=True, help="Trajectories through each scene.")
+@click.option("--min-length", type=click.IntRange(min=1), default=_D.min_length, show_default=True,
+              help="Shortest sequence, frames.")
+@click.option("--max-length", type=click.IntRange(min=1), default=_D.max_length, show_default=True,
+              help="Longest sequence, frames.")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Rendering processes (the frames do not depend on it).")
+@click.option("--progress/--no-progress", default=None, help="Show a progress bar (default: on a terminal).")
+def synth_command(out: Path, frames: int, test_frames: int, seed: int, family: str, size: tuple[int, int],
+                  laser_noise: float, depth_noise: bool, sequences_per_scene: int, min_length: int,
+                  max_length: int, workers: int, progress: bool | None) -> None:
+    """Generate a synthetic camera + 2D LiDAR dataset into the store OUT.
+
+    Re-running the same command resumes an interrupted run; a complete store is left as it is.
+    """
+    try:
+        config = SynthConfig(
+            family=family, frames=frames, test_frames=test_frames, seed=seed, width=size[0], height=size[1],
+            laser_noise=laser_noise, depth_noise=depth_noise, sequences_per_scene=sequences_per_scene,
+            min_length=min_length, max_length=max_length,
+        )
+    except SynthConfigError as exc:
+        raise click.UsageError(str(exc)) from None
+    start = time.perf_counter()
+    summary = write_synthetic(config, out, workers=workers, progress=progress)
+    seconds = time.perf_counter() - start
+    resumed = summary["frames"] - summary["written"]
+    click.echo(f"{out}: {summary['frames']} frames ({summary['written']} generated in {seconds:.1f} s"
+               + (f", {resumed} already there" if resumed else "") + ")")
