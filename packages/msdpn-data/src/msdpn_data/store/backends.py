@@ -1,0 +1,353 @@
+"""The two backends: HDF5 (one file, h5py) and zarr v3 (a directory), behind one small interface.
+
+Both hold the same tree: root attributes, and one group per sequence under ``sequences/`` with
+the arrays of :mod:`msdpn_data.store.schema`. Attributes are JSON values: zarr keeps them
+natively, HDF5 keeps each as a JSON text attribute. Frame arrays are chunked one frame per chunk
+and compressed with Blosc/LZ4 + byte shuffle in both backends (numcodecs, which zarr depends
+on). In HDF5 that is the registered Blosc filter (id 32001, readable elsewhere with hdf5plugin),
+written and read as raw chunks (``write_direct_chunk``/``read_direct_chunk``) because h5py's
+own LZF decodes at about 150 MB/s here, too slow for the loader. Single-frame reads bypass
+zarr's per-call overhead (about 1 ms) the same way. Metadata arrays are one chunk each.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Protocol
+
+import h5py
+import numpy as np
+
+from msdpn_data.store.errors import StoreError
+
+HDF5_SUFFIXES = (".h5", ".hdf5")
+ZARR_SUFFIXES = (".zarr",)
+BACKENDS = ("hdf5", "zarr")
+
+
+def backend_for(path: Path, backend: str | None = None) -> str:
+    """``"hdf5"`` or ``"zarr"``: the explicit ``backend``, else from the suffix, else from what is
+    on disk (a directory is zarr), else HDF5, the default."""
+    if backend is not None:
+        if backend not in BACKENDS:
+            raise StoreError(f"{path}: unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+        return backend
+    suffix = path.suffix.lower()
+    if suffix in ZARR_SUFFIXES:
+        return "zarr"
+    if suffix in HDF5_SUFFIXES:
+        return "hdf5"
+    return "zarr" if path.is_dir() else "hdf5"
+
+
+class ArrayWriter(Protocol):
+    def __setitem__(self, key: slice, value: np.ndarray) -> None: ...
+
+
+class WriteHandle(Protocol):
+    def set_attrs(self, group: str, attrs: dict[str, Any]) -> None: ...
+    def create_array(self, name: str, shape: tuple[int, ...], dtype: str, *, per_frame: bool) -> ArrayWriter: ...
+    def close(self) -> None: ...
+
+
+class ReadHandle(Protocol):
+    def attrs(self, group: str) -> dict[str, Any]: ...
+    def groups(self, group: str) -> list[str]: ...
+    def has(self, name: str) -> bool: ...
+    def shape(self, name: str) -> tuple[int, ...]: ...
+    def dtype(self, name: str) -> np.dtype: ...
+    def read(self, name: str) -> np.ndarray: ...
+    def frame(self, name: str, i: int) -> np.ndarray: ...
+    def close(self) -> None: ...
+
+
+# ---------------------------------------------------------------- the frame codec
+
+#: HDF5's registered filter id of Blosc, and its parameters: filter revision 2, Blosc format 2,
+#: then typesize, chunk bytes, level 5, byte shuffle (1), LZ4 (compressor code 1).
+BLOSC_FILTER = 32001
+_CNAME, _CLEVEL, _SHUFFLE, _LZ4_CODE = b"lz4", 5, 1, 1
+
+
+def compress_frame(frame: np.ndarray) -> bytes:
+    """One frame's chunk: Blosc/LZ4 with byte shuffle over the C-order bytes."""
+    from numcodecs import blosc
+
+    return blosc.compress(np.ascontiguousarray(frame), _CNAME, _CLEVEL, _SHUFFLE)
+
+
+def decompress_frame(raw: bytes, dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray:
+    """Decode a chunk into a new, writable ``shape`` array.
+
+    The Blosc header's sizes (bytes 4-8 uncompressed, 12-16 compressed, little-endian) are
+    checked first, so a damaged chunk raises instead of leaving part of the array undefined.
+    """
+    from numcodecs import blosc
+
+    out = np.empty(shape, dtype)
+    nbytes = int.from_bytes(raw[4:8], "little") if len(raw) >= 16 else -1
+    cbytes = int.from_bytes(raw[12:16], "little") if len(raw) >= 16 else -1
+    if nbytes != out.nbytes or cbytes != len(raw):
+        raise ValueError(f"damaged chunk: its header says {nbytes} bytes in {cbytes}, "
+                         f"expected {out.nbytes} bytes in {len(raw)}")
+    blosc.decompress(raw, out)
+    return out
+
+
+# ---------------------------------------------------------------- HDF5
+
+class Hdf5Writer:
+    """Writes a new HDF5 store file; ``close`` flushes and fsyncs it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.f = h5py.File(path, "w", track_order=False)
+
+    def set_attrs(self, group: str, attrs: dict[str, Any]) -> None:
+        node = self.f.require_group(group) if group else self.f
+        for k, v in sorted(attrs.items()):  # sorted: the file's bytes must not depend on dict order
+            node.attrs[k] = json.dumps(v, sort_keys=True, separators=(",", ":"))
+
+    def create_array(self, name: str, shape: tuple[int, ...], dtype: str, *, per_frame: bool) -> ArrayWriter:
+        if not per_frame:
+            return self.f.create_dataset(name, shape=shape, dtype=dtype, track_times=False)
+        return create_frame_dataset(self.f, name, shape, dtype)
+
+    def close(self) -> None:
+        self.f.close()
+        with open(self.path, "rb+") as fh:
+            os.fsync(fh.fileno())
+
+
+def create_frame_dataset(group: h5py.Group, name: str, shape: tuple[int, ...], dtype: Any) -> _DirectChunks:
+    """An HDF5 dataset of frames, one Blosc-filtered chunk per frame, written as raw chunks."""
+    dt = np.dtype(dtype)
+    opts = (2, 2, dt.itemsize, int(np.prod(shape[1:])) * dt.itemsize, _CLEVEL, _SHUFFLE, _LZ4_CODE)
+    ds = group.create_dataset(
+        name, shape=shape, dtype=dt, chunks=(1, *shape[1:]), compression=BLOSC_FILTER,
+        compression_opts=opts, allow_unknown_filter=True, track_times=False,
+        maxshape=(None, *shape[1:]) if shape[0] == 0 else None,
+    )
+    return _DirectChunks(ds)
+
+
+def _is_blosc(ds: h5py.Dataset) -> bool:
+    plist = ds.id.get_create_plist()
+    return plist.get_nfilters() == 1 and plist.get_filter(0)[0] == BLOSC_FILTER
+
+
+def read_frame(ds: h5py.Dataset, i: int, blosc: bool | None = None) -> np.ndarray:
+    """Frame ``i`` of an HDF5 frame dataset; Blosc chunks are decoded here, others by HDF5."""
+    if not (_is_blosc(ds) if blosc is None else blosc):
+        return ds[i]
+    if not 0 <= i < ds.shape[0]:
+        raise IndexError(f"frame {i} out of range for {ds.name}")
+    mask, raw = ds.id.read_direct_chunk((i, *(0,) * (ds.ndim - 1)))
+    if mask:  # the filter was skipped for this chunk: raw bytes
+        return np.frombuffer(raw, ds.dtype).reshape(ds.shape[1:]).copy()
+    return decompress_frame(raw, ds.dtype, ds.shape[1:])
+
+
+def read_frames(ds: h5py.Dataset) -> np.ndarray:
+    """The whole dataset, frame by frame."""
+    if not _is_blosc(ds):
+        return ds[()]
+    out = np.empty(ds.shape, ds.dtype)
+    for i in range(ds.shape[0]):
+        out[i] = read_frame(ds, i, True)
+    return out
+
+
+class _DirectChunks:
+    """Writes frames of a Blosc-filtered dataset as raw chunks (h5py cannot run the filter)."""
+
+    def __init__(self, ds: h5py.Dataset) -> None:
+        self.ds = ds
+        self.zeros = (0,) * (ds.ndim - 1)
+
+    def __setitem__(self, key: slice, value: np.ndarray) -> None:
+        for i, frame in zip(range(*key.indices(self.ds.shape[0])), value, strict=True):
+            self.ds.id.write_direct_chunk((i, *self.zeros), compress_frame(frame))
+
+
+class Hdf5Reader:
+    def __init__(self, path: Path) -> None:
+        try:
+            self.f = h5py.File(path, "r")
+        except OSError as exc:
+            raise StoreError(f"{path}: cannot be read as HDF5 (truncated or not HDF5?): {_first_line(exc)}") from None
+        self.path = path
+        self._fast: dict[str, tuple[h5py.Dataset, bool]] = {}
+
+    def attrs(self, group: str) -> dict[str, Any]:
+        node = self.f[group] if group else self.f
+        out = {}
+        for k, v in node.attrs.items():
+            if isinstance(v, bytes):
+                v = v.decode()
+            try:
+                out[k] = json.loads(v) if isinstance(v, str) else v
+            except ValueError:
+                out[k] = v
+        return out
+
+    def groups(self, group: str) -> list[str]:
+        node = self.f.get(group)
+        return sorted(k for k, v in node.items() if isinstance(v, h5py.Group)) if node is not None else []
+
+    def has(self, name: str) -> bool:
+        return name in self.f
+
+    def shape(self, name: str) -> tuple[int, ...]:
+        return tuple(self.f[name].shape)
+
+    def dtype(self, name: str) -> np.dtype:
+        return self.f[name].dtype
+
+    def read(self, name: str) -> np.ndarray:
+        return read_frames(self.f[name])
+
+    def frame(self, name: str, i: int) -> np.ndarray:
+        fast = self._fast.get(name)
+        if fast is None:
+            ds = self.f[name]
+            fast = self._fast[name] = (ds, _is_blosc(ds))
+        return read_frame(fast[0], i, fast[1])
+
+    def close(self) -> None:
+        self._fast.clear()
+        self.f.close()
+
+
+# ---------------------------------------------------------------- zarr
+
+def _blosc() -> Any:
+    from zarr.codecs import BloscCodec
+
+    return BloscCodec(cname=_CNAME.decode(), clevel=_CLEVEL, shuffle="shuffle")
+
+
+class ZarrWriter:
+    """Writes a new zarr v3 directory store."""
+
+    def __init__(self, path: Path) -> None:
+        import zarr
+
+        self.path = path
+        self.root = zarr.open_group(str(path), mode="w", zarr_format=3)
+
+    def set_attrs(self, group: str, attrs: dict[str, Any]) -> None:
+        node = self.root.require_group(group) if group else self.root
+        node.attrs.update(json.loads(json.dumps(attrs, sort_keys=True)))
+
+    def create_array(self, name: str, shape: tuple[int, ...], dtype: str, *, per_frame: bool) -> ArrayWriter:
+        chunks = (1, *shape[1:]) if per_frame else tuple(max(1, s) for s in shape)
+        return self.root.create_array(
+            name, shape=shape, dtype=dtype, chunks=chunks, compressors=[_blosc()], fill_value=0,
+            config={"write_empty_chunks": True},
+        )
+
+    def close(self) -> None:
+        # kill -9 keeps the page cache; os.sync makes the many chunk files durable in one call.
+        os.sync()
+
+
+class ZarrReader:
+    """Reads a zarr v3 store; single frames bypass zarr's per-call overhead (about 1 ms) by
+    reading and decoding the chunk file directly when the array uses the codecs we write."""
+
+    def __init__(self, path: Path) -> None:
+        import zarr
+
+        self.path = path
+        try:
+            self.root = zarr.open_group(str(path), mode="r", zarr_format=3)
+        except Exception as exc:  # zarr raises several types for a missing or foreign tree
+            raise StoreError(f"{path}: cannot be read as a zarr v3 store: {_first_line(exc)}") from None
+        self._arrays: dict[str, Any] = {}
+        self._fast: dict[str, tuple[Path, np.dtype, tuple[int, ...], int] | None] = {}
+
+    def _array(self, name: str) -> Any:
+        a = self._arrays.get(name)
+        if a is None:
+            a = self._arrays[name] = self.root[name]
+        return a
+
+    def attrs(self, group: str) -> dict[str, Any]:
+        node = self.root[group] if group else self.root
+        return dict(node.attrs)
+
+    def groups(self, group: str) -> list[str]:
+        try:
+            node = self.root[group]
+        except KeyError:
+            return []
+        return sorted(node.group_keys())
+
+    def has(self, name: str) -> bool:
+        try:
+            self._array(name)
+        except KeyError:
+            return False
+        return True
+
+    def shape(self, name: str) -> tuple[int, ...]:
+        return tuple(self._array(name).shape)
+
+    def dtype(self, name: str) -> np.dtype:
+        return np.dtype(self._array(name).dtype)
+
+    def read(self, name: str) -> np.ndarray:
+        return self._array(name)[...]
+
+    def frame(self, name: str, i: int) -> np.ndarray:
+        if name not in self._fast:
+            self._fast[name] = self._fast_layout(name)
+        fast = self._fast[name]
+        if fast is None:
+            return self._array(name)[i]
+        directory, dtype, shape, ndim = fast
+        if not 0 <= i < self.shape(name)[0]:
+            raise IndexError(f"frame {i} out of range for {name}")
+        chunk = directory.joinpath("c", str(i), *(["0"] * (ndim - 1)))
+        try:
+            raw = chunk.read_bytes()
+        except FileNotFoundError:
+            return np.zeros(shape, dtype)  # zarr's meaning of a missing chunk: the fill value 0
+        return decompress_frame(raw, dtype, shape)
+
+    def _fast_layout(self, name: str) -> tuple[Path, np.dtype, tuple[int, ...], int] | None:
+        """The chunk directory, dtype and shape when the array is exactly what ZarrWriter writes."""
+        meta = json.loads((self.path / name / "zarr.json").read_text())
+        codecs = meta.get("codecs", [])
+        sep = meta.get("chunk_key_encoding", {}).get("configuration", {}).get("separator", "/")
+        chunks = meta.get("chunk_grid", {}).get("configuration", {}).get("chunk_shape")
+        ok = (
+            meta.get("chunk_key_encoding", {}).get("name") == "default" and sep == "/"
+            and len(codecs) == 2 and codecs[0].get("name") == "bytes"
+            and codecs[0].get("configuration", {}).get("endian", "little") == "little"
+            and codecs[1].get("name") == "blosc"
+            and chunks is not None and chunks[0] == 1 and list(chunks[1:]) == list(meta["shape"][1:])
+            and meta.get("fill_value") == 0
+        )
+        if not ok:
+            return None
+        return self.path / name, np.dtype(meta["data_type"]).newbyteorder("<"), tuple(chunks[1:]), len(chunks)
+
+    def close(self) -> None:
+        self._arrays.clear()
+
+
+def create_writer(path: Path, backend: str) -> WriteHandle:
+    return Hdf5Writer(path) if backend == "hdf5" else ZarrWriter(path)
+
+
+def open_reader(path: Path, backend: str) -> ReadHandle:
+    return Hdf5Reader(path) if backend == "hdf5" else ZarrReader(path)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text.splitlines()[0]

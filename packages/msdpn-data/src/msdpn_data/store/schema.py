@@ -1,0 +1,197 @@
+"""The store schema: names, encodings and checksums shared by the writer, reader and verifier.
+
+docs/store.md is the human-readable form of this module; keep the two in step.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from msdpn_core.camera import PinholeCamera
+from msdpn_core.scan import LaserScan
+from msdpn_core.transform import RigidTransform
+
+from msdpn_data.store.errors import StoreError
+
+FORMAT = "msdpn-store"
+SCHEMA_VERSION = 1
+
+#: Per-frame arrays of a sequence group, chunked one frame per chunk.
+FRAME_ARRAYS = ("rgb", "depth", "scan_ranges")
+#: Per-frame metadata arrays of a sequence group, one chunk each (read whole at open).
+META_ARRAYS = ("scan_beams", "scan_params", "timestamp", "split", "key_offsets", "key_utf8", "checksum")
+#: Columns of ``checksum``: CRC-32 of each part of a frame.
+CHECKSUM_PARTS = ("rgb", "depth", "scan", "meta")
+#: Root attributes every store has.
+ROOT_ATTRS = (
+    "format", "schema_version", "dataset", "depth_units", "depth_range", "depth_encoding",
+    "command", "options", "sequences", "splits", "summary", "writer", "complete",
+)
+SEQUENCE_ATTRS = ("camera", "laser_to_camera", "gravity", "provenance", "num_frames")
+
+#: Largest depth uint16 millimetres can hold; deeper ranges use uint32 millimetres.
+UINT16_MAX_M = 65.535
+
+
+def canonical_json(value: Any) -> str:
+    """JSON with sorted keys and no spaces: equal values give equal bytes."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def normalise_json(value: Any, what: str) -> Any:
+    """``value`` as plain JSON types (tuples become lists); raises StoreError if it is not JSON."""
+    try:
+        return json.loads(canonical_json(value))
+    except (TypeError, ValueError) as exc:
+        raise StoreError(f"{what} must be JSON-serialisable: {exc}") from None
+
+
+def depth_encoding(depth_range: tuple[float, float]) -> dict[str, Any]:
+    """The depth encoding for a store whose valid ground truth is ``depth_range`` metres.
+
+    Depth is stored as integer millimetres, ``round(depth_m * 1000)``, 0 = no ground truth:
+    uint16 when ``depth_range[1] <= 65.535`` m, else uint32 (up to 4294 km).
+    """
+    dtype = "uint16" if depth_range[1] <= UINT16_MAX_M else "uint32"
+    return {"dtype": dtype, "unit": "mm", "scale_m": 0.001, "none": 0}
+
+
+def encode_depth(depth: np.ndarray, encoding: dict[str, Any], where: str) -> np.ndarray:
+    """Metres ``(H, W)`` -> integer millimetres ``(H, W)``; NaN/inf and 0 mean no value.
+
+    Raises StoreError naming ``where`` for negative depth or depth the dtype cannot hold.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    d = np.where(np.isfinite(d), d, 0.0)
+    if d.size and d.min() < 0:
+        raise StoreError(f"{where}: depth has negative values (min {d.min():.3f} m)")
+    mm = np.rint(d * 1000.0)
+    dtype = np.dtype(encoding["dtype"])
+    top = np.iinfo(dtype).max
+    if mm.size and mm.max() > top:
+        raise StoreError(
+            f"{where}: depth {mm.max() / 1000:.3f} m exceeds the {dtype.name} millimetre "
+            f"encoding (max {top / 1000:.3f} m); give a depth_range above 65.535 m for uint32"
+        )
+    return mm.astype(dtype)
+
+
+def decode_depth(mm: np.ndarray) -> np.ndarray:
+    """Integer millimetres -> ``(H, W)`` float32 metres, ``float32(mm) / 1000``; 0 stays 0."""
+    out = mm.astype(np.float32)
+    out /= np.float32(1000.0)  # in place: one temporary fewer on large frames
+    return out
+
+
+def camera_to_json(camera: PinholeCamera) -> dict[str, Any]:
+    return {
+        "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
+        "skew": camera.skew, "width": camera.width, "height": camera.height,
+    }
+
+
+def camera_from_json(value: dict[str, Any]) -> PinholeCamera:
+    return PinholeCamera(**value)
+
+
+def transform_to_json(t: RigidTransform) -> list[list[float]]:
+    return t.matrix.tolist()
+
+
+def transform_from_json(value: list[list[float]]) -> RigidTransform:
+    return RigidTransform.from_matrix(np.asarray(value, dtype=np.float64))
+
+
+def check_gravity(gravity: Any, where: str) -> list[float]:
+    """A unit 3-vector (laser frame, pointing down) as a list; normalised, else StoreError."""
+    g = np.asarray(gravity, dtype=np.float64).reshape(-1)
+    norm = float(np.linalg.norm(g)) if g.size == 3 else 0.0
+    if g.size != 3 or not np.all(np.isfinite(g)) or norm < 1e-9:
+        raise StoreError(f"{where}: gravity must be a non-zero 3-vector, got {gravity!r}")
+    return (g / norm).tolist()
+
+
+def check_name(name: Any, what: str) -> str:
+    """A sequence name usable as an HDF5 and zarr node name."""
+    if not isinstance(name, str) or not name or "/" in name or name.startswith((".", "__")):
+        raise StoreError(
+            f"{what} {name!r} is not a valid name: it must be a non-empty string without '/' "
+            f"that does not start with '.' or '__'"
+        )
+    return name
+
+
+def scan_params(scan: LaserScan) -> np.ndarray:
+    """``(4,)`` float64 ``[angle_min, angle_increment, range_min, range_max]``."""
+    return np.array(
+        [scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max], dtype=np.float64
+    )
+
+
+def scan_from_arrays(ranges: np.ndarray, beams: int, params: np.ndarray) -> LaserScan:
+    """Rebuild a LaserScan from a stored row: ``ranges[:beams]`` and the 4 parameters."""
+    return LaserScan(ranges[:beams], float(params[0]), float(params[1]), float(params[2]),
+                     float(params[3]))
+
+
+def _crc(*parts: np.ndarray | bytes) -> int:
+    c = 0
+    for p in parts:
+        c = zlib.crc32(p if isinstance(p, bytes) else np.ascontiguousarray(p).view(np.uint8), c)
+    return c
+
+
+def meta_bytes(timestamp: float, split: str, key: str) -> bytes:
+    return np.float64(timestamp).tobytes() + split.encode() + b"\0" + key.encode()
+
+
+def frame_checksum(
+    rgb: np.ndarray, depth_mm: np.ndarray, ranges: np.ndarray, params: np.ndarray,
+    timestamp: float, split: str, key: str,
+) -> np.ndarray:
+    """``(4,)`` uint32 CRC-32 of the rgb bytes, the depth millimetres, the scan (its beams and
+    4 float64 parameters) and the metadata (float64 timestamp, split, key), in ``CHECKSUM_PARTS``
+    order. ``ranges`` is the scan's own beams, without padding."""
+    return np.array(
+        [
+            _crc(rgb), _crc(depth_mm),
+            _crc(np.asarray(ranges, np.float32), np.asarray(params, np.float64)),
+            _crc(meta_bytes(timestamp, split, key)),
+        ],
+        dtype=np.uint32,
+    )
+
+
+@dataclass(frozen=True)
+class SequenceInfo:
+    """What the store holds about one sequence (the attributes of its group)."""
+
+    name: str
+    camera: PinholeCamera
+    laser_to_camera: RigidTransform
+    gravity: tuple[float, float, float]
+    provenance: dict[str, Any]
+    num_frames: int
+
+    @classmethod
+    def from_attrs(cls, name: str, attrs: dict[str, Any]) -> SequenceInfo:
+        return cls(
+            name=name,
+            camera=camera_from_json(attrs["camera"]),
+            laser_to_camera=transform_from_json(attrs["laser_to_camera"]),
+            gravity=tuple(float(g) for g in attrs["gravity"]),  # type: ignore[arg-type]
+            provenance=attrs["provenance"],
+            num_frames=int(attrs["num_frames"]),
+        )
+
+
+def is_finite_number(x: Any) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False

@@ -1,0 +1,145 @@
+"""The sidecar directory ``PATH.partial/`` where a conversion in progress keeps its work.
+
+Every file in it appears atomically: written under a ``.tmp`` name, fsynced, then renamed
+(``os.replace``) and the directory fsynced. So after a kill at any instant the directory holds
+``manifest.json`` (the run's settings and sequences) and whole ``batch-NNNNNN.h5`` files, each a
+committed run of frames of one sequence (frame arrays coded as in the store), plus perhaps a stray ``.tmp`` file that is discarded.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from msdpn_data.store.assemble import FrameBlock
+from msdpn_data.store.backends import create_frame_dataset, read_frames
+from msdpn_data.store.errors import StoreError
+from msdpn_data.store.schema import canonical_json
+
+MANIFEST = "manifest.json"
+BATCH_GLOB = "batch-*.h5"
+
+
+def partial_dir(path: Path) -> Path:
+    """The sidecar directory of the store at ``path``."""
+    return path.with_name(path.name + ".partial")
+
+
+def fsync_dir(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _commit(tmp: Path, final: Path) -> None:
+    with open(tmp, "rb+") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, final)
+    fsync_dir(final.parent)
+
+
+def write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
+    tmp = directory / (MANIFEST + ".tmp")
+    tmp.write_text(canonical_json(manifest))
+    _commit(tmp, directory / MANIFEST)
+
+
+def read_manifest(directory: Path) -> dict[str, Any]:
+    path = directory / MANIFEST
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise StoreError(f"{path}: unreadable manifest of an unfinished store ({exc}); "
+                         f"delete {directory} to start over") from None
+
+
+def remove_stray_tmp(directory: Path) -> None:
+    for tmp in directory.glob("*.tmp"):
+        tmp.unlink()
+
+
+def batch_path(directory: Path, number: int) -> Path:
+    return directory / f"batch-{number:06d}.h5"
+
+
+def write_batch(directory: Path, number: int, sequence: str, block: FrameBlock) -> None:
+    """Commit one block of frames as ``batch-NNNNNN.h5``."""
+    final = batch_path(directory, number)
+    tmp = final.with_name(final.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["sequence"] = sequence
+        f.attrs["key"] = json.dumps(block.key)
+        f.attrs["split"] = json.dumps(block.split)
+        for name in ("rgb", "depth", "ranges"):
+            a = getattr(block, name)
+            create_frame_dataset(f, name, a.shape, a.dtype)[:] = a
+        for name in ("beams", "params", "timestamp", "checksum"):
+            f.create_dataset(name, data=getattr(block, name))
+    _commit(tmp, final)
+
+
+@dataclass(frozen=True)
+class BatchIndex:
+    """What resuming needs from a committed batch, read without its images."""
+
+    path: Path
+    number: int
+    sequence: str
+    key: list[str]
+    split: list[str]
+    beams_max: int
+
+
+def list_batches(directory: Path) -> list[BatchIndex]:
+    """The committed batches, in commit order."""
+    out = []
+    for path in sorted(directory.glob(BATCH_GLOB)):
+        try:
+            with h5py.File(path, "r") as f:
+                beams = f["beams"][()]
+                out.append(BatchIndex(
+                    path, int(path.stem.split("-")[1]), str(f.attrs["sequence"]),
+                    json.loads(f.attrs["key"]), json.loads(f.attrs["split"]),
+                    int(beams.max()) if beams.size else 0,
+                ))
+        except (OSError, KeyError, ValueError) as exc:
+            raise StoreError(f"{path}: unreadable batch of an unfinished store ({exc}); "
+                             f"delete {directory} to start over") from None
+    return out
+
+
+def read_batch(index: BatchIndex) -> FrameBlock:
+    with h5py.File(index.path, "r") as f:
+        return FrameBlock(
+            rgb=read_frames(f["rgb"]), depth=read_frames(f["depth"]), ranges=read_frames(f["ranges"]),
+            beams=f["beams"][()],
+            params=f["params"][()], timestamp=f["timestamp"][()], split=index.split,
+            key=index.key, checksum=f["checksum"][()],
+        )
+
+
+def stack_block(frames: list[dict[str, Any]]) -> FrameBlock:
+    """Stack buffered frames (dicts with the FrameBlock fields, one frame each) into a block."""
+    beams = max(len(f["ranges"]) for f in frames)
+    ranges = np.full((len(frames), beams), np.nan, np.float32)
+    for i, f in enumerate(frames):
+        ranges[i, : len(f["ranges"])] = f["ranges"]
+    return FrameBlock(
+        rgb=np.stack([f["rgb"] for f in frames]),
+        depth=np.stack([f["depth"] for f in frames]),
+        ranges=ranges,
+        beams=np.array([len(f["ranges"]) for f in frames], np.int32),
+        params=np.stack([f["params"] for f in frames]),
+        timestamp=np.array([f["timestamp"] for f in frames], np.float64),
+        split=[f["split"] for f in frames],
+        key=[f["key"] for f in frames],
+        checksum=np.stack([f["checksum"] for f in frames]),
+    )

@@ -1,0 +1,75 @@
+"""HDF5 and zarr hold the same content: convert one to the other and compare everything."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from msdpn_data.store import StoreError, copy_store, open_store
+from msdpn_data.store.backends import open_reader
+from msdpn_data.store.schema import FRAME_ARRAYS, META_ARRAYS
+from msdpn_data.store.testing import make_store
+
+
+def content(path: Path) -> dict[str, object]:
+    """Every attribute and array of a store, by node path, read through its backend."""
+    store = open_store(path)
+    h = open_reader(path, store.backend)
+    out: dict[str, object] = {"/": h.attrs("")}
+    for name in store.sequences:
+        g = f"sequences/{name}"
+        out[g] = h.attrs(g)
+        for a in FRAME_ARRAYS + META_ARRAYS:
+            out[f"{g}/{a}"] = h.read(f"{g}/{a}")
+    return out
+
+
+def assert_same(a: dict[str, object], b: dict[str, object]) -> None:
+    assert a.keys() == b.keys()
+    for k, x in a.items():
+        y = b[k]
+        if isinstance(x, np.ndarray):
+            assert isinstance(y, np.ndarray) and x.dtype == y.dtype and x.shape == y.shape, k
+            np.testing.assert_array_equal(x, y, err_msg=k)  # NaN equals NaN here
+        else:
+            assert x == y, k
+
+
+def test_hdf5_to_zarr_and_back_is_identical(tmp_path: Path) -> None:
+    h5 = make_store(tmp_path / "a.h5", frames=5, sequences=2, size=(10, 14))
+    zr = copy_store(h5, tmp_path / "b.zarr")
+    back = copy_store(zr, tmp_path / "c.h5")
+    assert open_store(zr).backend == "zarr" and (tmp_path / "b.zarr").is_dir()
+    assert_same(content(h5), content(zr))
+    assert_same(content(h5), content(back))
+    assert back.read_bytes() == h5.read_bytes()  # same writer, same content: same file
+    for i in range(len(open_store(h5))):
+        x, y = open_store(h5)[i], open_store(zr)[i]
+        np.testing.assert_array_equal(x.rgb, y.rgb)
+        np.testing.assert_array_equal(x.depth, y.depth)
+        np.testing.assert_array_equal(x.scan.ranges, y.scan.ranges)
+        assert (x.key, x.split, x.timestamp, x.camera) == (y.key, y.split, y.timestamp, y.camera)
+
+
+def test_backend_flag_overrides_the_suffix(tmp_path: Path) -> None:
+    path = make_store(tmp_path / "store.bin", frames=2, backend="zarr")
+    assert path.is_dir() and open_store(path).backend == "zarr"
+    assert open_store(make_store(tmp_path / "plain", frames=2)).backend == "hdf5"
+    with pytest.raises(StoreError, match="already exists"):
+        copy_store(path, path)
+    with pytest.raises(StoreError, match="unknown backend 'n5'"):
+        make_store(tmp_path / "x", backend="n5")
+
+
+def test_zarr_fast_frame_reads_match_zarr_itself(tmp_path: Path) -> None:
+    import zarr
+
+    path = make_store(tmp_path / "z.zarr", frames=3, size=(9, 11))
+    store = open_store(path)
+    root = zarr.open_group(str(path), mode="r")
+    for i in range(3):
+        d = store.read(i, ("rgb", "depth_mm"))
+        np.testing.assert_array_equal(d["rgb"], root["sequences/seq-0/rgb"][i])
+        np.testing.assert_array_equal(d["depth_mm"], root["sequences/seq-0/depth"][i])
+    assert store._reader()._fast["sequences/seq-0/rgb"] is not None  # the fast path was taken
