@@ -143,3 +143,76 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
     write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
                dataset="nclt", depth_units="m", depth_range=DEPTH_RANGE,
                options=opts.as_options(), jobs=jobs, notes=notes)
+
+
+@convert.command("rosbag")
+@click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
+@store_options
+@click.option("--preset", type=click.Choice(["realsense-hokuyo", "kaist"]), default=None,
+              help="Topic names of a known rig (RealSense colour + aligned depth, Hokuyo /scan); flags override.")
+@click.option("--image-topic", default=None, help="Colour Image or CompressedImage topic.")
+@click.option("--depth-topic", default=None,
+              help="Depth Image (16UC1 mm or 32FC1 m) aligned to the colour image; the ground truth.")
+@click.option("--scan-topic", default=None, help="LaserScan topic (default: the bag's only one).")
+@click.option("--camera-info-topic", default=None, help="CameraInfo topic (default: beside the image topic).")
+@click.option("--rig", type=click.Path(path_type=Path), default=None,
+              help="msdpn rig file: intrinsics, extrinsics and gravity instead of CameraInfo and /tf_static.")
+@click.option("--camera-frame", default=None, help="Camera optical frame in /tf_static (default: the image's frame_id).")
+@click.option("--laser-frame", default=None, help="Laser frame in /tf_static (default: the scan's frame_id).")
+@click.option("--base-frame", default="base_link", show_default=True,
+              help="Frame whose -z is gravity (when in /tf_static).")
+@click.option("--tolerance-ms", type=click.FloatRange(min=0.0), default=12.5, show_default=True,
+              help="Largest image-to-scan time difference; frames without a scan that close are skipped.")
+@click.option("--depth-tolerance-ms", type=click.FloatRange(min=0.0), default=None,
+              help="Largest image-to-depth time difference (default: --tolerance-ms).")
+@click.option("--clock", type=click.Choice(["header", "bag"]), default="header", show_default=True,
+              help="Match on header stamps, or on the times the bag recorded the messages.")
+@click.option("--split", "split", default="train", show_default=True, help="Split of every frame.")
+@click.option("--depth-min", type=float, default=0.1, show_default=True, help="Valid ground truth from (m).")
+@click.option("--depth-max", type=float, default=10.0, show_default=True, help="Valid ground truth up to (m).")
+@click.option("--dataset", "dataset_name", default="rosbag", show_default=True, help="Dataset name in the store.")
+@click.pass_context
+def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backend: str | None, batch_frames: int,
+                   progress: bool | None, preset: str | None, image_topic: str | None, depth_topic: str | None,
+                   scan_topic: str | None, camera_info_topic: str | None, rig: Path | None,
+                   camera_frame: str | None, laser_frame: str | None, base_frame: str, tolerance_ms: float,
+                   depth_tolerance_ms: float | None, clock: str, split: str, depth_min: float,
+                   depth_max: float, dataset_name: str) -> None:
+    """ROS 1 .bag files or ROS 2 bag folders (sqlite3, mcap) into a store: one sequence per bag."""
+    from contextlib import ExitStack
+
+    from msdpn_data.converters.rosbag import RosbagOptions, rosbag_jobs
+
+    opts = RosbagOptions(
+        image_topic=image_topic, depth_topic=depth_topic, scan_topic=scan_topic,
+        camera_info_topic=camera_info_topic, rig=rig.resolve() if rig else None, camera_frame=camera_frame,
+        laser_frame=laser_frame, base_frame=base_frame, tolerance=tolerance_ms / 1e3,
+        depth_tolerance=None if depth_tolerance_ms is None else depth_tolerance_ms / 1e3, clock=clock,
+        split=split, depth_range=(depth_min, depth_max),
+    ).with_preset(preset)
+    with ExitStack() as stack:
+        jobs, notes = rosbag_jobs(list(bags), opts, stack)
+        write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
+                   dataset=dataset_name, depth_units="mm", depth_range=opts.depth_range,
+                   options=opts.as_options(), jobs=jobs, notes=notes)
+
+
+@convert.command("kaist")
+@click.argument("source", type=click.Path(path_type=Path))
+@store_options
+@click.option("--scenes", default=None, metavar="LIST", help="Scenes to convert (comma separated); default all.")
+@split_option
+@click.option("--tolerance-ms", type=click.FloatRange(min=0.0), default=12.5, show_default=True,
+              help="Largest image-to-scan time difference; frames without a scan that close are skipped.")
+@click.pass_context
+def kaist_command(ctx: click.Context, source: Path, out: Path, backend: str | None, batch_frames: int,
+                  progress: bool | None, scenes: str | None, split: tuple[str, ...], tolerance_ms: float) -> None:
+    """KAIST RGBD-scan in msdpn's folder layout (docs/datasets/kaist.md) into a store."""
+    from msdpn_data.converters.kaist import DEPTH_RANGE, KaistOptions, kaist_jobs
+
+    opts = KaistOptions(scenes=tuple(s.strip() for s in scenes.split(",") if s.strip()) if scenes else (),
+                        split=parse_groups(split, "--split") or None, tolerance=tolerance_ms / 1e3)
+    jobs, notes = kaist_jobs(source, opts)
+    write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
+               dataset="kaist", depth_units="mm", depth_range=DEPTH_RANGE,
+               options=opts.as_options(), jobs=jobs, notes=notes)

@@ -1,0 +1,150 @@
+"""Decoding ROS messages (as deserialised by ``rosbags``) into numpy arrays and msdpn_core types.
+
+ROS 1 and ROS 2 spell some fields differently (``CameraInfo.K`` / ``.k``); both are accepted.
+Every decoder raises :class:`SourceFormatError` naming ``where`` (bag, topic, message) for a
+message it cannot use.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import cv2
+import numpy as np
+from msdpn_core.camera import PinholeCamera
+from msdpn_core.errors import GeometryError
+from msdpn_core.scan import LaserScan
+from msdpn_core.transform import RigidTransform, rotation_from_quaternion
+
+from msdpn_data.converters.base import SourceFormatError
+
+#: Raw ``sensor_msgs/Image`` colour encodings -> channels (uint8), and depth encodings -> dtype.
+COLOR_ENCODINGS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1, "8UC3": 3}
+DEPTH_ENCODINGS = {"16UC1": np.uint16, "mono16": np.uint16, "32FC1": np.float32}
+
+
+def stamp_ns(msg: Any) -> int:
+    """``header.stamp`` in integer nanoseconds (0 when the publisher left it unset)."""
+    s = msg.header.stamp
+    return int(s.sec) * 1_000_000_000 + int(s.nanosec)
+
+
+def frame_id(msg: Any) -> str:
+    """``header.frame_id`` without a ROS 1 leading ``/``."""
+    return str(msg.header.frame_id).lstrip("/")
+
+
+def _field(msg: Any, *names: str) -> Any:
+    for n in names:
+        if hasattr(msg, n):
+            return getattr(msg, n)
+    raise AttributeError(names[0])
+
+
+def _pixels(msg: Any, dtype: np.dtype, channels: int, where: str) -> np.ndarray:
+    """The ``(H, W, C)`` array of a raw Image, honouring ``step`` (row padding) and endianness."""
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    dt = np.dtype(dtype).newbyteorder(">" if msg.is_bigendian else "<")
+    row = w * channels * dt.itemsize
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if h == 0 or w == 0 or step < row or data.size < h * step:
+        raise SourceFormatError(where, f"image {w}x{h} step {step} holds {data.size} bytes, "
+                                f"expected {h * max(step, row)}")
+    rows = data[: h * step].reshape(h, step)[:, :row]
+    return np.ascontiguousarray(rows).view(dt).reshape(h, w, channels).astype(dt.newbyteorder("="))
+
+
+def decode_color(msg: Any, where: str) -> np.ndarray:
+    """An Image or CompressedImage -> ``(H, W, 3)`` uint8 RGB (grey is replicated)."""
+    if not hasattr(msg, "encoding"):
+        img = _imdecode(msg, cv2.IMREAD_COLOR, where)
+        return np.ascontiguousarray(img[:, :, ::-1])
+    enc = str(msg.encoding)
+    if enc not in COLOR_ENCODINGS:
+        raise SourceFormatError(where, f"colour encoding {enc!r} is not supported; expected one of "
+                                f"{', '.join(COLOR_ENCODINGS)}")
+    px = _pixels(msg, np.uint8, COLOR_ENCODINGS[enc], where)
+    if px.shape[2] == 1:
+        return np.repeat(px, 3, axis=2)
+    if enc in ("bgr8", "bgra8", "8UC3"):  # 8UC3 is what cv_bridge writes for OpenCV's BGR
+        return np.ascontiguousarray(px[:, :, 2::-1])
+    return np.ascontiguousarray(px[:, :, :3])
+
+
+def decode_depth(msg: Any, where: str) -> np.ndarray:
+    """A depth Image (16UC1 millimetres, 32FC1 metres) or a ``compressedDepth`` CompressedImage
+    -> ``(H, W)`` float32 metres, 0 = no value (NaN, inf and 0 of the driver)."""
+    if not hasattr(msg, "encoding"):
+        depth = _decode_compressed_depth(msg, where)
+    else:
+        enc = str(msg.encoding)
+        if enc not in DEPTH_ENCODINGS:
+            raise SourceFormatError(where, f"depth encoding {enc!r} is not supported; expected 16UC1 "
+                                    f"(millimetres) or 32FC1 (metres)")
+        px = _pixels(msg, DEPTH_ENCODINGS[enc], 1, where)[:, :, 0]
+        depth = px.astype(np.float32) / np.float32(1000.0) if px.dtype == np.uint16 else px
+    depth = np.where(np.isfinite(depth) & (depth > 0), depth, np.float32(0.0))
+    return depth.astype(np.float32, copy=False)
+
+
+def _imdecode(msg: Any, flags: int, where: str, skip: int = 0) -> np.ndarray:
+    buf = np.asarray(msg.data, dtype=np.uint8)[skip:]
+    img = cv2.imdecode(buf, flags) if buf.size else None
+    if img is None:
+        raise SourceFormatError(where, f"CompressedImage (format {msg.format!r}) cannot be decoded")
+    return img
+
+
+def _decode_compressed_depth(msg: Any, where: str) -> np.ndarray:
+    """image_transport's ``compressedDepth``: a 12-byte header (int32 format, float32 depthQuant
+    a, b) then a PNG: 16UC1 holds millimetres; 32FC1 holds ``a / (d - b)`` quantised inverse depth."""
+    fmt = str(msg.format)
+    if "compressedDepth" not in fmt:
+        raise SourceFormatError(where, f"CompressedImage format {fmt!r} is not a depth format; "
+                                f"expected '16UC1; compressedDepth' or a raw 16UC1/32FC1 Image")
+    raw = _imdecode(msg, cv2.IMREAD_UNCHANGED, where, skip=12)
+    if raw.dtype != np.uint16 or raw.ndim != 2:
+        raise SourceFormatError(where, f"compressedDepth PNG is {raw.dtype} with {raw.ndim} dims, "
+                                f"expected 16-bit single channel")
+    if fmt.startswith("32FC1"):
+        a, b = np.frombuffer(np.asarray(msg.data, dtype=np.uint8)[4:12].tobytes(), "<f4")
+        with np.errstate(divide="ignore"):
+            return np.where(raw > 0, a / (raw.astype(np.float32) - b), 0.0).astype(np.float32)
+    return raw.astype(np.float32) / np.float32(1000.0)
+
+
+def decode_scan(msg: Any, where: str) -> LaserScan:
+    """A ``sensor_msgs/LaserScan`` -> :class:`LaserScan` (ranges metres; intensities dropped)."""
+    ranges = np.asarray(msg.ranges, dtype=np.float32)
+    try:
+        return LaserScan(ranges, float(msg.angle_min), float(msg.angle_increment),
+                         float(msg.range_min), float(msg.range_max))
+    except GeometryError as exc:
+        raise SourceFormatError(where, f"LaserScan: {exc}") from None
+
+
+def decode_camera_info(msg: Any, where: str) -> tuple[PinholeCamera, np.ndarray, str]:
+    """A ``sensor_msgs/CameraInfo`` -> (intrinsics from ``K`` and the size, ``D``, model name)."""
+    w, h = int(msg.width), int(msg.height)
+    k = np.asarray(_field(msg, "K", "k"), dtype=np.float64).reshape(3, 3)
+    d = np.asarray(_field(msg, "D", "d"), dtype=np.float64).reshape(-1)
+    if w <= 0 or h <= 0 or not np.any(k):
+        raise SourceFormatError(where, f"CameraInfo is uncalibrated (size {w}x{h}, K all zero: "
+                                f"{not np.any(k)}); calibrate the camera or give --rig")
+    try:
+        cam = PinholeCamera.from_matrix(k, w, h)
+    except GeometryError as exc:
+        raise SourceFormatError(where, f"CameraInfo K: {exc}") from None
+    return cam, d, str(msg.distortion_model)
+
+
+def decode_transforms(msg: Any) -> list[tuple[str, str, RigidTransform]]:
+    """A ``tf2_msgs/TFMessage`` -> ``(parent, child, T_parent_child)`` per transform, where
+    ``T_parent_child`` maps child-frame points into the parent frame (what tf publishes)."""
+    out = []
+    for ts in msg.transforms:
+        t, q = ts.transform.translation, ts.transform.rotation
+        rot = rotation_from_quaternion([q.x, q.y, q.z, q.w])
+        out.append((frame_id(ts), str(ts.child_frame_id).lstrip("/"),
+                    RigidTransform(rot, [t.x, t.y, t.z])))
+    return out

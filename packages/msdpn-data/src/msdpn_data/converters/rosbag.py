@@ -1,0 +1,533 @@
+"""ROS bags (ROS 1 ``.bag``, ROS 2 sqlite3 or mcap folders) into the store, read with ``rosbags``.
+
+Each bag is one sequence. A first pass indexes the chosen topics (header stamps, scan lengths,
+the first CameraInfo, ``/tf_static``) and time-matches colour to depth and to scans; the frames
+are then read in a second, streaming pass, so a bag of any length converts in bounded memory.
+See docs/datasets/rosbag.md for every choice.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sqlite3
+import struct
+from collections import deque
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from msdpn_core.calibration import read_rig
+from msdpn_core.camera import PinholeCamera
+from msdpn_core.errors import CalibrationError, GeometryError, MsdpnError
+from msdpn_core.transform import RigidTransform
+
+from msdpn_data.converters import ros_messages as rm
+from msdpn_data.converters.base import (
+    ConverterError,
+    EmptyScanError,
+    Frame,
+    FrameJob,
+    MissingSourceError,
+    SequenceJob,
+    TruncatedFileError,
+    match_nearest,
+)
+
+#: Topic names of common rigs; explicit flags override them.
+REALSENSE_HOKUYO = {
+    "image_topic": "/camera/color/image_raw",
+    "depth_topic": "/camera/aligned_depth_to_color/image_raw",
+    "camera_info_topic": "/camera/color/camera_info",
+    "scan_topic": "/scan",
+}
+PRESETS = {"realsense-hokuyo": REALSENSE_HOKUYO, "kaist": REALSENSE_HOKUYO}
+
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+SCAN_TYPE = "sensor_msgs/msg/LaserScan"
+INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+TF_STATIC = "/tf_static"
+
+OLD_FORMAT_HELP = (
+    "rewrite it as a V2.0 bag with ROS 1's rosbag tools: `rosbag reindex BAG` (rebuilds the "
+    "index, keeps BAG.orig.bag) or `rosbag filter BAG NEW.bag True` (writes a fresh V2.0 bag), "
+    "then convert the result"
+)
+
+
+class RosbagError(ConverterError):
+    """A bag cannot be read, or lacks what the conversion needs."""
+
+
+@dataclass(frozen=True)
+class RosbagOptions:
+    """Options of a bag conversion (they become the store's ``options``)."""
+
+    image_topic: str | None = None
+    depth_topic: str | None = None
+    scan_topic: str | None = None
+    camera_info_topic: str | None = None
+    rig: Path | None = None
+    camera_frame: str | None = None
+    laser_frame: str | None = None
+    base_frame: str = "base_link"
+    tolerance: float = 0.0125
+    depth_tolerance: float | None = None
+    clock: str = "header"
+    split: str = "train"
+    depth_range: tuple[float, float] = (0.1, 10.0)
+
+    def with_preset(self, name: str | None) -> RosbagOptions:
+        """Fill the topics not given from preset ``name``."""
+        if name is None:
+            return self
+        preset = PRESETS[name]
+        return RosbagOptions(**{**self.__dict__, **{k: getattr(self, k) or v for k, v in preset.items()}})
+
+    @property
+    def depth_tol(self) -> float:
+        return self.tolerance if self.depth_tolerance is None else self.depth_tolerance
+
+    def as_options(self) -> dict[str, object]:
+        d = {k: (str(v) if isinstance(v, Path) else v) for k, v in self.__dict__.items()}
+        d["depth_range"] = list(self.depth_range)
+        d["depth_tolerance"] = self.depth_tol
+        return d
+
+
+# --- opening a bag, with errors that say what to do -----------------------------------------------
+def bag_path(path: Path) -> Path:
+    """The path rosbags opens: a ``.bag`` file, or a ROS 2 bag folder (a ``.db3`` / ``.mcap``
+    file inside one is accepted for its folder)."""
+    path = Path(path)
+    if not path.exists():
+        raise MissingSourceError(path, "bag not found")
+    if path.is_file() and path.suffix in (".db3", ".mcap") and (path.parent / "metadata.yaml").is_file():
+        return path.parent
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise MissingSourceError(path / "metadata.yaml", "not found: a ROS 2 bag is the folder that "
+                                 "`ros2 bag record` writes, holding metadata.yaml")
+    if path.is_file() and path.suffix != ".bag":
+        raise RosbagError(path, "not a ROS bag: expected a ROS 1 .bag file or a ROS 2 bag folder")
+    return path
+
+
+def _describe(path: Path, exc: BaseException) -> MsdpnError:
+    """Turn what rosbags (or sqlite, or a short read) raised into one line that says what to do."""
+    text = " ".join(str(a) for a in exc.args) or type(exc).__name__
+    if path.is_file():
+        with open(path, "rb") as f:
+            magic = f.readline(32)
+        if magic.startswith(b"#ROSRECORD V1.2"):
+            return RosbagError(path, f"bag format V1.2 (ROS before 2010), which rosbags cannot read: {OLD_FORMAT_HELP}")
+        if isinstance(exc, AssertionError):
+            return RosbagError(path, f"rosbags cannot parse this bag's index (an early V2.0 index layout): "
+                               f"{OLD_FORMAT_HELP}")
+        if "not indexed" in text or "damaged" in text or "index" in text.lower():
+            return TruncatedFileError(path, f"the bag's index is missing or cut short ({text.rstrip('.')}): "
+                                      f"a recording that was killed or a copy that stopped early; "
+                                      f"`rosbag reindex BAG` with ROS 1 tools rebuilds it")
+        if "magic" in text:
+            return RosbagError(path, f"not a ROS 1 bag ({text.rstrip('.')}); expected '#ROSBAG V2.0'")
+    low = text.lower()
+    if isinstance(exc, (sqlite3.DatabaseError, EOFError)) or any(
+        w in low for w in ("truncat", "unexpected end", "end magic", "malformed", "not a database")
+    ):
+        return TruncatedFileError(path, f"a storage file of the bag is cut short or damaged ({text.rstrip('.')}): "
+                                  f"a recording that was killed or a copy that stopped early; re-copy it, "
+                                  f"or rebuild it with `ros2 bag reindex` (sqlite3) / `mcap recover` (mcap)")
+    return RosbagError(path, f"cannot read the bag: {text}")
+
+
+@contextlib.contextmanager
+def bag_errors(path: Path) -> Iterator[None]:
+    """Re-raise reading errors of the bag at ``path`` as one-line :class:`MsdpnError` s."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+
+    try:
+        yield
+    except MsdpnError:
+        raise
+    except (AnyReaderError, Reader1Error, Reader2Error, AssertionError, sqlite3.DatabaseError, EOFError,
+            struct.error, ValueError, KeyError, IndexError, OSError) as exc:  # what rosbags raises on bad bytes
+        if isinstance(exc, (FileNotFoundError, PermissionError)):
+            raise
+        raise _describe(path, exc) from exc
+
+
+def open_reader(path: Path) -> Any:
+    """An opened ``rosbags.highlevel.AnyReader``; the caller closes it.
+
+    ROS 2 bags before Iron store no message definitions; their messages are read with rosbags'
+    latest ROS 2 types, which are the same as older distributions' for the messages used here.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    with bag_errors(path):
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
+        reader.open()
+    return reader
+
+
+# --- pass 1: the index ----------------------------------------------------------------------------
+@dataclass
+class TopicIndex:
+    """What pass 1 learns of one topic: per message its time (ns) and, for scans, the beam count."""
+
+    topic: str
+    msgtype: str = ""
+    times: list[int] = field(default_factory=list)
+    beams: list[int] = field(default_factory=list)
+    frame_id: str = ""
+    first: Any = None  # the first decoded message
+
+    def array(self) -> np.ndarray:
+        return np.asarray(self.times, dtype=np.int64)
+
+
+@dataclass
+class BagIndex:
+    path: Path
+    topics: dict[str, str]  # every topic of the bag -> message type
+    streams: dict[str, TopicIndex]  # role ("image", "depth", "scan") -> index
+    camera_info: Any = None
+    transforms: list[tuple[str, str, RigidTransform]] = field(default_factory=list)
+
+
+def _require_topic(path: Path, topics: dict[str, str], topic: str | None, types: tuple[str, ...],
+                   flag: str) -> str:
+    if topic is None:
+        found = sorted(t for t, m in topics.items() if m in types)
+        if len(found) == 1:
+            return found[0]
+        listing = ", ".join(found) or "none"
+        raise RosbagError(path, f"give {flag} (topics of type {types[0].replace('/msg/', '/')}: {listing})")
+    if topic not in topics:
+        close = sorted(t for t, m in topics.items() if m in types)
+        raise RosbagError(path, f"topic {topic} is not in the bag ({flag}); topics of that type: "
+                          f"{', '.join(close) or 'none'}")
+    if topics[topic] not in types:
+        raise RosbagError(path, f"topic {topic} is {topics[topic]}, expected {' or '.join(types)} ({flag})")
+    return topic
+
+
+def index_bag(path: Path, opts: RosbagOptions) -> tuple[BagIndex, RosbagOptions]:
+    """Pass 1 over the chosen topics; returns the index and the options with topics resolved."""
+    reader = open_reader(path)
+    try:
+        with bag_errors(path):
+            topics = {name: info.msgtype or "" for name, info in reader.topics.items()}
+            image = _require_topic(path, topics, opts.image_topic, IMAGE_TYPES, "--image-topic")
+            scan = _require_topic(path, topics, opts.scan_topic, (SCAN_TYPE,), "--scan-topic")
+            depth = (_require_topic(path, topics, opts.depth_topic, IMAGE_TYPES, "--depth-topic")
+                     if opts.depth_topic else None)
+            info = opts.camera_info_topic
+            if info is None:  # the image's sibling, as image_transport names them
+                sibling = image.rsplit("/", 1)[0] + "/camera_info"
+                info = sibling if topics.get(sibling) == INFO_TYPE else None
+            elif topics.get(info) != INFO_TYPE:
+                if opts.rig is None:
+                    found = ", ".join(sorted(t for t, m in topics.items() if m == INFO_TYPE)) or "none"
+                    raise CalibrationError(path, f"no camera intrinsics: {info} is not a CameraInfo topic "
+                                           f"of the bag (CameraInfo topics: {found}); give "
+                                           f"--camera-info-topic or --rig")
+                info = None
+            resolved = RosbagOptions(**{**opts.__dict__, "image_topic": image, "scan_topic": scan,
+                                        "depth_topic": depth, "camera_info_topic": info})
+            roles = {image: "image", scan: "scan", **({depth: "depth"} if depth else {})}
+            if depth == image:
+                raise RosbagError(path, f"--image-topic and --depth-topic are both {image}")
+            idx = BagIndex(path, topics, {r: TopicIndex(t, topics[t]) for t, r in roles.items()})
+            wanted = set(roles) | ({info} if info else set()) | {TF_STATIC}
+            conns = [c for c in reader.connections if c.topic in wanted]
+            for conn, t_bag, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == TF_STATIC:
+                    idx.transforms += _transforms(path, msg)
+                elif conn.topic == info:
+                    idx.camera_info = idx.camera_info or msg
+                else:
+                    s = idx.streams[roles[conn.topic]]
+                    stamp = rm.stamp_ns(msg)
+                    s.times.append(stamp if opts.clock == "header" and stamp else t_bag)
+                    if s.first is None:
+                        s.first, s.frame_id = msg, rm.frame_id(msg)
+                    if conn.topic == scan:
+                        s.beams.append(len(msg.ranges))
+    finally:
+        with contextlib.suppress(Exception):
+            reader.close()
+    return idx, resolved
+
+
+def _transforms(path: Path, msg: Any) -> list[tuple[str, str, RigidTransform]]:
+    try:
+        return rm.decode_transforms(msg)
+    except GeometryError as exc:
+        raise CalibrationError(path, f"bad transform: {exc}", key=TF_STATIC) from None
+
+
+# --- extrinsics from /tf_static ---------------------------------------------------------------------
+def tf_chain(edges: list[tuple[str, str, RigidTransform]], source: str, target: str,
+             where: object) -> RigidTransform:
+    """``T_target_source``: maps ``source``-frame points into ``target``, composed along the
+    tf tree (each edge ``(parent, child, T_parent_child)`` usable both ways)."""
+    graph: dict[str, list[tuple[str, RigidTransform]]] = {}
+    for parent, child, t in edges:
+        graph.setdefault(child, []).append((parent, t))  # child -> parent: T_parent_child
+        graph.setdefault(parent, []).append((child, t.inverse()))
+    for name, flag in ((source, "--laser-frame"), (target, "--camera-frame")):
+        if name not in graph:
+            known = ", ".join(sorted(graph)) or "none"
+            raise CalibrationError(where, f"frame {name!r} is not in {TF_STATIC} (frames: {known}); give "
+                                   f"{flag} or --rig", key=TF_STATIC)
+    # breadth first from source; best[f] = T_f_source
+    best = {source: RigidTransform.identity()}
+    queue = deque([source])
+    while queue:
+        f = queue.popleft()
+        for g, t_g_f in graph[f]:
+            if g not in best:
+                best[g] = t_g_f @ best[f]
+                queue.append(g)
+    if target not in best:
+        raise CalibrationError(where, f"no chain of {TF_STATIC} transforms joins {source!r} and "
+                               f"{target!r}; give --rig", key=TF_STATIC)
+    return best[target]
+
+
+# --- the frames: pass 2 ---------------------------------------------------------------------------
+class BagStream:
+    """Pass 2: the chosen messages of one bag in bag order, buffered until the frame needing them.
+
+    ``last_use[(topic, n)]`` is the last frame that needs the ``n``-th message of ``topic``; a
+    message no later frame needs is dropped, so memory stays bounded by the timing window.
+    """
+
+    def __init__(self, path: Path, topics: list[str], last_use: dict[tuple[str, int], int]) -> None:
+        self.path, self.topics, self.last_use = path, topics, last_use
+        self.reader: Any = None
+        self.messages: Iterator[tuple[Any, int, bytes]] | None = None
+        self.counts = dict.fromkeys(topics, 0)
+        self.buffer: dict[tuple[str, int], Any] = {}
+
+    def fetch(self, frame: int, wanted: list[tuple[str, int]]) -> list[Any]:
+        """The decoded messages ``wanted`` by ``frame`` (frames come in increasing order)."""
+        if self.reader is None:
+            self.reader = open_reader(self.path)
+            conns = [c for c in self.reader.connections if c.topic in self.topics]
+            self.messages = self.reader.messages(connections=conns)
+        self.buffer = {k: v for k, v in self.buffer.items() if self.last_use[k] >= frame}
+        with bag_errors(self.path):
+            while any(w not in self.buffer for w in wanted):
+                item = next(self.messages, None)  # type: ignore[arg-type]
+                if item is None:
+                    raise RosbagError(self.path, "ended before the messages the index found: was the bag "
+                                      "changed during the conversion?")
+                conn, _, raw = item
+                key = (conn.topic, self.counts[conn.topic])
+                self.counts[conn.topic] += 1
+                if self.last_use.get(key, -1) >= frame:
+                    self.buffer[key] = self.reader.deserialize(raw, conn.msgtype)
+        out = [self.buffer[w] for w in wanted]
+        if frame >= max(self.last_use.values()):  # the bag's last frame: free the file now
+            self.close()
+        return out
+
+    def close(self) -> None:
+        if self.reader is not None:
+            with contextlib.suppress(Exception):
+                self.reader.close()
+            self.reader, self.messages, self.buffer = None, None, {}
+
+
+@dataclass(frozen=True)
+class BagGeometry:
+    camera: PinholeCamera
+    laser_to_camera: RigidTransform
+    gravity: tuple[float, float, float]
+    notes: list[str]
+    provenance: dict[str, Any]
+
+
+def bag_geometry(idx: BagIndex, opts: RosbagOptions) -> BagGeometry:
+    """Intrinsics (rig, else CameraInfo) and extrinsics (rig, else /tf_static), checked against
+    the first image's size and the scans."""
+    path, image, scan = idx.path, idx.streams["image"], idx.streams["scan"]
+    notes: list[str] = []
+    prov: dict[str, Any] = {}
+    first_rgb = rm.decode_color(image.first, f"{path} [{image.topic}]")
+    h, w = first_rgb.shape[:2]
+    rig = read_rig(opts.rig) if opts.rig is not None else None
+    if rig is not None:
+        camera, prov["intrinsics"] = rig.camera, str(opts.rig)
+        if (camera.width, camera.height) != (w, h):
+            raise CalibrationError(opts.rig, f"camera is {camera.width}x{camera.height} but {image.topic} "
+                                   f"images in {path.name} are {w}x{h}", key="camera")
+        if rig.laser.beams != scan.beams[0] and scan.beams[0]:
+            raise CalibrationError(opts.rig, f"laser has {rig.laser.beams} beams but {scan.topic} scans in "
+                                   f"{path.name} have {scan.beams[0]}", key="laser.beams")
+    elif idx.camera_info is not None:
+        where = f"{path} [{opts.camera_info_topic}]"
+        camera, dist, model = rm.decode_camera_info(idx.camera_info, where)
+        prov["intrinsics"] = f"{opts.camera_info_topic} (K)"
+        if (camera.width, camera.height) != (w, h):
+            raise CalibrationError(where, f"CameraInfo is for {camera.width}x{camera.height} but "
+                                   f"{image.topic} images are {w}x{h}")
+        if np.any(np.abs(dist) > 1e-9):
+            notes.append(f"{path.name}: {opts.camera_info_topic} has {model} distortion D = "
+                         f"{np.array2string(dist, precision=4)}, not applied: use rectified images "
+                         f"(image_rect) if it is not negligible")
+        prov["distortion"] = {"model": model, "D": dist.tolist()}
+    else:
+        raise CalibrationError(path, f"no camera intrinsics: no CameraInfo topic "
+                               f"{opts.camera_info_topic or 'beside ' + image.topic}; give "
+                               f"--camera-info-topic or --rig")
+    if "depth" in idx.streams:
+        d = idx.streams["depth"]
+        dh, dw = rm.decode_depth(d.first, f"{path} [{d.topic}]").shape
+        if (dw, dh) != (w, h):
+            raise CalibrationError(f"{path} [{d.topic}]", f"depth images are {dw}x{dh}, colour images are "
+                                   f"{w}x{h}: use depth aligned to the colour camera "
+                                   f"(RealSense: align_depth, /camera/aligned_depth_to_color/image_raw)")
+    cam_frame = opts.camera_frame or image.frame_id
+    laser_frame = opts.laser_frame or scan.frame_id
+    if rig is not None:
+        l2c, gravity = rig.laser_to_camera, tuple(float(x) for x in rig.gravity)
+        prov["extrinsics"] = str(opts.rig)
+    else:
+        if not idx.transforms:
+            raise CalibrationError(path, f"no {TF_STATIC} messages: give --rig RIG.yaml with the "
+                                   f"laser-to-camera transform")
+        l2c = tf_chain(idx.transforms, laser_frame, cam_frame, path)
+        prov["extrinsics"] = f"{TF_STATIC}: {laser_frame} -> {cam_frame}"
+        gravity = (0.0, 0.0, -1.0)
+        frames = {f for e in idx.transforms for f in e[:2]}
+        if opts.base_frame in frames:
+            base_to_laser = tf_chain(idx.transforms, opts.base_frame, laser_frame, path)
+            gravity = tuple(float(x) for x in base_to_laser.apply_direction(np.array([0.0, 0.0, -1.0])))
+            prov["gravity"] = f"-z of {opts.base_frame}"
+    forward = l2c.apply_direction(np.array([1.0, 0.0, 0.0]))
+    if forward[2] < 0.5:
+        notes.append(f"{path.name}: the laser's forward axis points along camera ({forward[0]:.2f}, "
+                     f"{forward[1]:.2f}, {forward[2]:.2f}): is {cam_frame!r} the optical frame (z forward)?"
+                     f" check `msdpn-data info` and `msdpn-data overlay`")
+    prov |= {"camera_frame": cam_frame, "laser_frame": laser_frame}
+    return BagGeometry(camera, l2c, gravity, notes, prov)  # type: ignore[arg-type]
+
+
+def _offsets_note(name: str, q: np.ndarray, ref: np.ndarray, pick: np.ndarray, what: str) -> str:
+    ok = pick >= 0
+    if not ok.any():
+        return f"{name}: no image has a {what} within the tolerance"
+    dt = np.abs(q[ok] - ref[pick[ok]]) * 1e3
+    return f"{name}: image-to-{what} offset median {np.median(dt):.2f} ms, max {dt.max():.2f} ms"
+
+
+def bag_job(path: Path, opts: RosbagOptions, stack: ExitStack, name: str) -> tuple[SequenceJob, list[str]]:
+    """One sequence job for the bag at ``path``; its reader is closed by ``stack``."""
+    idx, opts = index_bag(path, opts)
+    image, scan = idx.streams["image"], idx.streams["scan"]
+    for s in idx.streams.values():
+        if not s.times and s is not scan:
+            raise RosbagError(path, f"topic {s.topic} has no messages")
+    if not scan.times or not any(scan.beams):
+        raise EmptyScanError(f"{path} [{scan.topic}]", "no scan with any beam: the laser topic is empty")
+    geo = bag_geometry(idx, opts)
+    notes = list(geo.notes)
+    t_img = image.array()
+    t_scan = scan.array()
+    scan_i = match_nearest(t_img * 1e-9, t_scan * 1e-9, opts.tolerance)
+    notes.append(_offsets_note(name, t_img * 1e-9, t_scan * 1e-9, scan_i, "scan"))
+    depth = idx.streams.get("depth")
+    if depth is not None:
+        depth_i = match_nearest(t_img * 1e-9, depth.array() * 1e-9, opts.depth_tol)
+        notes.append(_offsets_note(name, t_img * 1e-9, depth.array() * 1e-9, depth_i, "depth"))
+    else:
+        depth_i = np.zeros(t_img.size, dtype=np.int64)
+        notes.append(f"{name}: no depth topic: the frames have no ground truth (0 everywhere)")
+    last_use: dict[tuple[str, int], int] = {}
+    frames: list[FrameJob] = []
+    seen: set[int] = set()
+    topics = [image.topic, scan.topic] + ([depth.topic] if depth else [])
+    stream = BagStream(path, topics, last_use)
+    stack.callback(stream.close)
+    for i, t in enumerate(t_img.tolist()):
+        key = f"{t:019d}"
+        reason = None
+        if t in seen:
+            key, reason = f"{key}-{i}", "duplicate image timestamp"
+        elif scan_i[i] < 0:
+            reason = f"no scan within {opts.tolerance * 1e3:g} ms"
+        elif depth is not None and depth_i[i] < 0:
+            reason = f"no depth image within {opts.depth_tol * 1e3:g} ms"
+        elif scan.beams[scan_i[i]] == 0:
+            reason = "scan message has no beams"
+        seen.add(t)
+        if reason is not None:
+            frames.append(FrameJob(key, t * 1e-9, skip_reason=reason))
+            continue
+        wanted = [(image.topic, i), (scan.topic, int(scan_i[i]))]
+        if depth is not None:
+            wanted.append((depth.topic, int(depth_i[i])))
+        for w in wanted:
+            last_use[w] = max(last_use.get(w, -1), i)
+        frames.append(FrameJob(key, t * 1e-9, _loader(stream, i, wanted, geo.camera, opts, path)))
+    prov = {"dataset": "rosbag", "sources": [str(path)], "image_topic": image.topic,
+            "depth_topic": depth.topic if depth else None, "scan_topic": scan.topic,
+            "camera_info_topic": opts.camera_info_topic, "clock": opts.clock, **geo.provenance}
+    job = SequenceJob(name=name, split=opts.split, camera=geo.camera, laser_to_camera=geo.laser_to_camera,
+                      frames=frames, gravity=geo.gravity, provenance=prov)
+    return job, notes
+
+
+def _loader(stream: BagStream, i: int, wanted: list[tuple[str, int]], camera: PinholeCamera,
+            opts: RosbagOptions, path: Path) -> Callable[[], Frame]:
+    def load() -> Frame:
+        msgs = stream.fetch(i, wanted)
+        where = f"{path} [{wanted[0][0]} message {i}]"
+        rgb = rm.decode_color(msgs[0], where)
+        if rgb.shape[:2] != camera.size:
+            raise CalibrationError(where, f"image is {rgb.shape[1]}x{rgb.shape[0]} but the camera "
+                                   f"calibration is {camera.width}x{camera.height}")
+        scan = rm.decode_scan(msgs[1], f"{path} [{wanted[1][0]} message {wanted[1][1]}]")
+        if len(msgs) > 2:
+            dwhere = f"{path} [{wanted[2][0]} message {wanted[2][1]}]"
+            depth = rm.decode_depth(msgs[2], dwhere)
+            if depth.shape != camera.size:
+                raise CalibrationError(dwhere, f"depth is {depth.shape[1]}x{depth.shape[0]}, colour "
+                                       f"{camera.width}x{camera.height}")
+            lo, hi = opts.depth_range
+            depth[(depth < lo) | (depth > hi)] = 0.0
+        else:
+            depth = np.zeros(camera.size, dtype=np.float32)
+        return Frame(rgb, depth, scan)
+
+    return load
+
+
+def sequence_name(path: Path) -> str:
+    """A bag's sequence name: the file's stem or the ROS 2 folder's name."""
+    p = bag_path(path)
+    return p.stem if p.is_file() else p.name
+
+
+def rosbag_jobs(bags: list[Path], opts: RosbagOptions, stack: ExitStack) -> tuple[list[SequenceJob], list[str]]:
+    """One job per bag (sequence named after the bag), and notes for the summary."""
+    paths = [bag_path(Path(b)).resolve() for b in bags]
+    names = [sequence_name(p) for p in paths]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise RosbagError(dup, "two bags give the same sequence name; rename one")
+    jobs, notes = [], []
+    for path, name in zip(paths, names, strict=True):
+        job, n = bag_job(path, opts, stack, name)
+        jobs.append(job)
+        notes += n
+    return jobs, notes
+

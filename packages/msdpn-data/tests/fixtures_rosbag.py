@@ -1,0 +1,302 @@
+"""Real ROS bags for the tests and the benchmark, written with rosbags' own writers.
+
+The scene: a robot facing a flat wall at ``x = WALL_X`` (base_link, metres). A camera on a mast,
+pitched down, sees it; a Hokuyo-like laser below it scans it. The tf tree is
+``base_link -> camera_link -> camera_color_optical_frame`` and ``base_link -> laser``. Every
+geometric quantity here is computed with plain 4x4 matrices, independently of msdpn_core.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+WALL_X = 3.0
+# (parent, child, translation, quaternion xyzw)
+OPTICAL_Q = (-0.5, 0.5, -0.5, 0.5)  # REP-103 body axes -> optical axes (z forward, x right, y down)
+_q = np.array([0.02, 0.0, 0.015, 1.0])
+LASER_Q = tuple(float(x) for x in _q / np.linalg.norm(_q))  # rolled and yawed a little
+PITCH = 0.12  # the camera looks down by this much (rad)
+TF_EDGES = [
+    ("base_link", "camera_link", (0.05, 0.02, 0.40), (0.0, np.sin(PITCH / 2), 0.0, np.cos(PITCH / 2))),
+    ("camera_link", "camera_color_optical_frame", (0.0, 0.015, 0.0), OPTICAL_Q),
+    ("base_link", "laser", (0.10, 0.0, 0.20), LASER_Q),
+]
+LASER_FOV_DEG = 60.0  # the wall is seen by beams within +-60 deg of the base's x axis
+
+
+def quat_matrix(q: tuple[float, float, float, float]) -> np.ndarray:
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def homogeneous(t: tuple[float, float, float], q: tuple[float, float, float, float]) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = quat_matrix(q), t
+    return m
+
+
+def base_to(child: str) -> np.ndarray:
+    """``T_base_child`` (maps child points into base_link) by walking TF_EDGES."""
+    parent = {c: (p, homogeneous(t, q)) for p, c, t, q in TF_EDGES}
+    m = np.eye(4)
+    while child != "base_link":
+        p, t = parent[child]
+        m = t @ m
+        child = p
+    return m
+
+
+def laser_to_optical() -> np.ndarray:
+    """The expected 4x4 ``T_optical_laser``."""
+    return np.linalg.inv(base_to("camera_color_optical_frame")) @ base_to("laser")
+
+
+@dataclass
+class Scene:
+    """Sizes, intrinsics, timing and what each stream holds."""
+
+    width: int = 64
+    height: int = 48
+    beams: int = 271  # 270 deg at 1 deg
+    frames: int = 6
+    image_period: float = 0.1
+    scan_period: float = 0.025
+    scan_offset: float = 0.003
+    drop_scans_near: tuple[int, ...] = ()  # images that get no scan within 12.5 ms
+    drop_depth: tuple[int, ...] = ()  # images that get no depth
+    t0: float = 1_600_000_000.0
+    fx_scale: float = 0.8
+
+    @property
+    def K(self) -> np.ndarray:  # noqa: N802
+        f = self.fx_scale * self.width
+        return np.array([[f, 0.0, (self.width - 1) / 2], [0.0, f, (self.height - 1) / 2 + 1.5], [0, 0, 1]])
+
+    @property
+    def angle_min(self) -> float:
+        return -np.radians(135.0)
+
+    @property
+    def angle_increment(self) -> float:
+        return np.radians(270.0) / (self.beams - 1)
+
+    def image_times(self) -> np.ndarray:
+        return self.t0 + np.arange(self.frames) * self.image_period
+
+    def scan_times(self) -> np.ndarray:
+        n = int(np.ceil(self.frames * self.image_period / self.scan_period)) + 2
+        t = self.t0 - self.scan_period + self.scan_offset + np.arange(n) * self.scan_period
+        img = self.image_times()
+        for i in self.drop_scans_near:
+            t = t[np.abs(t - img[i]) > 0.0125 + 1e-6]
+        return t
+
+    def rgb(self, i: int) -> np.ndarray:
+        """``(H, W, 3)`` uint8 RGB, different per frame."""
+        v, u = np.mgrid[0 : self.height, 0 : self.width]
+        return np.stack([(u * 4 + i * 7) % 256, (v * 5 + i) % 256, ((u + v) * 3) % 256], -1).astype(np.uint8)
+
+    def wall_depth(self) -> np.ndarray:
+        """``(H, W)`` metres: the optical-frame z of the wall at each pixel centre."""
+        t = base_to("camera_color_optical_frame")
+        v, u = np.mgrid[0 : self.height, 0 : self.width].astype(np.float64)
+        rays = np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(self.K).T  # z = 1
+        d_base = rays @ t[:3, :3].T
+        s = (WALL_X - t[0, 3]) / d_base[..., 0]
+        return s.astype(np.float32)
+
+    def wall_ranges(self) -> np.ndarray:
+        """``(beams,)`` float32 metres; 0 (a Hokuyo's no-return) outside the wall's field of view."""
+        t = base_to("laser")
+        a = self.angle_min + np.arange(self.beams) * self.angle_increment
+        d_base = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], -1) @ t[:3, :3].T
+        with np.errstate(divide="ignore"):
+            r = (WALL_X - t[0, 3]) / d_base[:, 0]
+        seen = np.abs(np.degrees(np.arctan2(d_base[:, 1], d_base[:, 0]))) < LASER_FOV_DEG
+        return np.where(seen, r, 0.0).astype(np.float32)
+
+
+@dataclass
+class BagSpec:
+    fmt: str = "ros1"  # "ros1" | "sqlite3" | "mcap"
+    color: str = "rgb8"  # rgb8 | bgr8 | mono8 | png | jpeg
+    depth: str | None = "16UC1"  # 16UC1 | 32FC1 | compressedDepth | None
+    camera_info: bool = True
+    tf_static: bool = True
+    info_size: tuple[int, int] | None = None  # CameraInfo (w, h) when it should differ from the images
+    empty_scans: bool = False
+    distortion: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    latency: dict[str, float] = field(default_factory=dict)  # topic -> extra recording delay (s)
+    scene: Scene = field(default_factory=Scene)
+
+
+COLOR_TOPIC = "/camera/color/image_raw"
+DEPTH_TOPIC = "/camera/aligned_depth_to_color/image_raw"
+INFO_TOPIC = "/camera/color/camera_info"
+SCAN_TOPIC = "/scan"
+
+
+def _typestore(fmt: str):  # noqa: ANN202
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    if fmt != "ros1":
+        return get_typestore(Stores.ROS2_HUMBLE)
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+    return ts
+
+
+def write_bag(path: Path, spec: BagSpec) -> Path:
+    """Write the bag; returns what to pass to the converter (the .bag file or the ROS 2 folder)."""
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    ts = _typestore(spec.fmt)
+    t = ts.types
+    sc = spec.scene
+    ros1 = spec.fmt == "ros1"
+
+    def stamp(sec: float):  # noqa: ANN202
+        ns = int(round(sec * 1e9))
+        return t["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    def header(sec: float, frame: str):  # noqa: ANN202
+        h = t["std_msgs/msg/Header"]
+        return h(seq=0, stamp=stamp(sec), frame_id=frame) if ros1 else h(stamp=stamp(sec), frame_id=frame)
+
+    def ser(msg: object, typ: str) -> bytes:
+        return ts.serialize_ros1(msg, typ) if ros1 else ts.serialize_cdr(msg, typ)
+
+    msgs: list[tuple[str, str, float, object]] = []  # topic, type, time, message
+    img_t = sc.image_times()
+    opt = "camera_color_optical_frame"
+    for i, ti in enumerate(img_t):
+        rgb = sc.rgb(i)
+        if spec.color in ("png", "jpeg"):
+            ok, buf = cv2.imencode("." + ("jpg" if spec.color == "jpeg" else "png"), rgb[:, :, ::-1])
+            assert ok
+            m = t["sensor_msgs/msg/CompressedImage"](header=header(ti, opt), format=spec.color,
+                                                     data=buf.reshape(-1).astype(np.uint8))
+            msgs.append((COLOR_TOPIC, "sensor_msgs/msg/CompressedImage", ti, m))
+        else:
+            px = {"rgb8": rgb, "bgr8": rgb[:, :, ::-1], "mono8": rgb[:, :, :1]}[spec.color]
+            msgs.append((COLOR_TOPIC, "sensor_msgs/msg/Image", ti, _image(t, header(ti, opt), px, spec.color)))
+        if spec.depth and i not in sc.drop_depth:
+            d = sc.wall_depth()
+            mm = np.rint(d * 1000).astype(np.uint16)
+            if spec.depth == "compressedDepth":  # image_transport: 12-byte config header, then a PNG
+                ok, buf = cv2.imencode(".png", mm)
+                data = np.frombuffer(struct.pack("<iff", 0, 0.0, 0.0) + buf.tobytes(), np.uint8)
+                m = t["sensor_msgs/msg/CompressedImage"](header=header(ti, opt), format="16UC1; compressedDepth png",
+                                                         data=data)
+                msgs.append((DEPTH_TOPIC, "sensor_msgs/msg/CompressedImage", ti, m))
+            else:
+                px = (mm if spec.depth == "16UC1" else d)[:, :, None]
+                msgs.append((DEPTH_TOPIC, "sensor_msgs/msg/Image", ti, _image(t, header(ti, opt), px, spec.depth)))
+        if spec.camera_info:
+            w, h = spec.info_size or (sc.width, sc.height)
+            k = sc.K.reshape(-1)
+            p = np.c_[sc.K, np.zeros(3)].reshape(-1)
+            fields = {"D" if ros1 else "d": np.array(spec.distortion), "K" if ros1 else "k": k,
+                      "R" if ros1 else "r": np.eye(3).reshape(-1), "P" if ros1 else "p": p}
+            roi = t["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+            m = t["sensor_msgs/msg/CameraInfo"](header=header(ti, opt), height=h, width=w,
+                                                distortion_model="plumb_bob", binning_x=0, binning_y=0,
+                                                roi=roi, **fields)
+            msgs.append((INFO_TOPIC, "sensor_msgs/msg/CameraInfo", ti, m))
+    ranges = sc.wall_ranges()
+    for ts_ in sc.scan_times():
+        r = np.zeros(0, np.float32) if spec.empty_scans else ranges
+        m = t["sensor_msgs/msg/LaserScan"](
+            header=header(ts_, "laser"), angle_min=sc.angle_min,
+            angle_max=sc.angle_min + (sc.beams - 1) * sc.angle_increment, angle_increment=sc.angle_increment,
+            time_increment=0.0, scan_time=sc.scan_period, range_min=0.02, range_max=20.0, ranges=r,
+            intensities=np.zeros(0, np.float32))
+        msgs.append((SCAN_TOPIC, "sensor_msgs/msg/LaserScan", ts_, m))
+    if spec.tf_static:
+        tfs = []
+        for parent, child, tr, q in TF_EDGES:
+            tfs.append(t["geometry_msgs/msg/TransformStamped"](
+                header=header(sc.t0 - 1.0, parent), child_frame_id=child,
+                transform=t["geometry_msgs/msg/Transform"](
+                    translation=t["geometry_msgs/msg/Vector3"](x=tr[0], y=tr[1], z=tr[2]),
+                    rotation=t["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))))
+        msgs.append(("/tf_static", "tf2_msgs/msg/TFMessage", sc.t0 - 1.0, t["tf2_msgs/msg/TFMessage"](transforms=tfs)))
+    # the bag records each message a little after its header stamp, as a real recorder does
+    timed = sorted(((sec + 0.004 + spec.latency.get(topic, 0.0), topic, typ, m) for topic, typ, sec, m in msgs),
+                   key=lambda x: x[0])
+    if ros1:
+        writer = Writer1(path)
+    else:
+        plugin = StoragePlugin.MCAP if spec.fmt == "mcap" else StoragePlugin.SQLITE3
+        writer = Writer2(path, version=9, storage_plugin=plugin)
+    conns: dict[str, object] = {}
+    with writer:
+        for sec, topic, typ, m in timed:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, typ, typestore=ts)
+            writer.write(conns[topic], int(round(sec * 1e9)), ser(m, typ))
+    return path
+
+
+def _image(t, hdr, px: np.ndarray, encoding: str):  # noqa: ANN001, ANN202
+    h, w, c = px.shape
+    data = np.ascontiguousarray(px).view(np.uint8).reshape(-1)
+    return t["sensor_msgs/msg/Image"](header=hdr, height=h, width=w, encoding=encoding, is_bigendian=0,
+                                      step=w * c * px.dtype.itemsize, data=data)
+
+
+def bag_name(fmt: str) -> str:
+    return "robot.bag" if fmt == "ros1" else f"robot_{fmt}"
+
+
+def frames_of(path: Path) -> dict[tuple[str, str], tuple]:
+    """Every frame's arrays and metadata, keyed by (sequence, key), for comparing stores."""
+    from msdpn_data.store import open_store
+
+    return {(f.sequence, f.key): (f.rgb, f.depth, f.scan.ranges, f.timestamp, f.split,
+                                  f.laser_to_camera.matrix, f.camera.K) for f in open_store(path)}
+
+
+def sigkill_then_resume(args: list[str], out: Path, total: int) -> str:
+    """Run ``msdpn-data ARGS`` (with ``--batch-frames 1``) in a subprocess, SIGKILL it once three
+    batches are committed, then run the command the incomplete store names; returns its stdout."""
+    import os
+    import shlex
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import pytest
+    from msdpn_data.store import open_store
+
+    cmd = [sys.executable, "-m", "msdpn_data.cli", *args, "--batch-frames", "1", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    partial = out.with_name(out.name + ".partial")
+    deadline = time.monotonic() + 120
+    while len(list(partial.glob("batch-*.h5"))) < 3 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.002)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate()
+    assert proc.returncode == -signal.SIGKILL, "the conversion finished before it could be killed"
+    assert not out.exists() and partial.is_dir()
+    with pytest.raises(Exception, match="resume it with: msdpn-data convert") as refused:
+        open_store(out)
+    resume = shlex.split(str(refused.value).split("resume it with: ")[1])
+    rerun = subprocess.run([sys.executable, "-m", "msdpn_data.cli", *resume[1:]], capture_output=True,
+                           text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    resumed = int(rerun.stdout.split("(resumed): ")[1].split()[0])
+    assert 3 <= resumed < total and f"frames written: {total - resumed}\n" in rerun.stdout, rerun.stdout
+    return rerun.stdout
