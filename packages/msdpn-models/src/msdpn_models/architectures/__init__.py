@@ -1,0 +1,110 @@
+"""The four built-in architectures, their builders and model cards.
+
+:data:`BUILTIN_MODELS` is what the registry registers through the ``msdpn.models`` hook:
+``(name, builder, card)``, with ``builder(**config) -> nn.Module``.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+from typing import Any
+
+from torch import nn
+
+from msdpn_models.architectures.base import DepthModel
+from msdpn_models.architectures.cheng_cspn import ChengCSPN
+from msdpn_models.architectures.liao import Liao
+from msdpn_models.architectures.ma_karaman import MaKaraman
+from msdpn_models.architectures.msdpn import MSDPN
+from msdpn_models.cards import ModelCard
+
+
+def _defaults(cls: type) -> dict[str, Any]:
+    params = inspect.signature(cls.__init__).parameters
+    return {k: p.default for k, p in params.items() if k != "self"}
+
+
+def _builder(name: str, cls: type[DepthModel]) -> Callable[..., nn.Module]:
+    options = _defaults(cls)
+
+    def build(**config: Any) -> nn.Module:
+        unknown = sorted(set(config) - set(options))
+        if unknown:
+            raise ValueError(
+                f"model {name!r}: unknown options {unknown}; it takes {sorted(options)}"
+            )
+        return cls(**config)
+
+    build.__signature__ = inspect.signature(cls)  # type: ignore[attr-defined]  # the registry checks keys against it
+    build.__name__ = f"build_{name.replace('-', '_')}"
+    build.__doc__ = f"Build {name!r}: ``{cls.__name__}(**config)``; options {sorted(options)}."
+    return build
+
+
+_MSDPN_CARD = ModelCard(
+    name="msdpn",
+    paper="Lim, Gil and Myung, 'MSDPN: Monocular Depth Prediction with Partial Laser Observation using Multi-stage Neural Networks', IROS 2020",
+    summary="N stacked ResNet-18 U-Nets (UpProj + UpProj_Cat decoders) joined by Cross Stage Feature Aggregation.",
+    backbone="2xRes-18",
+    defaults=_defaults(MSDPN),
+    paper_params=47.4e6,
+    paper_macs=30.0e9,
+    notes=(
+        "stage n > 1 takes stage n-1's raw 1-channel head output (the residual for ref-d)",
+        "CSFA sites: the stem output before max-pooling, layer1, layer2, layer3 outputs; "
+        "the aggregated feature is what the next stage's CSFA and the decoder skips see",
+        "decoder outputs are cropped (top-left) to the encoder feature's size",
+        "head='bins' (Table I's L_r + L_c) replaces the last 64->1 head by Liao's bin head",
+    ),
+)
+
+_MA_CARD = ModelCard(
+    name="ma-karaman",
+    paper="Ma and Karaman, 'Sparse-to-Dense: Depth Prediction from Sparse Depth Samples and a Single Image', ICRA 2018",
+    summary="ResNet-50 with a 1x1 conv-BN bridge, four UpProj blocks, a 3x3 conv and bilinear upsampling.",
+    backbone="Res-50",
+    defaults=_defaults(MaKaraman),
+    paper_params=63.6e6,
+    paper_macs=42.8e9,
+    notes=("backbone='resnet18' halves a 512-channel bridge: 512->256, UpProj to 16 channels",),
+)
+
+_LIAO_CARD = ModelCard(
+    name="liao",
+    paper="Liao et al., 'Parse Geometry from a Line: Monocular Depth Estimation with Partial Laser Observation', ICRA 2017",
+    summary="ResNet-50, five x2-upsampling + 3x3 conv-BN-ReLU blocks, K-bin classification read out as soft bin centres.",
+    backbone="Res-50",
+    defaults=_defaults(Liao),
+    paper_params=48.7e6,
+    paper_macs=39.8e9,
+    notes=(
+        "K = 80 bins (reproduces 48.70M params / 39.98 GMACs)",
+        "ref-d: residual bins evenly spaced over [-10, 10] m; proj-d / rgb: depth bins log-spaced over [0.1, 80] m",
+        "bilinear x2 upsampling; logits resized to the input size before the softmax",
+    ),
+)
+
+_CHENG_CARD = ModelCard(
+    name="cheng-cspn",
+    paper="Cheng, Wang and Yang, 'Depth Estimation via Affinity Learned with Convolutional Spatial Propagation Network', ECCV 2018",
+    summary="ResNet-18 U-Net with initial-depth and 8-affinity heads, then 24 steps of CSPN re-imposing the sparse depths.",
+    backbone="Res-18",
+    defaults=_defaults(ChengCSPN),
+    notes=(
+        "re-imposes sparse= when given, else the proj-d input; nothing for ref-d/rgb without sparse=",
+        "ref-d: the residual is added to ref-d before propagation",
+        "cspn_norm='abs' (default): |affinities| first, as the released code (stable); 'signed': the paper's formula",
+        "centre weight applied to the current depth, as in the paper (the released code uses the initial one)",
+    ),
+)
+
+#: (name, builder, card) of every built-in model
+BUILTIN_MODELS: list[tuple[str, Callable[..., nn.Module], ModelCard]] = [
+    ("msdpn", _builder("msdpn", MSDPN), _MSDPN_CARD),
+    ("ma-karaman", _builder("ma-karaman", MaKaraman), _MA_CARD),
+    ("liao", _builder("liao", Liao), _LIAO_CARD),
+    ("cheng-cspn", _builder("cheng-cspn", ChengCSPN), _CHENG_CARD),
+]
+
+__all__ = ["BUILTIN_MODELS", "MSDPN", "ChengCSPN", "DepthModel", "Liao", "MaKaraman"]

@@ -1,0 +1,27 @@
+"""Building blocks: ResNet encoders, up-projections, CSFA, CSPN, a bin head."""
+
+from msdpn_models.blocks.bins import BinHead, bin_centres
+from msdpn_models.blocks.csfa import CSFA, CSFA_MODES
+from msdpn_models.blocks.cspn import AFFINITY_NORMS, CSPN, NEIGHBOURS, normalize_affinity
+from msdpn_models.blocks.resnet import ResNetEncoder, load_imagenet_weights
+from msdpn_models.blocks.unet import ResNetUNet
+from msdpn_models.blocks.upproj import UpProj, UpProjCat, reference_unpool, unpool, unpool_conv
+
+__all__ = [
+    "AFFINITY_NORMS",
+    "CSFA",
+    "CSFA_MODES",
+    "CSPN",
+    "NEIGHBOURS",
+    "BinHead",
+    "ResNetEncoder",
+    "ResNetUNet",
+    "UpProj",
+    "UpProjCat",
+    "bin_centres",
+    "load_imagenet_weights",
+    "normalize_affinity",
+    "reference_unpool",
+    "unpool",
+    "unpool_conv",
+]
