@@ -15,7 +15,12 @@ import numpy as np
 import pytest
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.projection import ProjectedPoints, depth_image, project_points, projected_depth
-from msdpn_core.reference import _reference_depth_general, _segments, reference_depth
+from msdpn_core.reference import (
+    _reference_depth_general,
+    _segments,
+    reference_depth,
+    scan_depth_images,
+)
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform, rotation_from_rpy
 
@@ -90,6 +95,15 @@ def test_projd_refd(benchmark):
 
 
 @pytest.mark.benchmark(group="proj-d + ref-d, 1081 beams, 228x304")
+def test_scan_depth_images(benchmark):
+    """Both images in one call, the scan mapped into the camera once (what the views use)."""
+    scan, (camera, laser_to_camera) = _indoor_scan(), _kaist_rig()
+    proj, ref = benchmark(lambda: scan_depth_images(scan, camera, laser_to_camera))
+    np.testing.assert_array_equal(proj, projected_depth(scan, camera, laser_to_camera))
+    np.testing.assert_array_equal(ref, reference_depth(scan, camera, laser_to_camera))
+
+
+@pytest.mark.benchmark(group="proj-d + ref-d, 1081 beams, 228x304")
 def test_projd_refd_baseline_zeros(benchmark):
     images = benchmark(lambda: (np.zeros((228, 304), np.float32), np.zeros((228, 304), np.float32)))
     assert images[0].shape == (228, 304)
@@ -118,6 +132,20 @@ def test_refd_tilted_rig(benchmark):
     )
     ref = benchmark(lambda: reference_depth(scan, camera, tilted))
     assert np.count_nonzero(ref) > ref.size // 2
+
+
+@pytest.mark.benchmark(group="ref-d, camera turned about its axis, 1081 beams, 228x304")
+def test_refd_rotated_camera(benchmark):
+    """A new rotation about the optical axis on every call, as training augmentation draws."""
+    scan, (camera, laser_to_camera) = _indoor_scan(), _kaist_rig()
+    turns = iter(np.random.default_rng(5).uniform(-np.pi / 36, np.pi / 36, 100_000))
+
+    def rotated() -> np.ndarray:
+        rz = rotation_from_rpy(0.0, 0.0, next(turns))  # about z, the camera's optical axis
+        return reference_depth(scan, camera, RigidTransform(rz, [0.0, 0.0, 0.0]) @ laser_to_camera)
+
+    ref = benchmark(rotated)
+    assert np.count_nonzero(ref) > ref.size // 2 and not np.all(ref == ref[:1])
 
 
 @pytest.mark.benchmark(group="Velodyne 120k points -> 1242x375")

@@ -2,7 +2,14 @@ import numpy as np
 import pytest
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.errors import GeometryError
-from msdpn_core.reference import _reference_depth_general, _segments, reference_depth
+from msdpn_core.projection import projected_depth
+from msdpn_core.reference import (
+    _reference_depth_general,
+    _reference_depth_strips,
+    _segments,
+    reference_depth,
+    scan_depth_images,
+)
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform, rotation_from_rpy
 
@@ -162,6 +169,35 @@ def test_tilted_gravity_agrees_with_brute_force(level_rig, rpy_deg, gravity, ske
     assert not np.all(got == got[:1])  # no longer constant down the columns
 
 
+@pytest.mark.parametrize(
+    "angle_deg, mirrored, skew",
+    [(5.0, False, 0.0), (-3.0, True, 0.0), (30.0, False, 2.5), (170.0, False, 0.0), (-50.0, True, -1.5)],
+)
+def test_rig_turned_about_the_optical_axis_agrees_with_brute_force(level_rig, angle_deg, mirrored, skew):
+    """Gravity parallel to the image plane (what rotation and flip augmentation produce) takes
+    the per-row span path; it must match every-pixel-against-every-strip and the sorted path."""
+    camera = PinholeCamera(fx=40.0, fy=42.0, cx=31.5, cy=23.5, width=64, height=48, skew=skew)
+    c, s = np.cos(np.deg2rad(angle_deg)), np.sin(np.deg2rad(angle_deg))
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ level_rig[1].rotation
+    if mirrored:  # camera x -> -x and laser y -> -y, as the flip augmentation pairs them
+        rotation = np.diag([-1.0, 1.0, 1.0]) @ rotation @ np.diag([1.0, -1.0, 1.0])
+    laser_to_camera = RigidTransform(rotation, [0.05, -0.1, 0.02])
+    rng = np.random.default_rng(4)
+    angles = np.linspace(-80.0, 80.0, 321)
+    ranges = np.clip(4.0 + np.cumsum(rng.normal(0, 0.1, angles.size)), 0.5, None)
+    ranges[rng.random(angles.size) < 0.1] = np.nan
+    scan = _scan(angles, ranges)
+    g = laser_to_camera.apply_direction([0.0, 0.0, -1.0])
+    assert abs(g[2]) < 1e-12 and abs(g[1]) >= 0.5  # the conditions of the span path
+    got = reference_depth(scan, camera, laser_to_camera)
+    segments = _segments(scan, laser_to_camera, 0.3)
+    np.testing.assert_array_equal(got, _reference_depth_strips(camera, g, segments))
+    np.testing.assert_allclose(got, _brute_force(scan, camera, laser_to_camera, (0, 0, -1), 0.3), rtol=1e-5)
+    np.testing.assert_allclose(got, _reference_depth_general(camera, g, segments), rtol=1e-6)
+    assert np.count_nonzero(got) > got.size // 3
+    assert not np.all(got == got[:1])  # the bands are slanted, not whole columns
+
+
 def test_camera_pitched_down_sees_a_wall_at_analytic_depth(level_rig):
     pitch = np.deg2rad(10.0)
     camera = PinholeCamera(fx=40.0, fy=40.0, cx=31.5, cy=23.5, width=64, height=48)
@@ -216,3 +252,27 @@ def test_bad_parameters_are_rejected(level_rig, kwargs):
     camera, laser_to_camera = level_rig
     with pytest.raises(GeometryError):
         reference_depth(_scan(np.arange(3.0), np.ones(3)), camera, laser_to_camera, **kwargs)
+
+
+@pytest.mark.parametrize("tilted", [False, True])
+def test_scan_depth_images_is_proj_d_and_ref_d(level_rig, tilted):
+    camera, laser_to_camera = level_rig
+    if tilted:
+        laser_to_camera = RigidTransform(
+            laser_to_camera.rotation @ rotation_from_rpy(*np.deg2rad([2.0, 4.0, 1.0])),
+            laser_to_camera.translation,
+        )
+    rng = np.random.default_rng(5)
+    angles = np.linspace(-70.0, 70.0, 281)
+    ranges = np.clip(3.0 + np.cumsum(rng.normal(0, 0.1, angles.size)), 0.5, None)
+    ranges[rng.random(angles.size) < 0.1] = 0.0
+    scan = _scan(angles, ranges)
+    gravity = (0.1, 0.0, -1.0)
+    proj, ref = scan_depth_images(scan, camera, laser_to_camera, gravity=gravity, max_gap=0.4)
+    np.testing.assert_array_equal(proj, projected_depth(scan, camera, laser_to_camera))
+    np.testing.assert_array_equal(
+        ref, reference_depth(scan, camera, laser_to_camera, gravity=gravity, max_gap=0.4)
+    )
+    assert np.count_nonzero(proj) > 20 and np.count_nonzero(ref) > ref.size // 3
+    with pytest.raises(GeometryError):
+        scan_depth_images(scan, camera, laser_to_camera, max_gap=0.0)

@@ -1,10 +1,10 @@
 """View throughput: samples/s from HDF5 and zarr stores against KITTI-style raw files.
 
 Every path renders the same frames into the same samples (228x304, ``ref-d``, 50% random beam
-dropout, one process, OpenCV and torch on one thread, so the numbers are per core). The raw path
-is what a loader without a store does per frame: decode the colour PNG with OpenCV, read the
-Velodyne ``.bin`` and project it (z-buffered) into the camera for the ground truth, read the 2D
-scan's ``.bin``; it then renders with the same :meth:`DepthView.render`.
+dropout, one process, OpenCV, torch and Blosc on one thread, so the numbers are per core). The
+raw path is what a loader without a store does per frame: decode the colour PNG with OpenCV,
+read the Velodyne ``.bin`` and project it (z-buffered) into the camera for the ground truth,
+read the 2D scan's ``.bin``; it then renders with the same :meth:`DepthView.render`.
 
 The frames are 640x480 (the paper's KAIST camera before its resize to 304x228), with a
 115k-point Velodyne-like cloud and a 1081-beam 270 deg 2D scan of a box-shaped room.
@@ -33,6 +33,7 @@ from msdpn_core.transform import RigidTransform
 from msdpn_data.augment import AugmentConfig
 from msdpn_data.store import StoreWriter
 from msdpn_data.views import DepthView, DropoutConfig
+from numcodecs import blosc
 
 FRAMES = 16
 HEIGHT, WIDTH = 480, 640
@@ -103,17 +104,19 @@ def numpy_openblas() -> ctypes.CDLL | None:
 
 @pytest.fixture(scope="module")
 def single_thread() -> Iterator[None]:
-    """OpenCV, torch and numpy's BLAS on one thread: the numbers are per core."""
+    """OpenCV, torch, Blosc and numpy's BLAS on one thread: the numbers are per core."""
     cv_threads, torch_threads = cv2.getNumThreads(), torch.get_num_threads()
     blas = numpy_openblas()
     blas_threads = blas.scipy_openblas_get_num_threads64_() if blas is not None else None
     cv2.setNumThreads(1)
     torch.set_num_threads(1)
+    blosc_threads = blosc.set_nthreads(1)  # returns the previous count
     if blas is not None:
         blas.scipy_openblas_set_num_threads64_(1)
     yield
     cv2.setNumThreads(cv_threads)
     torch.set_num_threads(torch_threads)
+    blosc.set_nthreads(blosc_threads)
     if blas is not None:
         blas.scipy_openblas_set_num_threads64_(blas_threads)
 

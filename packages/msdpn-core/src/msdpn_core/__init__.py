@@ -16,7 +16,7 @@ from msdpn_core.projection import (
     project_scan,
     projected_depth,
 )
-from msdpn_core.reference import reference_depth
+from msdpn_core.reference import reference_depth, scan_depth_images
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
@@ -41,5 +41,6 @@ __all__ = [
     "random_beam_dropout",
     "read_rig",
     "reference_depth",
+    "scan_depth_images",
     "write_rig",
 ]

@@ -107,9 +107,21 @@ def project_scan(
     scan: LaserScan, camera: PinholeCamera, laser_to_camera: RigidTransform
 ) -> ProjectedPoints:
     """Project a scan's valid beams into the image; ``index`` refers to beam numbers."""
-    pts = scan.points(keep_invalid=True)
-    beams = np.flatnonzero(scan.valid)
-    hits = project_points(laser_to_camera.apply(pts[beams]), camera)
+    return project_beams(laser_to_camera.apply(scan.points(keep_invalid=True)), scan.valid, camera)
+
+
+def project_beams(
+    points_camera: np.ndarray, valid: np.ndarray, camera: PinholeCamera
+) -> ProjectedPoints:
+    """Project the ``valid`` rows of a scan's camera-frame points; ``index`` refers to rows.
+
+    Args:
+        points_camera: ``(N, 3)`` one point per beam in the camera frame, metres.
+        valid: ``(N,)`` bool, the beams with a return (``LaserScan.valid``).
+        camera: intrinsics and image size.
+    """
+    beams = np.flatnonzero(valid)
+    hits = project_points(points_camera[beams], camera)
     return ProjectedPoints(hits.u, hits.v, hits.depth, beams[hits.index])
 
 

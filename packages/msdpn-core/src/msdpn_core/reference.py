@@ -19,7 +19,10 @@ take the minimum depth per pixel with one scatter-min over all (segment, pixel) 
 
 When gravity is the camera's +-y axis and K has no skew (a level, upright rig), all pixels of a
 column share ``theta`` and depth, so the work is per column and the result is broadcast down the
-columns; the general path handles any gravity and skew, and the tests check both agree.
+columns. When gravity is parallel to the image plane but turned (what rotation and flip
+augmentation make of a level rig) or K has skew, ``theta`` is monotone along each row, and a
+per-row count replaces the sort (:func:`_reference_depth_strips`). The general path handles any
+gravity and skew and caches its pixel order per camera; the tests check all paths agree.
 """
 
 from __future__ import annotations
@@ -30,12 +33,14 @@ import numpy as np
 
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.errors import GeometryError
+from msdpn_core.projection import depth_image, project_beams
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
 _DEFAULT_GRAVITY = (0.0, 0.0, -1.0)
 _LEVEL_TOL = 1e-9  # |g_cam - (0, +-1, 0)| below this takes the per-column path
 _OUTSIDE = 10.0  # an angle outside [-pi, pi]: never inside a segment's interval
+_STRIP_MIN_GY = 0.5  # gravity within 60 degrees of the image's v axis takes the per-row path
 
 
 def reference_depth(
@@ -60,22 +65,133 @@ def reference_depth(
     Returns:
         ``(H, W)`` float32 depth (camera z) in metres, 0 where no strip is hit.
     """
+    g_cam = _gravity_in_camera(gravity, laser_to_camera, max_gap)
+    points = laser_to_camera.apply(scan.points(keep_invalid=True))
+    return _reference_depth(camera, g_cam, _segments_of(points, scan.valid, scan.ranges, max_gap))
+
+
+def scan_depth_images(
+    scan: LaserScan,
+    camera: PinholeCamera,
+    laser_to_camera: RigidTransform,
+    *,
+    gravity: np.ndarray | None = None,
+    max_gap: float = 0.3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``proj-d`` and ``ref-d`` of one scan, mapping its beams into the camera once for both.
+
+    The same as ``(projected_depth(scan, camera, laser_to_camera), reference_depth(scan,
+    camera, laser_to_camera, gravity=gravity, max_gap=max_gap))``, which is what a loader needs.
+
+    Returns:
+        ``(proj_d, ref_d)``: two ``(H, W)`` float32 images, metres, 0 = no value.
+    """
+    g_cam = _gravity_in_camera(gravity, laser_to_camera, max_gap)
+    points = laser_to_camera.apply(scan.points(keep_invalid=True))
+    valid = scan.valid
+    proj = depth_image(project_beams(points, valid, camera), camera)
+    return proj, _reference_depth(camera, g_cam, _segments_of(points, valid, scan.ranges, max_gap))
+
+
+def _gravity_in_camera(
+    gravity: np.ndarray | None, laser_to_camera: RigidTransform, max_gap: float
+) -> np.ndarray:
+    """The unit gravity direction in the camera frame, after checking the parameters."""
     if not (max_gap > 0):
         raise GeometryError(f"max_gap must be positive, got {max_gap}")
-    g_cam = laser_to_camera.apply_direction(_unit(gravity))
-    segments = _segments(scan, laser_to_camera, max_gap)
+    return laser_to_camera.apply_direction(_unit(gravity))
+
+
+def _reference_depth(
+    camera: PinholeCamera, g_cam: np.ndarray, segments: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """``ref-d`` of camera-frame segments: per column, per row or per pixel (module docstring)."""
     level = (
         camera.skew == 0
         and min(np.abs(g_cam - (0.0, 1.0, 0.0)).max(), np.abs(g_cam - (0.0, -1.0, 0.0)).max())
         < _LEVEL_TOL
     )
-    if level:
-        # e_a = camera x, e_b = camera z: a column's ray is (x_n, 0, 1) in the plane.
-        xn = (np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx
-        a, b = segments[0][:, [0, 2]], segments[1][:, [0, 2]]
-        cols = _min_depth(np.arctan2(xn, 1.0), xn, np.ones_like(xn), a, b)
-        return np.ascontiguousarray(np.broadcast_to(cols, camera.size))
-    return _reference_depth_general(camera, g_cam, segments)
+    if not level:
+        if abs(g_cam[2]) < _LEVEL_TOL and abs(g_cam[1]) >= _STRIP_MIN_GY:
+            return _reference_depth_strips(camera, g_cam, segments)
+        return _reference_depth_general(camera, g_cam, segments)
+    # e_a = camera x, e_b = camera z: a column's ray is (x_n, 0, 1) in the plane.
+    xn = (np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx
+    a, b = segments[0][:, [0, 2]], segments[1][:, [0, 2]]
+    cols = _min_depth(np.arctan2(xn, 1.0), xn, np.ones_like(xn), a, b)
+    return np.ascontiguousarray(np.broadcast_to(cols, camera.size))
+
+
+def _reference_depth_strips(
+    camera: PinholeCamera, g_cam: np.ndarray, segments: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """Gravity parallel to the image plane (a level rig turned about the optical axis, zoomed,
+    mirrored, or with skew): no pixel sort.
+
+    With ``e_b`` the optical axis every ray has ``db = 1`` and angle ``atan(da)``, and
+    ``da = A u + c_v`` is affine along each row. So the interval ends, taken as ``da`` values,
+    cut the rays into cells whose column bounds in each row are closed-form; every ray of a cell
+    meets the same strips in the same depth order (the polyline does not cross itself), so the
+    nearest strip is chosen once per cell, at its middle, and each pixel evaluates its cell's.
+    """
+    gx, gy = float(g_cam[0]), float(g_cam[1])
+    e_a = np.array([gy, -gx, 0.0])  # g x e_b with e_b = (0, 0, 1)
+    a = np.stack([segments[0] @ e_a, segments[0][:, 2]], axis=1)
+    b = np.stack([segments[1] @ e_a, segments[1][:, 2]], axis=1)
+    seg, lo, hi, num, e = _intervals(a, b)
+    height, width = camera.size
+    y = (np.arange(height, dtype=np.float64) - camera.cy) / camera.fy
+    slope = gy / camera.fx  # A, bounded away from 0: every row crosses the cells
+    offset = -slope * (camera.cx + camera.skew * y) - gx * y  # c_v, (H,)
+    # Only the part of an interval inside the image's angles (all within (-pi/2, pi/2)) counts;
+    # the margin keeps the corner pixels, whose angles bound that range, inside it.
+    corners = slope * np.array([0.0, width - 1.0]) + offset[[0, -1], None]
+    lo = np.maximum(lo, np.arctan(corners.min()) - 1e-6)
+    hi = np.minimum(hi, np.arctan(corners.max()) + 1e-6)
+    seen = lo <= hi
+    if not seen.any():
+        return np.zeros(camera.size, np.float32)
+    seg, t_lo, t_hi = seg[seen], np.tan(lo[seen]), np.tan(hi[seen])
+    # Cell k is the open interval (ends[k], ends[k + 1]) of da; the nearest strip of each.
+    ends = np.unique(np.concatenate([t_lo, t_hi]))
+    k0 = np.searchsorted(ends, t_lo)
+    cell, piece = _expand(k0, np.searchsorted(ends, t_hi) - k0)
+    s = seg[piece]
+    middle = 0.5 * (ends[cell] + ends[cell + 1])
+    depth = num[s] / (middle * e[s, 1] - e[s, 0])
+    nearest = np.full(ends.size - 1, np.inf)
+    _scatter_nearest(nearest, cell, depth)
+    # winner[j]: the strip of the rays with j ends at or below their da (-1: none, below the
+    # first end, or at or above the last).
+    winner = np.full(ends.size + 1, -1, dtype=np.int32)
+    won = (depth == nearest[cell]) & (depth > 0)
+    winner[cell[won] + 1] = s[won]
+    # Per row, the column from which each end lies at or below da, counted by a cumulative sum.
+    # In place where it is easy: fresh (H, W) temporaries cost page faults, not arithmetic.
+    at = np.subtract.outer(-offset / slope, -ends / slope)  # (H, n): da = ends[k] at column `at`
+    if slope > 0:  # ends[k] <= da from column ceil(at) on
+        start = np.ceil(at, out=at)
+    else:  # ends[k] <= da up to column floor(at): count those below instead
+        start = np.floor(at, out=at)
+        start += 1
+    np.clip(start, 0, width, out=start)
+    flat = start.astype(np.int64)
+    flat += np.arange(height)[:, None] * (width + 1)
+    marks = np.bincount(flat.ravel(), minlength=height * (width + 1)).reshape(height, width + 1)
+    count = np.cumsum(marks, axis=1, out=marks)[:, :width]
+    if slope < 0:
+        np.subtract(ends.size, count, out=count)
+    s = winner[count]
+    # depth = num / (da e_1 - e_0) = 1 / (da p - q); index -1 picks an appended dummy strip
+    # (p = q = 0) whose depth 1 / 0 is not a hit.
+    p, q = (np.append(x / num, 0.0) for x in (e[:, 1], e[:, 0]))
+    out = p[s]
+    out *= slope * np.arange(width, dtype=np.float64) + offset[:, None]  # da
+    out -= q[s]
+    with np.errstate(divide="ignore"):
+        np.divide(1.0, out, out=out)
+    out[~((out > 0) & (out < np.inf))] = 0.0
+    return out.astype(np.float32)
 
 
 def _reference_depth_general(
@@ -101,14 +217,20 @@ def _segments(
     scan: LaserScan, laser_to_camera: RigidTransform, max_gap: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Segment end points ``(S, 3)``, ``(S, 3)`` in the camera frame, metres."""
-    r = scan.ranges
-    valid = scan.valid
+    points = laser_to_camera.apply(scan.points(keep_invalid=True))
+    return _segments_of(points, scan.valid, scan.ranges, max_gap)
+
+
+def _segments_of(
+    points: np.ndarray, valid: np.ndarray, r: np.ndarray, max_gap: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The segments joining a scan's beams, from their ``(N, 3)`` camera-frame ``points``,
+    ``(N,)`` ``valid`` flags and ``(N,)`` ranges ``r``."""
     join = valid[:-1] & valid[1:]
     with np.errstate(invalid="ignore"):
         join &= np.abs(r[1:] - r[:-1]) < max_gap
     i = np.flatnonzero(join)
-    pts = laser_to_camera.apply(scan.points(keep_invalid=True))
-    return pts[i], pts[i + 1]
+    return points[i], points[i + 1]
 
 
 @lru_cache(maxsize=4)  # ~32 bytes per pixel each
@@ -126,10 +248,14 @@ def _pixel_pencil(camera: PinholeCamera, gx: float, gy: float, gz: float) -> tup
         e_b = np.array([0.0, 1.0, 0.0]) - g[1] * g
     e_b /= np.linalg.norm(e_b)
     e_a = np.cross(g, e_b)
-    rays = camera.pixel_rays().reshape(-1, 3)
-    da, db = rays @ e_a, rays @ e_b
+    # The rays (x_n, y_n, 1) in that basis are affine in (u, v): built by broadcasting, without
+    # an (H, W, 3) ray array.
+    y = ((np.arange(camera.height, dtype=np.float64) - camera.cy) / camera.fy)[:, None]
+    x = (np.arange(camera.width, dtype=np.float64) - camera.cx - camera.skew * y) / camera.fx
+    da = (x * e_a[0] + y * e_a[1] + e_a[2]).reshape(-1)
+    db = (x * e_b[0] + y * e_b[1] + e_b[2]).reshape(-1)
     theta = np.arctan2(da, db)
-    theta[np.hypot(da, db) < 1e-12] = _OUTSIDE  # a ray along gravity meets no strip
+    theta[da * da + db * db < 1e-24] = _OUTSIDE  # a ray along gravity meets no strip
     order = np.argsort(theta, kind="stable")
     result = (order, theta[order], da[order], db[order], e_a, e_b)
     for a in result:
@@ -150,6 +276,29 @@ def _min_depth(
         theta: ``(M,)`` increasing ray angles about the gravity axis.
         da, db: ``(M,)`` ray components in the plane basis (ray scaled to unit camera z).
         a, b: ``(S, 2)`` segment ends in the same plane basis, metres.
+    """
+    seg, lo, hi, num, e = _intervals(a, b)
+    k0 = np.searchsorted(theta, lo, side="left")
+    k1 = np.searchsorted(theta, hi, side="right")
+    k, s = _expand(k0, np.maximum(k1 - k0, 0))
+    s = seg[s]
+    best = np.full(theta.size, np.inf)
+    _scatter_nearest(best, k, num[s] / (da[k] * e[s, 1] - db[k] * e[s, 0]))
+    return best.astype(np.float32)
+
+
+def _intervals(
+    a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The angular interval each segment covers about the gravity axis.
+
+    Args:
+        a, b: ``(S, 2)`` segment ends in the plane basis, metres.
+
+    Returns:
+        ``seg`` ``(P,)`` (the segment of each interval), ``lo``, ``hi`` ``(P,)`` radians within
+        ``[-pi, pi]``, and for the kept segments ``num`` ``(S',)`` (``cross(a, e)``) and their
+        directions ``e`` ``(S', 2)``; ``seg`` indexes the latter two.
     """
     e = b - a
     num = a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0]
@@ -172,18 +321,19 @@ def _min_depth(
     hi = np.concatenate(
         [np.minimum(hi, np.pi), hi[wrap_hi] - 2 * np.pi, np.full(wrap_lo.sum(), np.pi)]
     )
-    k0 = np.searchsorted(theta, lo, side="left")
-    k1 = np.searchsorted(theta, hi, side="right")
-    counts = np.maximum(k1 - k0, 0)
-    total = int(counts.sum())
-    best = np.full(theta.size, np.inf)
-    if total:
-        start = np.cumsum(counts) - counts
-        which = np.repeat(np.arange(counts.size), counts)
-        k = np.arange(total) - start[which] + k0[which]
-        s = seg[which]
-        depth = num[s] / (da[k] * e[s, 1] - db[k] * e[s, 0])
-        hit = depth > 0
-        np.minimum.at(best, k[hit], depth[hit])
+    return seg, lo, hi, num, e
+
+
+def _expand(start: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(start[j] + 0, ..., start[j] + counts[j] - 1)`` for every ``j``, flattened, and the
+    ``j`` of each entry."""
+    which = np.repeat(np.arange(counts.size), counts)
+    first = np.cumsum(counts) - counts
+    return np.arange(which.size) - first[which] + start[which], which
+
+
+def _scatter_nearest(best: np.ndarray, k: np.ndarray, depth: np.ndarray) -> None:
+    """``best[k] = min(best[k], depth)`` over the positive depths, then 0 where none landed."""
+    hit = depth > 0
+    np.minimum.at(best, k[hit], depth[hit])
     best[~np.isfinite(best)] = 0.0
-    return best.astype(np.float32)

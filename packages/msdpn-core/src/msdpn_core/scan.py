@@ -11,6 +11,7 @@ bags use 0.0, simulators use ``range_max``. All of them, and anything outside
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -91,10 +92,11 @@ class LaserScan:
         Returns:
             ``(M, 3)`` float64 points in metres: only valid beams (``M <= N``), or all beams.
         """
-        a = self.angles
-        r = np.where(self.valid, self.ranges, np.nan).astype(np.float64)
-        pts = np.stack([r * np.cos(a), r * np.sin(a), r * 0.0], axis=1)  # z: 0, or nan with r
-        return pts if keep_invalid else pts[self.valid]
+        cos, sin = _beam_directions(self.angle_min, self.angle_increment, self.ranges.size)
+        valid = self.valid
+        r = np.where(valid, self.ranges, np.nan).astype(np.float64)
+        pts = np.stack([r * cos, r * sin, r * 0.0], axis=1)  # z: 0, or nan with r
+        return pts if keep_invalid else pts[valid]
 
     def with_ranges(self, ranges: np.ndarray) -> LaserScan:
         """The same scan geometry with other ranges (same length)."""
@@ -128,3 +130,14 @@ class LaserScan:
             self.range_min,
             self.range_max,
         )
+
+
+@lru_cache(maxsize=8)
+def _beam_directions(angle_min: float, angle_increment: float, n: int) -> tuple[np.ndarray, ...]:
+    """``cos`` and ``sin`` of the ``n`` beam angles, ``(n,)`` each, read-only. Cached: a sensor's
+    beam layout is the same in every scan it takes."""
+    a = angle_min + np.arange(n) * angle_increment
+    out = (np.cos(a), np.sin(a))
+    for x in out:
+        x.setflags(write=False)
+    return out

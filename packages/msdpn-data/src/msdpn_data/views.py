@@ -28,7 +28,7 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.dropout import decimate_scan, random_beam_dropout
 from msdpn_core.errors import MsdpnError
 from msdpn_core.projection import projected_depth
-from msdpn_core.reference import reference_depth
+from msdpn_core.reference import scan_depth_images
 from msdpn_core.scan import LaserScan
 from torch.utils.data import Dataset
 
@@ -286,12 +286,13 @@ class DepthView(Dataset):
         scan = self.dropout.apply(scan, index)
         if geo.mirrored:
             scan = scan.mirrored()
-        proj = projected_depth(scan, geo.camera, geo.laser_to_camera)
         ref = None
         if self.input_method == "ref-d":
-            ref = reference_depth(
+            proj, ref = scan_depth_images(
                 scan, geo.camera, geo.laser_to_camera, gravity=geo.gravity, max_gap=self.ref_max_gap
             )
+        else:
+            proj = projected_depth(scan, geo.camera, geo.laser_to_camera)
         if geo.depth_factor != 1.0:
             f = np.float32(geo.depth_factor)
             gt, proj = gt * f, proj * f
@@ -348,11 +349,14 @@ class DepthView(Dataset):
 
 def _rgb_tensor(rgb: np.ndarray, aug: Augmentation) -> torch.Tensor:
     """``(H, W, 3)`` uint8 -> ``(3, H, W)`` float32 in ``[0, 1]``, colour-jittered if drawn."""
-    f = rgb.astype(np.float32)
-    f *= np.float32(1 / 255)
     if aug.jitters_colour:
-        jitter_colour(f, aug)
-    return torch.from_numpy(np.ascontiguousarray(f.transpose(2, 0, 1)))
+        f = rgb.astype(np.float32)
+        f *= np.float32(1 / 255)
+        f = jitter_colour(f, aug).transpose(2, 0, 1)
+    else:  # transposing the bytes, not the floats, moves a quarter of the data
+        f = rgb.transpose(2, 0, 1).astype(np.float32, order="C")
+        f *= np.float32(1 / 255)
+    return torch.from_numpy(np.ascontiguousarray(f))
 
 
 def _depth_tensor(depth: np.ndarray) -> torch.Tensor:

@@ -13,6 +13,7 @@ zarr's per-call overhead (about 1 ms) the same way. Metadata arrays are one chun
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any, Protocol
@@ -78,20 +79,37 @@ def compress_frame(frame: np.ndarray) -> bytes:
     return blosc.compress(np.ascontiguousarray(frame), _CNAME, _CLEVEL, _SHUFFLE)
 
 
-def decompress_frame(raw: bytes, dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray:
-    """Decode a chunk into a new, writable ``shape`` array.
+#: Blosc's header is 16 bytes and a chunk never exceeds its data by more; bit 0x02 of the flags
+#: (byte 2) says the data follow the header as they are, because Blosc could not shrink them
+#: (noisy colour images, for one).
+_HEADER, _MEMCPYED = 16, 0x02
+
+
+def chunk_buffer(dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray:
+    """A new ``uint8`` buffer that holds any Blosc chunk of one ``shape`` frame."""
+    return np.empty(math.prod(shape) * np.dtype(dtype).itemsize + _HEADER, np.uint8)
+
+
+def decompress_frame(raw: bytes | np.ndarray, dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray:
+    """Decode a chunk into a writable ``shape`` array.
 
     The Blosc header's sizes (bytes 4-8 uncompressed, 12-16 compressed, little-endian) are
     checked first, so a damaged chunk raises instead of leaving part of the array undefined.
+    A chunk given as a ``uint8`` array of its own (:func:`chunk_buffer`) that Blosc stored as is
+    comes back as a view of that array: the frame is not copied again.
     """
     from numcodecs import blosc
 
-    out = np.empty(shape, dtype)
-    nbytes = int.from_bytes(raw[4:8], "little") if len(raw) >= 16 else -1
-    cbytes = int.from_bytes(raw[12:16], "little") if len(raw) >= 16 else -1
-    if nbytes != out.nbytes or cbytes != len(raw):
+    expected = math.prod(shape) * np.dtype(dtype).itemsize
+    header = bytes(raw[:_HEADER])
+    nbytes = int.from_bytes(header[4:8], "little") if len(header) == _HEADER else -1
+    cbytes = int.from_bytes(header[12:16], "little") if len(header) == _HEADER else -1
+    if nbytes != expected or cbytes != len(raw):
         raise ValueError(f"damaged chunk: its header says {nbytes} bytes in {cbytes}, "
-                         f"expected {out.nbytes} bytes in {len(raw)}")
+                         f"expected {expected} bytes in {len(raw)}")
+    if isinstance(raw, np.ndarray) and header[2] & _MEMCPYED and cbytes == _HEADER + nbytes:
+        return raw[_HEADER:].view(dtype).reshape(shape)
+    out = np.empty(shape, dtype)
     blosc.decompress(raw, out)
     return out
 
@@ -140,14 +158,32 @@ def _is_blosc(ds: h5py.Dataset) -> bool:
 
 def read_frame(ds: h5py.Dataset, i: int, blosc: bool | None = None) -> np.ndarray:
     """Frame ``i`` of an HDF5 frame dataset; Blosc chunks are decoded here, others by HDF5."""
-    if not (_is_blosc(ds) if blosc is None else blosc):
-        return ds[i]
-    if not 0 <= i < ds.shape[0]:
-        raise IndexError(f"frame {i} out of range for {ds.name}")
-    mask, raw = ds.id.read_direct_chunk((i, *(0,) * (ds.ndim - 1)))
-    if mask:  # the filter was skipped for this chunk: raw bytes
-        return np.frombuffer(raw, ds.dtype).reshape(ds.shape[1:]).copy()
-    return decompress_frame(raw, ds.dtype, ds.shape[1:])
+    return _Hdf5Frames(ds, blosc).read(i)
+
+
+class _Hdf5Frames:
+    """One frame dataset with its layout looked up once: h5py's ``ndim`` and ``dtype`` cost
+    microseconds per access, several times per frame."""
+
+    def __init__(self, ds: h5py.Dataset, blosc: bool | None = None) -> None:
+        self.ds = ds
+        self.blosc = _is_blosc(ds) if blosc is None else blosc
+        self.count, *frame_shape = ds.shape
+        self.shape = tuple(frame_shape)
+        self.dtype = ds.dtype
+        self.zeros = (0,) * len(self.shape)
+
+    def read(self, i: int) -> np.ndarray:
+        if not self.blosc:
+            return self.ds[i]
+        if not 0 <= i < self.count:
+            raise IndexError(f"frame {i} out of range for {self.ds.name}")
+        buffer = chunk_buffer(self.dtype, self.shape)
+        mask, raw = self.ds.id.read_direct_chunk((i, *self.zeros), out=buffer)
+        chunk = buffer[: len(raw)]
+        if mask:  # the filter was skipped for this chunk: raw bytes
+            return chunk.view(self.dtype).reshape(self.shape)
+        return decompress_frame(chunk, self.dtype, self.shape)
 
 
 def read_frames(ds: h5py.Dataset) -> np.ndarray:
@@ -155,8 +191,9 @@ def read_frames(ds: h5py.Dataset) -> np.ndarray:
     if not _is_blosc(ds):
         return ds[()]
     out = np.empty(ds.shape, ds.dtype)
-    for i in range(ds.shape[0]):
-        out[i] = read_frame(ds, i, True)
+    frames = _Hdf5Frames(ds, True)
+    for i in range(frames.count):
+        out[i] = frames.read(i)
     return out
 
 
@@ -179,7 +216,7 @@ class Hdf5Reader:
         except OSError as exc:
             raise StoreError(f"{path}: cannot be read as HDF5 (truncated or not HDF5?): {_first_line(exc)}") from None
         self.path = path
-        self._fast: dict[str, tuple[h5py.Dataset, bool]] = {}
+        self._frames: dict[str, _Hdf5Frames] = {}
 
     def attrs(self, group: str) -> dict[str, Any]:
         node = self.f[group] if group else self.f
@@ -210,14 +247,13 @@ class Hdf5Reader:
         return read_frames(self.f[name])
 
     def frame(self, name: str, i: int) -> np.ndarray:
-        fast = self._fast.get(name)
-        if fast is None:
-            ds = self.f[name]
-            fast = self._fast[name] = (ds, _is_blosc(ds))
-        return read_frame(fast[0], i, fast[1])
+        frames = self._frames.get(name)
+        if frames is None:
+            frames = self._frames[name] = _Hdf5Frames(self.f[name])
+        return frames.read(i)
 
     def close(self) -> None:
-        self._fast.clear()
+        self._frames.clear()
         self.f.close()
 
 
@@ -267,7 +303,7 @@ class ZarrReader:
         except Exception as exc:  # zarr raises several types for a missing or foreign tree
             raise StoreError(f"{path}: cannot be read as a zarr v3 store: {_first_line(exc)}") from None
         self._arrays: dict[str, Any] = {}
-        self._fast: dict[str, tuple[Path, np.dtype, tuple[int, ...], int] | None] = {}
+        self._fast: dict[str, tuple[str, np.dtype, tuple[int, ...], int] | None] = {}
 
     def _array(self, name: str) -> Any:
         a = self._arrays.get(name)
@@ -308,18 +344,20 @@ class ZarrReader:
         fast = self._fast[name]
         if fast is None:
             return self._array(name)[i]
-        directory, dtype, shape, ndim = fast
-        if not 0 <= i < self.shape(name)[0]:
+        directory, dtype, shape, count = fast
+        if not 0 <= i < count:
             raise IndexError(f"frame {i} out of range for {name}")
-        chunk = directory.joinpath("c", str(i), *(["0"] * (ndim - 1)))
+        buffer = chunk_buffer(dtype, shape)
         try:
-            raw = chunk.read_bytes()
+            with open(f"{directory}/c/{i}{'/0' * len(shape)}", "rb", buffering=0) as chunk:
+                size = chunk.readinto(buffer)  # a longer, damaged file fails the header check
         except FileNotFoundError:
             return np.zeros(shape, dtype)  # zarr's meaning of a missing chunk: the fill value 0
-        return decompress_frame(raw, dtype, shape)
+        return decompress_frame(buffer[:size], dtype, shape)
 
-    def _fast_layout(self, name: str) -> tuple[Path, np.dtype, tuple[int, ...], int] | None:
-        """The chunk directory, dtype and shape when the array is exactly what ZarrWriter writes."""
+    def _fast_layout(self, name: str) -> tuple[str, np.dtype, tuple[int, ...], int] | None:
+        """The chunk directory, dtype, frame shape and frame count when the array is exactly what
+        ZarrWriter writes (a reader's arrays do not change)."""
         meta = json.loads((self.path / name / "zarr.json").read_text())
         codecs = meta.get("codecs", [])
         sep = meta.get("chunk_key_encoding", {}).get("configuration", {}).get("separator", "/")
@@ -334,7 +372,8 @@ class ZarrReader:
         )
         if not ok:
             return None
-        return self.path / name, np.dtype(meta["data_type"]).newbyteorder("<"), tuple(chunks[1:]), len(chunks)
+        dtype = np.dtype(meta["data_type"]).newbyteorder("<")
+        return str(self.path / name), dtype, tuple(chunks[1:]), int(meta["shape"][0])
 
     def close(self) -> None:
         self._arrays.clear()

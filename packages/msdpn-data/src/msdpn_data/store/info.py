@@ -146,11 +146,15 @@ def format_info(info: dict[str, Any]) -> str:
             )
         lines.append(f"  laser->camera t = [{t[0]:.3f}, {t[1]:.3f}, {t[2]:.3f}] m, gravity (laser) = "
                      f"[{', '.join(f'{x:.3f}' for x in s['gravity'])}]")
-        for k in ("stored", "paper"):
-            lines.append(f"  scan rows at {'x'.join(map(str, s['scan_rows'][k]['size']))}: {_rows(s['scan_rows'][k])}")
+        rows = s["scan_rows"]
+        # One line when the stored size is already the paper's.
+        for k in ("stored",) if rows["stored"]["size"] == rows["paper"]["size"] else ("stored", "paper"):
+            lines.append(f"  scan rows at {'x'.join(map(str, rows[k]['size']))}: {_rows(rows[k])}")
     lines.append("projected scan rows (per frame, the minimum v of the projected valid beams):")
     lines.append(f"  at the stored size: {_rows(info['scan_rows']['stored'])}")
-    lines.append(f"  at {PAPER_SIZE[0]}x{PAPER_SIZE[1]}:         {_rows(info['scan_rows']['paper'])}")
+    seqs = info["sequences"].values()
+    if any(q["scan_rows"]["stored"]["size"] != q["scan_rows"]["paper"]["size"] for q in seqs):
+        lines.append(f"  at {PAPER_SIZE[0]}x{PAPER_SIZE[1]}:         {_rows(info['scan_rows']['paper'])}")
     return "\n".join(lines)
 
 
