@@ -1,0 +1,200 @@
+"""Checkpoints: safetensors for every tensor, JSON for everything else; loading runs no code.
+
+One ``.safetensors`` file holds the model's state dict (``model/<name>``), the optimizer's
+tensors (``optim/<param index>/<name>``), the RNG states as uint8 tensors (``rng/...``) and, in
+the safetensors header's metadata under ``"msdpn"``, a JSON document: format version, model
+name and builder arguments, input method, the run's configuration, epoch and step, the
+optimizer's param groups and non-tensor state, the scheduler's and grad scaler's state, the
+Python and NumPy RNG states, and whether the run is complete. Files are written to a temporary
+name in the same folder, flushed to disk and moved into place with ``os.replace``, so a killed
+run leaves either the previous checkpoint or the new one, never a torn file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from msdpn_core.errors import MsdpnError
+from safetensors import SafetensorError, safe_open
+from safetensors.torch import save_file
+
+FORMAT = "msdpn-checkpoint"
+VERSION = 1
+
+
+class CheckpointError(MsdpnError):
+    """A checkpoint is unreadable, not ours, or made for another model or input method."""
+
+
+@dataclass
+class Checkpoint:
+    """What a checkpoint file holds.
+
+    Attributes:
+        meta: the JSON document (``model``, ``model_args``, ``input_method``, ``config``,
+            ``epoch``, ``step``, ``complete`` and the training state).
+        model_state: the model's state dict (CPU tensors).
+        optim_tensors: ``{param index: {name: tensor}}``, the optimizer's per-parameter tensors.
+        rng_tensors: ``{"torch": ..., "loader": ..., "cuda/0": ...}`` uint8 RNG states.
+    """
+
+    meta: dict[str, Any]
+    model_state: dict[str, torch.Tensor]
+    optim_tensors: dict[int, dict[str, torch.Tensor]] = field(default_factory=dict)
+    rng_tensors: dict[str, torch.Tensor] = field(default_factory=dict)
+
+    @property
+    def model(self) -> str:
+        """The registry name of the model."""
+        return str(self.meta["model"])
+
+    @property
+    def input_method(self) -> str:
+        """``"rgb"``, ``"proj-d"`` or ``"ref-d"``."""
+        return str(self.meta["input_method"])
+
+    def optimizer_state(self) -> dict[str, Any]:
+        """The optimizer state dict, ready for ``optimizer.load_state_dict``."""
+        state: dict[int, dict[str, Any]] = {}
+        for index, values in self.meta.get("optim_scalars", {}).items():
+            state.setdefault(int(index), {}).update(values)
+        for index, tensors in self.optim_tensors.items():
+            state.setdefault(index, {}).update(tensors)
+        return {"state": state, "param_groups": self.meta["optim_groups"]}
+
+    def check_matches(self, path: str | Path, model: str, input_method: str) -> None:
+        """Refuse to use this checkpoint for another model or input method."""
+        if self.model != model or self.input_method != input_method:
+            raise CheckpointError(
+                f"{path}: made for model {self.model!r} with input method {self.input_method!r}; "
+                f"this run uses model {model!r} with input method {input_method!r}"
+            )
+
+
+def _cpu(t: torch.Tensor) -> torch.Tensor:
+    # clone: safetensors refuses tensors that share memory (tied weights, views)
+    return t.detach().to("cpu").contiguous().clone()
+
+
+def rng_state(loader_generator: torch.Generator | None = None) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """Capture torch (CPU and CUDA), DataLoader, NumPy and Python RNG states."""
+    tensors = {"torch": torch.get_rng_state()}
+    if torch.cuda.is_available():
+        for i, s in enumerate(torch.cuda.get_rng_state_all()):
+            tensors[f"cuda/{i}"] = s
+    if loader_generator is not None:
+        tensors["loader"] = loader_generator.get_state()
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    tensors["numpy"] = torch.from_numpy(np.asarray(keys, dtype=np.uint32).view(np.uint8).copy())
+    version, pystate, pygauss = random.getstate()
+    extra = {"numpy": [kind, int(pos), int(has_gauss), float(gauss)],
+             "python": [version, list(pystate), pygauss]}
+    return tensors, extra
+
+
+def restore_rng(ckpt: Checkpoint, loader_generator: torch.Generator | None = None) -> None:
+    """Put back the RNG states captured by :func:`rng_state`."""
+    t, extra = ckpt.rng_tensors, ckpt.meta.get("rng", {})
+    if "torch" in t:
+        torch.set_rng_state(t["torch"])
+    if torch.cuda.is_available():
+        for key, s in t.items():
+            if key.startswith("cuda/") and int(key[5:]) < torch.cuda.device_count():
+                torch.cuda.set_rng_state(s, int(key[5:]))
+    if loader_generator is not None and "loader" in t:
+        loader_generator.set_state(t["loader"])
+    if "numpy" in t and "numpy" in extra:
+        kind, pos, has_gauss, gauss = extra["numpy"]
+        keys = t["numpy"].numpy().view(np.uint32)
+        np.random.set_state((kind, keys, pos, has_gauss, gauss))
+    if "python" in extra:
+        version, pystate, pygauss = extra["python"]
+        random.setstate((version, tuple(pystate), pygauss))
+
+
+def save_checkpoint(path: str | Path, *, model_state: dict[str, torch.Tensor], meta: dict[str, Any],
+                    optimizer_state: dict[str, Any] | None = None,
+                    rng_tensors: dict[str, torch.Tensor] | None = None) -> Path:
+    """Write a checkpoint atomically.
+
+    Args:
+        path: the ``.safetensors`` file to create or replace.
+        model_state: the model's state dict (any device; stored on CPU).
+        meta: JSON-serialisable metadata; must hold ``model`` and ``input_method``.
+        optimizer_state: an ``optimizer.state_dict()``; its tensors go to safetensors.
+        rng_tensors: uint8 RNG states from :func:`rng_state`.
+    """
+    path = Path(path)
+    tensors = {f"model/{k}": _cpu(v) for k, v in model_state.items()}
+    meta = dict(meta, format=FORMAT, version=VERSION)
+    if optimizer_state is not None:
+        scalars: dict[str, dict[str, Any]] = {}
+        for index, values in optimizer_state["state"].items():
+            for name, value in values.items():
+                if isinstance(value, torch.Tensor):
+                    tensors[f"optim/{index}/{name}"] = _cpu(value)
+                else:
+                    scalars.setdefault(str(index), {})[name] = value
+        meta["optim_scalars"] = scalars
+        meta["optim_groups"] = optimizer_state["param_groups"]
+    for key, value in (rng_tensors or {}).items():
+        tensors[f"rng/{key}"] = _cpu(value)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        save_file(tensors, str(tmp), metadata={"msdpn": json.dumps(meta)})
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path) -> None:
+    """Load the checkpoint's weights into ``model`` (strict), or say why they do not fit."""
+    try:
+        model.load_state_dict(ckpt.model_state, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[0]
+        raise CheckpointError(f"{path}: weights do not fit this {ckpt.model} model "
+                              f"(other builder arguments?): {first}") from None
+
+
+def load_checkpoint(path: str | Path) -> Checkpoint:
+    """Read a checkpoint written by :func:`save_checkpoint` (no pickle, no code execution)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        with safe_open(str(path), framework="pt") as fh:
+            header = fh.metadata() or {}
+            tensors = {k: fh.get_tensor(k) for k in fh.keys()}
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise CheckpointError(f"{path}: not a safetensors checkpoint ({exc})") from None
+    try:
+        meta = json.loads(header["msdpn"])
+    except (KeyError, json.JSONDecodeError):
+        raise CheckpointError(f"{path}: a safetensors file, but not an msdpn checkpoint "
+                              "(no 'msdpn' metadata)") from None
+    if meta.get("format") != FORMAT or int(meta.get("version", 0)) > VERSION:
+        raise CheckpointError(f"{path}: unsupported checkpoint format {meta.get('format')!r} "
+                              f"version {meta.get('version')!r}")
+    ckpt = Checkpoint(meta, {})
+    for key, value in tensors.items():
+        section, _, rest = key.partition("/")
+        if section == "model":
+            ckpt.model_state[rest] = value
+        elif section == "optim":
+            index, _, name = rest.partition("/")
+            ckpt.optim_tensors.setdefault(int(index), {})[name] = value
+        elif section == "rng":
+            ckpt.rng_tensors[rest] = value
+    return ckpt

@@ -1,0 +1,145 @@
+"""Evaluation: a checkpoint on one split of a store, with the paper's metrics.
+
+The checkpoint fixes the model, its input method and the view (size, crop, dropout); the store
+fixes the reporting unit (its ``depth_units``). Metrics are pooled over every valid pixel of the
+split by default (the paper's formula), or averaged over images with ``mode="images"``, overall
+and per sequence (NCLT's per-date figures).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from msdpn_data.views import DropoutConfig
+from torch import nn
+from torch.utils.data import DataLoader, Dataset
+from tqdm import tqdm
+
+from msdpn_bench import data as bench_data
+from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
+from msdpn_bench.config import RunConfig
+from msdpn_bench.distributed import pick_device
+from msdpn_bench.metrics import DepthMetrics, MetricAccumulator, Mode
+from msdpn_bench.models import accepts_sparse, create, model_inputs
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """Metrics of one model on one split.
+
+    Attributes:
+        overall: over the whole split.
+        by_sequence: per sequence name, in name order.
+        dataset, split: what was evaluated; ``units`` is the RMSE unit (the store's).
+        model, input_method, checkpoint: what was evaluated with.
+        info: anything else (frames, keep ratio).
+    """
+
+    overall: DepthMetrics
+    by_sequence: dict[str, DepthMetrics]
+    dataset: str
+    split: str
+    units: str
+    model: str
+    input_method: str
+    checkpoint: str
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: every metric with its units."""
+        return {
+            "dataset": self.dataset, "split": self.split, "rmse_units": self.units,
+            "model": self.model, "input_method": self.input_method, "checkpoint": self.checkpoint,
+            "overall": self.overall.as_dict(),
+            "by_sequence": {k: v.as_dict() for k, v in self.by_sequence.items()},
+            **self.info,
+        }
+
+    def to_json(self) -> str:
+        """:meth:`as_dict` as indented JSON."""
+        return json.dumps(self.as_dict(), indent=2) + "\n"
+
+    def to_text(self) -> str:
+        """A small fixed-width table: overall, then per sequence; units in the header."""
+        head = (f"{self.model} ({self.input_method}) on {self.dataset} [{self.split}], "
+                f"{self.overall.mode} mode, RMSE in {self.units}, delta in %")
+        rows = [("all", self.overall)] + list(self.by_sequence.items())
+        width = max(len(name) for name, _ in rows)
+        lines = [head, f"{'sequence':<{width}}  {'RMSE':>10}  {'REL':>7}  {'d1':>6}  {'d2':>6}  {'d3':>6}  {'images':>6}"]
+        digits = 1 if self.units == "mm" else 3
+        for name, m in rows:
+            lines.append(f"{name:<{width}}  {m.rmse:>10.{digits}f}  {m.rel:>7.4f}  {m.delta1:>6.2f}  "
+                         f"{m.delta2:>6.2f}  {m.delta3:>6.2f}  {m.images:>6d}")
+        return "\n".join(lines) + "\n"
+
+
+def model_from_checkpoint(ckpt: Checkpoint, path: str | Path) -> nn.Module:
+    """A model rebuilt from the checkpoint's name, input method and builder arguments."""
+    model = create(ckpt.model, ckpt.input_method, ckpt.meta.get("model_args", {}))
+    load_model_state(model, ckpt, path)
+    return model
+
+
+def run_config(ckpt: Checkpoint) -> RunConfig:
+    """The configuration the checkpoint was trained with."""
+    return RunConfig.from_json(json.dumps(ckpt.meta["config"]), ckpt.meta.get("preset", "paper"))
+
+
+@torch.inference_mode()
+def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, units: str,
+                   batch_size: int = 8, device: torch.device | str = "cpu", num_workers: int = 0,
+                   progress: bool = False) -> MetricAccumulator:
+    """Run ``model`` over a view and accumulate the metrics (per image and sequence).
+
+    Args:
+        model: any registered model (put in eval mode here).
+        dataset: a :class:`~msdpn_data.views.DepthView` (or a subset of one).
+        input_method: the model's input method.
+        units: the RMSE unit, the store's ``depth_units``.
+    """
+    device = torch.device(device)
+    model.to(device).eval()
+    acc = MetricAccumulator(units)
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=num_workers,
+                        pin_memory=device.type == "cuda")
+    sparse = accepts_sparse(model)
+    for batch in tqdm(loader, desc="evaluate", unit="batch", leave=False, disable=not progress):
+        args, kwargs, targets = model_inputs(batch, input_method, device, sparse=sparse)
+        pred = model(*args, **kwargs)
+        acc.update(pred.float(), targets["gt"], targets["mask"], sequences=list(batch["meta"]["sequence"]))
+    return acc
+
+
+def evaluate(checkpoint: str | Path, dataset: str | Path, *, split: str | None = None,
+             mode: Mode | None = None, batch_size: int | None = None,
+             data_root: str | Path | None = None, device: str = "auto",
+             keep_ratio: float | None = None, progress: bool = True) -> EvalResult:
+    """Evaluate ``checkpoint`` on ``split`` (default: the run's ``data.eval_split``).
+
+    Args:
+        checkpoint: a ``.safetensors`` checkpoint from ``msdpn-bench train``.
+        dataset: a store path or dataset name.
+        mode: ``"pixels"`` (pooled, the paper) or ``"images"``; default: the run's ``eval.mode``.
+        keep_ratio: evaluate with another scan dropout than the run's (sweep-dropout).
+    """
+    ckpt = load_checkpoint(checkpoint)
+    cfg = run_config(ckpt)
+    store_path = bench_data.resolve(dataset, data_root)
+    facts = bench_data.store_facts(store_path)
+    split = split or cfg["data"]["eval_split"]
+    dropout: DropoutConfig = bench_data.dropout_config(cfg, keep_ratio)
+    view = bench_data.view(cfg, store_path, split, train=False, dropout=dropout)
+    model = model_from_checkpoint(ckpt, checkpoint)
+    dev = pick_device(device)
+    acc = evaluate_model(model, view, ckpt.input_method, units=facts["depth_units"],
+                         batch_size=batch_size or int(cfg["eval"]["batch_size"]), device=dev,
+                         progress=progress)
+    mode = mode or cfg["eval"]["mode"]
+    return EvalResult(acc.result(mode), acc.by_sequence(mode), facts["dataset"], split,
+                      facts["depth_units"], ckpt.model, ckpt.input_method, str(checkpoint),
+                      {"frames": len(view), "keep_ratio": dropout.keep_ratio,
+                       "input_size": list(cfg.size), "epochs": ckpt.meta.get("epoch")})

@@ -1,0 +1,180 @@
+"""Depth metrics of the paper (Sec. IV-C): RMSE, REL and delta_1..3 over pixels with ground truth.
+
+Every image contributes six float64 sums (valid pixels, squared error, relative error, and the
+three delta counts), computed in float64 from the float32 tensors, so the split-wide numbers are
+the paper's formulas evaluated over all valid pixels at once, independent of batching:
+
+- RMSE = sqrt(sum_l (pred_l - gt_l)^2 / N)
+- REL = sum_l |pred_l - gt_l| / gt_l / N
+- delta_n = 100 * #{l : max(pred_l / gt_l, gt_l / pred_l) < 1.25^n} / N
+
+with N the number of valid pixels of the split (``mode="pixels"``, the default). With
+``mode="images"`` each image's metrics are computed first and then averaged over images.
+A prediction ``<= 0`` is never within a delta threshold (its ratio is undefined).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import torch
+from msdpn_core.errors import MsdpnError
+
+#: Factor from metres to each reporting unit.
+UNIT_SCALE: dict[str, float] = {"m": 1.0, "mm": 1000.0}
+
+#: The delta thresholds 1.25^n, n = 1, 2, 3.
+DELTA_THRESHOLDS: tuple[float, float, float] = (1.25, 1.25**2, 1.25**3)
+
+Mode = Literal["pixels", "images"]
+
+# Column order of the per-image sums.
+_N, _SE, _REL, _D1, _D2, _D3 = range(6)
+
+
+@dataclass(frozen=True)
+class DepthMetrics:
+    """Metrics over one set of pixels.
+
+    Attributes:
+        rmse: root mean squared error in ``units``.
+        rel: mean absolute relative error (unitless).
+        delta1, delta2, delta3: percent of pixels within 1.25^n.
+        pixels: valid pixels counted.
+        images: images with at least one valid pixel.
+        units: ``"m"`` or ``"mm"``, the unit of ``rmse``.
+        mode: ``"pixels"`` (pooled over the split) or ``"images"`` (mean of per-image values).
+    """
+
+    rmse: float
+    rel: float
+    delta1: float
+    delta2: float
+    delta3: float
+    pixels: int
+    images: int
+    units: str
+    mode: str
+
+    def as_dict(self) -> dict[str, float | int | str]:
+        """The metrics as a JSON-ready dict, units stated (``rmse_units``, ``delta_units``)."""
+        return {
+            "rmse": self.rmse, "rel": self.rel,
+            "delta1": self.delta1, "delta2": self.delta2, "delta3": self.delta3,
+            "rmse_units": self.units, "delta_units": "%",
+            "pixels": self.pixels, "images": self.images, "mode": self.mode,
+        }
+
+
+def check_units(units: str) -> str:
+    """Return ``units`` if it is a known reporting unit, else raise :class:`MsdpnError`."""
+    if units not in UNIT_SCALE:
+        raise MsdpnError(f"unknown depth units {units!r}; expected one of {sorted(UNIT_SCALE)}")
+    return units
+
+
+def image_sums(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None) -> np.ndarray:
+    """Per-image float64 sums of the metrics' numerators.
+
+    Args:
+        pred: ``(B, 1, H, W)`` predicted depth, metres.
+        gt: ``(B, 1, H, W)`` ground-truth depth, metres; ``0`` (or non-finite) = no ground truth.
+        mask: optional ``(B, 1, H, W)`` bool; pixels outside it are ignored as well.
+
+    Returns:
+        ``(B, 6)`` float64: valid pixels, sum of squared errors (m^2), sum of relative errors,
+        and the counts within 1.25, 1.25^2, 1.25^3.
+    """
+    if pred.shape != gt.shape:
+        raise MsdpnError(f"prediction shape {tuple(pred.shape)} != ground truth {tuple(gt.shape)}")
+    p = pred.detach().to("cpu", torch.float64).flatten(1)
+    g = gt.detach().to("cpu", torch.float64).flatten(1)
+    valid = torch.isfinite(g) & (g > 0)
+    if mask is not None:
+        valid &= mask.detach().to("cpu", torch.bool).flatten(1)
+    g_safe = torch.where(valid, g, torch.ones_like(g))
+    err = torch.where(valid, p - g, torch.zeros_like(g))
+    positive = valid & (p > 0)
+    p_safe = torch.where(positive, p, torch.ones_like(p))
+    ratio = torch.where(positive, torch.maximum(p_safe / g_safe, g_safe / p_safe), torch.inf)
+    sums = [valid.sum(1, dtype=torch.float64), (err * err).sum(1), (err.abs() / g_safe).sum(1)]
+    sums += [(ratio < t).sum(1, dtype=torch.float64) for t in DELTA_THRESHOLDS]
+    return torch.stack(sums, dim=1).numpy()
+
+
+def metrics_from_sums(sums: np.ndarray, units: str = "m", mode: Mode = "pixels") -> DepthMetrics:
+    """Reduce per-image sums (``(K, 6)`` from :func:`image_sums`) to :class:`DepthMetrics`.
+
+    Images without valid pixels are left out. With no valid pixel at all every metric is NaN.
+    """
+    scale = UNIT_SCALE[check_units(units)]
+    sums = np.asarray(sums, dtype=np.float64).reshape(-1, 6)
+    sums = sums[sums[:, _N] > 0]
+    images = len(sums)
+    pixels = int(sums[:, _N].sum())
+    if images == 0:
+        nan = float("nan")
+        return DepthMetrics(nan, nan, nan, nan, nan, 0, 0, units, mode)
+    if mode == "pixels":
+        total = sums.sum(axis=0)
+        n = total[_N]
+        rmse = np.sqrt(total[_SE] / n)
+        rel = total[_REL] / n
+        deltas = 100.0 * total[_D1:] / n
+    elif mode == "images":
+        n = sums[:, _N]
+        rmse = np.sqrt(sums[:, _SE] / n).mean()
+        rel = (sums[:, _REL] / n).mean()
+        deltas = 100.0 * (sums[:, _D1:] / n[:, None]).mean(axis=0)
+    else:
+        raise MsdpnError(f"unknown metric mode {mode!r}; expected 'pixels' or 'images'")
+    return DepthMetrics(
+        float(rmse * scale), float(rel), float(deltas[0]), float(deltas[1]), float(deltas[2]),
+        pixels, images, units, mode,
+    )
+
+
+class MetricAccumulator:
+    """Collects per-image sums over a split, then reports overall and per-sequence metrics.
+
+    Memory is six float64 numbers per image, so a whole split costs nothing to keep; the
+    result does not depend on batch size or order.
+
+    Args:
+        units: the reporting unit of RMSE (the store's ``depth_units``): ``"m"`` or ``"mm"``.
+    """
+
+    def __init__(self, units: str = "m") -> None:
+        self.units = check_units(units)
+        self._sums: list[np.ndarray] = []
+        self._sequences: list[str] = []
+
+    def update(self, pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
+               sequences: list[str] | None = None) -> None:
+        """Add a batch: ``pred`` and ``gt`` ``(B, 1, H, W)`` metres, ``sequences`` B names."""
+        sums = image_sums(pred, gt, mask)
+        names = list(sequences) if sequences is not None else [""] * len(sums)
+        if len(names) != len(sums):
+            raise MsdpnError(f"{len(names)} sequence names for a batch of {len(sums)} images")
+        self._sums.append(sums)
+        self._sequences.extend(names)
+
+    @property
+    def sums(self) -> np.ndarray:
+        """``(K, 6)`` float64: the per-image sums of every image added so far."""
+        return np.concatenate(self._sums) if self._sums else np.zeros((0, 6))
+
+    def result(self, mode: Mode = "pixels") -> DepthMetrics:
+        """Metrics over every image added."""
+        return metrics_from_sums(self.sums, self.units, mode)
+
+    def by_sequence(self, mode: Mode = "pixels") -> dict[str, DepthMetrics]:
+        """Metrics per sequence (e.g. NCLT's test dates, the paper's Fig. 5), in name order."""
+        sums = self.sums
+        names = np.asarray(self._sequences)
+        return {
+            str(name): metrics_from_sums(sums[names == name], self.units, mode)
+            for name in sorted(set(self._sequences))
+        }

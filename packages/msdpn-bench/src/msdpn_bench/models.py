@@ -1,0 +1,127 @@
+"""The bench's side of the model API: build from a config, feed a batch, compute the loss.
+
+Registry errors (an unknown model, a bad builder argument) become :class:`BenchModelError`, a
+:class:`~msdpn_core.errors.MsdpnError`, so the CLI prints them as one line.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import msdpn_models
+import torch
+from msdpn_core.errors import MsdpnError
+from msdpn_models.losses import loss_for
+from torch import nn
+
+from msdpn_bench.config import RunConfig
+
+#: ``loss(net, args, kwargs, batch) -> scalar``: runs the network and compares with ``batch``.
+LossFn = Callable[[nn.Module, tuple, dict, dict], torch.Tensor]
+
+
+class BenchModelError(MsdpnError, ValueError):
+    """A model name, builder argument, input method or weights file the registry refuses."""
+
+
+def create(name: str, input_method: str, args: dict[str, Any] | None = None) -> nn.Module:
+    """``msdpn_models.create_model`` with registry errors turned into one-line user errors."""
+    try:
+        return msdpn_models.create_model(name, input_method=input_method, **(args or {}))
+    except msdpn_models.UnknownModelError:
+        raise BenchModelError(f"unknown model {name!r}; registered: "
+                              f"{', '.join(msdpn_models.list_models())}") from None
+    except (msdpn_models.RegistryError, TypeError, ValueError) as exc:
+        raise BenchModelError(f"model {name!r} with input method {input_method!r}: {exc}") from None
+
+
+def build_model(cfg: RunConfig) -> nn.Module:
+    """The run's model, freshly initialised (seed torch first for a repeatable init)."""
+    return create(cfg["model"], cfg["input_method"], cfg.model_args)
+
+
+def load_backbone_weights(model: nn.Module, weights: str | Path | dict[str, str]) -> None:
+    """Fill the model's ResNet encoder(s) from local torchvision ImageNet checkpoints.
+
+    Args:
+        weights: one checkpoint for every encoder, or ``{arch: path}`` (e.g.
+            ``{"resnet18": ..., "resnet50": ...}``) so one config serves models of either depth.
+    """
+    from msdpn_models.blocks.resnet import ResNetEncoder, load_imagenet_weights
+
+    encoders = [m for m in model.modules() if isinstance(m, ResNetEncoder)]
+    if not encoders:
+        raise BenchModelError("weights: this model has no ResNet encoder to load ImageNet weights into")
+    for encoder in encoders:
+        path = weights.get(encoder.arch) if isinstance(weights, dict) else weights
+        if path is None:
+            raise BenchModelError(f"weights: no checkpoint for {encoder.arch} (given: {', '.join(weights)})")
+        if not Path(path).is_file():
+            raise BenchModelError(f"{path}: no such ImageNet checkpoint file")
+        try:
+            load_imagenet_weights(encoder, path)
+        except (ValueError, RuntimeError, OSError) as exc:
+            raise BenchModelError(str(exc).splitlines()[0]) from None
+
+
+def describe(name: str, args: dict[str, Any]) -> str:
+    """The method's label in tables: the name, with any builder arguments, ``"msdpn (stages=1)"``."""
+    if not args:
+        return name
+    return name + " (" + ", ".join(f"{k}={v}" for k, v in sorted(args.items())) + ")"
+
+
+def accepts_sparse(model: nn.Module) -> bool:
+    """True when ``model``'s forward takes ``sparse=`` (by name or through ``**extra``)."""
+    model = getattr(model, "module", model)  # DDP
+    try:
+        params = inspect.signature(model.forward).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == "sparse" or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+
+
+def model_inputs(batch: dict[str, Any], input_method: str, device: torch.device,
+                 channels_last: bool = False, sparse: bool = True) -> tuple[tuple, dict, dict]:
+    """(positional args, keyword args, targets) for ``model(rgb, depth, sparse=proj_d)``.
+
+    ``rgb`` models get no depth; ``sparse`` (the projected hits CSPN re-imposes) is passed when
+    the model takes it (:func:`accepts_sparse`). Targets: ``gt`` and ``mask`` ``(B, 1, H, W)``.
+    """
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
+
+    def move(key: str) -> torch.Tensor:
+        return batch[key].to(device, non_blocking=True).contiguous(memory_format=fmt)
+
+    rgb = move("rgb")
+    depth = None if input_method == "rgb" else move("depth")
+    kwargs = {"sparse": move("proj_d")} if sparse else {}
+    targets = {"gt": move("gt"), "mask": move("mask")}
+    return (rgb, depth), kwargs, targets
+
+
+def make_loss(cfg: RunConfig) -> LossFn:
+    """The input method's loss, ``loss_for(input_method, kind=cfg["loss"])``, around a forward.
+
+    ``"l1"`` is Eq. 4 (rgb, proj-d) or Eq. 5 against the ref-d input; ``"liao"`` adds the bin
+    classification term and needs a model with a bin head (``return_logits``, ``bin_centres``).
+    """
+    method, kind = cfg["input_method"], cfg["loss"]
+    try:
+        criterion = loss_for(method, kind=kind)
+    except (ValueError, KeyError) as exc:
+        raise BenchModelError(f"loss {kind!r}: {exc}") from None
+
+    def loss(net: nn.Module, args: tuple, kwargs: dict, targets: dict) -> torch.Tensor:
+        reference = args[1] if method == "ref-d" else None
+        if kind == "liao":
+            pred, logits = net(*args, return_logits=True, **kwargs)
+            centres = getattr(net, "module", net).bin_centres
+            return criterion(pred.float(), targets["gt"], reference, logits=logits.float(), centres=centres)
+        pred = net(*args, **kwargs)
+        return criterion(pred.float(), targets["gt"], reference)
+
+    return loss

@@ -1,0 +1,93 @@
+"""Params and multiply-accumulates of registered models, as in the paper's Table III.
+
+Models are built on the ``meta`` device, so profiling even the ResNet-50 baselines allocates no
+weights and computes nothing; the counts come from torch's FlopCounterMode
+(:func:`msdpn_models.profile.profile_model`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import msdpn_models
+import torch
+from msdpn_models.profile import profile_model
+
+from msdpn_bench.models import BenchModelError, create
+from msdpn_bench.tables import format_count
+
+#: Input method profiled by default: the paper's Table III counts the 4-channel (laser) models.
+PREFERRED_METHODS: tuple[str, ...] = ("proj-d", "ref-d", "rgb")
+
+
+@dataclass(frozen=True)
+class ModelProfile:
+    """``params`` and ``macs`` of ``model`` (with ``input_method``) at ``input_size`` (H, W)."""
+
+    model: str
+    input_method: str
+    params: int
+    macs: int
+    input_size: tuple[int, int]
+    backbone: str = ""
+
+    def as_json(self) -> dict[str, Any]:
+        """``{"model", "params", "macs", "input_size"}``: the ``--json`` record."""
+        return {"model": self.model, "params": self.params, "macs": self.macs,
+                "input_size": list(self.input_size)}
+
+
+def default_input_method(name: str) -> str:
+    """The first of proj-d, ref-d, rgb that the model's card lists."""
+    methods = msdpn_models.get_card(name).input_methods
+    return next(m for m in PREFERRED_METHODS if m in methods)
+
+
+def profile(name: str, input_size: tuple[int, int] = (228, 304), input_method: str | None = None,
+            args: dict[str, Any] | None = None) -> ModelProfile:
+    """Profile one registered model at ``input_size`` ``(H, W)`` pixels, batch 1."""
+    method = input_method or default_input_method(name)
+    with torch.device("meta"):
+        model = create(name, method, args)
+    try:
+        counts = profile_model(model, input_size, method)
+    except (RuntimeError, NotImplementedError):
+        # a plugin whose forward cannot run on meta tensors: count on the CPU instead
+        model = create(name, method, args)
+        counts = profile_model(model, input_size, method)
+    return ModelProfile(name, method, int(counts.params), int(counts.macs), tuple(input_size),
+                        backbone_of(model) or msdpn_models.get_card(name).backbone)
+
+
+def backbone_of(model: torch.nn.Module) -> str:
+    """The paper's backbone notation from the model's ResNet encoders: ``"2xRes-18"``,
+    ``"Res-50"``; ``""`` for a model without them (the card's text is used then)."""
+    from msdpn_models.blocks.resnet import ResNetEncoder
+
+    archs = [m.arch for m in model.modules() if isinstance(m, ResNetEncoder)]
+    if not archs or len(set(archs)) > 1:
+        return ""
+    depth = archs[0].removeprefix("resnet")
+    return f"Res-{depth}" if len(archs) == 1 else f"{len(archs)}xRes-{depth}"
+
+
+def profile_many(names: list[str] | None = None, input_size: tuple[int, int] = (228, 304),
+                 input_method: str | None = None, args: dict[str, Any] | None = None) -> list[ModelProfile]:
+    """Profile ``names`` (default: every registered model) in registry order."""
+    known = msdpn_models.list_models()
+    names = names or known
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise BenchModelError(f"unknown model(s) {', '.join(unknown)}; registered: {', '.join(known)}")
+    return [profile(n, input_size, input_method, args) for n in names]
+
+
+def profile_table(rows: list[ModelProfile]) -> str:
+    """A Markdown table: Method, Backbone, Input, Params, FLOPs (MACs) with the paper's rounding."""
+    size = f"{rows[0].input_size[0]}x{rows[0].input_size[1]}" if rows else ""
+    lines = [f"| Method | Backbone | Input | Params | FLOPs (MACs @ {size}) |", "|---|---|---|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r.model} | {r.backbone or '-'} | {r.input_method} | "
+                     f"{format_count(r.params)} | {format_count(r.macs)} |")
+    return "\n".join(lines) + "\n"

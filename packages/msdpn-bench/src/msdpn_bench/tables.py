@@ -1,0 +1,212 @@
+"""The paper's comparison table (Table III) as Markdown, CSV, LaTeX (booktabs) and JSON.
+
+Numbers are formatted like the paper: params and multiply-accumulates with one decimal and a
+suffix (``47.4M``, ``30.0G``), RMSE in the dataset's unit, REL with three decimals, deltas in
+percent with one decimal. The best value of each numeric column (lowest params, FLOPs, RMSE and
+REL; highest deltas) is bold, judged on the value as printed so that ties are all bold; a column
+whose values are all equal has no bold.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from msdpn_bench.metrics import DepthMetrics
+
+#: How the paper writes each input method.
+INPUT_LABELS: dict[str, str] = {"rgb": "RGB", "proj-d": "RGB+proj-d", "ref-d": "RGB+ref-d"}
+
+
+def format_count(value: float | None, digits: int = 1) -> str:
+    """``47378624 -> "47.4M"``, ``30.05e9 -> "30.0G"``; ``None`` -> ``"-"``."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    for factor, suffix in ((1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "K")):
+        if abs(value) >= factor:
+            return f"{value / factor:.{digits}f}{suffix}"
+    return f"{value:.0f}"
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """One line of the comparison: a model, an input method and its metrics on one split.
+
+    Attributes:
+        input_method: ``"rgb"``, ``"proj-d"`` or ``"ref-d"``.
+        method: the model as shown, e.g. ``"msdpn"`` or ``"msdpn (stages=1)"``.
+        backbone: e.g. ``"2xRes-18"``.
+        params: trainable and frozen parameters.
+        macs: multiply-accumulates of one forward pass at ``input_size`` (the paper's "FLOPs").
+        input_size: ``(H, W)`` pixels.
+        metrics: the evaluation, units stated inside.
+        info: anything else worth keeping in the JSON (checkpoint, run key, timings).
+    """
+
+    input_method: str
+    method: str
+    backbone: str
+    params: int | None
+    macs: int | None
+    input_size: tuple[int, int]
+    metrics: DepthMetrics
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class _Column:
+    header: str
+    value: Callable[[ResultRow], float | None]
+    text: Callable[[float | None], str]
+    better: str  # "low" or "high"
+
+
+def _fmt(digits: int) -> Callable[[float | None], str]:
+    def text(value: float | None) -> str:
+        if value is None or math.isnan(value):
+            return "-"
+        return f"{value:.{digits}f}"
+    return text
+
+
+def _columns(units: str) -> list[_Column]:
+    rmse_digits = 0 if units == "mm" else 3
+    return [
+        _Column("Params", lambda r: r.params, format_count, "low"),
+        _Column("FLOPs", lambda r: r.macs, format_count, "low"),
+        _Column(f"RMSE [{units}]", lambda r: r.metrics.rmse, _fmt(rmse_digits), "low"),
+        _Column("REL", lambda r: r.metrics.rel, _fmt(3), "low"),
+        _Column("δ1 [%]", lambda r: r.metrics.delta1, _fmt(1), "high"),
+        _Column("δ2 [%]", lambda r: r.metrics.delta2, _fmt(1), "high"),
+        _Column("δ3 [%]", lambda r: r.metrics.delta3, _fmt(1), "high"),
+    ]
+
+
+def _tex(s: str) -> str:
+    """``s`` with LaTeX's special characters escaped."""
+    return (s.replace("\\", r"\textbackslash{}").replace("_", r"\_").replace("%", r"\%")
+            .replace("&", r"\&").replace("#", r"\#"))
+
+
+class ComparisonTable:
+    """Rows of one dataset and split, rendered in four formats.
+
+    Rows are grouped by input method in the paper's order (RGB, proj-d, ref-d), keeping the
+    given order of methods inside a group.
+
+    Args:
+        rows: the results; all must use the same RMSE unit.
+        caption: a one-line caption (dataset, split, preset, input size).
+    """
+
+    def __init__(self, rows: Sequence[ResultRow], caption: str = "") -> None:
+        units = {r.metrics.units for r in rows}
+        if len(units) > 1:
+            raise ValueError(f"rows mix RMSE units {sorted(units)}")
+        self.units = units.pop() if units else "m"
+        order = list(INPUT_LABELS)
+        self.rows = sorted(rows, key=lambda r: order.index(r.input_method)
+                           if r.input_method in order else len(order))
+        self.caption = caption
+        self.columns = _columns(self.units)
+
+    def _cells(self) -> list[list[tuple[str, bool]]]:
+        """Per row, per numeric column: (text, is_best)."""
+        texts = [[c.text(c.value(r)) for c in self.columns] for r in self.rows]
+        best: list[str | None] = []
+        for j, col in enumerate(self.columns):
+            values = [(col.value(r), texts[i][j]) for i, r in enumerate(self.rows)]
+            values = [(v, t) for v, t in values if v is not None and not math.isnan(v)]
+            if len(values) < 2 or len({t for _, t in values}) == 1:
+                best.append(None)  # one row, or all equal: bold would single nothing out
+                continue
+            pick = min if col.better == "low" else max
+            best.append(pick(values, key=lambda vt: vt[0])[1])
+        return [[(t, t == best[j]) for j, t in enumerate(row)] for row in texts]
+
+    @property
+    def label_headers(self) -> list[str]:
+        """The titles of the three label columns (the ablation tables name theirs)."""
+        return ["Input", "Method", "Backbone"]
+
+    @property
+    def headers(self) -> list[str]:
+        """The column titles, as in the paper's Table III."""
+        return self.label_headers + [c.header for c in self.columns]
+
+    def _label_cells(self, row: ResultRow) -> list[str]:
+        return [INPUT_LABELS.get(row.input_method, row.input_method), row.method, row.backbone or "-"]
+
+    def latex_label_cells(self, row: ResultRow) -> list[str]:
+        """The label cells of ``row`` in LaTeX; rows whose first cell repeats are grouped."""
+        label = INPUT_LABELS.get(row.input_method, row.input_method)
+        return [rf"\texttt{{{_tex(label)}}}", _tex(row.method), _tex(row.backbone or "-")]
+
+    def to_markdown(self) -> str:
+        """A GitHub Markdown table, best values in ``**bold**``, caption as a first line."""
+        lines = [f"{self.caption}", ""] if self.caption else []
+        lines.append("| " + " | ".join(self.headers) + " |")
+        lines.append("|" + "|".join(["---"] * 3 + ["---:"] * len(self.columns)) + "|")
+        for row, cells in zip(self.rows, self._cells(), strict=True):
+            nums = [f"**{t}**" if b else t for t, b in cells]
+            lines.append("| " + " | ".join(self._label_cells(row) + nums) + " |")
+        return "\n".join(lines) + "\n"
+
+    def to_csv(self) -> str:
+        """Plain CSV with raw numbers (no rounding, no bold), one header line."""
+        out = io.StringIO()
+        writer = csv.writer(out, lineterminator="\n")
+        writer.writerow(["input", "method", "backbone", "params", "macs", "height", "width",
+                         "rmse", "rmse_units", "rel", "delta1", "delta2", "delta3", "pixels",
+                         "images"])
+        for r in self.rows:
+            m = r.metrics
+            writer.writerow([r.input_method, r.method, r.backbone, r.params, r.macs,
+                             r.input_size[0], r.input_size[1], repr(m.rmse), m.units,
+                             repr(m.rel), repr(m.delta1), repr(m.delta2), repr(m.delta3),
+                             m.pixels, m.images])
+        return out.getvalue()
+
+    def to_latex(self) -> str:
+        """A booktabs ``tabular`` shaped like the paper's Table III (needs ``\\usepackage{booktabs}``)."""
+        header = self.label_headers + ["Params", "FLOPs", f"RMSE [{self.units}]",
+                                       "REL", r"$\delta_{1}$ [\%]", r"$\delta_{2}$ [\%]", r"$\delta_{3}$ [\%]"]
+        lines = [r"\begin{tabular}{lllccccccc}", r"\toprule",
+                 r" & & & & & \multicolumn{2}{c}{Error \textit{(lower is better)}}"
+                 r" & \multicolumn{3}{c}{Accuracy \textit{(higher is better)}} \\"
+                 r" \cmidrule(lr){6-7} \cmidrule(lr){8-10}",
+                 " & ".join(header) + r" \\ \midrule"]
+        previous = None
+        for row, cells in zip(self.rows, self._cells(), strict=True):
+            label, *rest = self.latex_label_cells(row)
+            if previous is not None and label != previous:
+                lines.append(r"\midrule")
+            first = label if label != previous else ""
+            previous = label
+            nums = [rf"\textbf{{{_tex(t)}}}" if b else _tex(t) for t, b in cells]
+            lines.append(" & ".join([first, *rest] + nums) + r" \\")
+        lines += [r"\bottomrule", r"\end{tabular}"]
+        body = "\n".join(lines)
+        if self.caption:
+            body = f"% {_tex(self.caption)}\n" + body
+        return body + "\n"
+
+    def to_json(self) -> str:
+        """Every row with raw numbers, units stated, and which cells are best."""
+        cells = self._cells()
+        rows = []
+        for r, row_cells in zip(self.rows, cells, strict=True):
+            rows.append({
+                "input": r.input_method, "method": r.method, "backbone": r.backbone,
+                "params": r.params, "macs": r.macs, "input_size": list(r.input_size),
+                "metrics": r.metrics.as_dict(),
+                "best": [c.header for c, (_, b) in zip(self.columns, row_cells, strict=True) if b],
+                **({"info": r.info} if r.info else {}),
+            })
+        return json.dumps({"caption": self.caption, "rmse_units": self.units, "rows": rows},
+                          indent=2) + "\n"

@@ -1,0 +1,342 @@
+"""Training: the paper's recipe (Adam, lr decayed every epoch, the input method's loss), resumable.
+
+A run lives in one folder: ``config.json`` (the resolved configuration), ``metrics.jsonl`` (one
+line per epoch), ``last.safetensors`` (written atomically after every epoch) and, with
+TensorBoard installed, ``tensorboard/``. Re-running with ``resume=True`` continues from
+``last.safetensors`` exactly: weights, optimizer, scheduler, grad scaler and RNG states are
+restored, and each epoch's sample order depends on ``(seed, epoch)`` alone
+(:class:`~msdpn_bench.distributed.GlobalBatchSampler`), so on CPU a killed and resumed run ends
+with the same weights, bit for bit, as an uninterrupted one.
+
+Under ``torchrun`` each process trains on its slice of every global batch (DDP; gradients are
+averaged, BatchNorm is synchronised on CUDA). ``optim.micro_batches`` splits each process's
+share further into chunks whose gradients accumulate before the step.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import random
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from msdpn_core.errors import MsdpnError
+from torch import nn
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader, Dataset, Subset
+from tqdm import tqdm
+
+from msdpn_bench import data as bench_data
+from msdpn_bench.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    load_model_state,
+    restore_rng,
+    rng_state,
+    save_checkpoint,
+)
+from msdpn_bench.config import RunConfig
+from msdpn_bench.distributed import DistContext, GlobalBatchSampler, setup
+from msdpn_bench.models import (
+    accepts_sparse,
+    build_model,
+    load_backbone_weights,
+    make_loss,
+    model_inputs,
+)
+
+LAST = "last.safetensors"
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a finished (or stopped) run leaves: its checkpoint and speed.
+
+    Attributes:
+        checkpoint: ``last.safetensors`` of the run.
+        epochs: epochs completed in total (including any before a resume).
+        seconds: wall time of this invocation's training epochs.
+        samples_per_s: training samples per second over those epochs (all processes).
+    """
+
+    checkpoint: Path
+    epochs: int
+    seconds: float
+    samples_per_s: float
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python, NumPy and torch (CPU and CUDA)."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def worker_init(worker_id: int) -> None:
+    """Give each DataLoader worker NumPy and Python seeds derived from its torch seed."""
+    seed = torch.initial_seed() % 2**32
+    np.random.seed(seed)
+    random.seed(seed)
+
+
+def train_subset(dataset: Dataset, max_frames: int | None, seed: int) -> Dataset:
+    """A fixed, seeded subset of ``max_frames`` training samples (all of them when ``None``)."""
+    n = len(dataset)  # type: ignore[arg-type]
+    if max_frames is None or max_frames >= n:
+        return dataset
+    keep = np.sort(np.random.default_rng(seed).choice(n, size=int(max_frames), replace=False))
+    return Subset(dataset, keep.tolist())
+
+
+def _amp(cfg: RunConfig, device: torch.device) -> tuple[torch.dtype | None, bool]:
+    """(autocast dtype or None, whether to scale gradients)."""
+    mode = cfg["amp"]
+    if device.type != "cuda" or mode == "off":
+        return None, False
+    if mode == "bf16":
+        return torch.bfloat16, False
+    return torch.float16, True
+
+
+class Trainer:
+    """One training run; :meth:`run` trains the remaining epochs.
+
+    Args:
+        cfg: the run's configuration.
+        dataset: a store path or a dataset name (resolved under ``data_root``).
+        out: the run folder.
+        resume: continue from ``out/last.safetensors`` when it exists.
+        init_from: a checkpoint of the same model and input method to start from (fine-tuning).
+        data_root: where named datasets live (default: ``$MSDPN_DATA_ROOT``).
+        progress: show a tqdm progress bar (main process only).
+        echo: print one line per epoch to stderr (main process only).
+    """
+
+    def __init__(self, cfg: RunConfig, dataset: str | Path, out: str | Path, *, resume: bool = False,
+                 init_from: str | Path | None = None, data_root: str | Path | None = None,
+                 progress: bool = True, echo: bool = True) -> None:
+        self.cfg, self.out, self.progress, self.echo = cfg, Path(out), progress, echo
+        self.ctx: DistContext = setup(cfg["device"])
+        self.store_path = bench_data.resolve(dataset, data_root)
+        self.dataset_identity = bench_data.identity(self.store_path)
+        self.seed = int(cfg["seed"])
+        if cfg["deterministic"]:
+            torch.backends.cudnn.benchmark = False
+            torch.backends.cudnn.deterministic = True
+        seed_everything(self.seed + self.ctx.rank)
+
+        device = self.ctx.device
+        model = build_model(cfg)  # first: a bad model name fails before any data is read
+        split = cfg["data"]["train_split"]
+        view = bench_data.view(cfg, self.store_path, split, train=True)
+        self.view = view
+        self.train_set = train_subset(view, cfg["data"]["max_train_frames"], self.seed)
+        o = cfg["optim"]
+        if len(self.train_set) < o["batch_size"]:
+            raise MsdpnError(f"{self.store_path}: split {split!r} has {len(self.train_set)} frames, "
+                             f"fewer than one batch (optim.batch_size={o['batch_size']})")
+        local = o["batch_size"] // self.ctx.world_size
+        if o["batch_size"] % self.ctx.world_size or local % o["micro_batches"]:
+            raise MsdpnError(f"optim.batch_size={o['batch_size']} does not split into "
+                             f"{self.ctx.world_size} process(es) x {o['micro_batches']} micro-batch(es)")
+        self.sampler = GlobalBatchSampler(len(self.train_set), o["batch_size"], self.seed,
+                                          self.ctx.rank, self.ctx.world_size)
+        self.loader_generator = torch.Generator().manual_seed(self.seed + self.ctx.rank)
+
+        if cfg["weights"]:
+            load_backbone_weights(model, cfg["weights"])
+        if init_from is not None:
+            ckpt = load_checkpoint(init_from)
+            ckpt.check_matches(init_from, cfg["model"], cfg["input_method"])
+            load_model_state(model, ckpt, init_from)
+        self.channels_last = device.type == "cuda" if cfg["channels_last"] == "auto" else bool(cfg["channels_last"])
+        model.to(device)
+        if self.channels_last:
+            model.to(memory_format=torch.channels_last)
+        self.model = model
+        self.sparse = accepts_sparse(model)
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=float(o["lr"]),
+                                          betas=tuple(o["betas"]), weight_decay=float(o["weight_decay"]))
+        self.scheduler = torch.optim.lr_scheduler.ExponentialLR(self.optimizer, gamma=float(o["lr_decay"]))
+        self.amp_dtype, scale = _amp(cfg, device)
+        self.scaler = torch.amp.GradScaler("cuda", enabled=scale)
+        self.loss_fn = make_loss(cfg)
+        self.epoch, self.step = 0, 0
+        if resume and (self.out / LAST).is_file():
+            self._resume(self.out / LAST)
+        elif self.ctx.is_main:
+            self.out.mkdir(parents=True, exist_ok=True)
+            (self.out / "metrics.jsonl").write_text("")
+        if self.ctx.is_main:
+            (self.out / "config.json").write_text(json.dumps(
+                {"preset": cfg.preset, "config": cfg.data, "dataset": self.dataset_identity},
+                indent=2, default=str) + "\n")
+        self.net: nn.Module = model
+        if self.ctx.distributed:
+            if device.type == "cuda":
+                model = nn.SyncBatchNorm.convert_sync_batchnorm(model)
+                self.model = model
+            self.net = DistributedDataParallel(model, device_ids=[device] if device.type == "cuda" else None)
+        self._tb = self._tensorboard()
+
+    # -- state -----------------------------------------------------------------------------
+
+    def _resume(self, path: Path) -> None:
+        ckpt = load_checkpoint(path)
+        ckpt.check_matches(path, self.cfg["model"], self.cfg["input_method"])
+        saved = RunConfig.from_json(json.dumps(ckpt.meta["config"]), self.cfg.preset)
+        if saved.training_identity() != self.cfg.training_identity():
+            raise CheckpointError(f"{path}: this run folder was trained with another configuration; "
+                                  "use a new --out folder, or the same settings to resume")
+        load_model_state(self.model, ckpt, path)
+        self.optimizer.load_state_dict(ckpt.optimizer_state())
+        self.scheduler.load_state_dict(ckpt.meta["scheduler"])
+        if ckpt.meta.get("scaler"):
+            self.scaler.load_state_dict(ckpt.meta["scaler"])
+        self.epoch, self.step = int(ckpt.meta["epoch"]), int(ckpt.meta["step"])
+        restore_rng(ckpt, self.loader_generator)
+        if self.ctx.is_main:
+            _truncate_log(self.out / "metrics.jsonl", self.epoch)
+
+    def save(self) -> Path:
+        """Write ``last.safetensors`` for the epochs done so far (main process only)."""
+        tensors, extra = rng_state(self.loader_generator)
+        meta = {
+            "model": self.cfg["model"], "model_args": self.cfg.model_args,
+            "input_method": self.cfg["input_method"], "preset": self.cfg.preset,
+            "config": self.cfg.data, "dataset": self.dataset_identity,
+            "epoch": self.epoch, "step": self.step,
+            "complete": self.epoch >= self.cfg["optim"]["epochs"],
+            "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
+            "rng": extra, "world_size": self.ctx.world_size, "torch": torch.__version__,
+        }
+        return save_checkpoint(self.out / LAST, model_state=self.model.state_dict(), meta=meta,
+                               optimizer_state=self.optimizer.state_dict(), rng_tensors=tensors)
+
+    def _tensorboard(self) -> Any:
+        if not self.ctx.is_main:
+            return None
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError:  # tensorboard is optional
+            return None
+        return SummaryWriter(str(self.out / "tensorboard"))
+
+    # -- training --------------------------------------------------------------------------
+
+    def _loader(self) -> DataLoader:
+        # more workers than cores only adds contention
+        workers = min(int(self.cfg["data"]["num_workers"]), len(os.sched_getaffinity(0)))
+        return DataLoader(self.train_set, batch_sampler=self.sampler, num_workers=workers,
+                          worker_init_fn=worker_init, generator=self.loader_generator,
+                          pin_memory=self.ctx.device.type == "cuda",
+                          persistent_workers=False)
+
+    def _chunks(self, batch: dict[str, Any]) -> Iterator[dict[str, Any]]:
+        size = batch["rgb"].shape[0] // int(self.cfg["optim"]["micro_batches"])
+        for start in range(0, batch["rgb"].shape[0], size):
+            yield {key: v[start:start + size] for key, v in batch.items() if isinstance(v, torch.Tensor)}
+
+    def train_step(self, batch: dict[str, Any]) -> float:
+        """One optimizer step on one (local) batch; returns the mean loss of its chunks."""
+        self.optimizer.zero_grad(set_to_none=True)
+        chunks = list(self._chunks(batch))
+        total = 0.0
+        for i, chunk in enumerate(chunks):
+            sync = i == len(chunks) - 1 or not isinstance(self.net, DistributedDataParallel)
+            ctx = contextlib.nullcontext() if sync else self.net.no_sync()
+            with ctx:
+                args, kwargs, target = model_inputs(chunk, self.cfg["input_method"], self.ctx.device,
+                                                    self.channels_last, self.sparse)
+                with torch.autocast(self.ctx.device.type, dtype=self.amp_dtype or torch.float32,
+                                    enabled=self.amp_dtype is not None):
+                    loss = self.loss_fn(self.net, args, kwargs, target) / len(chunks)
+                self.scaler.scale(loss).backward()
+            total += float(loss.detach())
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
+        self.step += 1
+        return total
+
+    def run(self, stop_after: int | None = None) -> TrainResult:
+        """Train until ``optim.epochs`` (or ``stop_after`` more epochs), saving after each."""
+        epochs = int(self.cfg["optim"]["epochs"])
+        last = epochs if stop_after is None else min(epochs, self.epoch + stop_after)
+        seen, seconds = 0, 0.0
+        self.net.train()
+        while self.epoch < last:
+            self.sampler.set_epoch(self.epoch)
+            if hasattr(self.view, "set_epoch"):
+                self.view.set_epoch(self.epoch)
+            start = time.perf_counter()
+            losses = []
+            bar = tqdm(self._loader(), total=len(self.sampler), disable=not (self.progress and self.ctx.is_main),
+                       desc=f"epoch {self.epoch + 1}/{epochs}", unit="batch", leave=False, dynamic_ncols=True)
+            for batch in bar:
+                losses.append(self.train_step(batch))
+                rate = len(losses) * self.cfg["optim"]["batch_size"] / (time.perf_counter() - start)
+                bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}", samples_s=f"{rate:.1f}")
+            bar.close()
+            loss = _mean_over_processes(float(np.mean(losses)), self.ctx)
+            elapsed = time.perf_counter() - start
+            samples = len(losses) * self.cfg["optim"]["batch_size"]
+            seen, seconds = seen + samples, seconds + elapsed
+            lr = self.optimizer.param_groups[0]["lr"]
+            self.scheduler.step()
+            self.epoch += 1
+            if self.ctx.is_main:
+                self._log({"epoch": self.epoch, "step": self.step, "loss": loss, "lr": lr,
+                           "samples_per_s": samples / elapsed, "seconds": elapsed})
+                self.save()
+            self.ctx.barrier()
+        if self._tb is not None:
+            self._tb.close()
+        return TrainResult(self.out / LAST, self.epoch, seconds, seen / seconds if seconds else 0.0)
+
+    def _log(self, record: dict[str, Any]) -> None:
+        with open(self.out / "metrics.jsonl", "a") as fh:
+            fh.write(json.dumps(record) + "\n")
+        if self._tb is not None:
+            for key in ("loss", "lr", "samples_per_s"):
+                self._tb.add_scalar(f"train/{key}", record[key], record["epoch"])
+        if self.echo:
+            tqdm.write(f"epoch {record['epoch']}: loss {record['loss']:.4f}, lr {record['lr']:.2e}, "
+                       f"{record['samples_per_s']:.1f} samples/s", file=sys.stderr)
+
+
+def _mean_over_processes(value: float, ctx: DistContext) -> float:
+    if not ctx.distributed:
+        return value
+    t = torch.tensor([value], dtype=torch.float64, device=ctx.device if ctx.device.type == "cuda" else "cpu")
+    torch.distributed.all_reduce(t)
+    return float(t.item()) / ctx.world_size
+
+
+def _truncate_log(path: Path, epochs: int) -> None:
+    """Keep the log lines of the epochs a resumed checkpoint holds, drop any after them."""
+    if not path.is_file():
+        return
+    keep = [line for line in path.read_text().splitlines()
+            if line.strip() and json.loads(line).get("epoch", 0) <= epochs]
+    path.write_text("".join(line + "\n" for line in keep))
+
+
+def train(cfg: RunConfig, dataset: str | Path, out: str | Path, *, resume: bool = False,
+          init_from: str | Path | None = None, data_root: str | Path | None = None,
+          progress: bool = True, stop_after: int | None = None) -> TrainResult:
+    """Train ``cfg`` on ``dataset`` into the run folder ``out``; see :class:`Trainer`."""
+    trainer = Trainer(cfg, dataset, out, resume=resume, init_from=init_from, data_root=data_root,
+                      progress=progress)
+    try:
+        return trainer.run(stop_after)
+    finally:
+        trainer.ctx.close()
+

@@ -1,0 +1,119 @@
+"""The msdpn-bench commands through click: outputs, and one-line errors for bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from click.testing import CliRunner
+from msdpn_bench.checkpoint import CheckpointError
+from msdpn_bench.cli import main
+from safetensors.torch import save_file
+
+
+def _sets(items: list[str]) -> list[str]:
+    return [a for s in items for a in ("--set", s)]
+
+
+def _one_line_error(result, *needles: str) -> None:  # type: ignore[no-untyped-def]
+    assert result.exit_code == 1, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert "Traceback" not in result.output
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_profile_json_and_paper_table() -> None:
+    runner = CliRunner()
+    res = runner.invoke(main, ["profile", "--model", "example-unet", "--size", "48x64", "--json"])
+    assert res.exit_code == 0, res.output
+    records = json.loads(res.stdout)
+    assert len(records) == 1 and set(records[0]) == {"model", "params", "macs", "input_size"}
+    assert records[0]["model"] == "example-unet" and records[0]["input_size"] == [48, 64]
+    assert records[0]["params"] > 0 and records[0]["macs"] > 0
+    res = runner.invoke(main, ["profile", "--model", "msdpn,ma-karaman"])
+    assert res.exit_code == 0, res.output
+    rows = {line.split("|")[1].strip(): line for line in res.stdout.splitlines()[2:]}
+    assert "47.4M" in rows["msdpn"] and "30.0G" in rows["msdpn"]
+    assert "63.6M" in rows["ma-karaman"] and "42.8G" in rows["ma-karaman"]
+
+
+def test_profile_bad_input() -> None:
+    runner = CliRunner()
+    _one_line_error(runner.invoke(main, ["profile", "--model", "nope"]), "unknown model", "msdpn")
+    res = runner.invoke(main, ["profile", "--size", "228by304"])
+    assert res.exit_code == 2 and "HxW" in res.output
+
+
+def test_train_evaluate_and_their_errors(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:
+    runner = CliRunner()
+    out = tmp_path / "run"
+    base = ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method", "proj-d",
+            "--out", str(out), "--no-progress", *_sets(tiny + ["optim.epochs=1"])]
+    res = runner.invoke(main, base)
+    assert res.exit_code == 0, res.output
+    ckpt = out / "last.safetensors"
+    _one_line_error(runner.invoke(main, base), "already holds a run", "--resume")
+    _one_line_error(runner.invoke(main, base[:-2] + ["--set", "optim.lrr=1"]), "optim.lrr")
+    _one_line_error(runner.invoke(main, ["train", "--dataset", str(tiny_store), "--model", "nope",
+                                         "--out", str(tmp_path / "x")]), "unknown model 'nope'")
+    other = ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method", "ref-d",
+             "--out", str(tmp_path / "ft"), "--init-from", str(ckpt), *_sets(tiny)]
+    _one_line_error(runner.invoke(main, other), "made for model 'example-unet' with input method 'proj-d'")
+    # --debug shows the traceback instead: the exception reaches the caller
+    res = runner.invoke(main, ["--debug", *other])
+    assert isinstance(res.exception, CheckpointError)
+
+    res = runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(ckpt), "--json"])
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert data["rmse_units"] == "m" and data["overall"]["rmse_units"] == "m"
+    assert data["overall"]["pixels"] == 8 * 48 * 64 and data["overall"]["mode"] == "pixels"
+    assert sorted(data["by_sequence"]) == ["seq-0", "seq-1"]
+    res = runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(ckpt), "--per-image"])
+    assert res.exit_code == 0 and "images mode, RMSE in m" in res.stdout and "seq-1" in res.stdout
+
+    foreign = tmp_path / "weights.safetensors"
+    save_file({"w": torch.zeros(1)}, str(foreign))
+    _one_line_error(runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(foreign)]),
+                    "not an msdpn checkpoint")
+    _one_line_error(runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint",
+                                         str(tmp_path / "none.safetensors")]), "no such checkpoint")
+
+
+def test_compare_writes_four_tables_and_reuses_runs(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:
+    runner = CliRunner()
+    args = ["compare", "--dataset", str(tiny_store), "--preset", "quick", "--models", "example-unet",
+            "--input-methods", "rgb,ref-d", "--out", str(tmp_path / "cmp"), "--no-progress",
+            *_sets(tiny + ["optim.epochs=1"])]
+    res = runner.invoke(main, args)
+    assert res.exit_code == 0, res.output
+    assert "| RGB | example-unet |" in res.stdout and "| RGB+ref-d | example-unet |" in res.stdout
+    assert "RMSE [m]" in res.stdout and "**" in res.stdout
+    for name in ("comparison.md", "comparison.csv", "comparison.tex", "comparison.json"):
+        assert (tmp_path / "cmp" / name).is_file()
+    rows = json.loads((tmp_path / "cmp" / "comparison.json").read_text())["rows"]
+    assert [r["input"] for r in rows] == ["rgb", "ref-d"]
+    again = runner.invoke(main, args)
+    assert again.exit_code == 0 and again.stderr.count("reusing") == 2
+    assert again.stdout == res.stdout
+    _one_line_error(runner.invoke(main, args[:-2] + ["--input-methods", "lidar"]), "lidar")
+
+
+@pytest.mark.parametrize("name", ["example-unet"])
+def test_compare_refuses_unknown_models(name: str, tiny_store: Path, tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["compare", "--dataset", str(tiny_store), "--models", f"{name},nope",
+                                    "--out", str(tmp_path)])
+    _one_line_error(res, "unknown model 'nope'")
+
+
+def test_unknown_dataset_and_missing_store_say_what_to_do(tmp_path: Path) -> None:
+    runner = CliRunner()
+    res = runner.invoke(main, ["train", "--dataset", "kity", "--out", str(tmp_path / "r")])
+    _one_line_error(res, "kity", "known:", "synthetic", "kitti", "msdpn-data convert kitti")
+    res = runner.invoke(main, ["train", "--dataset", "nclt", "--out", str(tmp_path / "r")],
+                        env={"MSDPN_DATA_ROOT": str(tmp_path / "root")})
+    _one_line_error(res, str(tmp_path / "root" / "nclt.h5"), "create it with: msdpn-data convert nclt")
