@@ -27,6 +27,7 @@ gravity and skew and caches its pixel order per camera; the tests check all path
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -106,20 +107,27 @@ def _reference_depth(
     camera: PinholeCamera, g_cam: np.ndarray, segments: tuple[np.ndarray, np.ndarray]
 ) -> np.ndarray:
     """``ref-d`` of camera-frame segments: per column, per row or per pixel (module docstring)."""
-    level = (
-        camera.skew == 0
-        and min(np.abs(g_cam - (0.0, 1.0, 0.0)).max(), np.abs(g_cam - (0.0, -1.0, 0.0)).max())
-        < _LEVEL_TOL
-    )
+    gx, gy, gz = (float(x) for x in g_cam)  # Python floats: numpy costs more on 3-vectors
+    level = camera.skew == 0 and max(abs(gx), abs(abs(gy) - 1.0), abs(gz)) < _LEVEL_TOL
     if not level:
-        if abs(g_cam[2]) < _LEVEL_TOL and abs(g_cam[1]) >= _STRIP_MIN_GY:
+        if abs(gz) < _LEVEL_TOL and abs(gy) >= _STRIP_MIN_GY:
             return _reference_depth_strips(camera, g_cam, segments)
         return _reference_depth_general(camera, g_cam, segments)
     # e_a = camera x, e_b = camera z: a column's ray is (x_n, 0, 1) in the plane.
-    xn = (np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx
-    a, b = segments[0][:, [0, 2]], segments[1][:, [0, 2]]
-    cols = _min_depth(np.arctan2(xn, 1.0), xn, np.ones_like(xn), a, b)
+    a, b = segments[0][:, ::2], segments[1][:, ::2]
+    cols = _min_depth(*_column_rays(camera), a, b)
     return np.ascontiguousarray(np.broadcast_to(cols, camera.size))
+
+
+@lru_cache(maxsize=8)
+def _column_rays(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``theta``, ``da``, ``db`` ``(W,)`` of a level camera's columns (rays ``(x_n, 0, 1)``),
+    read-only. Cached: a sequence renders every frame with one camera."""
+    xn = (np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx
+    out = (np.arctan2(xn, 1.0), xn, np.ones_like(xn))
+    for x in out:
+        x.setflags(write=False)
+    return out
 
 
 def _reference_depth_strips(
@@ -208,9 +216,12 @@ def _reference_depth_general(
 
 def _unit(gravity: np.ndarray | None) -> np.ndarray:
     g = np.asarray(_DEFAULT_GRAVITY if gravity is None else gravity, dtype=np.float64).reshape(-1)
-    if g.shape != (3,) or not np.all(np.isfinite(g)) or np.linalg.norm(g) < 1e-12:
+    # Checked with Python floats: on a 3-vector numpy's per-call cost is most of the work.
+    finite = g.shape == (3,) and all(map(math.isfinite, g.tolist()))
+    norm = float(np.linalg.norm(g)) if finite else 0.0
+    if norm < 1e-12:
         raise GeometryError(f"gravity must be a finite non-zero 3-vector, got {g.tolist()}")
-    return g / np.linalg.norm(g)
+    return g / norm
 
 
 def _segments(
@@ -314,6 +325,8 @@ def _intervals(
     # Intervals that cross the +-pi cut are split in two.
     wrap_hi, wrap_lo = hi > np.pi, lo < -np.pi
     seg = np.arange(lo.size)
+    if not (wrap_hi.any() or wrap_lo.any()):  # the usual case: a scan in front of the camera
+        return seg, lo, hi, num, e
     seg = np.concatenate([seg, seg[wrap_hi], seg[wrap_lo]])
     lo = np.concatenate(
         [np.maximum(lo, -np.pi), np.full(wrap_hi.sum(), -np.pi), lo[wrap_lo] + 2 * np.pi]

@@ -11,7 +11,7 @@ bags use 0.0, simulators use ``range_max``. All of them, and anything outside
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -76,12 +76,15 @@ class LaserScan:
         """Angle of the last beam, radians."""
         return self.angle_min + (self.ranges.size - 1) * self.angle_increment
 
-    @property
+    @cached_property
     def valid(self) -> np.ndarray:
-        """``(N,)`` bool: the beams with a usable return."""
+        """``(N,)`` bool, read-only: the beams with a usable return. Computed once: projection,
+        ``ref-d`` and dropout all ask for it."""
         r = self.ranges
         with np.errstate(invalid="ignore"):
-            return np.isfinite(r) & (r > 0) & (r >= self.range_min) & (r < self.range_max)
+            valid = np.isfinite(r) & (r > 0) & (r >= self.range_min) & (r < self.range_max)
+        valid.setflags(write=False)
+        return valid
 
     def points(self, *, keep_invalid: bool = False) -> np.ndarray:
         """Scan points in the laser frame (z = 0).
@@ -95,7 +98,10 @@ class LaserScan:
         cos, sin = _beam_directions(self.angle_min, self.angle_increment, self.ranges.size)
         valid = self.valid
         r = np.where(valid, self.ranges, np.nan).astype(np.float64)
-        pts = np.stack([r * cos, r * sin, r * 0.0], axis=1)  # z: 0, or nan with r
+        pts = np.empty((r.size, 3))
+        np.multiply(r, cos, out=pts[:, 0])
+        np.multiply(r, sin, out=pts[:, 1])
+        np.multiply(r, 0.0, out=pts[:, 2])  # z: 0, or nan with r
         return pts if keep_invalid else pts[valid]
 
     def with_ranges(self, ranges: np.ndarray) -> LaserScan:

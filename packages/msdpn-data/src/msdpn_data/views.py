@@ -58,6 +58,9 @@ DROPOUT_MODES = ("random", "decimate")
 KITTI_CROP = (136, 154, 228, 912)
 KITTI_IMAGE_SIZE = (375, 1242)
 
+#: The identity, shared: evaluation views return it for every frame (Augmentation is frozen).
+_NO_AUGMENTATION = Augmentation()
+
 __all__ = ["AugmentConfig", "DepthView", "DropoutConfig", "ViewError", "kitti_crop"]
 
 
@@ -241,7 +244,7 @@ class DepthView(Dataset):
     def augmentation(self, frame_index: int) -> Augmentation:
         """The augmentation frame ``frame_index`` gets in the current epoch (identity if none)."""
         if self.augment is None:
-            return Augmentation()
+            return _NO_AUGMENTATION
         rng = np.random.default_rng([self.seed, int(self._epoch), int(frame_index)])
         return draw_augmentation(self.augment, rng)
 
