@@ -174,5 +174,10 @@ def compare_cmd(dataset: str, preset: str, config_file: Path | None, overrides: 
     click.echo(f"wrote {', '.join(str(out / name) for name in OUTPUTS)}", err=True)
 
 
+# ablation, sweep-dropout, predict, export, plugins: built on the options above
+from msdpn_bench.commands import add_commands  # noqa: E402
+
+add_commands(main)
+
 if __name__ == "__main__":
     main()

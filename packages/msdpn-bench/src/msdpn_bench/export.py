@@ -1,0 +1,203 @@
+"""Export a trained checkpoint to ONNX or TorchScript for deployment (docs/predict-export.md).
+
+The exported graph takes the tensors the model takes in evaluation, by position:
+``rgb`` ``(B, 3, H, W)`` float32 in [0, 1]; ``depth`` ``(B, 1, H, W)`` float32 metres (the proj-d
+or ref-d image; absent for rgb models); and ``sparse`` ``(B, 1, H, W)`` metres (the projected
+hits) only when the model uses it and it differs from ``depth`` (e.g. cheng-cspn with ref-d).
+It returns ``prediction`` ``(B, 1, H, W)`` float32 metres. Batch, height and width are dynamic in
+both formats. ONNX uses the TorchScript-based exporter (``dynamo=False``, no onnxscript needed)
+at opset :data:`OPSET`; both files carry a JSON description (model, input method, inputs, units)
+in ONNX ``metadata_props["msdpn"]`` or the TorchScript extra file ``msdpn.json``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from msdpn_core.errors import MsdpnError
+from torch import nn
+
+from msdpn_bench.checkpoint import load_checkpoint
+from msdpn_bench.evaluate import model_from_checkpoint, run_config
+from msdpn_bench.models import accepts_sparse
+
+FORMATS = ("onnx", "torchscript")
+OPSET = 17
+#: Metres: the largest difference from PyTorch an export may show on the check input.
+TOLERANCE = 1e-3
+#: The dynamic axes of every input and of the output.
+DYNAMIC = {0: "batch", 2: "height", 3: "width"}
+
+
+class ExportError(MsdpnError, ValueError):
+    """A format, file or model that cannot be exported."""
+
+
+class Exported(nn.Module):
+    """The model as the exported graph sees it: positional tensors in, depth out.
+
+    Args:
+        model: the network (put in eval mode).
+        input_method: its input method.
+        sparse: ``"none"`` (do not pass ``sparse=``), ``"depth"`` (pass the depth input, as
+            evaluation does for proj-d, where the two are the same image) or ``"input"`` (a
+            third input).
+    """
+
+    def __init__(self, model: nn.Module, input_method: str, sparse: str) -> None:
+        super().__init__()
+        self.model = model
+        self.input_method = input_method
+        self.sparse = sparse
+        self.eval()
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        rgb = inputs[0]
+        depth = None if self.input_method == "rgb" else inputs[1]
+        extra = {}
+        if self.sparse == "depth":
+            extra["sparse"] = depth
+        elif self.sparse == "input":
+            extra["sparse"] = inputs[-1]
+        return self.model(rgb, depth, **extra)
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What :func:`export` wrote and how far the file's output is from PyTorch's.
+
+    Attributes:
+        path: the file.
+        inputs: the graph's input names, in order.
+        max_abs_diff: metres, on a check input of ``check_shape`` (other batch and size than
+            the export's).
+    """
+
+    path: Path
+    inputs: tuple[str, ...]
+    max_abs_diff: float
+    check_shape: tuple[int, int, int, int]
+
+
+def example_inputs(names: tuple[str, ...], batch: int, size: tuple[int, int], seed: int = 0) -> tuple[torch.Tensor, ...]:
+    """Random inputs: rgb in [0, 1], depths in [0.5, 10.5) metres."""
+    g = torch.Generator().manual_seed(seed)
+    h, w = size
+    return tuple(torch.rand(batch, 3, h, w, generator=g) if n == "rgb"
+                 else 0.5 + 10 * torch.rand(batch, 1, h, w, generator=g) for n in names)
+
+
+def _sparse_mode(model: nn.Module, input_method: str, size: tuple[int, int]) -> str:
+    """How ``sparse`` reaches the model: see :class:`Exported`. A third input is kept only if a
+    trace shows the model reads it."""
+    if not accepts_sparse(model):
+        return "none"
+    if input_method == "proj-d":
+        return "depth"
+    names = ("rgb", "sparse") if input_method == "rgb" else ("rgb", "depth", "sparse")
+    with torch.no_grad(), _quiet_tracing():
+        traced = torch.jit.trace(Exported(model, input_method, "input"), example_inputs(names, 1, size),
+                                 check_trace=False)
+    return "input" if list(traced.graph.inputs())[-1].uses() else "none"
+
+
+@contextlib.contextmanager
+def _quiet_tracing() -> Iterator[None]:
+    """Hide the tracer's warnings about shape-derived Python values (:func:`export` checks the
+    file at another batch and image size instead, which is what they are about) and torch.jit's
+    deprecation notices (TorchScript is what the format asks for)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        yield
+
+
+def prepare(checkpoint: str | Path) -> tuple[Exported, tuple[str, ...], dict[str, Any], tuple[int, int]]:
+    """The wrapped model, its input names, the metadata to store and the training size."""
+    ckpt = load_checkpoint(checkpoint)
+    cfg = run_config(ckpt)
+    model = model_from_checkpoint(ckpt, checkpoint).eval()
+    method = ckpt.input_method
+    size = cfg.size
+    mode = _sparse_mode(model, method, size)
+    names = ("rgb",) + (() if method == "rgb" else ("depth",)) + (("sparse",) if mode == "input" else ())
+    meta = {"model": ckpt.model, "model_args": ckpt.meta.get("model_args", {}), "input_method": method,
+            "inputs": list(names), "output": "prediction", "units": "metres", "rgb_range": [0, 1],
+            "trained_size": list(size), "checkpoint": str(checkpoint), "epoch": ckpt.meta.get("epoch")}
+    return Exported(model, method, mode), names, meta, size
+
+
+def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
+    """Write ``checkpoint``'s model to ``out`` as ``fmt`` (``"onnx"`` or ``"torchscript"``) and
+    check the file against PyTorch on an input of another batch size and image size.
+
+    Raises:
+        ExportError: the file's output differs from PyTorch's by more than :data:`TOLERANCE`.
+    """
+    if fmt not in FORMATS:
+        raise ExportError(f"unknown export format {fmt!r}; use one of {', '.join(FORMATS)}")
+    out = Path(out)
+    if out.is_dir():
+        raise ExportError(f"{out}: is a folder; --out names the file to write")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    wrapped, names, meta, size = prepare(checkpoint)
+    example = example_inputs(names, 1, size)
+    with torch.no_grad(), _quiet_tracing():
+        if fmt == "onnx":
+            _export_onnx(wrapped, example, names, meta, out)
+        else:
+            traced = torch.jit.trace(wrapped, example, check_trace=False)
+            torch.jit.save(traced, str(out), _extra_files={"msdpn.json": json.dumps(meta)})
+    h, w = size
+    check = example_inputs(names, 2, (h + 32, w + 32), seed=1)
+    wrapped.eval()  # the ONNX exporter restores the mode it found; be sure BatchNorm is frozen
+    with torch.no_grad():
+        expected = wrapped(*check)
+    got = run_exported(out, fmt, check)
+    diff = float((got - expected).abs().max())
+    if not diff <= TOLERANCE:
+        shape = "x".join(map(str, check[0].shape))
+        raise ExportError(f"{out}: written, but at {shape} it differs from PyTorch by up to {diff:.3g} m: "
+                          "the model's forward depends on the input size in a way a trace cannot record")
+    return ExportResult(out, names, diff, tuple(check[0].shape))  # type: ignore[arg-type]
+
+
+def _export_onnx(wrapped: Exported, example: tuple[torch.Tensor, ...], names: tuple[str, ...],
+                 meta: dict[str, Any], out: Path) -> None:
+    try:
+        import onnx
+    except ImportError:
+        raise ExportError("ONNX export needs the onnx package: pip install onnx onnxruntime") from None
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        # the TorchScript-based exporter is deprecated but needs no onnxscript, and is what we test
+        warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore", UserWarning)  # shape inference notes on every node
+        torch.onnx.export(wrapped, example, buf, dynamo=False, opset_version=OPSET, input_names=list(names),
+                          output_names=["prediction"], dynamic_axes={n: DYNAMIC for n in (*names, "prediction")})
+    proto = onnx.load_from_string(buf.getvalue())
+    entry = proto.metadata_props.add()
+    entry.key, entry.value = "msdpn", json.dumps(meta)
+    onnx.save(proto, str(out))
+
+
+def run_exported(path: str | Path, fmt: str, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """Run an exported file (ONNX with onnxruntime on the CPU, TorchScript with torch.jit)."""
+    if fmt == "torchscript":
+        with torch.no_grad(), _quiet_tracing():
+            return torch.jit.load(str(path), map_location="cpu")(*inputs)
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        raise ExportError("checking an ONNX export needs onnxruntime: pip install onnxruntime") from None
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    feed = {i.name: t.numpy() for i, t in zip(session.get_inputs(), inputs, strict=True)}
+    return torch.from_numpy(session.run(None, feed)[0])

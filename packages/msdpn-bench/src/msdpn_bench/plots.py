@@ -1,0 +1,130 @@
+"""Pictures: the dropout sweep's curves (Fig. 4) and depth side by side with its inputs (Fig. 6).
+
+Depth is coloured with matplotlib's ``turbo`` map over one range shared by every panel of a
+picture (near = blue, far = red); pixels without a value are black. Sparse laser hits cover a
+single pixel each, so they are drawn dilated to 3x3 pixels to be visible, as the paper does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+from msdpn_core.errors import MsdpnError
+
+if TYPE_CHECKING:
+    from msdpn_bench.sweep import SweepPoint
+
+#: Colour map of every depth picture.
+CMAP = "turbo"
+#: Height of the title strip above the panels of :func:`side_by_side`, pixels.
+TITLE_HEIGHT = 20
+#: Pixels between panels.
+GAP = 4
+
+_STYLE = {"proj-d": ("tab:blue", "o"), "ref-d": ("tab:red", "s"), "rgb": ("tab:gray", "^")}
+
+
+def plot_sweep(points: Sequence[SweepPoint], rmse_path: str | Path, delta_path: str | Path,
+               title: str = "") -> None:
+    """Two PNGs like Fig. 4: RMSE (lower is better) and delta_1 (higher is better) against
+    the keep ratio, one line per input method."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib import pyplot as plt
+
+    units = points[0].rmse_units if points else "m"
+    panels = ((rmse_path, "rmse", f"RMSE [{units}] (lower is better)"),
+              (delta_path, "delta1", "δ1 [%] (higher is better)"))
+    methods = list(dict.fromkeys(p.input_method for p in points))
+    for path, key, label in panels:
+        fig, ax = plt.subplots(figsize=(4.5, 3.4), dpi=120)
+        for method in methods:
+            mine = sorted((p for p in points if p.input_method == method), key=lambda p: p.keep_ratio)
+            colour, marker = _STYLE.get(method, ("black", "x"))
+            ax.plot([100 * p.keep_ratio for p in mine], [getattr(p, key) for p in mine],
+                    color=colour, marker=marker, label=method)
+        decimated = points and points[0].decimate_deg is not None
+        ax.set_xlabel("beams kept after decimation [%]" if decimated else "scan beams kept [%]")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        if title:
+            ax.set_title(title, fontsize=9)
+        fig.tight_layout()
+        fig.savefig(path)
+        plt.close(fig)
+
+
+def depth_range(*depths: np.ndarray | None) -> tuple[float, float]:
+    """``(vmin, vmax)`` metres over the valid (finite, > 0) pixels of the first depth image
+    that has any; ``(0, 1)`` when none has."""
+    for d in depths:
+        if d is None:
+            continue
+        valid = d[np.isfinite(d) & (d > 0)]
+        if valid.size:
+            lo, hi = float(valid.min()), float(valid.max())
+            return lo, hi if hi > lo else lo + 1e-3
+    return 0.0, 1.0
+
+
+def colourise(depth: np.ndarray, vmin: float, vmax: float) -> np.ndarray:
+    """``(H, W)`` metres -> ``(H, W, 3)`` uint8 RGB; no value (0, NaN) is black."""
+    from matplotlib import colormaps
+
+    valid = np.isfinite(depth) & (depth > 0)
+    t = np.clip((np.nan_to_num(depth) - vmin) / (vmax - vmin), 0.0, 1.0)
+    rgb = (colormaps[CMAP](t)[..., :3] * 255).round().astype(np.uint8)
+    rgb[~valid] = 0
+    return rgb
+
+
+def scan_overlay(rgb: np.ndarray, sparse: np.ndarray, vmin: float, vmax: float) -> np.ndarray:
+    """The image darkened, with the projected laser hits coloured by depth and dilated to 3x3.
+
+    Args:
+        rgb: ``(H, W, 3)`` uint8.
+        sparse: ``(H, W)`` metres, 0 = no hit (proj-d).
+    """
+    hits = (np.isfinite(sparse) & (sparse > 0)).astype(np.uint8)
+    # dilate the hits and carry each hit's depth along (the largest depth under the 3x3 window)
+    spread = cv2.dilate(np.where(hits > 0, sparse, 0).astype(np.float32), np.ones((3, 3), np.uint8))
+    mask = cv2.dilate(hits, np.ones((3, 3), np.uint8)) > 0
+    out = (rgb.astype(np.float32) * 0.45).astype(np.uint8)
+    out[mask] = colourise(spread, vmin, vmax)[mask]
+    return out
+
+
+def side_by_side(panels: Sequence[np.ndarray], titles: Sequence[str]) -> np.ndarray:
+    """Panels of one size next to each other, :data:`GAP` white pixels apart, each titled in a
+    :data:`TITLE_HEIGHT` strip above it.
+
+    Returns:
+        ``(TITLE_HEIGHT + H, n W + (n - 1) GAP, 3)`` uint8 RGB.
+    """
+    if not panels or len(panels) != len(titles):
+        raise MsdpnError("side_by_side needs one title per panel and at least one panel")
+    h, w = panels[0].shape[:2]
+    n = len(panels)
+    canvas = np.full((TITLE_HEIGHT + h, n * w + (n - 1) * GAP, 3), 255, np.uint8)
+    for i, (panel, title) in enumerate(zip(panels, titles, strict=True)):
+        left = i * (w + GAP)
+        canvas[TITLE_HEIGHT:, left:left + w] = panel
+        # shrink the title until it fits its panel
+        scale = 0.45
+        while scale > 0.2 and cv2.getTextSize(title, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] > w - 4:
+            scale -= 0.05
+        cv2.putText(canvas, title, (left + 2, TITLE_HEIGHT - 6), cv2.FONT_HERSHEY_SIMPLEX, scale,
+                    (0, 0, 0), 1, cv2.LINE_AA)
+    return canvas
+
+
+def write_rgb_png(path: str | Path, rgb: np.ndarray) -> None:
+    """Write ``(H, W, 3)`` uint8 RGB as a PNG."""
+    if not cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+        raise MsdpnError(f"{path}: could not write the PNG")
