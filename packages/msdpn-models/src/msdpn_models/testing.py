@@ -96,7 +96,8 @@ def check_model(
         torchscript: check ``torch.jit.trace`` at ``sizes[0]`` and the traced model at every size.
         onnx: check ``torch.onnx.export(dynamo=False)`` with dynamic axes, run by onnxruntime
             at every size.
-        rtol, atol: tolerance of the export comparisons (metres).
+        rtol: relative tolerance of the export comparisons.
+        atol: absolute tolerance of the export comparisons, metres.
         seed: seed of the random inputs.
 
     Inputs are rgb ``(B, 3, H, W)`` uniform in [0, 1] and depth ``(B, 1, H, W)`` in metres:
