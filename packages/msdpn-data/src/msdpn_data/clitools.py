@@ -11,7 +11,6 @@ import sys
 from typing import Any
 
 import click
-
 from msdpn_core.errors import MsdpnError
 
 #: Errors a user can cause; everything else is a bug and keeps its traceback.
