@@ -22,6 +22,7 @@ from msdpn_data.store import open_store
 
 sys.path.insert(0, str(Path(__file__).parent))
 import fixtures_rosbag as fr  # noqa: E402
+import resume_check as rc  # noqa: E402
 
 SCENE = fr.Scene(frames=5)
 
@@ -146,11 +147,11 @@ def test_sigkill_then_resume_equals_clean_run(tmp_path: Path) -> None:
     write_rig(src / "rig.yaml", rig(scene))
     write_scene(src / "test" / "long", scene, scans="npy")
     out = tmp_path / "killed.h5"
-    fr.sigkill_then_resume(["convert", "kaist", str(src), "--out", str(out)], out, total=40)
+    rc.sigkill_then_resume(["convert", "kaist", str(src), "--out", str(out)], out, total=40)
     clean = tmp_path / "clean.h5"
     code, text = convert(str(src), "--out", str(clean))
     assert code == 0, text
-    a, b = fr.frames_of(out), fr.frames_of(clean)
+    a, b = rc.frames_of(out), rc.frames_of(clean)
     assert sorted(a) == sorted(b) and len(a) == 40
     for key in a:
         for x, y in zip(a[key], b[key], strict=True):

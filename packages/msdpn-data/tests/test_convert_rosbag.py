@@ -23,6 +23,7 @@ from msdpn_data.store import open_store
 
 sys.path.insert(0, str(Path(__file__).parent))
 import fixtures_rosbag as fr  # noqa: E402
+import resume_check as rc  # noqa: E402
 
 
 def convert(*args: str) -> tuple[int, str]:
@@ -210,13 +211,13 @@ def test_sigkill_then_resume_equals_clean_run(tmp_path: Path) -> None:
     scene = fr.Scene(frames=40, drop_scans_near=(5,))
     src = bag(tmp_path, fmt="ros1", color="png", scene=scene)
     out = tmp_path / "killed.h5"
-    text = fr.sigkill_then_resume(["convert", "rosbag", str(src), "--out", str(out), "--preset", "kaist"],
+    text = rc.sigkill_then_resume(["convert", "rosbag", str(src), "--out", str(out), "--preset", "kaist"],
                                   out, total=39)
     assert "1  no scan within 12.5 ms" in text
     clean = tmp_path / "clean.h5"
     code, text = convert(str(src), "--out", str(clean), "--preset", "kaist")
     assert code == 0, text
-    a, b = fr.frames_of(out), fr.frames_of(clean)
+    a, b = rc.frames_of(out), rc.frames_of(clean)
     assert sorted(a) == sorted(b) and len(a) == 39
     for key in a:
         for x, y in zip(a[key], b[key], strict=True):

@@ -2,12 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import shlex
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import click
@@ -33,6 +28,7 @@ from msdpn_data.store import StoreWriter, open_store
 
 sys.path.insert(0, str(Path(__file__).parent))
 import fixtures_kitti_nclt as fx  # noqa: E402
+import resume_check as rc  # noqa: E402
 
 
 def test_match_nearest_within_tolerance() -> None:
@@ -100,37 +96,15 @@ def test_summary_format_lists_reasons() -> None:
                                        "         2  b", "note"]
 
 
-def _frames(path: Path) -> dict[tuple[str, str], tuple]:
-    return {(f.sequence, f.key): (f.rgb, f.depth, f.scan.ranges, f.timestamp, f.split) for f in open_store(path)}
-
-
 def test_sigkill_mid_conversion_then_rerun_equals_clean_run(tmp_path: Path) -> None:
     src = fx.write_kitti_odometry(tmp_path / "src", {"00": 12, "11": 4})
     out = tmp_path / "killed.h5"
-    cmd = [sys.executable, "-m", "msdpn_data.cli", "convert", "kitti", str(src), "--out", str(out),
-           "--batch-frames", "1", "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    partial = out.with_name(out.name + ".partial")
-    deadline = time.monotonic() + 120
-    while len(list(partial.glob("batch-*.h5"))) < 3 and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.005)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.communicate()
-    assert proc.returncode == -signal.SIGKILL, "the conversion finished before it could be killed"
-    assert not out.exists() and partial.is_dir()
-    # the incomplete store is refused, naming the command that resumes it: run that command
-    with pytest.raises(Exception, match="resume it with: msdpn-data convert kitti") as refused:
-        open_store(out)
-    resume = shlex.split(str(refused.value).split("resume it with: ")[1])
-    rerun = subprocess.run([sys.executable, "-m", "msdpn_data.cli", *resume[1:]], capture_output=True,
-                           text=True, timeout=300)
-    assert rerun.returncode == 0, rerun.stderr
-    resumed = int(rerun.stdout.split("(resumed): ")[1].split()[0])
-    assert resumed >= 3 and f"frames written: {16 - resumed}" in rerun.stdout
+    # the incomplete store is refused, naming the command that resumes it: the check runs that
+    rc.sigkill_then_resume(["convert", "kitti", str(src), "--out", str(out)], out, total=16)
     clean = tmp_path / "clean.h5"
     result = CliRunner().invoke(main, ["convert", "kitti", str(src), "--out", str(clean), "--no-progress"])
     assert result.exit_code == 0, result.output
-    a, b = _frames(out), _frames(clean)
+    a, b = rc.frames_of(out), rc.frames_of(clean)
     assert sorted(a) == sorted(b) and len(a) == 16
     for key in a:
         for x, y in zip(a[key], b[key], strict=True):

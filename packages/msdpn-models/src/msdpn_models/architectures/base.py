@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import abc
+
 import torch
 from torch import nn
 
@@ -13,7 +15,7 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
-class DepthModel(nn.Module):
+class DepthModel(nn.Module, abc.ABC):
     """Base of the built-in models: ``model(rgb, depth=None, **extra) -> (B, 1, H, W)`` metres.
 
     The network sees the ImageNet-normalised RGB, concatenated with the depth image in metres
@@ -121,8 +123,8 @@ class DepthModel(nn.Module):
             raise ValueError(f"depth must be {(b, 1, h, w)} to match rgb, got {tuple(depth.shape)}")
         return torch.cat((x, depth.to(x.dtype)), dim=1)
 
+    @abc.abstractmethod
     def _forward(
         self, x: torch.Tensor, reference: torch.Tensor | None, **extra: torch.Tensor
     ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """The network on ``x`` (B, in_channels, H, W): (B, 1, H, W), optionally with logits."""
-        raise NotImplementedError
