@@ -4,6 +4,8 @@ Targets (issue 2), one core:
 - proj-d + ref-d of a 1081-beam scan at 228x304: under 1 ms;
 - a 120k-point Velodyne cloud projected and z-buffered into 1242x375: under 10 ms.
 
+And a batch of 16 scans in one ``scan_depth_images_batch`` call against 16 single calls.
+
 Measure with ``pytest packages/msdpn-core/benchmarks --benchmark-enable``; in the test suite
 each runs once as a smoke test. Baselines: ``zeros`` (allocating the output images, the floor
 any implementation pays) and, for the z-buffer, ``lexsort`` (the previous implementation).
@@ -14,12 +16,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from msdpn_core.camera import PinholeCamera
+from msdpn_core.dropout import random_beam_dropout
 from msdpn_core.projection import ProjectedPoints, depth_image, project_points, projected_depth
 from msdpn_core.reference import (
     _reference_depth_general,
     _segments,
     reference_depth,
     scan_depth_images,
+    scan_depth_images_batch,
 )
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform, rotation_from_rpy
@@ -101,6 +105,30 @@ def test_scan_depth_images(benchmark):
     proj, ref = benchmark(lambda: scan_depth_images(scan, camera, laser_to_camera))
     np.testing.assert_array_equal(proj, projected_depth(scan, camera, laser_to_camera))
     np.testing.assert_array_equal(ref, reference_depth(scan, camera, laser_to_camera))
+
+
+def _dropped_scans(n: int) -> list[LaserScan]:
+    """``n`` indoor scans, each with its own half of the beams dropped, as a view's batch."""
+    scan = _indoor_scan()
+    return [random_beam_dropout(scan, 0.5, (0, k)) for k in range(n)]
+
+
+@pytest.mark.benchmark(group="proj-d + ref-d of a batch of 16 scans, 228x304")
+def test_scan_depth_images_batch(benchmark):
+    """One batched call for 16 scans (what a view's ``__getitems__`` makes)."""
+    scans, (camera, laser_to_camera) = _dropped_scans(16), _kaist_rig()
+    proj, ref = benchmark(lambda: scan_depth_images_batch(scans, camera, laser_to_camera))
+    assert proj.shape == ref.shape == (16, 228, 304)
+
+
+@pytest.mark.benchmark(group="proj-d + ref-d of a batch of 16 scans, 228x304")
+def test_scan_depth_images_batch_baseline_one_by_one(benchmark):
+    """The baseline: 16 single-scan calls."""
+    scans, (camera, laser_to_camera) = _dropped_scans(16), _kaist_rig()
+    images = benchmark(lambda: [scan_depth_images(s, camera, laser_to_camera) for s in scans])
+    proj, ref = scan_depth_images_batch(scans, camera, laser_to_camera)
+    np.testing.assert_array_equal(proj, np.stack([p for p, _ in images]))
+    np.testing.assert_array_equal(ref, np.stack([r for _, r in images]))
 
 
 @pytest.mark.benchmark(group="proj-d + ref-d, 1081 beams, 228x304")

@@ -59,7 +59,7 @@ def test_keep_ratio_outside_unit_interval_is_rejected(keep_ratio):
         random_beam_dropout(_hokuyo(), keep_ratio, seed=0)
 
 
-@pytest.mark.parametrize("seed", [-1, 1.5, "1", True])
+@pytest.mark.parametrize("seed", [-1, 1.5, "1", True, (), (3, -1), (2, 1.5)])
 def test_bad_seed_is_rejected(seed):
     with pytest.raises(GeometryError):
         random_beam_dropout(_hokuyo(), 0.5, seed=seed)
@@ -94,3 +94,11 @@ def test_decimate_keeps_the_sign_of_a_negative_increment():
 def test_decimate_rejects_finer_or_invalid_targets(target):
     with pytest.raises(GeometryError):
         decimate_scan(_hokuyo(), target)
+
+
+def test_a_sequence_seed_is_entropy_and_one_integer_seeds_as_itself():
+    scan = _hokuyo()
+    assert np.array_equal(random_beam_dropout(scan, 0.4, (5,)).valid, random_beam_dropout(scan, 0.4, 5).valid)
+    a, b = random_beam_dropout(scan, 0.4, (0, 17)), random_beam_dropout(scan, 0.4, [0, 17])
+    assert np.array_equal(a.valid, b.valid)
+    assert not np.array_equal(a.valid, random_beam_dropout(scan, 0.4, (0, 18)).valid)

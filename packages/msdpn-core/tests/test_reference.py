@@ -2,13 +2,14 @@ import numpy as np
 import pytest
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.errors import GeometryError
-from msdpn_core.projection import projected_depth
+from msdpn_core.projection import projected_depth, projected_depth_batch
 from msdpn_core.reference import (
     _reference_depth_general,
     _reference_depth_strips,
     _segments,
     reference_depth,
     scan_depth_images,
+    scan_depth_images_batch,
 )
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform, rotation_from_rpy
@@ -276,3 +277,46 @@ def test_scan_depth_images_is_proj_d_and_ref_d(level_rig, tilted):
     assert np.count_nonzero(proj) > 20 and np.count_nonzero(ref) > ref.size // 3
     with pytest.raises(GeometryError):
         scan_depth_images(scan, camera, laser_to_camera, max_gap=0.0)
+
+
+def _random_scans(rng: np.random.Generator, n: int) -> list[LaserScan]:
+    """Scans of two beam layouts, one with no valid beam, one with beams behind the camera."""
+    scans = []
+    for k in range(n):
+        angles = np.linspace(-70.0, 70.0, 281) if k % 3 else np.linspace(-100.0, 100.0, 201)
+        ranges = np.clip(3.0 + np.cumsum(rng.normal(0, 0.15, angles.size)), 0.5, None)
+        ranges[rng.random(angles.size) < 0.15] = np.nan
+        scans.append(_scan(angles, ranges))
+    scans.append(_scan(np.linspace(-70.0, 70.0, 281), np.full(281, np.nan)))
+    return scans
+
+
+@pytest.mark.parametrize("rig", ["level", "turned", "tilted"])
+def test_a_batch_equals_its_scans_one_by_one(level_rig, rig):
+    """Per column (level), per row (turned about the optical axis) and per pixel (tilted): each
+    scan of a batch, mixed layouts included, gets bit-for-bit what it gets alone."""
+    camera, laser_to_camera = level_rig
+    if rig == "turned":
+        c, s = np.cos(0.3), np.sin(0.3)
+        turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        laser_to_camera = RigidTransform(turn @ laser_to_camera.rotation, laser_to_camera.translation)
+    elif rig == "tilted":
+        tilt = rotation_from_rpy(*np.deg2rad([2.0, 6.0, 1.0]))
+        laser_to_camera = RigidTransform(laser_to_camera.rotation @ tilt, laser_to_camera.translation)
+    scans = _random_scans(np.random.default_rng(8), 7)
+    proj, ref = scan_depth_images_batch(scans, camera, laser_to_camera, max_gap=0.4)
+    assert proj.shape == ref.shape == (len(scans), *camera.size)
+    assert proj.dtype == ref.dtype == np.float32
+    for k, scan in enumerate(scans):
+        one_proj, one_ref = scan_depth_images(scan, camera, laser_to_camera, max_gap=0.4)
+        np.testing.assert_array_equal(proj[k], one_proj)
+        np.testing.assert_array_equal(ref[k], one_ref)
+    np.testing.assert_array_equal(proj, projected_depth_batch(scans, camera, laser_to_camera))
+    assert np.count_nonzero(ref[:-1]) > ref[:-1].size // 3 and not ref[-1].any() and not proj[-1].any()
+    np.testing.assert_allclose(ref[1], _brute_force(scans[1], camera, laser_to_camera, (0, 0, -1), 0.4), rtol=1e-5)
+
+
+def test_an_empty_batch_gives_empty_images(level_rig):
+    camera, laser_to_camera = level_rig
+    proj, ref = scan_depth_images_batch([], camera, laser_to_camera)
+    assert proj.shape == ref.shape == (0, *camera.size)

@@ -15,8 +15,9 @@ from msdpn_core.projection import (
     project_points,
     project_scan,
     projected_depth,
+    projected_depth_batch,
 )
-from msdpn_core.reference import reference_depth, scan_depth_images
+from msdpn_core.reference import reference_depth, scan_depth_images, scan_depth_images_batch
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
@@ -38,9 +39,11 @@ __all__ = [
     "project_points",
     "project_scan",
     "projected_depth",
+    "projected_depth_batch",
     "random_beam_dropout",
     "read_rig",
     "reference_depth",
     "scan_depth_images",
+    "scan_depth_images_batch",
     "write_rig",
 ]

@@ -7,13 +7,15 @@ keeps the PCG64 stream. See docs/concepts/dropout.md.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from msdpn_core.errors import GeometryError
 from msdpn_core.scan import LaserScan
 
 
-def random_beam_dropout(scan: LaserScan, keep_ratio: float, seed: int) -> LaserScan:
+def random_beam_dropout(scan: LaserScan, keep_ratio: float, seed: int | Sequence[int]) -> LaserScan:
     """Keep a random subset of the valid beams; the dropped ones become NaN.
 
     Exactly ``round(keep_ratio * n_valid)`` valid beams are kept (Python's ``round``: halves go
@@ -23,20 +25,24 @@ def random_beam_dropout(scan: LaserScan, keep_ratio: float, seed: int) -> LaserS
     Args:
         scan: the scan.
         keep_ratio: fraction of valid beams to keep, in ``[0, 1]``.
-        seed: non-negative integer seed.
+        seed: a non-negative integer, or a sequence of them (``numpy.random.SeedSequence``
+            entropy, e.g. ``(view seed, frame index)``).
 
     Returns:
         A new scan with the same geometry.
     """
     if not (0.0 <= keep_ratio <= 1.0):
         raise GeometryError(f"keep_ratio must be in [0, 1], got {keep_ratio}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise GeometryError(f"seed must be a non-negative integer, got {seed!r}")
+    entropy = [seed] if isinstance(seed, (int, np.integer)) else seed
+    if not isinstance(entropy, (list, tuple)) or not entropy or not all(
+        isinstance(e, (int, np.integer)) and not isinstance(e, bool) and e >= 0 for e in entropy
+    ):
+        raise GeometryError(f"seed must be a non-negative integer or a sequence of them, got {seed!r}")
     valid = np.flatnonzero(scan.valid)
     n_keep = round(keep_ratio * valid.size)
     if n_keep == valid.size:
         return scan
-    rng = np.random.default_rng(int(seed))
+    rng = np.random.default_rng([int(e) for e in entropy])  # [seed] seeds as seed does
     dropped = rng.permutation(valid)[n_keep:]
     ranges = scan.ranges.copy()
     ranges[dropped] = np.nan

@@ -7,12 +7,13 @@ image are dropped, and where several land on one pixel the nearest is kept (a z-
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from msdpn_core.camera import PinholeCamera
-from msdpn_core.scan import LaserScan
+from msdpn_core.scan import LaserScan, beam_directions, valid_ranges
 from msdpn_core.transform import RigidTransform
 
 
@@ -50,7 +51,17 @@ def project_points(
         The surviving hits, one per pixel (the nearest), ordered by flat pixel index.
     """
     p = np.asarray(points_camera, dtype=np.float64).reshape(-1, 3)
-    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    idx, u, v = _pixels(p[:, 0], p[:, 1], p[:, 2], camera, min_depth)
+    zf = p[idx, 2]
+    keep = _nearest_per_pixel(v * camera.width + u, zf)
+    return ProjectedPoints(u[keep], v[keep], zf[keep].astype(np.float32), idx[keep])
+
+
+def _pixels(
+    x: np.ndarray, y: np.ndarray, z: np.ndarray, camera: PinholeCamera, min_depth: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points ``(M,)`` float64 ``x, y, z`` (camera frame) that land in the image: their
+    positions ``idx`` and int64 pixel columns ``u`` and rows ``v``."""
     # Whole-array arithmetic in place, then one compaction: fresh large temporaries (page
     # faults) and compacting the front points first both cost more than the arithmetic.
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -67,10 +78,7 @@ def project_points(
         keep = (z > min_depth) & (z < np.inf) & (u >= 0) & (u < camera.width)
         keep &= (v >= 0) & (v < camera.height)
     idx = np.flatnonzero(keep)  # comparisons with nan are False: non-finite points drop out
-    u, v, zf = u[idx].astype(np.int64), v[idx].astype(np.int64), z[idx]
-    flat = v * camera.width + u
-    keep = _nearest_per_pixel(flat, zf)
-    return ProjectedPoints(u[keep], v[keep], zf[keep].astype(np.float32), idx[keep])
+    return idx, u[idx].astype(np.int64), v[idx].astype(np.int64)
 
 
 def _nearest_per_pixel(flat: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -103,30 +111,102 @@ def depth_image(hits: ProjectedPoints, camera: PinholeCamera) -> np.ndarray:
     return img
 
 
+@dataclass(frozen=True, eq=False)
+class ScanStack:
+    """Scans with one beam layout as ``(B, N)`` arrays, their beams mapped into a camera frame.
+
+    Attributes:
+        members: ``(B,)`` int64 positions of these scans in the sequence they came from.
+        ranges: ``(B, N)`` float32 metres.
+        valid: ``(B, N)`` bool, each scan's :attr:`LaserScan.valid`.
+        x, y, z: ``(B, N)`` float64 camera-frame coordinates of each beam's point, metres; nan
+            where the beam is invalid.
+    """
+
+    members: np.ndarray
+    ranges: np.ndarray
+    valid: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+
+
+def stack_scans(scans: Sequence[LaserScan], laser_to_camera: RigidTransform) -> list[ScanStack]:
+    """Group ``scans`` by beam layout (count, angles, range limits) and map each group's beams
+    into the camera frame with whole-stack arithmetic: the batch functions' common first step.
+
+    The map is written out per coordinate (``x_c = R00 x + R01 y + t0``, the laser's z being 0),
+    not as a matrix product, so that a scan's points are bit-for-bit the same whether it is
+    mapped alone or in a stack of any size.
+    """
+    groups: dict[tuple[int, float, float, float, float], list[int]] = {}
+    for k, s in enumerate(scans):
+        layout = (s.ranges.size, s.angle_min, s.angle_increment, s.range_min, s.range_max)
+        groups.setdefault(layout, []).append(k)
+    rot, t = laser_to_camera.rotation, laser_to_camera.translation
+    stacks = []
+    for (n, angle_min, increment, range_min, range_max), members in groups.items():
+        ranges = np.stack([scans[k].ranges for k in members])
+        valid = valid_ranges(ranges, range_min, range_max)
+        cos, sin = beam_directions(angle_min, increment, n)
+        r = np.where(valid, ranges, np.nan).astype(np.float64)
+        xl, yl = r * cos, r * sin
+        x, y, z = (xl * rot[j, 0] + yl * rot[j, 1] + t[j] for j in range(3))
+        stacks.append(ScanStack(np.array(members, dtype=np.int64), ranges, valid, x, y, z))
+    return stacks
+
+
+def stack_hits(
+    stack: ScanStack, camera: PinholeCamera
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The beams of a stack that hit the image, z-buffered per scan.
+
+    Returns:
+        ``(b, beam, u, v, depth)``, ``(M,)`` each: the scan's position in the stack, the beam
+        number, the pixel column and row (int64), and the depth (float64 metres); one hit per
+        pixel of each scan (the nearest; among equals the lowest beam), ordered by scan, then
+        pixel.
+    """
+    # Flat (scan, beam) positions: 2-D np.nonzero costs ten times flatnonzero here.
+    flat = np.flatnonzero(stack.valid)
+    z = stack.z.ravel()[flat]
+    idx, u, v = _pixels(stack.x.ravel()[flat], stack.y.ravel()[flat], z, camera, 1e-6)
+    b, beam = np.divmod(flat[idx], stack.valid.shape[1])
+    z = z[idx]
+    keep = _nearest_per_pixel((b * camera.height + v) * camera.width + u, z)
+    return b[keep], beam[keep], u[keep], v[keep], z[keep]
+
+
+def rasterise_stack(stack: ScanStack, camera: PinholeCamera, out: np.ndarray) -> None:
+    """Write the ``proj-d`` of each scan of ``stack`` into ``out[stack.members]``; ``out`` is
+    ``(B, H, W)`` float32 and must be 0 where nothing lands."""
+    b, _, u, v, z = stack_hits(stack, camera)
+    out[stack.members[b], v, u] = z
+
+
 def project_scan(
     scan: LaserScan, camera: PinholeCamera, laser_to_camera: RigidTransform
 ) -> ProjectedPoints:
     """Project a scan's valid beams into the image; ``index`` refers to beam numbers."""
-    return project_beams(laser_to_camera.apply(scan.points(keep_invalid=True)), scan.valid, camera)
-
-
-def project_beams(
-    points_camera: np.ndarray, valid: np.ndarray, camera: PinholeCamera
-) -> ProjectedPoints:
-    """Project the ``valid`` rows of a scan's camera-frame points; ``index`` refers to rows.
-
-    Args:
-        points_camera: ``(N, 3)`` one point per beam in the camera frame, metres.
-        valid: ``(N,)`` bool, the beams with a return (``LaserScan.valid``).
-        camera: intrinsics and image size.
-    """
-    beams = np.flatnonzero(valid)
-    hits = project_points(points_camera[beams], camera)
-    return ProjectedPoints(hits.u, hits.v, hits.depth, beams[hits.index])
+    (stack,) = stack_scans([scan], laser_to_camera)
+    _, beam, u, v, z = stack_hits(stack, camera)
+    return ProjectedPoints(u, v, z.astype(np.float32), beam)
 
 
 def projected_depth(
     scan: LaserScan, camera: PinholeCamera, laser_to_camera: RigidTransform
 ) -> np.ndarray:
     """The ``proj-d`` input: the scan's sparse depth image, ``(H, W)`` float32 metres, 0 = none."""
-    return depth_image(project_scan(scan, camera, laser_to_camera), camera)
+    return projected_depth_batch([scan], camera, laser_to_camera)[0]
+
+
+def projected_depth_batch(
+    scans: Sequence[LaserScan], camera: PinholeCamera, laser_to_camera: RigidTransform
+) -> np.ndarray:
+    """``proj-d`` of several scans seen through one camera: ``(B, H, W)`` float32 metres, equal
+    to stacking :func:`projected_depth` of each, computed in whole-batch numpy calls (a loader's
+    per-call overhead, not the arithmetic, dominates a single 2D scan)."""
+    out = np.zeros((len(scans), *camera.size), dtype=np.float32)
+    for stack in stack_scans(scans, laser_to_camera):
+        rasterise_stack(stack, camera, out)
+    return out

@@ -23,18 +23,24 @@ columns. When gravity is parallel to the image plane but turned (what rotation a
 augmentation make of a level rig) or K has skew, ``theta`` is monotone along each row, and a
 per-row count replaces the sort (:func:`_reference_depth_strips`). The general path handles any
 gravity and skew and caches its pixel order per camera; the tests check all paths agree.
+
+Batches (:func:`scan_depth_images_batch`): the scans of one camera are stacked
+(:func:`msdpn_core.projection.stack_scans`); on the per-column path every scan's segments meet
+the same column rays, so one binary search and one scatter-min serve the whole batch, each scan
+writing to its own block of columns.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
 
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.errors import GeometryError
-from msdpn_core.projection import depth_image, project_beams
+from msdpn_core.projection import ScanStack, rasterise_stack, stack_scans
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
@@ -66,9 +72,7 @@ def reference_depth(
     Returns:
         ``(H, W)`` float32 depth (camera z) in metres, 0 where no strip is hit.
     """
-    g_cam = _gravity_in_camera(gravity, laser_to_camera, max_gap)
-    points = laser_to_camera.apply(scan.points(keep_invalid=True))
-    return _reference_depth(camera, g_cam, _segments_of(points, scan.valid, scan.ranges, max_gap))
+    return _depth_images([scan], camera, laser_to_camera, gravity, max_gap, with_proj=False)[1][0]
 
 
 def scan_depth_images(
@@ -87,11 +91,52 @@ def scan_depth_images(
     Returns:
         ``(proj_d, ref_d)``: two ``(H, W)`` float32 images, metres, 0 = no value.
     """
+    proj, ref = scan_depth_images_batch(
+        [scan], camera, laser_to_camera, gravity=gravity, max_gap=max_gap
+    )
+    return proj[0], ref[0]
+
+
+def scan_depth_images_batch(
+    scans: Sequence[LaserScan],
+    camera: PinholeCamera,
+    laser_to_camera: RigidTransform,
+    *,
+    gravity: np.ndarray | None = None,
+    max_gap: float = 0.3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`scan_depth_images` of several scans seen through one camera, at once.
+
+    Equal to stacking the single-scan results; the work is done in whole-batch numpy calls,
+    because for a 2D scan the per-call overhead, not the arithmetic, dominates (a loader's batch
+    of 16 costs about a third of 16 single calls).
+
+    Returns:
+        ``(proj_d, ref_d)``: two ``(B, H, W)`` float32 arrays, metres, 0 = no value.
+    """
+    proj, ref = _depth_images(scans, camera, laser_to_camera, gravity, max_gap, with_proj=True)
+    assert proj is not None
+    return proj, ref
+
+
+def _depth_images(
+    scans: Sequence[LaserScan],
+    camera: PinholeCamera,
+    laser_to_camera: RigidTransform,
+    gravity: np.ndarray | None,
+    max_gap: float,
+    *,
+    with_proj: bool,
+) -> tuple[np.ndarray | None, np.ndarray]:
     g_cam = _gravity_in_camera(gravity, laser_to_camera, max_gap)
-    points = laser_to_camera.apply(scan.points(keep_invalid=True))
-    valid = scan.valid
-    proj = depth_image(project_beams(points, valid, camera), camera)
-    return proj, _reference_depth(camera, g_cam, _segments_of(points, valid, scan.ranges, max_gap))
+    shape = (len(scans), *camera.size)
+    proj = np.zeros(shape, dtype=np.float32) if with_proj else None
+    ref = np.empty(shape, dtype=np.float32)
+    for stack in stack_scans(scans, laser_to_camera):
+        if proj is not None:
+            rasterise_stack(stack, camera, proj)
+        _reference_depths(stack, camera, g_cam, max_gap, ref)
+    return proj, ref
 
 
 def _gravity_in_camera(
@@ -103,20 +148,27 @@ def _gravity_in_camera(
     return laser_to_camera.apply_direction(_unit(gravity))
 
 
-def _reference_depth(
-    camera: PinholeCamera, g_cam: np.ndarray, segments: tuple[np.ndarray, np.ndarray]
-) -> np.ndarray:
-    """``ref-d`` of camera-frame segments: per column, per row or per pixel (module docstring)."""
+def _reference_depths(
+    stack: ScanStack, camera: PinholeCamera, g_cam: np.ndarray, max_gap: float, out: np.ndarray
+) -> None:
+    """Write ``ref-d`` of each scan of ``stack`` into ``out[stack.members]``: per column (all
+    scans in one pass), per row or per pixel (module docstring)."""
+    b, a, e = _stack_segments(stack, max_gap)
     gx, gy, gz = (float(x) for x in g_cam)  # Python floats: numpy costs more on 3-vectors
     level = camera.skew == 0 and max(abs(gx), abs(abs(gy) - 1.0), abs(gz)) < _LEVEL_TOL
-    if not level:
-        if abs(gz) < _LEVEL_TOL and abs(gy) >= _STRIP_MIN_GY:
-            return _reference_depth_strips(camera, g_cam, segments)
-        return _reference_depth_general(camera, g_cam, segments)
-    # e_a = camera x, e_b = camera z: a column's ray is (x_n, 0, 1) in the plane.
-    a, b = segments[0][:, ::2], segments[1][:, ::2]
-    cols = _min_depth(*_column_rays(camera), a, b)
-    return np.ascontiguousarray(np.broadcast_to(cols, camera.size))
+    if level:
+        # e_a = camera x, e_b = camera z: a column's ray is (x_n, 0, 1) in the plane.
+        n = stack.members.size
+        cols = _min_depth(*_column_rays(camera), a[:, ::2], e[:, ::2], group=b, groups=n)
+        out[stack.members] = cols.reshape(n, 1, camera.width)
+        return
+    strips = abs(gz) < _LEVEL_TOL and abs(gy) >= _STRIP_MIN_GY
+    for k, member in enumerate(stack.members):
+        seg = (a[b == k], e[b == k])
+        if strips:
+            out[member] = _reference_depth_strips(camera, g_cam, seg)
+        else:
+            out[member] = _reference_depth_general(camera, g_cam, seg)
 
 
 @lru_cache(maxsize=8)
@@ -146,7 +198,7 @@ def _reference_depth_strips(
     e_a = np.array([gy, -gx, 0.0])  # g x e_b with e_b = (0, 0, 1)
     a = np.stack([segments[0] @ e_a, segments[0][:, 2]], axis=1)
     b = np.stack([segments[1] @ e_a, segments[1][:, 2]], axis=1)
-    seg, lo, hi, num, e = _intervals(a, b)
+    seg, lo, hi, num, e, _ = _intervals(a, b)
     height, width = camera.size
     y = (np.arange(height, dtype=np.float64) - camera.cy) / camera.fy
     slope = gy / camera.fx  # A, bounded away from 0: every row crosses the cells
@@ -227,21 +279,23 @@ def _unit(gravity: np.ndarray | None) -> np.ndarray:
 def _segments(
     scan: LaserScan, laser_to_camera: RigidTransform, max_gap: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Segment end points ``(S, 3)``, ``(S, 3)`` in the camera frame, metres."""
-    points = laser_to_camera.apply(scan.points(keep_invalid=True))
-    return _segments_of(points, scan.valid, scan.ranges, max_gap)
+    """Segment end points ``(S, 3)``, ``(S, 3)`` of one scan in the camera frame, metres."""
+    (stack,) = stack_scans([scan], laser_to_camera)
+    return _stack_segments(stack, max_gap)[1:]
 
 
-def _segments_of(
-    points: np.ndarray, valid: np.ndarray, r: np.ndarray, max_gap: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """The segments joining a scan's beams, from their ``(N, 3)`` camera-frame ``points``,
-    ``(N,)`` ``valid`` flags and ``(N,)`` ranges ``r``."""
-    join = valid[:-1] & valid[1:]
+def _stack_segments(stack: ScanStack, max_gap: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The segments joining consecutive valid beams of each scan whose ranges differ by less
+    than ``max_gap``: the scan of each ``(S,)`` (position in the stack) and the end points
+    ``(S, 3)``, ``(S, 3)`` in the camera frame, metres."""
+    join = stack.valid[:, :-1] & stack.valid[:, 1:]
     with np.errstate(invalid="ignore"):
-        join &= np.abs(r[1:] - r[:-1]) < max_gap
-    i = np.flatnonzero(join)
-    return points[i], points[i + 1]
+        join &= np.abs(np.diff(stack.ranges, axis=1)) < max_gap
+    n = stack.valid.shape[1]
+    b, i = np.divmod(np.flatnonzero(join), n - 1)
+    start = b * n + i  # flat position of each segment's first beam
+    xyz = [c.ravel() for c in (stack.x, stack.y, stack.z)]
+    return b, np.stack([c[start] for c in xyz], 1), np.stack([c[start + 1] for c in xyz], 1)
 
 
 @lru_cache(maxsize=4)  # ~32 bytes per pixel each
@@ -280,6 +334,8 @@ def _min_depth(
     db: np.ndarray,
     a: np.ndarray,
     b: np.ndarray,
+    group: np.ndarray | None = None,
+    groups: int = 1,
 ) -> np.ndarray:
     """Nearest strip depth for rays sorted by ``theta``; float32, 0 = no hit.
 
@@ -287,14 +343,20 @@ def _min_depth(
         theta: ``(M,)`` increasing ray angles about the gravity axis.
         da, db: ``(M,)`` ray components in the plane basis (ray scaled to unit camera z).
         a, b: ``(S, 2)`` segment ends in the same plane basis, metres.
+        group, groups: several scans seen by the same rays at once: ``group`` ``(S,)`` is the
+            scan of each segment, in ``range(groups)``; the result is ``(groups * M,)``, scan
+            ``g``'s rays at ``g * M`` on.
     """
-    seg, lo, hi, num, e = _intervals(a, b)
+    seg, lo, hi, num, e, kept = _intervals(a, b)
     k0 = np.searchsorted(theta, lo, side="left")
     k1 = np.searchsorted(theta, hi, side="right")
     k, s = _expand(k0, np.maximum(k1 - k0, 0))
     s = seg[s]
-    best = np.full(theta.size, np.inf)
-    _scatter_nearest(best, k, num[s] / (da[k] * e[s, 1] - db[k] * e[s, 0]))
+    depth = num[s] / (da[k] * e[s, 1] - db[k] * e[s, 0])
+    if group is not None:
+        k = k + theta.size * group[kept][s]
+    best = np.full(groups * theta.size, np.inf)
+    _scatter_nearest(best, k, depth)
     return best.astype(np.float32)
 
 
@@ -308,15 +370,16 @@ def _intervals(
 
     Returns:
         ``seg`` ``(P,)`` (the segment of each interval), ``lo``, ``hi`` ``(P,)`` radians within
-        ``[-pi, pi]``, and for the kept segments ``num`` ``(S',)`` (``cross(a, e)``) and their
-        directions ``e`` ``(S', 2)``; ``seg`` indexes the latter two.
+        ``[-pi, pi]``, and for the kept segments ``num`` ``(S',)`` (``cross(a, e)``), their
+        directions ``e`` ``(S', 2)`` and their positions ``kept`` ``(S',)`` among the inputs;
+        ``seg`` indexes the latter three.
     """
     e = b - a
     num = a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0]
     # A segment whose line passes through the axis is seen edge-on; one parallel to gravity
     # collapses to a point. Neither covers any area of the image.
-    ok = (np.abs(num) > 1e-12) & (np.hypot(e[:, 0], e[:, 1]) > 1e-12)
-    a, e, num = a[ok], e[ok], num[ok]
+    kept = np.flatnonzero((np.abs(num) > 1e-12) & (np.hypot(e[:, 0], e[:, 1]) > 1e-12))
+    a, e, num = a[kept], e[kept], num[kept]
     th_a = np.arctan2(a[:, 0], a[:, 1])
     end = a + e
     span = np.remainder(np.arctan2(end[:, 0], end[:, 1]) - th_a + np.pi, 2 * np.pi) - np.pi
@@ -326,7 +389,7 @@ def _intervals(
     wrap_hi, wrap_lo = hi > np.pi, lo < -np.pi
     seg = np.arange(lo.size)
     if not (wrap_hi.any() or wrap_lo.any()):  # the usual case: a scan in front of the camera
-        return seg, lo, hi, num, e
+        return seg, lo, hi, num, e, kept
     seg = np.concatenate([seg, seg[wrap_hi], seg[wrap_lo]])
     lo = np.concatenate(
         [np.maximum(lo, -np.pi), np.full(wrap_hi.sum(), -np.pi), lo[wrap_lo] + 2 * np.pi]
@@ -334,7 +397,7 @@ def _intervals(
     hi = np.concatenate(
         [np.minimum(hi, np.pi), hi[wrap_hi] - 2 * np.pi, np.full(wrap_lo.sum(), np.pi)]
     )
-    return seg, lo, hi, num, e
+    return seg, lo, hi, num, e, kept
 
 
 def _expand(start: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

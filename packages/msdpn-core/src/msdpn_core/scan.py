@@ -80,9 +80,7 @@ class LaserScan:
     def valid(self) -> np.ndarray:
         """``(N,)`` bool, read-only: the beams with a usable return. Computed once: projection,
         ``ref-d`` and dropout all ask for it."""
-        r = self.ranges
-        with np.errstate(invalid="ignore"):
-            valid = np.isfinite(r) & (r > 0) & (r >= self.range_min) & (r < self.range_max)
+        valid = valid_ranges(self.ranges, self.range_min, self.range_max)
         valid.setflags(write=False)
         return valid
 
@@ -95,7 +93,7 @@ class LaserScan:
         Returns:
             ``(M, 3)`` float64 points in metres: only valid beams (``M <= N``), or all beams.
         """
-        cos, sin = _beam_directions(self.angle_min, self.angle_increment, self.ranges.size)
+        cos, sin = beam_directions(self.angle_min, self.angle_increment, self.ranges.size)
         valid = self.valid
         r = np.where(valid, self.ranges, np.nan).astype(np.float64)
         pts = np.empty((r.size, 3))
@@ -138,8 +136,15 @@ class LaserScan:
         )
 
 
+def valid_ranges(ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
+    """``ranges`` (any shape) -> bool of the same shape: finite, positive and within
+    ``[range_min, range_max)``, i.e. :attr:`LaserScan.valid` for a scan or a stack of scans."""
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(ranges) & (ranges > 0) & (ranges >= range_min) & (ranges < range_max)
+
+
 @lru_cache(maxsize=8)
-def _beam_directions(angle_min: float, angle_increment: float, n: int) -> tuple[np.ndarray, ...]:
+def beam_directions(angle_min: float, angle_increment: float, n: int) -> tuple[np.ndarray, ...]:
     """``cos`` and ``sin`` of the ``n`` beam angles, ``(n,)`` each, read-only. Cached: a sensor's
     beam layout is the same in every scan it takes."""
     a = angle_min + np.arange(n) * angle_increment
