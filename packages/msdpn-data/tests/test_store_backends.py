@@ -73,3 +73,37 @@ def test_zarr_fast_frame_reads_match_zarr_itself(tmp_path: Path) -> None:
         np.testing.assert_array_equal(d["rgb"], root["sequences/seq-0/rgb"][i])
         np.testing.assert_array_equal(d["depth_mm"], root["sequences/seq-0/depth"][i])
     assert store._reader()._fast["sequences/seq-0/rgb"] is not None  # the fast path was taken
+
+
+@pytest.mark.parametrize("backend", ["hdf5", "zarr"])
+def test_each_chunk_keeps_the_smaller_of_shuffled_and_plain(tmp_path: Path, backend: str) -> None:
+    """Sparse depth (a projected LiDAR) is stored unshuffled, dense depth shuffled; both read
+    back exactly through msdpn and (zarr) through zarr itself."""
+    from msdpn_data.store import StoreWriter
+    from msdpn_data.store.backends import compress_frame
+    from msdpn_data.store.testing import rig, wall_scan
+
+    rng = np.random.default_rng(0)
+    v, u = np.mgrid[0:60, 0:80]
+    dense = (2.0 + 0.01 * u + 0.02 * v + rng.normal(0, 0.004, u.shape)).astype(np.float32)  # sensor noise
+    sparse = np.where(rng.random((60, 80)) < 0.05, dense, 0).astype(np.float32)
+    shuffle_flag = 0x01  # bit 0 of Blosc's flags byte: byte shuffle
+    assert compress_frame(np.round(dense * 1000).astype(np.uint16))[2] & shuffle_flag
+    assert not compress_frame(np.round(sparse * 1000).astype(np.uint16))[2] & shuffle_flag
+    path = tmp_path / ("s.zarr" if backend == "zarr" else "s.h5")
+    camera, laser_to_camera = rig((60, 80))
+    with StoreWriter.open(path, dataset="t", depth_units="m", depth_range=(0.1, 20.0), command="t",
+                          options={}) as w:
+        w.add_sequence("s", camera=camera, laser_to_camera=laser_to_camera, provenance={})
+        for k, depth in enumerate((dense, sparse)):
+            w.add_frame("s", key=str(k), rgb=np.zeros((60, 80, 3), np.uint8), depth=depth,
+                        scan=wall_scan(3.0), timestamp=float(k), split="train")
+    store = open_store(path)
+    for k, depth in enumerate((dense, sparse)):
+        np.testing.assert_array_equal(store[k].depth, np.round(depth * 1000) / np.float32(1000))
+    if backend == "zarr":
+        import zarr
+
+        root = zarr.open_group(str(path), mode="r")
+        for k in range(2):
+            np.testing.assert_array_equal(root["sequences/s/depth"][k], store.read(k, ("depth_mm",))["depth_mm"])

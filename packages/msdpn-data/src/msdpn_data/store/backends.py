@@ -3,11 +3,13 @@
 Both hold the same tree: root attributes, and one group per sequence under ``sequences/`` with
 the arrays of :mod:`msdpn_data.store.schema`. Attributes are JSON values: zarr keeps them
 natively, HDF5 keeps each as a JSON text attribute. Frame arrays are chunked one frame per chunk
-and compressed with Blosc/LZ4 + byte shuffle in both backends (numcodecs, which zarr depends
-on). In HDF5 that is the registered Blosc filter (id 32001, readable elsewhere with hdf5plugin),
-written and read as raw chunks (``write_direct_chunk``/``read_direct_chunk``) because h5py's
-own LZF decodes at about 150 MB/s here, too slow for the loader. Single-frame reads bypass
-zarr's per-call overhead (about 1 ms) the same way. Metadata arrays are one chunk each.
+and compressed with Blosc/LZ4 in both backends (numcodecs, which zarr depends on), each chunk
+with or without byte shuffle, whichever is smaller (:func:`compress_frame`). In HDF5 that is the
+registered Blosc filter (id 32001, readable elsewhere with hdf5plugin), written and read as raw
+chunks (``write_direct_chunk``/``read_direct_chunk``) because h5py's own LZF decodes at about
+150 MB/s here, too slow for the loader. In zarr the frame chunks are written and read as chunk
+files directly, which also bypasses zarr's per-call overhead (about 1 ms). Metadata arrays are
+one chunk each.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import Any, Protocol
 
 import h5py
 import numpy as np
+from numcodecs import blosc
 
 from msdpn_data.store.errors import StoreError
 
@@ -73,10 +76,15 @@ _CNAME, _CLEVEL, _SHUFFLE, _LZ4_CODE = b"lz4", 5, 1, 1
 
 
 def compress_frame(frame: np.ndarray) -> bytes:
-    """One frame's chunk: Blosc/LZ4 with byte shuffle over the C-order bytes."""
-    from numcodecs import blosc
-
-    return blosc.compress(np.ascontiguousarray(frame), _CNAME, _CLEVEL, _SHUFFLE)
+    """One frame's chunk: Blosc/LZ4 over the C-order bytes, byte-shuffled or not, whichever is
+    smaller. Dense depth shrinks more shuffled, sparse depth (a projected LiDAR) unshuffled, and
+    the smaller chunk also decodes faster; Blosc's header records the choice for any reader."""
+    data = np.ascontiguousarray(frame)
+    shuffled = blosc.compress(data, _CNAME, _CLEVEL, _SHUFFLE)
+    if data.dtype.itemsize == 1:  # bytes have nothing to shuffle
+        return shuffled
+    plain = blosc.compress(data, _CNAME, _CLEVEL, blosc.NOSHUFFLE)
+    return plain if len(plain) < len(shuffled) else shuffled
 
 
 #: Blosc's header is 16 bytes and a chunk never exceeds its data by more; bit 0x02 of the flags
@@ -98,8 +106,6 @@ def decompress_frame(raw: bytes | np.ndarray, dtype: np.dtype, shape: tuple[int,
     A chunk given as a ``uint8`` array of its own (:func:`chunk_buffer`) that Blosc stored as is
     comes back as a view of that array: the frame is not copied again.
     """
-    from numcodecs import blosc
-
     expected = math.prod(shape) * np.dtype(dtype).itemsize
     header = bytes(raw[:_HEADER])
     nbytes = int.from_bytes(header[4:8], "little") if len(header) == _HEADER else -1
@@ -163,15 +169,31 @@ def read_frame(ds: h5py.Dataset, i: int, blosc: bool | None = None) -> np.ndarra
 
 class _Hdf5Frames:
     """One frame dataset with its layout looked up once: h5py's ``ndim`` and ``dtype`` cost
-    microseconds per access, several times per frame."""
+    microseconds per access, several times per frame.
 
-    def __init__(self, ds: h5py.Dataset, blosc: bool | None = None) -> None:
+    Given the file's descriptor ``fd``, chunks are read with ``os.preadv`` at addresses taken
+    from one pass over HDF5's chunk index (at the first read): HDF5's per-chunk lookup costs
+    more than reading a small chunk. Without it, ``read_direct_chunk`` does both.
+    """
+
+    def __init__(self, ds: h5py.Dataset, blosc: bool | None = None, fd: int | None = None) -> None:
         self.ds = ds
         self.blosc = _is_blosc(ds) if blosc is None else blosc
         self.count, *frame_shape = ds.shape
         self.shape = tuple(frame_shape)
         self.dtype = ds.dtype
         self.zeros = (0,) * len(self.shape)
+        self.fd = fd
+        self._chunks: np.ndarray | None = None  # (count, 3): address, size, filter mask
+
+    def _chunk_table(self) -> np.ndarray:
+        table = np.full((self.count, 3), -1, np.int64)  # -1: the frame has no chunk
+
+        def visit(info: Any) -> None:
+            table[info.chunk_offset[0]] = (info.byte_offset, info.size, info.filter_mask)
+
+        self.ds.id.chunk_iter(visit)
+        return table
 
     def read(self, i: int) -> np.ndarray:
         if not self.blosc:
@@ -179,8 +201,19 @@ class _Hdf5Frames:
         if not 0 <= i < self.count:
             raise IndexError(f"frame {i} out of range for {self.ds.name}")
         buffer = chunk_buffer(self.dtype, self.shape)
-        mask, raw = self.ds.id.read_direct_chunk((i, *self.zeros), out=buffer)
-        chunk = buffer[: len(raw)]
+        if self.fd is None:
+            mask, raw = self.ds.id.read_direct_chunk((i, *self.zeros), out=buffer)
+            chunk = buffer[: len(raw)]
+        else:
+            if self._chunks is None:
+                self._chunks = self._chunk_table()
+            address, size, mask = (int(x) for x in self._chunks[i])
+            if address < 0 or size > buffer.size:
+                raise ValueError(f"frame {i} has no chunk" if address < 0 else f"damaged chunk of {size} bytes")
+            got = os.preadv(self.fd, [memoryview(buffer)[:size]], address)
+            if got != size:
+                raise ValueError(f"truncated file: {got} of the chunk's {size} bytes")
+            chunk = buffer[:size]
         if mask:  # the filter was skipped for this chunk: raw bytes
             return chunk.view(self.dtype).reshape(self.shape)
         return decompress_frame(chunk, self.dtype, self.shape)
@@ -217,6 +250,8 @@ class Hdf5Reader:
             raise StoreError(f"{path}: cannot be read as HDF5 (truncated or not HDF5?): {_first_line(exc)}") from None
         self.path = path
         self._frames: dict[str, _Hdf5Frames] = {}
+        # Chunk addresses count from the superblock, which a user block would move.
+        self.fd = os.open(path, os.O_RDONLY) if self.f.id.get_create_plist().get_userblock() == 0 else None
 
     def attrs(self, group: str) -> dict[str, Any]:
         node = self.f[group] if group else self.f
@@ -249,12 +284,15 @@ class Hdf5Reader:
     def frame(self, name: str, i: int) -> np.ndarray:
         frames = self._frames.get(name)
         if frames is None:
-            frames = self._frames[name] = _Hdf5Frames(self.f[name])
+            frames = self._frames[name] = _Hdf5Frames(self.f[name], fd=self.fd)
         return frames.read(i)
 
     def close(self) -> None:
         self._frames.clear()
         self.f.close()
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
 
 
 # ---------------------------------------------------------------- zarr
@@ -280,14 +318,31 @@ class ZarrWriter:
 
     def create_array(self, name: str, shape: tuple[int, ...], dtype: str, *, per_frame: bool) -> ArrayWriter:
         chunks = (1, *shape[1:]) if per_frame else tuple(max(1, s) for s in shape)
-        return self.root.create_array(
+        array = self.root.create_array(
             name, shape=shape, dtype=dtype, chunks=chunks, compressors=[_blosc()], fill_value=0,
             config={"write_empty_chunks": True},
         )
+        return _ZarrChunks(self.path / name, shape) if per_frame else array
 
     def close(self) -> None:
         # kill -9 keeps the page cache; os.sync makes the many chunk files durable in one call.
         os.sync()
+
+
+class _ZarrChunks:
+    """Writes frames of a zarr array as its chunk files, encoded by :func:`compress_frame` (the
+    array's Blosc codec decodes them, as every Blosc decoder reads the header)."""
+
+    def __init__(self, directory: Path, shape: tuple[int, ...]) -> None:
+        self.directory = directory
+        self.count = shape[0]
+        self.suffix = "/0" * (len(shape) - 1)
+
+    def __setitem__(self, key: slice, value: np.ndarray) -> None:
+        for i, frame in zip(range(*key.indices(self.count)), value, strict=True):
+            path = Path(f"{self.directory}/c/{i}{self.suffix}")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(compress_frame(frame))
 
 
 class ZarrReader:

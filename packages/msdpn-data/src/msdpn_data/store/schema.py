@@ -83,9 +83,7 @@ def encode_depth(depth: np.ndarray, encoding: dict[str, Any], where: str) -> np.
 
 def decode_depth(mm: np.ndarray) -> np.ndarray:
     """Integer millimetres -> ``(H, W)`` float32 metres, ``float32(mm) / 1000``; 0 stays 0."""
-    out = mm.astype(np.float32)
-    out /= np.float32(1000.0)  # in place: one temporary fewer on large frames
-    return out
+    return np.divide(mm, np.float32(1000.0), dtype=np.float32)  # one pass, no temporary
 
 
 def camera_to_json(camera: PinholeCamera) -> dict[str, Any]:
