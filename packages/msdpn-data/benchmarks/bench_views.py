@@ -4,7 +4,9 @@ Every path renders the same frames into the same samples (228x304, ``ref-d``, 50
 dropout, one process, OpenCV, torch and Blosc on one thread, so the numbers are per core). The
 raw path is what a loader without a store does per frame: decode the colour PNG with OpenCV,
 read the Velodyne ``.bin`` and project it (z-buffered) into the camera for the ground truth,
-read the 2D scan's ``.bin``; it then renders with the same :meth:`DepthView.render`.
+read the 2D scan's ``.bin``; it then renders with the same :meth:`DepthView.render_many`. The
+stores are read as one batch of all the frames (``DepthView.__getitems__``, what a DataLoader
+worker calls) and, for comparison, one ``view[i]`` at a time.
 
 The frames are 640x480 (the paper's KAIST camera before its resize to 304x228), with a
 115k-point Velodyne-like cloud and a 1081-beam 270 deg 2D scan of a box-shaped room.
@@ -31,6 +33,7 @@ from msdpn_core.projection import depth_image, project_points
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 from msdpn_data.augment import AugmentConfig
+from msdpn_data.loading import keep_freed_memory
 from msdpn_data.store import StoreWriter
 from msdpn_data.views import DepthView, DropoutConfig
 from numcodecs import blosc
@@ -104,7 +107,10 @@ def numpy_openblas() -> ctypes.CDLL | None:
 
 @pytest.fixture(scope="module")
 def single_thread() -> Iterator[None]:
-    """OpenCV, torch, Blosc and numpy's BLAS on one thread: the numbers are per core."""
+    """OpenCV, torch, Blosc and numpy's BLAS on one thread: the numbers are per core. The
+    process is also set up as msdpn's loader workers are (:mod:`msdpn_data.loading`: malloc
+    keeps freed memory), which both the stores and the raw path profit from."""
+    keep_freed_memory()
     cv_threads, torch_threads = cv2.getNumThreads(), torch.get_num_threads()
     blas = numpy_openblas()
     blas_threads = blas.scipy_openblas_get_num_threads64_() if blas is not None else None
@@ -185,34 +191,44 @@ def view_of(path: Path, augment: AugmentConfig | None = None) -> DepthView:
                      dropout=DropoutConfig(mode="random", keep_ratio=0.5, seed=0), augment=augment)
 
 
-def report(benchmark: Any, what: str) -> None:
+#: The targets (issue 4), per core: at least 500 samples/s from a store, and 10x the raw path.
+TARGET_SAMPLES_PER_S, TARGET_RATIO = 500.0, 10.0
+#: Seconds per round of each path measured in this run: ``(min, median)``.
+RESULTS: dict[str, tuple[float, float]] = {}
+
+
+def report(benchmark: Any, what: str, key: str | None = None) -> None:
     stats = getattr(benchmark, "stats", None)
     if stats is not None:  # None when run with --benchmark-disable (the suite's smoke run)
         benchmark.extra_info["samples_per_s"] = round(FRAMES / stats.stats.mean, 1)
         benchmark.extra_info["path"] = what
+        if key is not None:
+            RESULTS[key] = (stats.stats.min, stats.stats.median)
 
 
 @pytest.mark.parametrize("backend", ["h5", "zarr"])
 def test_view_throughput(benchmark: Any, bench_data: BenchData, single_thread: None, backend: str) -> None:
+    """One batch of all the frames, fetched the way a DataLoader worker fetches a batch."""
     view = view_of(getattr(bench_data, backend))
-
-    def epoch() -> list[dict[str, Any]]:
-        return [view[i] for i in range(len(view))]
-
-    samples = benchmark(epoch)
+    samples = benchmark(lambda: view.__getitems__(list(range(len(view)))))
     assert len(samples) == FRAMES and samples[0]["ref_d"].shape == (1, *SIZE)
-    report(benchmark, f"{backend} store, eval view")
+    report(benchmark, f"{backend} store, eval view, one batch", key=backend)
+
+
+@pytest.mark.parametrize("backend", ["h5"])
+def test_view_throughput_one_by_one(benchmark: Any, bench_data: BenchData, single_thread: None, backend: str) -> None:
+    """``view[i]`` frame by frame (a DataLoader with ``batch_size=None``)."""
+    view = view_of(getattr(bench_data, backend))
+    samples = benchmark(lambda: [view[i] for i in range(len(view))])
+    assert len(samples) == FRAMES
+    report(benchmark, f"{backend} store, eval view, view[i] one by one")
 
 
 @pytest.mark.parametrize("backend", ["zarr"])
 def test_view_throughput_augmented(benchmark: Any, bench_data: BenchData, single_thread: None, backend: str) -> None:
     view = view_of(getattr(bench_data, backend), AugmentConfig())
-
-    def epoch() -> list[dict[str, Any]]:
-        return [view[i] for i in range(len(view))]
-
-    assert len(benchmark(epoch)) == FRAMES
-    report(benchmark, f"{backend} store, training view (scale, rotation, flip, colour)")
+    assert len(benchmark(lambda: view.__getitems__(list(range(len(view)))))) == FRAMES
+    report(benchmark, f"{backend} store, training view (scale, rotation, flip, colour), one batch")
 
 
 def test_raw_kitti_style_throughput(benchmark: Any, bench_data: BenchData, single_thread: None) -> None:
@@ -220,8 +236,8 @@ def test_raw_kitti_style_throughput(benchmark: Any, bench_data: BenchData, singl
     camera, velo_to_cam = calib.camera(2, WIDTH, HEIGHT), calib.velo_to_camera(2)
     view = view_of(bench_data.zarr)  # only for its geometry and rendering
 
-    def epoch() -> list[dict[str, Any]]:
-        return [view.render(read_raw(bench_data.raw, k, camera, velo_to_cam)) for k in range(FRAMES)]
+    def epoch() -> list[dict[str, Any]]:  # rendered in one batch, like the stores' samples
+        return view.render_many([read_raw(bench_data.raw, k, camera, velo_to_cam) for k in range(FRAMES)])
 
     samples = benchmark(epoch)
     store_sample = view[5]
@@ -230,4 +246,19 @@ def test_raw_kitti_style_throughput(benchmark: Any, bench_data: BenchData, singl
     torch.testing.assert_close(raw_sample["gt"], store_sample["gt"], atol=5e-4, rtol=0)
     assert torch.equal(raw_sample["rgb"], store_sample["rgb"])
     assert torch.equal(raw_sample["ref_d"], store_sample["ref_d"])
-    report(benchmark, "KITTI-style raw files (PNG + Velodyne .bin + projection)")
+    report(benchmark, "KITTI-style raw files (PNG + Velodyne .bin + projection)", key="raw")
+
+
+def test_targets() -> None:
+    """Both stores against the targets, from the rounds measured above in this run (the
+    minimum round of each path, the estimate least disturbed by other processes; the medians
+    are printed beside it). Skipped unless the benchmarks ran."""
+    if not {"h5", "zarr", "raw"} <= RESULTS.keys():
+        pytest.skip("run with --benchmark-enable to check the targets")
+    raw_min, raw_median = RESULTS["raw"]
+    for backend in ("h5", "zarr"):
+        best, median = RESULTS[backend]
+        print(f"{backend}: {FRAMES / best:.0f} samples/s, {raw_min / best:.1f}x the raw path "
+              f"(medians: {FRAMES / median:.0f} samples/s, {raw_median / median:.1f}x)")
+        assert FRAMES / best >= TARGET_SAMPLES_PER_S, backend
+        assert raw_min / best >= TARGET_RATIO, backend

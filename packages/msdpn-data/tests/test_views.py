@@ -373,6 +373,42 @@ def assert_same_batches(a: list[dict], b: list[dict]) -> None:
         assert x["meta"]["key"] == y["meta"]["key"]
 
 
+@pytest.mark.parametrize("method", ["proj-d", "ref-d"])
+@pytest.mark.parametrize("augment", [None, AugmentConfig()])
+def test_a_batch_is_its_samples_one_by_one(h5: Path, method: str, augment: AugmentConfig | None) -> None:
+    """``__getitems__`` (one batched scan encoding per sample geometry) gives exactly ``view[i]``
+    for each index: both sequences, a repeat and a negative index in one batch."""
+    view = DepthView(h5, split="train", input_method=method, size=(48, 64), augment=augment, seed=2,
+                     dropout=DropoutConfig(keep_ratio=0.6, seed=5))
+    indices = [0, 7, 3, 3, -1, 9, 5]
+    batch = view.__getitems__(indices)
+    assert [s["meta"]["sequence"] for s in batch] == ["A", "B", "A", "A", "B", "B", "A"]
+    for i, got in zip(indices, batch, strict=True):
+        want = view[i]
+        assert got.keys() == want.keys() and got["meta"] == want["meta"]
+        for name, value in want.items():
+            if isinstance(value, torch.Tensor):
+                assert torch.equal(got[name], value), (i, name)
+                assert got[name].is_contiguous(), name  # collation needs no transposing copy
+    with pytest.raises(IndexError, match="sample 10 out of range"):
+        view.__getitems__([1, 10])
+
+
+def test_a_data_loader_fetches_whole_batches(h5: Path) -> None:
+    calls = []
+
+    class Counting(DepthView):
+        def __getitems__(self, indices):
+            calls.append(list(indices))
+            return super().__getitems__(indices)
+
+    view = Counting(h5, split="train", size=(24, 32))
+    batches = list(DataLoader(view, batch_size=4))
+    assert calls == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9]]
+    assert batches[0]["ref_d"].shape == (4, 1, 24, 32)
+    assert torch.equal(batches[2]["gt"][1], view[9]["gt"])
+
+
 def test_workers_give_the_same_samples(zarr_store: Path) -> None:
     view = DepthView(zarr_store, split="train", size=(48, 64), augment=AugmentConfig(), seed=1,
                      dropout=DropoutConfig(keep_ratio=0.7, seed=4))

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from msdpn_data.loading import keep_freed_memory, prepare_loader_process
 from msdpn_data.views import DropoutConfig
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
@@ -104,8 +105,10 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
     device = torch.device(device)
     model.to(device).eval()
     acc = MetricAccumulator(units)
+    if num_workers == 0:  # this process loads the samples itself
+        keep_freed_memory()
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=num_workers,
-                        pin_memory=device.type == "cuda")
+                        worker_init_fn=prepare_loader_process, pin_memory=device.type == "cuda")
     sparse = accepts_sparse(model)
     for batch in tqdm(loader, desc="evaluate", unit="batch", leave=False, disable=not progress):
         args, kwargs, targets = model_inputs(batch, input_method, device, sparse=sparse)

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 from msdpn_core.errors import MsdpnError
+from msdpn_data.loading import keep_freed_memory, prepare_loader_process
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Dataset, Subset
@@ -81,10 +82,12 @@ def seed_everything(seed: int) -> None:
 
 
 def worker_init(worker_id: int) -> None:
-    """Give each DataLoader worker NumPy and Python seeds derived from its torch seed."""
+    """Give each DataLoader worker NumPy and Python seeds derived from its torch seed, and set
+    it up as a loader process (:func:`msdpn_data.loading.prepare_loader_process`)."""
     seed = torch.initial_seed() % 2**32
     np.random.seed(seed)
     random.seed(seed)
+    prepare_loader_process(worker_id)
 
 
 def train_subset(dataset: Dataset, max_frames: int | None, seed: int) -> Dataset:
@@ -235,6 +238,8 @@ class Trainer:
     def _loader(self) -> DataLoader:
         # more workers than cores only adds contention
         workers = min(int(self.cfg["data"]["num_workers"]), len(os.sched_getaffinity(0)))
+        if workers == 0:  # this process loads the samples itself
+            keep_freed_memory()
         return DataLoader(self.train_set, batch_sampler=self.sampler, num_workers=workers,
                           worker_init_fn=worker_init, generator=self.loader_generator,
                           pin_memory=self.ctx.device.type == "cuda",

@@ -18,17 +18,18 @@ of DataLoader workers. docs/concepts/views.md explains every option.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.dropout import decimate_scan, random_beam_dropout
 from msdpn_core.errors import MsdpnError
-from msdpn_core.projection import projected_depth
-from msdpn_core.reference import scan_depth_images
+from msdpn_core.projection import projected_depth_batch
+from msdpn_core.reference import scan_depth_images_batch
 from msdpn_core.scan import LaserScan
 from torch.utils.data import Dataset
 
@@ -101,13 +102,8 @@ class DropoutConfig:
         if self.mode == "decimate":
             scan = decimate_scan(scan, self.target_increment)
         if self.keep_ratio < 1:
-            scan = random_beam_dropout(scan, self.keep_ratio, _mix_seed(self.seed, frame_index))
+            scan = random_beam_dropout(scan, self.keep_ratio, (self.seed, int(frame_index)))
         return scan
-
-
-def _mix_seed(*entropy: int) -> int:
-    """One 32-bit seed from several integers (``numpy.random.SeedSequence``)."""
-    return int(np.random.SeedSequence([int(e) for e in entropy]).generate_state(1)[0])
 
 
 def kitti_crop(height: int, width: int) -> tuple[int, int, int, int]:
@@ -141,6 +137,15 @@ class _SequenceGeometry:
     gt_map: np.ndarray  # (2, 3) base pixels -> source pixels
 
 
+class _Plan(NamedTuple):
+    """How one frame is rendered."""
+
+    seq: _SequenceGeometry
+    aug: Augmentation
+    geo: SampleGeometry  # the sequence's own (one shared object) or a moved one
+    gt_map: np.ndarray  # (2, 3) sample pixels -> stored depth pixels
+
+
 class DepthView(Dataset):
     """The frames of one split of a store, rendered for one input method.
 
@@ -162,7 +167,9 @@ class DepthView(Dataset):
     float32 metres, the method's input (zeros for ``rgb``); ``proj_d`` ``(1, H, W)`` metres;
     ``ref_d`` ``(1, H, W)`` metres (``ref-d`` only); ``gt`` ``(1, H, W)`` float32 metres, 0 = no
     ground truth; ``mask`` ``(1, H, W)`` bool, ``gt > 0``; ``meta``: ``index`` (the frame's
-    index in the store), ``sequence``, ``key``, ``split``, ``timestamp`` (seconds).
+    index in the store), ``sequence``, ``key``, ``split``, ``timestamp`` (seconds). ``depth``
+    is the same tensor as ``proj_d`` or ``ref_d``. ``view.__getitems__(indices)``, which a
+    DataLoader calls for each batch, returns the same samples as ``view[i]`` one by one, faster.
     """
 
     def __init__(
@@ -217,18 +224,32 @@ class DepthView(Dataset):
         return int(self._indices.size)
 
     def __getitem__(self, i: int) -> dict[str, Any]:
+        return self.__getitems__([i])[0]
+
+    def __getitems__(self, indices: Sequence[int]) -> list[dict[str, Any]]:
+        """``[view[i] for i in indices]``, rendered together: what a DataLoader fetches for one
+        batch (torch calls this instead of ``__getitem__`` when a dataset has it). Frames that
+        share a sample geometry (every frame of a sequence, unless augmentation moves it) have
+        their scans encoded in one batched call, several times cheaper than one by one."""
         n = len(self)
-        if not -n <= i < n:
-            raise IndexError(f"{self.path}: sample {i} out of range for the {n} frames of split {self.split!r}")
-        index = int(self._indices[i])
-        store = self._store
-        d = store.read(index, ("rgb", "depth_mm", "scan"))
-        t = store.table
-        meta = {
-            "index": index, "sequence": str(t.sequence[index]), "key": str(t.key[index]),
-            "split": str(t.split[index]), "timestamp": float(t.timestamp[index]),
-        }
-        return self._render(d["rgb"], d["depth_mm"], d["scan"], meta, millimetres=True)
+        store, t = self._store, self._store.table
+        frames = []
+        for i in indices:
+            if not -n <= i < n:
+                raise IndexError(f"{self.path}: sample {i} out of range for the {n} frames of split {self.split!r}")
+            frames.append(int(self._indices[i]))
+        metas = [
+            {"index": f, "sequence": str(t.sequence[f]), "key": str(t.key[f]), "split": str(t.split[f]),
+             "timestamp": float(t.timestamp[f])}
+            for f in frames
+        ]
+        scans = [store.read(f, ("scan",))["scan"] for f in frames]
+
+        def images(k: int) -> tuple[np.ndarray, np.ndarray]:
+            d = store.read(frames[k], ("rgb", "depth_mm"))
+            return d["rgb"], d["depth_mm"]
+
+        return self._render_many(metas, scans, images, millimetres=True)
 
     def set_epoch(self, epoch: int) -> None:
         """Select the epoch whose augmentation ``view[i]`` draws (like DistributedSampler's)."""
@@ -255,60 +276,113 @@ class DepthView(Dataset):
         ``index``, ``sequence``, ``key``, ``split`` and ``timestamp``; it is rendered in the
         geometry of its sequence in this view's store.
         """
-        meta = {
-            "index": int(frame.index), "sequence": str(frame.sequence), "key": str(frame.key),
-            "split": str(frame.split), "timestamp": float(frame.timestamp),
-        }
-        return self._render(frame.rgb, np.asarray(frame.depth, np.float32), frame.scan, meta, millimetres=False)
+        return self.render_many([frame])[0]
 
-    def _render(
-        self, rgb: np.ndarray, depth: np.ndarray, scan: LaserScan, meta: dict[str, Any], *, millimetres: bool
-    ) -> dict[str, Any]:
+    def render_many(self, frames: Sequence[Any]) -> list[dict[str, Any]]:
+        """``[view.render(f) for f in frames]``, with the scans encoded in batches like
+        ``__getitems__``."""
+        metas = [
+            {"index": int(f.index), "sequence": str(f.sequence), "key": str(f.key), "split": str(f.split),
+             "timestamp": float(f.timestamp)}
+            for f in frames
+        ]
+        return self._render_many(
+            metas, [f.scan for f in frames],
+            lambda k: (frames[k].rgb, np.asarray(frames[k].depth, np.float32)), millimetres=False,
+        )
+
+    def _render_many(
+        self,
+        metas: list[dict[str, Any]],
+        scans: list[LaserScan],
+        images: Callable[[int], tuple[np.ndarray, np.ndarray]],
+        *,
+        millimetres: bool,
+    ) -> list[dict[str, Any]]:
+        """Samples of frames given by their metadata, scans and ``images(k)`` -> ``(rgb, depth)``
+        (stored millimetres or metres). The scans are encoded first, all together; each frame's
+        images are then loaded and resampled in turn, while they are still in the CPU's cache."""
+        plans = [self._plan(meta) for meta in metas]
+        encoded = self._encode_scans(scans, [meta["index"] for meta in metas], plans)
+        return [
+            self._sample(*images(k), metas[k], plans[k], *encoded[k], millimetres=millimetres)
+            for k in range(len(metas))
+        ]
+
+    def _plan(self, meta: dict[str, Any]) -> _Plan:
         seq = self._geometry.get(meta["sequence"])
         if seq is None:
             raise ViewError(
                 f"{self.path}: frame {meta['index']} is in sequence {meta['sequence']!r}, not in this view"
             )
-        index = meta["index"]
-        aug = self.augmentation(index)
+        aug = self.augmentation(meta["index"])
+        if not aug.moves_geometry:
+            return _Plan(seq, aug, seq.base, seq.gt_map)
+        geo = augmented_geometry(seq.base, aug, divide_depth=self.augment.divide_depth_by_scale)
+        return _Plan(seq, aug, geo, invert_affine(pixel_map(seq.source, geo.camera, geo.camera_map)))
+
+    def _encode_scans(
+        self, scans: list[LaserScan], indices: list[int], plans: list[_Plan]
+    ) -> list[tuple[np.ndarray, np.ndarray | None]]:
+        """``(proj-d, ref-d or None)`` of each frame, after dropout; one batched call per sample
+        geometry."""
+        groups: dict[int, list[int]] = {}
+        for k, plan in enumerate(plans):
+            groups.setdefault(id(plan.geo), []).append(k)
+        out: list[Any] = [None] * len(scans)
+        for members in groups.values():
+            geo = plans[members[0]].geo
+            batch = []
+            for k in members:
+                scan = self.dropout.apply(scans[k], indices[k])
+                batch.append(scan.mirrored() if geo.mirrored else scan)
+            if self.input_method == "ref-d":
+                proj, ref = scan_depth_images_batch(
+                    batch, geo.camera, geo.laser_to_camera, gravity=geo.gravity, max_gap=self.ref_max_gap
+                )
+            else:
+                proj, ref = projected_depth_batch(batch, geo.camera, geo.laser_to_camera), None
+            for j, k in enumerate(members):
+                out[k] = (proj[j], None if ref is None else ref[j])
+        return out
+
+    def _sample(
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray,
+        meta: dict[str, Any],
+        plan: _Plan,
+        proj: np.ndarray,
+        ref: np.ndarray | None,
+        *,
+        millimetres: bool,
+    ) -> dict[str, Any]:
+        """One sample from a frame's images and its encoded scan."""
+        seq, aug, geo, gt_map = plan
         size = seq.base.camera.size
         rgb = area_reduce(rgb, seq.region, seq.reduced)
         if aug.moves_geometry:
-            geo = augmented_geometry(seq.base, aug, divide_depth=self.augment.divide_depth_by_scale)
             rgb = warp_linear(rgb, invert_affine(pixel_map(seq.reduced_camera, geo.camera, geo.camera_map)), size)
-            gt_map = invert_affine(pixel_map(seq.source, geo.camera, geo.camera_map))
-        else:
-            geo, gt_map = seq.base, seq.gt_map
-            if seq.rgb_map is not None:
-                rgb = warp_linear(rgb, seq.rgb_map, size, replicate=True)
+        elif seq.rgb_map is not None:
+            rgb = warp_linear(rgb, seq.rgb_map, size, replicate=True)
         # Nearest neighbour commutes with the decoding, so decode only the output pixels.
         gt = warp_nearest(depth, gt_map, size)
         if millimetres:
             gt = decode_depth(gt)
-
-        scan = self.dropout.apply(scan, index)
-        if geo.mirrored:
-            scan = scan.mirrored()
-        ref = None
-        if self.input_method == "ref-d":
-            proj, ref = scan_depth_images(
-                scan, geo.camera, geo.laser_to_camera, gravity=geo.gravity, max_gap=self.ref_max_gap
-            )
-        else:
-            proj = projected_depth(scan, geo.camera, geo.laser_to_camera)
         if geo.depth_factor != 1.0:
             f = np.float32(geo.depth_factor)
             gt, proj = gt * f, proj * f
             ref = None if ref is None else ref * f
         sample: dict[str, Any] = {"rgb": _rgb_tensor(rgb, aug)}
         proj_t = _depth_tensor(proj)
+        # The input is the same tensor as proj_d or ref_d: collation copies it anyway, and a
+        # clone would be a sixth of the sample's bytes again.
         if self.input_method == "rgb":
             sample["depth"] = torch.zeros_like(proj_t)
         elif self.input_method == "proj-d":
-            sample["depth"] = proj_t.clone()
+            sample["depth"] = proj_t
         else:
-            sample["depth"] = _depth_tensor(ref)
-            sample["ref_d"] = sample["depth"].clone()
+            sample["depth"] = sample["ref_d"] = _depth_tensor(ref)
         sample["proj_d"] = proj_t
         sample["gt"] = _depth_tensor(gt)
         sample["mask"] = torch.from_numpy(gt > 0)[None]  # numpy compares faster than torch here

@@ -1,0 +1,50 @@
+"""Setting up a process that loads samples: a DataLoader worker, or the main process with
+``num_workers=0``.
+
+Two settings pay for themselves in such a process:
+
+- OpenCV on one thread: the workers are the parallelism, and OpenCV's own pool would compete
+  with them for the same cores.
+- glibc's malloc keeps freed memory for reuse. A batch of 16 samples at 228x304 is about 30 MB
+  of fresh arrays; by default glibc hands that back to the kernel when the batch is freed, so
+  every batch page-faults it in again. On the development VM a fault costs 2.4 us, about 280 per
+  sample: a quarter of the view's time (``benchmarks/bench_views.py``). The thresholds raised
+  here are glibc's documented ``mallopt`` knobs; elsewhere (macOS, musl) nothing changes.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+
+import cv2
+
+#: mallopt parameters (malloc.h) and the values set: allocations up to 32 MiB (glibc's largest
+#: allowed threshold) come from the heap, and up to 256 MiB of free heap is kept.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD, _TRIM_THRESHOLD = 32 << 20, 256 << 20
+
+
+def prepare_loader_process(worker_id: int | None = None) -> None:
+    """Configure this process for loading samples; usable as a DataLoader ``worker_init_fn``.
+
+    Args:
+        worker_id: the DataLoader worker's number (unused; the argument ``worker_init_fn`` gets).
+    """
+    cv2.setNumThreads(1)
+    keep_freed_memory()
+
+
+def keep_freed_memory() -> bool:
+    """Ask glibc's malloc to keep freed memory for reuse (see the module docstring).
+
+    Returns:
+        Whether the C library took the settings (False where it is not glibc).
+    """
+    name = ctypes.util.find_library("c")
+    try:
+        mallopt = ctypes.CDLL(name).mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD))
