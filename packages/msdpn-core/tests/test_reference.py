@@ -320,3 +320,41 @@ def test_an_empty_batch_gives_empty_images(level_rig):
     camera, laser_to_camera = level_rig
     proj, ref = scan_depth_images_batch([], camera, laser_to_camera)
     assert proj.shape == ref.shape == (0, *camera.size)
+
+
+def test_a_bridge_joins_the_beams_either_side_of_dropped_ones(level_rig):
+    """Dropping every other beam of a wall scan and bridging them gives the full scan's ref-d
+    (the chords of a plane lie on it); without the bridge almost nothing is left, and a
+    no-return that is not bridged still breaks the polyline."""
+    camera, laser_to_camera = level_rig
+    angles = np.linspace(-40.0, 40.0, 161)
+    a = np.deg2rad(angles)
+    full = _scan(angles, 5.0 / (np.cos(a) - 0.3 * np.sin(a)))  # a slanted wall
+    dropped = np.zeros(angles.size, bool)
+    dropped[1::2] = True
+    dropped[:5] = False  # keep the first beams, and lose beams 2-3 to a real no-return below
+    ranges = np.where(dropped, np.nan, full.ranges)
+    ranges[2:4] = 0.0
+    scan = _scan(angles, ranges)
+    want = reference_depth(full, camera, laser_to_camera, max_gap=1.0)
+    got = reference_depth(scan, camera, laser_to_camera, max_gap=1.0, bridge=dropped)
+    # the columns that see between beams 1 and 4 (the laser's left, +y, is the camera's -x)
+    azimuth = -np.arctan((np.arange(camera.width) - camera.cx) / camera.fx)
+    between = (azimuth > np.deg2rad(angles[1])) & (azimuth < np.deg2rad(angles[4]))
+    np.testing.assert_allclose(got[:, ~between], want[:, ~between], rtol=1e-5)
+    assert not got[:, between].any() and want[:, between].all()
+    assert np.count_nonzero(reference_depth(scan, camera, laser_to_camera, max_gap=1.0)) == 0
+    # all-False bridges change nothing, and a batch with bridges equals its scans one by one
+    np.testing.assert_array_equal(
+        reference_depth(scan, camera, laser_to_camera, bridge=np.zeros(angles.size, bool)),
+        reference_depth(scan, camera, laser_to_camera),
+    )
+    proj, ref = scan_depth_images_batch([full, scan, scan], camera, laser_to_camera, max_gap=1.0,
+                                        bridges=[None, dropped, None])
+    np.testing.assert_array_equal(ref[1], got)
+    np.testing.assert_array_equal(ref[0], want)
+    np.testing.assert_array_equal(ref[2], reference_depth(scan, camera, laser_to_camera, max_gap=1.0))
+    with pytest.raises(GeometryError, match="bridge mask"):
+        reference_depth(scan, camera, laser_to_camera, bridge=dropped[:-1])
+    with pytest.raises(GeometryError, match="2 bridge masks for 3 scans"):
+        scan_depth_images_batch([full, scan, scan], camera, laser_to_camera, bridges=[None, None])

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 from msdpn_core.camera import PinholeCamera
+from msdpn_core.dropout import random_beam_dropout
 from msdpn_core.errors import MsdpnError
 from msdpn_core.reference import reference_depth
 from msdpn_core.scan import LaserScan
@@ -193,6 +194,31 @@ def test_ref_d_is_reference_depth_in_the_final_geometry(h5: Path) -> None:
         cam = frame.camera.crop(0, 10, 160, 100).resize(80, 60)
         expected = reference_depth(frame.scan, cam, frame.laser_to_camera, gravity=frame.gravity, max_gap=0.25)
         np.testing.assert_array_equal(view[i]["ref_d"][0].numpy(), expected)
+
+
+@pytest.mark.parametrize("bridge", [True, False])
+def test_ref_d_under_dropout_joins_across_the_dropped_beams(h5: Path, bridge: bool) -> None:
+    """By default ref-d joins the beams that remain, as a sparser sensor's (the dropped beams
+    bridged); ``bridge=False`` breaks the polyline at every dropped beam."""
+    dropout = DropoutConfig(keep_ratio=0.5, seed=7, bridge=bridge)
+    view = DepthView(h5, split="train", input_method="ref-d", size=(60, 80), dropout=dropout)
+    full = DepthView(h5, split="train", input_method="ref-d", size=(60, 80))
+    store = open_store(h5)
+    for i in (1, 8):
+        index = int(view.frame_indices[i])
+        frame = store[index]
+        kept = random_beam_dropout(frame.scan, 0.5, (7, index))
+        removed = frame.scan.valid & ~kept.valid
+        cam = frame.camera.resize(80, 60)
+        expected = reference_depth(kept, cam, frame.laser_to_camera, gravity=frame.gravity,
+                                   bridge=removed if bridge else None)
+        got = view[i]["ref_d"][0].numpy()
+        np.testing.assert_array_equal(got, expected)
+        cover, full_cover = (got > 0).mean(), (full[i]["ref_d"] > 0).float().mean().item()
+        if bridge:  # half the beams still cover most of what the whole scan covers
+            assert cover > 0.75 * full_cover
+        else:  # only about a quarter of the segments survive
+            assert cover < 0.5 * full_cover
 
 
 def test_wall_store_agrees_everywhere(tmp_path: Path) -> None:
@@ -475,6 +501,6 @@ def test_an_opened_store_works_and_anything_else_is_refused(h5: Path) -> None:
 
 
 def test_bad_dropout_configs() -> None:
-    for kwargs in ({"mode": "ring"}, {"keep_ratio": 1.5}, {"mode": "decimate"}, {"seed": -1}):
+    for kwargs in ({"mode": "ring"}, {"keep_ratio": 1.5}, {"mode": "decimate"}, {"seed": -1}, {"bridge": 1}):
         with pytest.raises(ViewError):
             DropoutConfig(**kwargs)

@@ -57,6 +57,7 @@ def reference_depth(
     *,
     gravity: np.ndarray | None = None,
     max_gap: float = 0.3,
+    bridge: np.ndarray | None = None,
 ) -> np.ndarray:
     """The ``ref-d`` image of one scan.
 
@@ -68,11 +69,16 @@ def reference_depth(
             ``(0, 0, -1)``, a level laser).
         max_gap: neighbouring beams are joined only if their ranges differ by less than this,
             metres.
+        bridge: ``(N,)`` bool, invalid beams that do not break the polyline: the valid beams on
+            either side of a run of them are joined (beams removed by scan dropout, which a
+            sparser sensor would not have had). ``None``: every invalid beam breaks it.
 
     Returns:
         ``(H, W)`` float32 depth (camera z) in metres, 0 where no strip is hit.
     """
-    return _depth_images([scan], camera, laser_to_camera, gravity, max_gap, with_proj=False)[1][0]
+    return _depth_images(
+        [scan], camera, laser_to_camera, gravity, max_gap, None if bridge is None else [bridge], with_proj=False
+    )[1][0]
 
 
 def scan_depth_images(
@@ -82,17 +88,20 @@ def scan_depth_images(
     *,
     gravity: np.ndarray | None = None,
     max_gap: float = 0.3,
+    bridge: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``proj-d`` and ``ref-d`` of one scan, mapping its beams into the camera once for both.
 
     The same as ``(projected_depth(scan, camera, laser_to_camera), reference_depth(scan,
-    camera, laser_to_camera, gravity=gravity, max_gap=max_gap))``, which is what a loader needs.
+    camera, laser_to_camera, gravity=gravity, max_gap=max_gap, bridge=bridge))``, which is what
+    a loader needs.
 
     Returns:
         ``(proj_d, ref_d)``: two ``(H, W)`` float32 images, metres, 0 = no value.
     """
     proj, ref = scan_depth_images_batch(
-        [scan], camera, laser_to_camera, gravity=gravity, max_gap=max_gap
+        [scan], camera, laser_to_camera, gravity=gravity, max_gap=max_gap,
+        bridges=None if bridge is None else [bridge],
     )
     return proj[0], ref[0]
 
@@ -104,17 +113,21 @@ def scan_depth_images_batch(
     *,
     gravity: np.ndarray | None = None,
     max_gap: float = 0.3,
+    bridges: Sequence[np.ndarray | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`scan_depth_images` of several scans seen through one camera, at once.
 
     Equal to stacking the single-scan results; the work is done in whole-batch numpy calls,
-    because for a 2D scan the per-call overhead, not the arithmetic, dominates (a loader's batch
-    of 16 costs about a third of 16 single calls).
+    because for a 2D scan the per-call overhead, not the arithmetic, dominates (a batch of 16
+    costs about half of 16 single calls).
+
+    Args:
+        bridges: one ``bridge`` (see :func:`reference_depth`) or ``None`` per scan, or ``None``.
 
     Returns:
         ``(proj_d, ref_d)``: two ``(B, H, W)`` float32 arrays, metres, 0 = no value.
     """
-    proj, ref = _depth_images(scans, camera, laser_to_camera, gravity, max_gap, with_proj=True)
+    proj, ref = _depth_images(scans, camera, laser_to_camera, gravity, max_gap, bridges, with_proj=True)
     assert proj is not None
     return proj, ref
 
@@ -125,18 +138,36 @@ def _depth_images(
     laser_to_camera: RigidTransform,
     gravity: np.ndarray | None,
     max_gap: float,
+    bridges: Sequence[np.ndarray | None] | None,
     *,
     with_proj: bool,
 ) -> tuple[np.ndarray | None, np.ndarray]:
     g_cam = _gravity_in_camera(gravity, laser_to_camera, max_gap)
+    if bridges is not None and len(bridges) != len(scans):
+        raise GeometryError(f"{len(bridges)} bridge masks for {len(scans)} scans")
     shape = (len(scans), *camera.size)
     proj = np.zeros(shape, dtype=np.float32) if with_proj else None
     ref = np.empty(shape, dtype=np.float32)
     for stack in stack_scans(scans, laser_to_camera):
         if proj is not None:
             rasterise_stack(stack, camera, proj)
-        _reference_depths(stack, camera, g_cam, max_gap, ref)
+        bridge = None if bridges is None else _stack_bridges(stack, [bridges[k] for k in stack.members])
+        _reference_depths(stack, camera, g_cam, max_gap, bridge, ref)
     return proj, ref
+
+
+def _stack_bridges(stack: ScanStack, bridges: list[np.ndarray | None]) -> np.ndarray | None:
+    """The stack's ``(B, N)`` bridge mask (``None`` if no scan has one), checked."""
+    if all(b is None for b in bridges):
+        return None
+    out = np.zeros(stack.valid.shape, dtype=bool)
+    for row, b in zip(out, bridges, strict=True):
+        if b is not None:
+            b = np.asarray(b)
+            if b.dtype != bool or b.shape != row.shape:
+                raise GeometryError(f"a bridge mask must be ({row.size},) bool, got {b.dtype} {b.shape}")
+            row[:] = b
+    return out
 
 
 def _gravity_in_camera(
@@ -149,11 +180,16 @@ def _gravity_in_camera(
 
 
 def _reference_depths(
-    stack: ScanStack, camera: PinholeCamera, g_cam: np.ndarray, max_gap: float, out: np.ndarray
+    stack: ScanStack,
+    camera: PinholeCamera,
+    g_cam: np.ndarray,
+    max_gap: float,
+    bridge: np.ndarray | None,
+    out: np.ndarray,
 ) -> None:
     """Write ``ref-d`` of each scan of ``stack`` into ``out[stack.members]``: per column (all
     scans in one pass), per row or per pixel (module docstring)."""
-    b, a, e = _stack_segments(stack, max_gap)
+    b, a, e = _stack_segments(stack, max_gap, bridge)
     gx, gy, gz = (float(x) for x in g_cam)  # Python floats: numpy costs more on 3-vectors
     level = camera.skew == 0 and max(abs(gx), abs(abs(gy) - 1.0), abs(gz)) < _LEVEL_TOL
     if level:
@@ -284,18 +320,37 @@ def _segments(
     return _stack_segments(stack, max_gap)[1:]
 
 
-def _stack_segments(stack: ScanStack, max_gap: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The segments joining consecutive valid beams of each scan whose ranges differ by less
-    than ``max_gap``: the scan of each ``(S,)`` (position in the stack) and the end points
-    ``(S, 3)``, ``(S, 3)`` in the camera frame, metres."""
-    join = stack.valid[:, :-1] & stack.valid[:, 1:]
-    with np.errstate(invalid="ignore"):
-        join &= np.abs(np.diff(stack.ranges, axis=1)) < max_gap
-    n = stack.valid.shape[1]
-    b, i = np.divmod(np.flatnonzero(join), n - 1)
-    start = b * n + i  # flat position of each segment's first beam
+def _stack_segments(
+    stack: ScanStack, max_gap: float, bridge: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The segments of each scan of ``stack``: consecutive valid beams whose ranges differ by
+    less than ``max_gap``, with only ``bridge`` beams (``(B, N)`` bool or ``None``) between them.
+
+    Returns:
+        The scan of each segment ``(S,)`` (position in the stack) and its end points ``(S, 3)``,
+        ``(S, 3)`` in the camera frame, metres.
+    """
+    valid, n = stack.valid, stack.valid.shape[1]
+    if bridge is None:
+        join = valid[:, :-1] & valid[:, 1:]
+        with np.errstate(invalid="ignore"):
+            join &= np.abs(np.diff(stack.ranges, axis=1)) < max_gap
+        b, i = np.divmod(np.flatnonzero(join), n - 1)
+        start = b * n + i  # flat positions of each segment's ends
+        end = start + 1
+    else:
+        # Each valid beam and the next valid one (flat positions), joined when they are in the
+        # same scan and no beam between them breaks the polyline (count of breakers unchanged).
+        flat = np.flatnonzero(valid)
+        start, end = flat[:-1], flat[1:]
+        breakers = np.cumsum(~valid & ~bridge, axis=1).ravel()
+        r = stack.ranges.ravel()
+        with np.errstate(invalid="ignore"):
+            ok = (start // n == end // n) & (breakers[start] == breakers[end]) & (np.abs(r[end] - r[start]) < max_gap)
+        start, end = start[ok], end[ok]
+        b = start // n
     xyz = [c.ravel() for c in (stack.x, stack.y, stack.z)]
-    return b, np.stack([c[start] for c in xyz], 1), np.stack([c[start + 1] for c in xyz], 1)
+    return b, np.stack([c[start] for c in xyz], 1), np.stack([c[end] for c in xyz], 1)
 
 
 @lru_cache(maxsize=4)  # ~32 bytes per pixel each

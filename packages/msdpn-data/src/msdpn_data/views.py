@@ -8,7 +8,8 @@ is produced in that geometry:
 - ``rgb``: the stored image resampled (area-averaged, then bilinear if augmented);
 - ``gt``: the stored depth resampled by nearest neighbour, never interpolated;
 - ``proj_d``: the (dropped-out) scan projected with the final intrinsics and extrinsics;
-- ``ref_d``: ``reference_depth`` of the same scan in the same geometry.
+- ``ref_d``: ``reference_depth`` of the same scan in the same geometry, joined across the beams
+  dropout removed (``DropoutConfig.bridge``).
 
 Scan dropout is drawn from ``(dropout.seed, frame index)``, augmentation from
 ``(seed, epoch, frame index)``; neither depends on the order frames are read in or on the number
@@ -80,12 +81,17 @@ class DropoutConfig:
         keep_ratio: fraction of the valid beams kept by the random dropout, in ``[0, 1]``.
         target_increment: radians between beams after decimation (``"decimate"`` only).
         seed: the random dropout of frame ``i`` is seeded with ``(seed, i)``.
+        bridge: ``ref-d`` joins the remaining beams across the ones the random dropout removed,
+            as the scan of a sparser sensor would be joined (the default; the paper's Fig. 4
+            study). ``False``: a dropped beam breaks the polyline like a no-return, so ``ref-d``
+            keeps only about ``keep_ratio ** 2`` of its segments.
     """
 
     mode: str = "random"
     keep_ratio: float = 1.0
     target_increment: float | None = None
     seed: int = 0
+    bridge: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in DROPOUT_MODES:
@@ -96,14 +102,21 @@ class DropoutConfig:
             raise ViewError(f"decimate dropout needs a positive target_increment, got {self.target_increment}")
         if int(self.seed) != self.seed or self.seed < 0:
             raise ViewError(f"dropout seed must be a non-negative integer, got {self.seed}")
+        if not isinstance(self.bridge, bool):
+            raise ViewError(f"dropout bridge must be True or False, got {self.bridge!r}")
 
     def apply(self, scan: LaserScan, frame_index: int) -> LaserScan:
         """The scan of frame ``frame_index`` after dropout (same for every call)."""
+        return self.drop(scan, frame_index)[0]
+
+    def drop(self, scan: LaserScan, frame_index: int) -> tuple[LaserScan, np.ndarray]:
+        """:meth:`apply`, and ``(N,)`` bool of the result's beams the random dropout removed."""
         if self.mode == "decimate":
             scan = decimate_scan(scan, self.target_increment)
-        if self.keep_ratio < 1:
-            scan = random_beam_dropout(scan, self.keep_ratio, (self.seed, int(frame_index)))
-        return scan
+        if self.keep_ratio >= 1:
+            return scan, np.zeros(len(scan), dtype=bool)
+        kept = random_beam_dropout(scan, self.keep_ratio, (self.seed, int(frame_index)))
+        return kept, scan.valid & ~kept.valid
 
 
 def kitti_crop(height: int, width: int) -> tuple[int, int, int, int]:
@@ -332,13 +345,17 @@ class DepthView(Dataset):
         out: list[Any] = [None] * len(scans)
         for members in groups.values():
             geo = plans[members[0]].geo
-            batch = []
+            batch, bridges = [], []
             for k in members:
-                scan = self.dropout.apply(scans[k], indices[k])
-                batch.append(scan.mirrored() if geo.mirrored else scan)
+                scan, dropped = self.dropout.drop(scans[k], indices[k])
+                if geo.mirrored:  # mirroring reverses the beams
+                    scan, dropped = scan.mirrored(), dropped[::-1]
+                batch.append(scan)
+                bridges.append(dropped if self.dropout.bridge else None)
             if self.input_method == "ref-d":
                 proj, ref = scan_depth_images_batch(
-                    batch, geo.camera, geo.laser_to_camera, gravity=geo.gravity, max_gap=self.ref_max_gap
+                    batch, geo.camera, geo.laser_to_camera, gravity=geo.gravity, max_gap=self.ref_max_gap,
+                    bridges=bridges,
                 )
             else:
                 proj, ref = projected_depth_batch(batch, geo.camera, geo.laser_to_camera), None
