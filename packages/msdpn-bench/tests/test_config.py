@@ -41,6 +41,17 @@ def test_bad_keys_and_values_are_named(tmp_path: Path) -> None:
         build_config("paper", bad)
     with pytest.raises(ConfigError, match="key=value"):
         build_config("paper", overrides=["optim.lr"])
+    with pytest.raises(ConfigError, match="data.dropout_bridge"):
+        build_config("paper", overrides=["data.dropout_bridge=maybe"])
+
+
+def test_dropout_settings_reach_the_views() -> None:
+    from msdpn_bench.data import dropout_config
+
+    assert dropout_config(build_config("paper")).bridge is True
+    cfg = build_config("paper", overrides=["data.dropout_bridge=false", "data.keep_ratio=0.5"])
+    d = dropout_config(cfg)
+    assert (d.bridge, d.keep_ratio, d.mode) == (False, 0.5, "random")
 
 
 def test_key_changes_with_training_settings_only() -> None:

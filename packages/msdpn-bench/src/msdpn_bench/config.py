@@ -37,6 +37,7 @@ PAPER: dict[str, Any] = {
         "eval_split": "test",
         "keep_ratio": 1.0,      # scan dropout: share of beams kept
         "dropout_mode": "random",
+        "dropout_bridge": True,  # ref-d joins the kept beams across dropped ones (concepts/reference-depth.md)
         "augment": True,
         "max_train_frames": None,  # a fixed, seeded subset of the training split
         "num_workers": 4,
@@ -187,6 +188,8 @@ class RunConfig:
                               f"optim.micro_batches {o['micro_batches']}")
         if not 0.0 < float(d["keep_ratio"]) <= 1.0:
             raise ConfigError(f"data.keep_ratio: expected (0, 1], got {d['keep_ratio']!r}")
+        if not isinstance(d["dropout_bridge"], bool):
+            raise ConfigError(f"data.dropout_bridge: expected true or false, got {d['dropout_bridge']!r}")
         if self.data["amp"] not in ("auto", "off", "fp16", "bf16"):
             raise ConfigError(f"amp: expected auto, off, fp16 or bf16, got {self.data['amp']!r}")
         if self.data["eval"]["mode"] not in ("pixels", "images"):

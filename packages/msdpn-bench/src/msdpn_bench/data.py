@@ -55,7 +55,8 @@ def dropout_config(cfg: RunConfig, keep_ratio: float | None = None) -> DropoutCo
     """The run's scan dropout, optionally with another keep ratio (the dropout sweep)."""
     d = cfg["data"]
     ratio = float(d["keep_ratio"] if keep_ratio is None else keep_ratio)
-    return DropoutConfig(mode=d["dropout_mode"], keep_ratio=ratio, seed=int(cfg["seed"]))
+    return DropoutConfig(mode=d["dropout_mode"], keep_ratio=ratio, seed=int(cfg["seed"]),
+                         bridge=bool(d.get("dropout_bridge", True)))  # checkpoints from before the key
 
 
 def view(cfg: RunConfig, path: str | Path, split: str, *, train: bool,

@@ -133,7 +133,7 @@ def sweep_dropout(base: RunConfig, dataset: str | Path, out: str | Path, *,
         for ratio in keep_ratios:
             dropout = DropoutConfig(mode="random" if decimate_deg is None else "decimate", keep_ratio=ratio,
                                     target_increment=None if decimate_deg is None else math.radians(decimate_deg),
-                                    seed=int(cfg["seed"]))
+                                    seed=int(cfg["seed"]), bridge=bool(base["data"]["dropout_bridge"]))
             view = bench_data.view(cfg, store_path, cfg["data"]["eval_split"], train=False, dropout=dropout)
             acc = evaluate_model(net, view, plan.input_method, units=units,
                                  batch_size=int(cfg["eval"]["batch_size"]), device=dev)
