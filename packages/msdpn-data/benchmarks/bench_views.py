@@ -18,7 +18,8 @@ Measure: ``pytest packages/msdpn-data/benchmarks/bench_views.py --benchmark-enab
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -191,19 +192,19 @@ def view_of(path: Path, augment: AugmentConfig | None = None) -> DepthView:
                      dropout=DropoutConfig(mode="random", keep_ratio=0.5, seed=0), augment=augment)
 
 
-#: The targets (issue 4), per core: at least 500 samples/s from a store, and 10x the raw path.
-TARGET_SAMPLES_PER_S, TARGET_RATIO = 500.0, 10.0
-#: Seconds per round of each path measured in this run: ``(min, median)``.
-RESULTS: dict[str, tuple[float, float]] = {}
+def raw_epoch(bench_data: BenchData) -> Callable[[], list[dict[str, Any]]]:
+    """One pass over the raw files, rendered in one batch like the stores' samples."""
+    calib = read_kitti_odometry_calibration(bench_data.raw / "calib.txt")
+    camera, velo_to_cam = calib.camera(2, WIDTH, HEIGHT), calib.velo_to_camera(2)
+    view = view_of(bench_data.zarr)  # only for its geometry and rendering
+    return lambda: view.render_many([read_raw(bench_data.raw, k, camera, velo_to_cam) for k in range(FRAMES)])
 
 
-def report(benchmark: Any, what: str, key: str | None = None) -> None:
+def report(benchmark: Any, what: str) -> None:
     stats = getattr(benchmark, "stats", None)
     if stats is not None:  # None when run with --benchmark-disable (the suite's smoke run)
         benchmark.extra_info["samples_per_s"] = round(FRAMES / stats.stats.mean, 1)
         benchmark.extra_info["path"] = what
-        if key is not None:
-            RESULTS[key] = (stats.stats.min, stats.stats.median)
 
 
 @pytest.mark.parametrize("backend", ["h5", "zarr"])
@@ -212,7 +213,7 @@ def test_view_throughput(benchmark: Any, bench_data: BenchData, single_thread: N
     view = view_of(getattr(bench_data, backend))
     samples = benchmark(lambda: view.__getitems__(list(range(len(view)))))
     assert len(samples) == FRAMES and samples[0]["ref_d"].shape == (1, *SIZE)
-    report(benchmark, f"{backend} store, eval view, one batch", key=backend)
+    report(benchmark, f"{backend} store, eval view, one batch")
 
 
 @pytest.mark.parametrize("backend", ["h5"])
@@ -232,33 +233,48 @@ def test_view_throughput_augmented(benchmark: Any, bench_data: BenchData, single
 
 
 def test_raw_kitti_style_throughput(benchmark: Any, bench_data: BenchData, single_thread: None) -> None:
-    calib = read_kitti_odometry_calibration(bench_data.raw / "calib.txt")
-    camera, velo_to_cam = calib.camera(2, WIDTH, HEIGHT), calib.velo_to_camera(2)
-    view = view_of(bench_data.zarr)  # only for its geometry and rendering
-
-    def epoch() -> list[dict[str, Any]]:  # rendered in one batch, like the stores' samples
-        return view.render_many([read_raw(bench_data.raw, k, camera, velo_to_cam) for k in range(FRAMES)])
-
-    samples = benchmark(epoch)
-    store_sample = view[5]
+    samples = benchmark(raw_epoch(bench_data))
+    store_sample = view_of(bench_data.zarr)[5]
     raw_sample = samples[5]
     # Same frames, same sample: the store keeps depth to the millimetre.
     torch.testing.assert_close(raw_sample["gt"], store_sample["gt"], atol=5e-4, rtol=0)
     assert torch.equal(raw_sample["rgb"], store_sample["rgb"])
     assert torch.equal(raw_sample["ref_d"], store_sample["ref_d"])
-    report(benchmark, "KITTI-style raw files (PNG + Velodyne .bin + projection)", key="raw")
+    report(benchmark, "KITTI-style raw files (PNG + Velodyne .bin + projection)")
 
 
-def test_targets() -> None:
-    """Both stores against the targets, from the rounds measured above in this run (the
-    minimum round of each path, the estimate least disturbed by other processes; the medians
-    are printed beside it). Skipped unless the benchmarks ran."""
-    if not {"h5", "zarr", "raw"} <= RESULTS.keys():
+#: The targets (issue 4), per core: at least 500 samples/s from a store, and 10x the raw path.
+TARGET_SAMPLES_PER_S, TARGET_RATIO = 500.0, 10.0
+#: Rounds of the target check: each runs the raw path and both stores in turn, each path
+#: ``WARMUP + TIMED`` epochs back to back (a loader worker's steady state) and times the last.
+TARGET_ROUNDS, WARMUP, TIMED = 5, 2, 3
+
+
+def test_targets(request: pytest.FixtureRequest, bench_data: BenchData, single_thread: None) -> None:
+    """Both stores against the targets. The three paths take turns, round after round (CPU
+    time), so that a slow spell of this shared machine slows all three alike; within its turn
+    each path runs a few epochs back to back, as a loader worker does, and only the warm ones
+    are timed. The minimum epoch of each path is compared (the estimate least disturbed by
+    other processes; the medians are printed beside it). Runs only with ``--benchmark-enable``."""
+    options = request.config.getoption
+    if options("benchmark_disable") and not options("benchmark_enable"):
         pytest.skip("run with --benchmark-enable to check the targets")
-    raw_min, raw_median = RESULTS["raw"]
-    for backend in ("h5", "zarr"):
-        best, median = RESULTS[backend]
-        print(f"{backend}: {FRAMES / best:.0f} samples/s, {raw_min / best:.1f}x the raw path "
+    views = {name: view_of(getattr(bench_data, name)) for name in ("h5", "zarr")}
+    epochs = {"raw": raw_epoch(bench_data)} | {
+        name: (lambda v=v: v.__getitems__(list(range(FRAMES)))) for name, v in views.items()
+    }
+    times: dict[str, list[float]] = {name: [] for name in epochs}
+    for _ in range(TARGET_ROUNDS):
+        for name, epoch in epochs.items():
+            for k in range(WARMUP + TIMED):
+                start = time.process_time()
+                epoch()
+                if k >= WARMUP:
+                    times[name].append(time.process_time() - start)
+    raw_min, raw_median = min(times["raw"]), float(np.median(times["raw"]))
+    for name in views:
+        best, median = min(times[name]), float(np.median(times[name]))
+        print(f"{name}: {FRAMES / best:.0f} samples/s, {raw_min / best:.1f}x the raw path "
               f"(medians: {FRAMES / median:.0f} samples/s, {raw_median / median:.1f}x)")
-        assert FRAMES / best >= TARGET_SAMPLES_PER_S, backend
-        assert raw_min / best >= TARGET_RATIO, backend
+        assert FRAMES / best >= TARGET_SAMPLES_PER_S, name
+        assert raw_min / best >= TARGET_RATIO, name
