@@ -58,6 +58,14 @@ def test_killed_and_resumed_run_ends_with_the_same_weights(tiny: list[str], tiny
     assert final.meta["epoch"] == n and final.meta["complete"]
     log = [json.loads(line) for line in (tmp_path / "killed" / "metrics.jsonl").read_text().splitlines()]
     assert [r["epoch"] for r in log] == list(range(1, n + 1))
+    # TensorBoard (a dev dependency) has every epoch once too, across the killed and resumed runs
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(tmp_path / "killed" / "tensorboard"))
+    events.Reload()
+    losses = events.Scalars("train/loss")
+    assert [e.step for e in losses] == list(range(1, n + 1))
+    assert [e.value for e in losses] == pytest.approx([r["loss"] for r in log])
     straight = load_checkpoint(tmp_path / "straight" / LAST).optimizer_state()["state"]
     for index, values in final.optimizer_state()["state"].items():
         assert torch.equal(values["exp_avg_sq"], straight[index]["exp_avg_sq"])

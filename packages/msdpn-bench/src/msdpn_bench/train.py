@@ -231,7 +231,9 @@ class Trainer:
             from torch.utils.tensorboard import SummaryWriter
         except ImportError:  # tensorboard is optional
             return None
-        return SummaryWriter(str(self.out / "tensorboard"))
+        # On a resume, purge_step hides what a killed run logged after its last checkpoint, so
+        # that each epoch appears once.
+        return SummaryWriter(str(self.out / "tensorboard"), purge_step=self.epoch + 1 if self.epoch else None)
 
     # -- training --------------------------------------------------------------------------
 
@@ -312,6 +314,7 @@ class Trainer:
         if self._tb is not None:
             for key in ("loss", "lr", "samples_per_s"):
                 self._tb.add_scalar(f"train/{key}", record[key], record["epoch"])
+            self._tb.flush()  # a killed run keeps the epochs it logged
         if self.echo:
             tqdm.write(f"epoch {record['epoch']}: loss {record['loss']:.4f}, lr {record['lr']:.2e}, "
                        f"{record['samples_per_s']:.1f} samples/s", file=sys.stderr)
