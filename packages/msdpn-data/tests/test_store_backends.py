@@ -107,3 +107,19 @@ def test_each_chunk_keeps_the_smaller_of_shuffled_and_plain(tmp_path: Path, back
         root = zarr.open_group(str(path), mode="r")
         for k in range(2):
             np.testing.assert_array_equal(root["sequences/s/depth"][k], store.read(k, ("depth_mm",))["depth_mm"])
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="counts /proc/self/fd")
+def test_readers_do_not_leak_file_descriptors(tmp_path: Path) -> None:
+    import gc
+
+    path = make_store(tmp_path / "fd.h5", frames=2)
+    open_store(path).read(0, ("rgb",))
+    gc.collect()
+    before = len(list(Path("/proc/self/fd").iterdir()))
+    for _ in range(20):
+        open_store(path).read(1, ("rgb", "depth", "scan"))  # never closed: collected
+        with open_store(path) as store:
+            store.read(0, ("rgb",))
+    gc.collect()
+    assert len(list(Path("/proc/self/fd").iterdir())) == before

@@ -250,8 +250,10 @@ class Hdf5Reader:
             raise StoreError(f"{path}: cannot be read as HDF5 (truncated or not HDF5?): {_first_line(exc)}") from None
         self.path = path
         self._frames: dict[str, _Hdf5Frames] = {}
-        # Chunk addresses count from the superblock, which a user block would move.
-        self.fd = os.open(path, os.O_RDONLY) if self.f.id.get_create_plist().get_userblock() == 0 else None
+        # Chunk addresses count from the superblock, which a user block would move. A file
+        # object, not a bare descriptor: it is closed when the reader is collected, too.
+        self._raw = open(path, "rb", buffering=0) if self.f.id.get_create_plist().get_userblock() == 0 else None
+        self.fd = None if self._raw is None else self._raw.fileno()
 
     def attrs(self, group: str) -> dict[str, Any]:
         node = self.f[group] if group else self.f
@@ -290,9 +292,9 @@ class Hdf5Reader:
     def close(self) -> None:
         self._frames.clear()
         self.f.close()
-        if self.fd is not None:
-            os.close(self.fd)
-            self.fd = None
+        if self._raw is not None:
+            self._raw.close()
+            self._raw, self.fd = None, None
 
 
 # ---------------------------------------------------------------- zarr
