@@ -351,7 +351,7 @@ class DepthView(Dataset):
                 if geo.mirrored:  # mirroring reverses the beams
                     scan, dropped = scan.mirrored(), dropped[::-1]
                 batch.append(scan)
-                bridges.append(dropped if self.dropout.bridge else None)
+                bridges.append(dropped if self.dropout.bridge and self.dropout.keep_ratio < 1 else None)
             if self.input_method == "ref-d":
                 proj, ref = scan_depth_images_batch(
                     batch, geo.camera, geo.laser_to_camera, gravity=geo.gravity, max_gap=self.ref_max_gap,
