@@ -255,26 +255,29 @@ def test_targets(request: pytest.FixtureRequest, bench_data: BenchData, single_t
     time), so that a slow spell of this shared machine slows all three alike; within its turn
     each path runs a few epochs back to back, as a loader worker does, and only the warm ones
     are timed. The minimum epoch of each path is compared (the estimate least disturbed by
-    other processes; the medians are printed beside it). Runs only with ``--benchmark-enable``."""
+    other processes; the medians are printed beside it). Without ``--benchmark-enable`` (the
+    test suite) one timed epoch of each path runs and only the timing is left unchecked: speed
+    targets live in benchmark runs, not in the unit tests."""
     options = request.config.getoption
-    if options("benchmark_disable") and not options("benchmark_enable"):
-        pytest.skip("run with --benchmark-enable to check the targets")
+    measuring = options("benchmark_enable") or not options("benchmark_disable")
+    rounds, warmup, timed = (TARGET_ROUNDS, WARMUP, TIMED) if measuring else (1, 0, 1)
     views = {name: view_of(getattr(bench_data, name)) for name in ("h5", "zarr")}
     epochs = {"raw": raw_epoch(bench_data)} | {
         name: (lambda v=v: v.__getitems__(list(range(FRAMES)))) for name, v in views.items()
     }
     times: dict[str, list[float]] = {name: [] for name in epochs}
-    for _ in range(TARGET_ROUNDS):
+    for _ in range(rounds):
         for name, epoch in epochs.items():
-            for k in range(WARMUP + TIMED):
+            for k in range(warmup + timed):
                 start = time.process_time()
-                epoch()
-                if k >= WARMUP:
+                assert len(epoch()) == FRAMES, name
+                if k >= warmup:
                     times[name].append(time.process_time() - start)
     raw_min, raw_median = min(times["raw"]), float(np.median(times["raw"]))
     for name in views:
         best, median = min(times[name]), float(np.median(times[name]))
         print(f"{name}: {FRAMES / best:.0f} samples/s, {raw_min / best:.1f}x the raw path "
               f"(medians: {FRAMES / median:.0f} samples/s, {raw_median / median:.1f}x)")
-        assert FRAMES / best >= TARGET_SAMPLES_PER_S, name
-        assert raw_min / best >= TARGET_RATIO, name
+        if measuring:
+            assert FRAMES / best >= TARGET_SAMPLES_PER_S, name
+            assert raw_min / best >= TARGET_RATIO, name

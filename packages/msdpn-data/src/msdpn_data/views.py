@@ -251,11 +251,7 @@ class DepthView(Dataset):
             if not -n <= i < n:
                 raise IndexError(f"{self.path}: sample {i} out of range for the {n} frames of split {self.split!r}")
             frames.append(int(self._indices[i]))
-        metas = [
-            {"index": f, "sequence": str(t.sequence[f]), "key": str(t.key[f]), "split": str(t.split[f]),
-             "timestamp": float(t.timestamp[f])}
-            for f in frames
-        ]
+        metas = [_meta(f, t.sequence[f], t.key[f], t.split[f], t.timestamp[f]) for f in frames]
         scans = [store.read(f, ("scan",))["scan"] for f in frames]
 
         def images(k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -294,11 +290,7 @@ class DepthView(Dataset):
     def render_many(self, frames: Sequence[Any]) -> list[dict[str, Any]]:
         """``[view.render(f) for f in frames]``, with the scans encoded in batches like
         ``__getitems__``."""
-        metas = [
-            {"index": int(f.index), "sequence": str(f.sequence), "key": str(f.key), "split": str(f.split),
-             "timestamp": float(f.timestamp)}
-            for f in frames
-        ]
+        metas = [_meta(f.index, f.sequence, f.key, f.split, f.timestamp) for f in frames]
         return self._render_many(
             metas, [f.scan for f in frames],
             lambda k: (frames[k].rgb, np.asarray(frames[k].depth, np.float32)), millimetres=False,
@@ -439,6 +431,12 @@ class DepthView(Dataset):
             source=source, region=region, reduced=reduced, reduced_camera=reduced_camera,
             base=base, rgb_map=rgb_map, gt_map=invert_affine(pixel_map(source, camera)),
         )
+
+
+def _meta(index: int, sequence: str, key: str, split: str, timestamp: float) -> dict[str, Any]:
+    """A sample's ``meta`` dict, in plain Python types (collation turns numbers into tensors)."""
+    return {"index": int(index), "sequence": str(sequence), "key": str(key), "split": str(split),
+            "timestamp": float(timestamp)}
 
 
 def _rgb_tensor(rgb: np.ndarray, aug: Augmentation) -> torch.Tensor:
