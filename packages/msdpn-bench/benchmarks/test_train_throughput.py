@@ -22,7 +22,7 @@ import msdpn_models
 import pytest
 from msdpn_bench.config import build_config
 from msdpn_bench.train import Trainer
-from msdpn_data.store.testing import make_store
+from msdpn_data.testing.stores import make_store
 
 SIZE = tuple(int(v) for v in os.environ.get("MSDPN_BENCH_SIZE", "228x304").split("x"))
 SMOKE = (32, 32)

@@ -1,11 +1,11 @@
-"""Shared fixtures: tiny real stores written with msdpn_data.store.testing.make_store."""
+"""Shared fixtures: tiny real stores written with msdpn_data.testing.stores.make_store."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
-from msdpn_data.store.testing import make_store
+from msdpn_data.testing.stores import make_store
 
 #: A run small enough for a test: the example plugin's U-Net at 48x64, 2 steps per epoch.
 TINY = ("model=example-unet", "data.size=[48, 64]", "optim.batch_size=4", "data.num_workers=0",

@@ -7,16 +7,13 @@ frames/s figure is printed and stored in the benchmark's ``extra_info``.
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
-import fixtures_kitti_nclt as fx  # noqa: E402
+from msdpn_data.testing import kitti_nclt as fx
 
 FRAMES = 6
 

@@ -8,16 +8,13 @@ and the frames) and the store's assembly are timed.
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
-import fixtures_rosbag as fr  # noqa: E402
+from msdpn_data.testing import bags as fr
 
 FRAMES = 30
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from msdpn_data.store import StoreWriter, open_store
-from msdpn_data.store.testing import rig, wall_scan
+from msdpn_data.testing.stores import rig, wall_scan
 
 FRAMES = 64
 SIZE = (228, 304)

@@ -1,12 +1,11 @@
 """``msdpn-data convert kaist``: the documented folder layout, written here file by file.
 
-The scene is the rosbag fixtures' wall (fixtures_rosbag): known depth, known ranges, and a rig
+The scene is the rosbag fixtures' wall (msdpn_data.testing.bags): known depth, known ranges, and a rig
 whose extrinsics are the tf chain composed by hand.
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import cv2
@@ -19,10 +18,8 @@ from msdpn_core.projection import project_scan
 from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
-
-sys.path.insert(0, str(Path(__file__).parent))
-import fixtures_rosbag as fr  # noqa: E402
-import resume_check as rc  # noqa: E402
+from msdpn_data.testing import bags as fr
+from msdpn_data.testing import resume as rc
 
 SCENE = fr.Scene(frames=5)
 

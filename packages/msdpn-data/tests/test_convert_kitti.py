@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import cv2
@@ -19,9 +18,7 @@ from msdpn_data.converters.velodyne import (
     slice_bounds,
 )
 from msdpn_data.store import open_store
-
-sys.path.insert(0, str(Path(__file__).parent))
-import fixtures_kitti_nclt as fx  # noqa: E402
+from msdpn_data.testing import kitti_nclt as fx
 
 W, H = fx.KITTI_SIZE
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import cv2
@@ -21,9 +20,7 @@ from msdpn_data.converters.nclt import (
     upright_rotation,
 )
 from msdpn_data.store import open_store
-
-sys.path.insert(0, str(Path(__file__).parent))
-import fixtures_kitti_nclt as fx  # noqa: E402
+from msdpn_data.testing import kitti_nclt as fx
 
 W, H = fx.NCLT_SIZE  # raw (unrotated) image: 202 x 154
 DATES = {"2012-01-08": 3, "2012-01-15": 3}

@@ -1,13 +1,12 @@
 """``msdpn-data convert rosbag``: real ROS 1, ROS 2 sqlite3 and mcap bags written with rosbags.
 
-Each conversion is checked against the scene the bag was written from (fixtures_rosbag): a wall
+Each conversion is checked against the scene the bag was written from (msdpn_data.testing.bags): a wall
 at a known distance, seen by the camera (depth) and by the laser (ranges), with the extrinsics of
 the tf tree composed by hand with 4x4 matrices.
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,10 +19,8 @@ from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main
 from msdpn_data.converters.rosbag import tf_chain
 from msdpn_data.store import open_store
-
-sys.path.insert(0, str(Path(__file__).parent))
-import fixtures_rosbag as fr  # noqa: E402
-import resume_check as rc  # noqa: E402
+from msdpn_data.testing import bags as fr
+from msdpn_data.testing import resume as rc
 
 
 def convert(*args: str) -> tuple[int, str]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
@@ -25,10 +24,8 @@ from msdpn_data.converters.base import (
     run_conversion,
 )
 from msdpn_data.store import StoreWriter, open_store
-
-sys.path.insert(0, str(Path(__file__).parent))
-import fixtures_kitti_nclt as fx  # noqa: E402
-import resume_check as rc  # noqa: E402
+from msdpn_data.testing import kitti_nclt as fx
+from msdpn_data.testing import resume as rc
 
 
 def test_match_nearest_within_tolerance() -> None:

@@ -12,7 +12,7 @@ from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 from msdpn_data import StoreWriter, open_store
 from msdpn_data.store import StoreError, StoreIncompleteError
-from msdpn_data.store.testing import make_store, rig
+from msdpn_data.testing.stores import make_store, rig
 
 SIZE = (12, 16)
 

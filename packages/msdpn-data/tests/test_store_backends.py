@@ -9,7 +9,7 @@ import pytest
 from msdpn_data.store import StoreError, copy_store, open_store
 from msdpn_data.store.backends import open_reader
 from msdpn_data.store.schema import FRAME_ARRAYS, META_ARRAYS
-from msdpn_data.store.testing import make_store
+from msdpn_data.testing.stores import make_store
 
 
 def content(path: Path) -> dict[str, object]:
@@ -81,7 +81,7 @@ def test_each_chunk_keeps_the_smaller_of_shuffled_and_plain(tmp_path: Path, back
     back exactly through msdpn and (zarr) through zarr itself."""
     from msdpn_data.store import StoreWriter
     from msdpn_data.store.backends import compress_frame
-    from msdpn_data.store.testing import rig, wall_scan
+    from msdpn_data.testing.stores import rig, wall_scan
 
     rng = np.random.default_rng(0)
     v, u = np.mgrid[0:60, 0:80]

@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import StoreError, StoreWriter, open_store
 from msdpn_data.store.backends import compress_frame, read_frame
-from msdpn_data.store.testing import make_store, rig
+from msdpn_data.testing.stores import make_store, rig
 
 
 def run(*args: str):

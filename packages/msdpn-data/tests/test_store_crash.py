@@ -19,7 +19,7 @@ from msdpn_data.store import StoreError, StoreIncompleteError, open_store
 WRITER = r'''
 import json, os, shutil, signal, sys, time
 from msdpn_data.store import StoreWriter, assemble, staging, writer as writer_mod
-from msdpn_data.store.testing import frame_content, rig
+from msdpn_data.testing.stores import frame_content, rig
 
 point, _, n = os.environ.get("MSDPN_TEST_KILL", "").partition(":")
 n = int(n or 0)

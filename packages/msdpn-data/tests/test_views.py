@@ -18,7 +18,7 @@ from msdpn_core.reference import reference_depth
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform, rotation_from_rpy
 from msdpn_data.store import StoreWriter, open_store
-from msdpn_data.store.testing import make_store
+from msdpn_data.testing.stores import make_store
 from msdpn_data.views import AugmentConfig, DepthView, DropoutConfig, ViewError, kitti_crop
 from torch.utils.data import DataLoader, DistributedSampler
 

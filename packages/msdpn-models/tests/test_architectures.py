@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from msdpn_models import ModelConfigError, create_model
 from msdpn_models.architectures import BUILTIN_MODELS, MSDPN, ChengCSPN, Liao, MaKaraman
 from msdpn_models.blocks import reference_unpool, unpool
 from msdpn_models.cards import ModelCard
@@ -32,8 +33,9 @@ def test_builtin_models_contract() -> None:
     for name, builder, card in BUILTIN_MODELS:
         assert isinstance(card, ModelCard) and card.name == name and callable(builder)
         assert card.defaults["input_method"] in card.input_methods
-    with pytest.raises(ValueError, match="unknown options \\['stage'\\]"):
-        BUILDERS["msdpn"](stage=3)
+    # one check of the keys, the registry's, with its hint
+    with pytest.raises(ModelConfigError, match="unknown config key\\(s\\) stage \\(did you mean stages\\?\\)"):
+        create_model("msdpn", stage=3)
 
 
 @pytest.mark.parametrize("name", list(BUILDERS))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import msdpn_models
 import pytest
 import torch
 import torch.nn.functional as F
@@ -136,3 +137,20 @@ def test_a_module_needs_its_input_method():
         check_model(model)
     with pytest.raises(UnknownModelError, match="did you mean msdpn"):
         check_model("msdnp")
+
+
+# --- every registered model, the built-ins included, honours the contract ------------------------
+
+#: The ResNet-50 baselines are checked with ResNet-18 encoders: the same code, a quarter the time.
+LIGHT_CONFIG = {"ma-karaman": {"backbone": "resnet18"}, "liao": {"backbone": "resnet18"}}
+
+
+@pytest.mark.parametrize("name", msdpn_models.list_models())
+def test_every_registered_model_passes_check_model(name: str) -> None:
+    card = msdpn_models.get_card(name)
+    default = card.defaults.get("input_method", card.input_methods[0])
+    for method in card.input_methods:
+        # exporting is the slow part: once per model, with its default input method
+        exported = method == default
+        check_model(name, input_methods=[method], sizes=((37, 53), (29, 43)), batch=1,
+                    config=LIGHT_CONFIG.get(name), torchscript=exported, onnx=exported)

@@ -270,11 +270,12 @@ def test_raising_hook_unregisters_the_plugin():
 
 _IMPORTS = """
 import json, sys
-heavy = ["h5py", "zarr", "click", "msdpn_core", "msdpn_data", "msdpn_bench"]
+# msdpn-core is a dependency, but only its numpy-free modules (inputs, errors) load at import
+heavy = ["h5py", "zarr", "click", "numpy", "yaml", "msdpn_core.projection", "msdpn_data", "msdpn_bench"]
 import msdpn_models
 after_import = sorted(m for m in ["torch", "msdpn_models.builtin", *heavy] if m in sys.modules)
 model = msdpn_models.create_model(msdpn_models.list_models()[0])
-after_create = sorted(m for m in heavy if m in sys.modules)
+after_create = sorted(m for m in heavy if m in sys.modules and m != "numpy")  # torch brings numpy
 print(json.dumps([after_import, after_create, "msdpn_models.builtin" in sys.modules]))
 """
 

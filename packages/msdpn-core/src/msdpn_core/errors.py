@@ -27,3 +27,15 @@ class CalibrationError(MsdpnError, ValueError):
         self.path = path
         self.key = key
         self.problem = problem
+
+
+def one_line(exc: BaseException, *, with_type: bool = False) -> str:
+    """The first line of ``exc``'s message, fit to quote in a one-line error.
+
+    An exception without a message gives its type's name. ``with_type=True`` prefixes the type,
+    ``"ValueError: first line"``, for reports that list failures of foreign code.
+    """
+    lines = str(exc).strip().splitlines()
+    if not lines:
+        return type(exc).__name__
+    return f"{type(exc).__name__}: {lines[0]}" if with_type else lines[0]

@@ -29,6 +29,7 @@ import torch
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.dropout import decimate_scan, random_beam_dropout
 from msdpn_core.errors import MsdpnError
+from msdpn_core.inputs import INPUT_METHODS
 from msdpn_core.projection import projected_depth_batch
 from msdpn_core.reference import scan_depth_images_batch
 from msdpn_core.scan import LaserScan
@@ -53,7 +54,6 @@ from msdpn_data.resample import (
 from msdpn_data.store import Store, open_store
 from msdpn_data.store.schema import decode_depth
 
-INPUT_METHODS = ("rgb", "proj-d", "ref-d")
 DROPOUT_MODES = ("random", "decimate")
 #: sparse-to-dense's KITTI crop (rows 130-370, columns 10-1210) followed by its centre crop to
 #: 228x912, as one crop ``(top, left, height, width)`` of a 375x1242 image.

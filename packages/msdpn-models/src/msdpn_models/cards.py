@@ -5,8 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-#: The input methods of the paper: RGB alone, RGB + projected sparse depth, RGB + reference depth.
-INPUT_METHODS: tuple[str, ...] = ("rgb", "proj-d", "ref-d")
+from msdpn_core.inputs import INPUT_METHODS, InputMethod
 
 
 @dataclass(frozen=True)
@@ -31,7 +30,7 @@ class ModelCard:
     summary: str
     backbone: str = ""
     defaults: dict[str, Any] = field(default_factory=dict)
-    input_methods: tuple[str, ...] = INPUT_METHODS
+    input_methods: tuple[InputMethod, ...] = INPUT_METHODS
     channels: dict[str, int] = field(default_factory=lambda: {"rgb": 3, "proj-d": 4, "ref-d": 4})
     paper_params: float | None = None
     paper_macs: float | None = None

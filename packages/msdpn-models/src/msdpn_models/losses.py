@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
+from msdpn_core.inputs import INPUT_METHODS
 from torch import nn
 
 _KINDS = ("l1", "liao")
@@ -149,8 +150,8 @@ def loss_for(input_method: str, kind: str = "l1", weight: float = 1.0) -> nn.Mod
         kind: ``"l1"`` (L_r only, the paper's choice) or ``"liao"`` (L_r + L_c, Table I).
         weight: the weight of L_c for ``"liao"``.
     """
-    if input_method not in ("rgb", "proj-d", "ref-d"):
-        raise ValueError(f"input_method must be 'rgb', 'proj-d' or 'ref-d', got {input_method!r}")
+    if input_method not in INPUT_METHODS:
+        raise ValueError(f"input_method must be one of {', '.join(INPUT_METHODS)}, got {input_method!r}")
     if kind not in _KINDS:
         raise ValueError(f"loss kind must be one of {list(_KINDS)}, got {kind!r}")
     residual = input_method == "ref-d"

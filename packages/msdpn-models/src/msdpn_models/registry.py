@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import pluggy
+from msdpn_core.errors import one_line
 
 from msdpn_models import hookspecs
 from msdpn_models.cards import ModelCard
@@ -268,12 +269,6 @@ def _source(ep: importlib.metadata.EntryPoint) -> PluginSource:
     )
 
 
-def one_line(exc: BaseException) -> str:
-    """``"ExceptionType: first line of the message"``, for warnings and reports."""
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
-
-
 def _env_flag(name: str) -> bool:
     return os.environ.get(name, "").strip().lower() in ("1", "true", "yes", "on")
 
@@ -374,7 +369,7 @@ class ModelRegistry:
         return models
 
     def _skip(self, source: PluginSource, exc: Exception) -> None:
-        error = one_line(exc)
+        error = one_line(exc, with_type=True)
         self._failures.append(PluginFailure(**vars(source), error=error))
         message = f"msdpn: skipped model plugin {source}: {error}"
         if self.strict:

@@ -25,10 +25,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
+from msdpn_core.errors import one_line
+from msdpn_core.inputs import INPUT_METHODS
 from torch import nn
 
-from msdpn_models.cards import INPUT_METHODS
-from msdpn_models.registry import create_model, get_card, one_line
+from msdpn_models.registry import create_model, get_card
 
 #: Default input sizes (H, W): one multiple of 16 and two odd sizes.
 DEFAULT_SIZES: tuple[tuple[int, int], ...] = ((64, 80), (57, 83), (45, 61))
@@ -189,7 +190,7 @@ class _Checker:
         try:
             out = model(*inputs)
         except Exception as exc:
-            raise self.fail(f"{what} raised {one_line(exc)}") from exc
+            raise self.fail(f"{what} raised {one_line(exc, with_type=True)}") from exc
         if not isinstance(out, torch.Tensor):
             raise self.fail(f"{what} returned {type(out).__name__}, not a tensor")
         b, _, h, w = inputs[0].shape
@@ -265,7 +266,7 @@ class _Checker:
                 warnings.simplefilter("ignore")  # TracerWarnings: the sizes below are the test
                 traced = torch.jit.trace(self.model, self.inputs(sizes[0]), check_trace=False)
         except Exception as exc:
-            raise self.fail(f"torch.jit.trace failed: {one_line(exc)}") from exc
+            raise self.fail(f"torch.jit.trace failed: {one_line(exc, with_type=True)}") from exc
         worst = 0.0
         for size in sizes:
             with torch.no_grad():
@@ -294,7 +295,7 @@ class _Checker:
                                   dynamic_axes=axes, opset_version=17)
             onnx.checker.check_model(onnx.load_from_string(buffer.getvalue()))
         except Exception as exc:
-            raise self.fail(f"ONNX export failed: {one_line(exc)}") from exc
+            raise self.fail(f"ONNX export failed: {one_line(exc, with_type=True)}") from exc
         options = onnxruntime.SessionOptions()
         options.intra_op_num_threads = torch.get_num_threads()
         session = onnxruntime.InferenceSession(buffer.getvalue(), options,

@@ -22,6 +22,7 @@ from typing import Any, Protocol
 
 import h5py
 import numpy as np
+from msdpn_core.errors import one_line
 from numcodecs import blosc
 
 from msdpn_data.store.errors import StoreError
@@ -247,7 +248,7 @@ class Hdf5Reader:
         try:
             self.f = h5py.File(path, "r")
         except OSError as exc:
-            raise StoreError(f"{path}: cannot be read as HDF5 (truncated or not HDF5?): {_first_line(exc)}") from None
+            raise StoreError(f"{path}: cannot be read as HDF5 (truncated or not HDF5?): {one_line(exc)}") from None
         self.path = path
         self._frames: dict[str, _Hdf5Frames] = {}
         # Chunk addresses count from the superblock, which a user block would move. A file
@@ -358,7 +359,7 @@ class ZarrReader:
         try:
             self.root = zarr.open_group(str(path), mode="r", zarr_format=3)
         except Exception as exc:  # zarr raises several types for a missing or foreign tree
-            raise StoreError(f"{path}: cannot be read as a zarr v3 store: {_first_line(exc)}") from None
+            raise StoreError(f"{path}: cannot be read as a zarr v3 store: {one_line(exc)}") from None
         self._arrays: dict[str, Any] = {}
         self._fast: dict[str, tuple[str, np.dtype, tuple[int, ...], int] | None] = {}
 
@@ -442,8 +443,3 @@ def create_writer(path: Path, backend: str) -> WriteHandle:
 
 def open_reader(path: Path, backend: str) -> ReadHandle:
     return Hdf5Reader(path) if backend == "hdf5" else ZarrReader(path)
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip() or type(exc).__name__
-    return text.splitlines()[0]

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 from msdpn_core.camera import PinholeCamera
+from msdpn_core.errors import one_line
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
@@ -120,7 +121,7 @@ class Store:
                 info = schema.SequenceInfo.from_attrs(name, attrs)
                 arrays = {a: h.read(f"{group}/{a}") for a in schema.META_ARRAYS}
             except (KeyError, TypeError, ValueError, OSError) as exc:
-                raise StoreError(f"{where}: missing or unreadable ({type(exc).__name__}: {exc})".splitlines()[0]) from None
+                raise StoreError(f"{where}: missing or unreadable ({one_line(exc, with_type=True)})") from None
             n = info.num_frames
             self._check_shapes(h, group, where, info, arrays)
             self.sequences[name] = info
@@ -268,7 +269,7 @@ class Store:
             raise
         except Exception as exc:  # h5py/zarr/blosc errors on damaged chunks
             raise StoreError(f"{self.path}: frame {i} ({self.table.sequence[i]}/{self.table.key[i]}): "
-                             f"cannot read {name}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+                             f"cannot read {name}: {one_line(exc)}") from None
 
     def indices(self, split: str | None = None, sequence: str | None = None) -> np.ndarray:
         """``(M,)`` int64 indices of the frames of ``split`` and/or ``sequence``, in order."""

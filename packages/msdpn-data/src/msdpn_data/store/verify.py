@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from msdpn_core.errors import one_line
 
 from msdpn_data.store import schema
 from msdpn_data.store.reader import Store, open_store
@@ -72,7 +73,7 @@ def _check_sequence(store: Store, name: str) -> list[str]:
             rgb, mm = h.frame(f"{group}/rgb", j), h.frame(f"{group}/depth", j)
             ranges = h.frame(f"{group}/scan_ranges", j)[: beams[j]]
         except Exception as exc:  # a damaged chunk: report it and go on
-            p.append(f"{where}: unreadable: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
+            p.append(f"{where}: unreadable: {one_line(exc)}")
             continue
         got = schema.frame_checksum(rgb, mm, ranges, params[j],
                                     float(store.table.timestamp[i]), store.table.split[i], keys[j])

@@ -1,7 +1,8 @@
-"""The four built-in architectures, their builders and model cards.
+"""The four built-in architectures and their model cards.
 
 :data:`BUILTIN_MODELS` is what the registry registers through the ``msdpn.models`` hook:
-``(name, builder, card)``, with ``builder(**config) -> nn.Module``.
+``(name, builder, card)``. A built-in's builder is its class: the registry checks the keyword
+arguments against the class's signature (:meth:`msdpn_models.registry.ModelEntry.build`).
 """
 
 from __future__ import annotations
@@ -23,23 +24,6 @@ from msdpn_models.cards import ModelCard
 def _defaults(cls: type) -> dict[str, Any]:
     params = inspect.signature(cls.__init__).parameters
     return {k: p.default for k, p in params.items() if k != "self"}
-
-
-def _builder(name: str, cls: type[DepthModel]) -> Callable[..., nn.Module]:
-    options = _defaults(cls)
-
-    def build(**config: Any) -> nn.Module:
-        unknown = sorted(set(config) - set(options))
-        if unknown:
-            raise ValueError(
-                f"model {name!r}: unknown options {unknown}; it takes {sorted(options)}"
-            )
-        return cls(**config)
-
-    build.__signature__ = inspect.signature(cls)  # type: ignore[attr-defined]  # the registry checks keys against it
-    build.__name__ = f"build_{name.replace('-', '_')}"
-    build.__doc__ = f"Build {name!r}: ``{cls.__name__}(**config)``; options {sorted(options)}."
-    return build
 
 
 _MSDPN_CARD = ModelCard(
@@ -101,10 +85,10 @@ _CHENG_CARD = ModelCard(
 
 #: (name, builder, card) of every built-in model
 BUILTIN_MODELS: list[tuple[str, Callable[..., nn.Module], ModelCard]] = [
-    ("msdpn", _builder("msdpn", MSDPN), _MSDPN_CARD),
-    ("ma-karaman", _builder("ma-karaman", MaKaraman), _MA_CARD),
-    ("liao", _builder("liao", Liao), _LIAO_CARD),
-    ("cheng-cspn", _builder("cheng-cspn", ChengCSPN), _CHENG_CARD),
+    ("msdpn", MSDPN, _MSDPN_CARD),
+    ("ma-karaman", MaKaraman, _MA_CARD),
+    ("liao", Liao, _LIAO_CARD),
+    ("cheng-cspn", ChengCSPN, _CHENG_CARD),
 ]
 
 __all__ = ["BUILTIN_MODELS", "MSDPN", "ChengCSPN", "DepthModel", "Liao", "MaKaraman"]

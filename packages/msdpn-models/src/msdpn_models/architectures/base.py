@@ -5,10 +5,10 @@ from __future__ import annotations
 import abc
 
 import torch
+from msdpn_core.inputs import INPUT_METHODS
 from torch import nn
 
 from msdpn_models.blocks.bins import BinHead
-from msdpn_models.cards import INPUT_METHODS
 
 #: ImageNet statistics the encoders were pre-trained with (RGB in [0, 1])
 IMAGENET_MEAN = (0.485, 0.456, 0.406)

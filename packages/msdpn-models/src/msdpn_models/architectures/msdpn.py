@@ -6,8 +6,7 @@ import torch
 from torch import nn
 
 from msdpn_models.architectures.base import DepthModel
-from msdpn_models.architectures.liao import default_bins
-from msdpn_models.blocks import CSFA, BinHead, ResNetUNet, unpool_conv
+from msdpn_models.blocks import CSFA, BinHead, ResNetUNet, default_bins, unpool_conv
 
 
 class MSDPN(DepthModel):
@@ -27,7 +26,7 @@ class MSDPN(DepthModel):
         backbone: ``"resnet18"`` (the paper), ``"resnet34"`` or ``"resnet50"``.
         head: ``"regression"`` (the paper's final model) or ``"bins"``: the last stage
             predicts ``num_bins`` bin logits read out as Liao et al. do (Table I's L_r + L_c).
-        num_bins, bin_range: the bins of ``head="bins"`` (see :func:`~msdpn_models.architectures.liao.default_bins`).
+        num_bins, bin_range: the bins of ``head="bins"`` (see :func:`~msdpn_models.blocks.bins.default_bins`).
     """
 
     def __init__(

@@ -1,6 +1,6 @@
 """Building blocks: ResNet encoders, up-projections, CSFA, CSPN, a bin head."""
 
-from msdpn_models.blocks.bins import BinHead, bin_centres
+from msdpn_models.blocks.bins import BinHead, bin_centres, default_bins
 from msdpn_models.blocks.csfa import CSFA, CSFA_MODES
 from msdpn_models.blocks.cspn import AFFINITY_NORMS, CSPN, NEIGHBOURS, normalize_affinity
 from msdpn_models.blocks.resnet import ResNetEncoder, load_imagenet_weights
@@ -19,6 +19,7 @@ __all__ = [
     "UpProj",
     "UpProjCat",
     "bin_centres",
+    "default_bins",
     "load_imagenet_weights",
     "normalize_affinity",
     "reference_unpool",

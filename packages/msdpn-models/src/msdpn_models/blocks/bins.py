@@ -8,6 +8,28 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+#: residual bins for ref-d: evenly spaced, metres
+RESIDUAL_RANGE = (-10.0, 10.0)
+#: depth bins without a reference (proj-d, rgb): evenly spaced in log depth, metres
+DEPTH_RANGE = (0.1, 80.0)
+
+
+def default_bins(
+    input_method: str, num_bins: int = 80, bin_range: tuple[float, float] | None = None
+) -> torch.Tensor:
+    """(num_bins,) bin centres, metres, for what a bin head regresses under ``input_method``.
+
+    With ``"ref-d"`` the head regresses the residual D - R: centres evenly spaced over
+    ``bin_range`` (default :data:`RESIDUAL_RANGE`). With ``"proj-d"`` or ``"rgb"`` there is no
+    reference, so it regresses depth itself: centres evenly spaced in log depth over
+    ``bin_range`` (default :data:`DEPTH_RANGE`).
+    """
+    if input_method == "ref-d":
+        low, high = bin_range or RESIDUAL_RANGE
+        return bin_centres(num_bins, low, high, "linear")
+    low, high = bin_range or DEPTH_RANGE
+    return bin_centres(num_bins, low, high, "log")
+
 
 def bin_centres(num_bins: int, low: float, high: float, spacing: str) -> torch.Tensor:
     """(num_bins,) bin centres from ``low`` to ``high`` (both included), metres.

@@ -77,7 +77,7 @@ def make_store(
         for s in range(sequences):
             name = f"seq-{s}"
             writer.add_sequence(name, camera=camera, laser_to_camera=laser_to_camera,
-                                provenance={"tool": "msdpn_data.store.testing", "sources": []})
+                                provenance={"tool": "msdpn_data.testing.stores", "sources": []})
             for k in range(frames):
                 rgb, depth, scan = frame_content(k, size, wall, beams)
                 writer.add_frame(name, key=f"{k:06d}", rgb=rgb, depth=depth, scan=scan,

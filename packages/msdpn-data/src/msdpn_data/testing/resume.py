@@ -24,6 +24,7 @@ def sigkill_then_resume(args: list[str], out: Path, total: int) -> str:
     import time
 
     import pytest
+
     from msdpn_data.store import open_store
 
     cmd = [sys.executable, "-m", "msdpn_data.cli", *args, "--batch-frames", "1", "--no-progress"]

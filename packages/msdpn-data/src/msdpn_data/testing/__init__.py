@@ -1,0 +1,9 @@
+"""Test helpers for msdpn-data and the packages built on it (importable from any test suite).
+
+- :mod:`~msdpn_data.testing.stores`: a tiny, real, geometrically consistent store;
+- :mod:`~msdpn_data.testing.kitti_nclt`: KITTI and NCLT sources in their exact on-disk formats;
+- :mod:`~msdpn_data.testing.bags`: real ROS bags written with rosbags' own writers;
+- :mod:`~msdpn_data.testing.resume`: the SIGKILL-and-resume check of every converter.
+
+Nothing here is imported by msdpn-data itself.
+"""
