@@ -242,7 +242,7 @@ def test_recording_delay_header_and_bag_clocks(tmp_path: Path) -> None:
 
 def test_image_decoding_honours_step_and_byte_order() -> None:
     from msdpn_data.converters import ros_messages as rm
-    from msdpn_data.converters.base import SourceFormatError
+    from msdpn_data.files import SourceFormatError
     from rosbags.typesys import Stores, get_typestore
 
     t = get_typestore(Stores.ROS2_HUMBLE).types

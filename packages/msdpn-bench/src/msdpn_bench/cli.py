@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import click
-from msdpn_data.clitools import MsdpnGroup
+from msdpn_data.cli.group import MsdpnGroup
 
 from msdpn_bench.config import ConfigError, RunConfig, build_config, parse_override
 

@@ -6,8 +6,9 @@ calibration and a list of :class:`FrameJob` s whose ``load`` reads and converts 
 store already holds (so an interrupted run continues where it stopped), records the frames it
 skips and why, and returns a :class:`ConversionSummary`.
 
-Bad input raises a :class:`ConverterError` subclass (or core's ``CalibrationError``) whose
-message names the file and the problem, so the CLI prints it as one line.
+Bad input raises a :class:`~msdpn_data.files.SourceFileError` subclass (or core's
+``CalibrationError``) whose message names the file and the problem, so the CLI prints it as one
+line.
 """
 
 from __future__ import annotations
@@ -20,39 +21,21 @@ from pathlib import Path
 from typing import Any
 
 import click
-import cv2
 import numpy as np
 from msdpn_core.camera import PinholeCamera
-from msdpn_core.errors import CalibrationError, MsdpnError
+from msdpn_core.errors import CalibrationError
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 from tqdm import tqdm
 
-
-class ConverterError(MsdpnError):
-    """A source file is missing, malformed or inconsistent. The message names the file."""
-
-    def __init__(self, path: object, problem: str) -> None:
-        super().__init__(f"{path}: {problem}")
-        self.path = path
-        self.problem = problem
-
-
-class MissingSourceError(ConverterError):
-    """A file or folder the dataset layout requires does not exist."""
-
-
-class TruncatedFileError(ConverterError):
-    """A binary file ends in the middle of a record."""
-
-
-class EmptyScanError(ConverterError):
-    """A scan file (or a whole scan log) holds no measurement."""
-
-
-class SourceFormatError(ConverterError):
-    """A text or image file cannot be parsed."""
-
+from msdpn_data.files import (  # noqa: F401  (velodyne.py and kitti.py import them from here)
+    EmptyScanError,
+    MissingSourceError,
+    SourceFormatError,
+    TruncatedFileError,
+    read_color_image,
+    require_file,
+)
 
 #: Why a frame whose 2D scan has no valid beam is skipped (an input a model cannot use).
 NO_RETURN = "2D scan has no valid return"
@@ -205,28 +188,6 @@ def require_dir(path: Path, what: str) -> Path:
     if not Path(path).is_dir():
         raise MissingSourceError(path, f"{what} folder not found")
     return Path(path)
-
-
-def require_file(path: Path, what: str) -> Path:
-    """``path`` if it is a file, else :class:`MissingSourceError` naming ``what``."""
-    if not Path(path).is_file():
-        raise MissingSourceError(path, f"{what} not found")
-    return Path(path)
-
-
-def read_color_image(path: Path) -> np.ndarray:
-    """Read an image file as ``(H, W, 3)`` uint8 RGB (grey images are replicated)."""
-    path = require_file(path, "image")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise SourceFormatError(path, "not a readable image")
-    if img.dtype == np.uint16:
-        img = (img >> 8).astype(np.uint8)
-    if img.ndim == 2:
-        return np.repeat(img[:, :, None], 3, axis=2)
-    if img.shape[2] == 4:
-        img = img[:, :, :3]
-    return np.ascontiguousarray(img[:, :, ::-1])
 
 
 def image_size(path: Path) -> tuple[int, int]:

@@ -19,22 +19,24 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 from msdpn_core.calibration import Rig, read_rig
 from msdpn_core.errors import CalibrationError
 
 from msdpn_data.converters.base import (
-    EmptyScanError,
     Frame,
     FrameJob,
-    MissingSourceError,
     SequenceJob,
+    match_nearest,
+    require_dir,
+)
+from msdpn_data.files import (
+    EmptyScanError,
+    MissingSourceError,
     SourceFormatError,
     TruncatedFileError,
-    match_nearest,
     read_color_image,
-    require_dir,
+    read_depth_png,
     require_file,
 )
 
@@ -149,17 +151,6 @@ def _read_scan_csv(path: Path, beams: int) -> np.ndarray:
         return np.array([r.split(",") for r in rows], dtype=np.float64)
     except ValueError:
         raise SourceFormatError(path, "a value is not a number") from None
-
-
-def read_depth_png(path: Path) -> np.ndarray:
-    """A 16-bit millimetre PNG -> ``(H, W)`` float32 metres, 0 = no value."""
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise SourceFormatError(path, "not a readable image (truncated?)")
-    if img.dtype != np.uint16 or img.ndim != 2:
-        raise SourceFormatError(path, f"depth must be a 16-bit single-channel PNG in millimetres, got "
-                                f"{img.dtype} with {1 if img.ndim == 2 else img.shape[2]} channels")
-    return img.astype(np.float32) / np.float32(1000.0)
 
 
 def _image_file(rgb_dir: Path, name: str) -> Path:

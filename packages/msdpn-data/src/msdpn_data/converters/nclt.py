@@ -30,19 +30,21 @@ from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
 from msdpn_data.converters.base import (
-    EmptyScanError,
     Frame,
     FrameJob,
-    MissingSourceError,
     SequenceJob,
-    SourceFormatError,
-    TruncatedFileError,
     match_nearest,
-    read_color_image,
     require_dir,
-    require_file,
 )
 from msdpn_data.converters.velodyne import read_nclt_velodyne
+from msdpn_data.files import (
+    EmptyScanError,
+    MissingSourceError,
+    SourceFormatError,
+    TruncatedFileError,
+    read_color_image,
+    require_file,
+)
 
 #: The paper's date split (Sec. IV-A).
 PAPER_SPLIT = {

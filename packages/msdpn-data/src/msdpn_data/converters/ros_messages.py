@@ -16,7 +16,7 @@ from msdpn_core.errors import GeometryError
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform, rotation_from_quaternion
 
-from msdpn_data.converters.base import SourceFormatError
+from msdpn_data.files import SourceFormatError
 
 #: Raw ``sensor_msgs/Image`` colour encodings -> channels (uint8), and depth encodings -> dtype.
 COLOR_ENCODINGS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1, "8UC3": 3}

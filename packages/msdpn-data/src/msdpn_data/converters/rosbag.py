@@ -26,14 +26,16 @@ from msdpn_core.transform import RigidTransform
 
 from msdpn_data.converters import ros_messages as rm
 from msdpn_data.converters.base import (
-    ConverterError,
-    EmptyScanError,
     Frame,
     FrameJob,
-    MissingSourceError,
     SequenceJob,
-    TruncatedFileError,
     match_nearest,
+)
+from msdpn_data.files import (
+    EmptyScanError,
+    MissingSourceError,
+    SourceFileError,
+    TruncatedFileError,
 )
 
 #: Topic names of common rigs; explicit flags override them.
@@ -57,7 +59,7 @@ OLD_FORMAT_HELP = (
 )
 
 
-class RosbagError(ConverterError):
+class RosbagError(SourceFileError):
     """A bag cannot be read, or lacks what the conversion needs."""
 
 

@@ -7,17 +7,10 @@ from pathlib import Path
 
 import click
 
+from msdpn_data.cli.options import progress_option, width_by_height
 from msdpn_data.synthetic.generate import SynthConfig, SynthConfigError, write_synthetic
 
 _D = SynthConfig()
-
-
-def _size(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in value.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter(f"expected WIDTHxHEIGHT such as 304x228, got {value!r}") from None
-    return w, h
 
 
 @click.command("synth")
@@ -30,7 +23,7 @@ def _size(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[int
               help="Master seed; the same seed gives byte-identical frames.")
 @click.option("--family", type=click.Choice(["indoor", "street"]), default=_D.family, show_default=True,
               help="Scene family.")
-@click.option("--size", "size", default=f"{_D.width}x{_D.height}", show_default=True, callback=_size,
+@click.option("--size", "size", default=f"{_D.width}x{_D.height}", show_default=True, callback=width_by_height,
               metavar="WxH", help="Stored image size (the 640x480 camera, resized).")
 @click.option("--laser-noise", type=click.FloatRange(min=0.0), default=_D.laser_noise, show_default=True,
               help="Laser range noise, 1 sigma, metres.")
@@ -44,8 +37,8 @@ def _size(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[int
               help="Longest sequence, frames.")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="Rendering processes (the frames do not depend on it).")
-@click.option("--progress/--no-progress", default=None, help="Show a progress bar (default: on a terminal).")
-def synth_command(out: Path, frames: int, test_frames: int, seed: int, family: str, size: tuple[int, int],
+@progress_option
+def command(out: Path, frames: int, test_frames: int, seed: int, family: str, size: tuple[int, int],
                   laser_noise: float, depth_noise: bool, sequences_per_scene: int, min_length: int,
                   max_length: int, workers: int, progress: bool | None) -> None:
     """Generate a synthetic camera + 2D LiDAR dataset into the store OUT.

@@ -1,45 +1,24 @@
-"""``msdpn-data convert DATASET SOURCE --out PATH [options]``.
+"""``msdpn-data convert DATASET SOURCE --out PATH [options]``: one subcommand per dataset.
 
-Each dataset is a subcommand of :data:`convert`. What they share lives here: the store options
-(:func:`store_options`), writing the jobs and printing the summary (:func:`write_jobs`).
+Each subcommand turns its options into the dataset converter's jobs
+(:mod:`msdpn_data.converters`); :func:`write_jobs` writes them and prints the summary.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import click
 
-from msdpn_data.converters.base import (
-    SequenceJob,
-    expand_items,
-    parse_groups,
-    resume_command,
-    run_conversion,
-)
+from msdpn_data.cli.options import item_list, split_option, store_options
+from msdpn_data.converters.base import SequenceJob, parse_groups, resume_command, run_conversion
 
 
 @click.group("convert")
-def convert() -> None:
+def command() -> None:
     """Convert a dataset from its own layout into an msdpn store (resumable: re-run to continue)."""
-
-
-def store_options(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """The options every ``convert`` subcommand has: the output store and how it is written."""
-    for option in reversed([
-        click.option("--out", "out", required=True, type=click.Path(path_type=Path),
-                     help="The store to write: *.h5 (HDF5) or *.zarr."),
-        click.option("--backend", type=click.Choice(["hdf5", "zarr"]), default=None,
-                     help="Override the backend chosen by the --out suffix."),
-        click.option("--batch-frames", type=click.IntRange(min=1), default=64, show_default=True,
-                     help="Frames per committed batch: at most this much work is lost to a kill."),
-        click.option("--progress/--no-progress", default=None,
-                     help="Show a progress bar (default: only on a terminal)."),
-    ]):
-        fn = option(fn)
-    return fn
 
 
 def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_frames: int,
@@ -59,19 +38,7 @@ def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_fram
     click.echo(summary.format())
 
 
-def split_option(fn: Callable[..., Any]) -> Callable[..., Any]:
-    return click.option(
-        "--split", "split", multiple=True, metavar="NAME=ITEMS",
-        help="Assign sequences to a split, e.g. --split train=00-08 --split test=09,10 "
-             "(repeatable; items may be ranges of numbers or glob patterns). Replaces the default.",
-    )(fn)
-
-
-def _list(value: str | None, option: str) -> tuple[str, ...]:
-    return tuple(expand_items(value, option)) if value else ()
-
-
-@convert.command("kitti")
+@command.command("kitti")
 @click.argument("source", type=click.Path(path_type=Path))
 @store_options
 @click.option("--layout", type=click.Choice(["auto", "odometry", "raw"]), default="auto", show_default=True,
@@ -97,7 +64,7 @@ def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | No
     from msdpn_data.converters.velodyne import SliceConfig
 
     opts = KittiOptions(
-        layout=layout, sequences=_list(sequences, "--sequences"),
+        layout=layout, sequences=item_list(sequences, "--sequences"),
         split=parse_groups(split, "--split") or None,
         slice=SliceConfig(elevation_deg=slice_elevation, height=slice_height, resolution_deg=scan_resolution,
                           fov_deg=scan_fov),
@@ -108,7 +75,7 @@ def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | No
                options=opts.as_options(found), jobs=jobs)
 
 
-@convert.command("nclt")
+@command.command("nclt")
 @click.argument("source", type=click.Path(path_type=Path))
 @store_options
 @click.option("--dates", default=None, metavar="LIST",
@@ -145,7 +112,7 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
                options=opts.as_options(), jobs=jobs, notes=notes)
 
 
-@convert.command("rosbag")
+@command.command("rosbag")
 @click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
 @store_options
 @click.option("--preset", type=click.Choice(["realsense-hokuyo", "kaist"]), default=None,
@@ -197,7 +164,7 @@ def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backen
                    options=opts.as_options(), jobs=jobs, notes=notes)
 
 
-@convert.command("kaist")
+@command.command("kaist")
 @click.argument("source", type=click.Path(path_type=Path))
 @store_options
 @click.option("--scenes", default=None, metavar="LIST", help="Scenes to convert (comma separated); default all.")

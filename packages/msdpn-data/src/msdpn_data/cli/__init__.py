@@ -1,0 +1,23 @@
+"""``msdpn-data``: convert datasets into the store, inspect and verify stores, synthesise data.
+
+One module per command, each defining ``command``; options that several commands share are in
+:mod:`msdpn_data.cli.options`; :mod:`msdpn_data.cli.group` turns user errors into one line.
+The commands import what they drive inside their bodies, so ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import click
+
+from msdpn_data.cli import convert, copy, info, overlay, synth, verify
+from msdpn_data.cli.group import MsdpnGroup
+
+
+@click.group(cls=MsdpnGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="msdpn-data")
+def main() -> None:
+    """Build and inspect msdpn stores: one chunked file of RGB, ground-truth depth and 2D scans."""
+
+
+for _module in (convert, verify, info, copy, synth, overlay):
+    main.add_command(_module.command)
