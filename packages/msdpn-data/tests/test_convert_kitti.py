@@ -1,4 +1,5 @@
-"""``msdpn-data convert kitti``: both layouts, checked against projections computed here."""
+"""``msdpn-data convert kitti``: both layouts, checked against projections computed here, and
+the raw layout end to end on real-like sweeps and on real KITTI frames."""
 
 from __future__ import annotations
 
@@ -14,11 +15,17 @@ from msdpn_data.converters.velodyne import (
     find_rings,
     read_kitti_velodyne,
     resample_scan,
+    ring_cones,
     simulate_scan,
-    slice_bounds,
+    slice_mask,
 )
 from msdpn_data.store import open_store
 from msdpn_data.testing import kitti_nclt as fx
+from msdpn_data.testing import sweeps
+
+COMMITTED = Path(__file__).parent / "data" / "kitti-raw-2011_09_26"
+SHARED = sweeps.shared_data_dir(Path(__file__))
+SAMPLE = SHARED / sweeps.KITTI_SAMPLE if SHARED is not None else None
 
 W, H = fx.KITTI_SIZE
 
@@ -126,8 +133,9 @@ def test_slice_elevation_and_resolution_options(tmp_path: Path) -> None:
 
 
 def test_lasers_firing_above_the_origin(tmp_path: Path) -> None:
-    """Rings fired from 0.12 m up: seen from the origin their elevation changes with range and
-    neighbouring rings mix; the estimated height separates them and raises the laser frame."""
+    """Rings fired from 0.12 m up: seen from the origin their elevation changes with range, and
+    another ring looks nearest the plane; the fitted cones find the right one, and its apex
+    raises the laser frame."""
     src = fx.write_kitti_odometry(tmp_path / "src", {"00": 1})
     fx.velodyne_cloud(height=0.12).tofile(src / "sequences" / "00" / "velodyne" / "000000.bin")
     code, out = run(str(src), "--out", str(tmp_path / "k.h5"))
@@ -142,7 +150,7 @@ def test_lasers_firing_above_the_origin(tmp_path: Path) -> None:
     up = np.eye(4)
     up[2, 3] = 0.12
     np.testing.assert_allclose(frame.laser_to_camera.matrix, t @ tr4() @ up, atol=1e-6)
-    # seen from the origin (--slice-height 0) the slice mixes rings
+    # seen from the origin (--slice-height 0) another ring is nearest the plane
     code, out = run(str(src), "--out", str(tmp_path / "k0.h5"), "--slice-height", "0")
     assert code == 0, out
     mixed = open_store(tmp_path / "k0.h5")[0].scan.ranges
@@ -169,6 +177,7 @@ def test_split_override_and_unassigned_sequence(tmp_path: Path) -> None:
         ("no_calib", "calib.txt: calibration calib.txt not found"),
         ("image_size", "000001.png: image is 1241x376"),
         ("foreign_calib", "principal point (609.6, 172.9) lies outside the 600x150 image"),
+        ("shuffled", "000000.bin: splits into"),
     ],
 )
 def test_one_line_errors(tmp_path: Path, damage: str, message: str) -> None:
@@ -189,6 +198,8 @@ def test_one_line_errors(tmp_path: Path, damage: str, message: str) -> None:
     elif damage == "foreign_calib":
         for i in range(2):
             cv2.imwrite(str(seq / "image_2" / f"{i:06d}.png"), fx.noise_image(600, 150, seed=i))
+    elif damage == "shuffled":  # not laser by laser, as KITTI stores a sweep
+        np.random.default_rng(0).permutation(fx.velodyne_cloud()).tofile(seq / "velodyne" / "000000.bin")
     code, out = run(str(src), "--out", str(tmp_path / "k.h5"))
     assert code == 1
     lines = out.strip().splitlines()
@@ -223,12 +234,15 @@ def test_missing_source_layout(tmp_path: Path) -> None:
 
 def test_ring_recovery_and_nearest_point_rule() -> None:
     cloud = fx.velodyne_cloud()
-    rings = find_rings(np.degrees(np.arctan2(cloud[:, 2], np.hypot(cloud[:, 0], cloud[:, 1]))), 0.02)
-    np.testing.assert_allclose(rings, fx.RING_ELEVATIONS, atol=0.02)
-    # the band reaches half-way to the neighbours; the top ring mirrors its lower half-width
-    lo, hi = slice_bounds(np.array(fx.RING_ELEVATIONS), 0.0)
-    assert (lo, hi) == pytest.approx((-0.15, 0.6))
-    assert slice_bounds(np.array(fx.RING_ELEVATIONS), 5.0) == pytest.approx((1.5, 2.5))
+    config = SliceConfig()
+    ring = find_rings(cloud, config)
+    rings = len(fx.RING_ELEVATIONS)
+    np.testing.assert_array_equal(ring, np.repeat(np.arange(rings), len(cloud) // rings))
+    np.testing.assert_allclose(ring_cones(cloud, ring, config)[1], fx.RING_ELEVATIONS, atol=0.02)
+    # the nearest ring wins: the 0.2 deg ring (index 8) from half-way to its neighbours,
+    # -0.15 to 0.6 deg; above the top ring, the top ring
+    for target, k in [(-0.14, 8), (0.0, 8), (0.59, 8), (-0.16, 7), (0.61, 9), (5.0, rings - 1)]:
+        np.testing.assert_array_equal(slice_mask(cloud, SliceConfig(elevation_deg=target)), ring == k)
     # bins are [a - 45, a + 45) deg: two points in [0, 90), the nearer wins; (0, 2) opens
     # [90, 180); empty bins are no-returns
     pts = np.array([[5.0, 0.0, 0.0], [3.0, 0.001, 0.0], [0.0, 2.0, 0.0]])
@@ -238,3 +252,69 @@ def test_ring_recovery_and_nearest_point_rule() -> None:
     np.testing.assert_allclose(scan.ranges, [np.nan, np.nan, 3.0, 2.0], rtol=1e-6)
     with pytest.raises(Exception, match="no finite points"):
         simulate_scan(np.full((3, 4), np.nan, dtype=np.float32), SliceConfig(), source="x.bin")
+
+
+def _raw_scans_meet_the_targets(store_path: Path, clouds: list[np.ndarray]) -> None:
+    """Each stored scan is the ring nearest 0 deg of its cloud, resampled, and at least half valid."""
+    store = open_store(store_path)
+    assert len(store) == len(clouds)
+    for frame, cloud in zip(store, clouds, strict=True):
+        scan = frame.scan
+        assert np.isfinite(scan.ranges).mean() >= 0.5
+        np.testing.assert_array_equal(scan.ranges, simulate_scan(cloud, SliceConfig()).ranges)
+
+
+def test_real_like_drive_end_to_end(tmp_path: Path) -> None:
+    """Four frames of a drive down the real-like street (sweeps 6-9; on sweep 8 the elevation
+    histogram left a 57-point sliver nearest 0 deg): every scan is the one laser nearest 0 deg."""
+    drive = [sweeps.hdl64_sweep(6 + i) for i in range(4)]
+    fx.write_kitti_raw(tmp_path / "src", len(drive), clouds=lambda i: drive[i].points)
+    code, out = run(str(tmp_path / "src"), "--out", str(tmp_path / "r.h5"))
+    assert code == 0, out
+    lasers = sweeps.hdl64_lasers()
+    k = int(np.argmin(np.abs(lasers.elevation_deg)))
+    store = open_store(tmp_path / "r.h5")
+    for frame, sweep in zip(store, drive, strict=True):
+        want = resample_scan(sweep.points[sweep.laser == k], SliceConfig()).ranges
+        np.testing.assert_array_equal(frame.scan.ranges, want)
+        assert np.isfinite(want).mean() > 0.8
+    apex = lasers.height[k] - lasers.ahead[k] * np.tan(np.radians(lasers.elevation_deg[k]))
+    provenance = store.sequences["2011_09_26_drive_0001"].provenance
+    assert provenance["slice_height_m"] == pytest.approx(apex, abs=0.005)
+    options = store.attrs_all["options"]
+    assert options["slice_seam_deg"] == 0.0 and options["slice_lasers"] == 64
+
+
+def test_committed_real_frame_end_to_end(tmp_path: Path) -> None:
+    """The committed real sweep and calibration in the raw layout (with a synthetic image)."""
+    image = tmp_path / "image.png"
+    cv2.imwrite(str(image), fx.noise_image(W, H, seed=0))
+    sweep = COMMITTED / "0000000000.bin.gz"
+    sweeps.lay_out_kitti_raw(tmp_path / "src", COMMITTED, [image], [sweep])
+    code, out = run(str(tmp_path / "src"), "--out", str(tmp_path / "r.h5"))
+    assert code == 0, out
+    _raw_scans_meet_the_targets(tmp_path / "r.h5", [sweeps.read_velodyne_gz(sweep)])
+    store = open_store(tmp_path / "r.h5")
+    provenance = store.sequences["2011_09_26_drive_0001"].provenance
+    assert provenance["slice_height_m"] == pytest.approx(0.2065, abs=0.001)
+    assert 14_000 < np.count_nonzero(store[0].depth) < 18_000  # about 16k points land in the image
+
+
+@pytest.mark.skipif(SAMPLE is None or not SAMPLE.is_dir(),
+                    reason="shared real KITTI sample not found: set MSDPN_SHARED_DATA or put it at "
+                           "<repository root>/../shared/data")
+def test_shared_real_frames_end_to_end(tmp_path: Path) -> None:
+    """The five shared real frames, images and sweeps, in the raw layout."""
+    frames = SAMPLE / "frames"
+    images = sorted((frames / "image_02" / "data").glob("*.png"))
+    scans = sorted((frames / "velodyne_points" / "data").glob("*.bin"))
+    sweeps.lay_out_kitti_raw(tmp_path / "src", SAMPLE, images, scans)
+    code, out = run(str(tmp_path / "src"), "--out", str(tmp_path / "r.zarr"))
+    assert code == 0, out
+    assert "frames written: 5" in out
+    _raw_scans_meet_the_targets(tmp_path / "r.zarr", [read_kitti_velodyne(p) for p in scans])
+    store = open_store(tmp_path / "r.zarr")
+    for frame, png in zip(store, images, strict=True):
+        np.testing.assert_array_equal(frame.rgb, cv2.imread(str(png))[:, :, ::-1])
+        assert 14_000 < np.count_nonzero(frame.depth) < 18_000
+    assert store[1].timestamp - store[0].timestamp == pytest.approx(0.1)

@@ -49,7 +49,8 @@ def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_fram
 @click.option("--slice-elevation", type=float, default=0.0, show_default=True,
               help="Elevation (deg) of the 2D slice plane: the Velodyne ring nearest it becomes the scan.")
 @click.option("--slice-height", type=float, default=None, metavar="M",
-              help="Height (m) the Velodyne's lasers fire from; default: estimated per sequence.")
+              help="Height (m) the rings' elevations are seen from and the laser frame is raised to; "
+                   "default: each laser's own firing height, estimated.")
 @click.option("--scan-resolution", type=click.FloatRange(min=0.01, max=10.0), default=0.25, show_default=True,
               help="Angular resolution (deg) of the simulated 2D scan.")
 @click.option("--scan-fov", type=click.FloatRange(min=1.0, max=360.0), default=360.0, show_default=True,

@@ -28,14 +28,7 @@ from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 from tqdm import tqdm
 
-from msdpn_data.files import (  # noqa: F401  (velodyne.py and kitti.py import them from here)
-    EmptyScanError,
-    MissingSourceError,
-    SourceFormatError,
-    TruncatedFileError,
-    read_color_image,
-    require_file,
-)
+from msdpn_data.files import MissingSourceError, read_color_image
 
 #: Why a frame whose 2D scan has no valid beam is skipped (an input a model cannot use).
 NO_RETURN = "2D scan has no valid return"

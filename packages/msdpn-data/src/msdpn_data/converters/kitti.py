@@ -26,18 +26,20 @@ from msdpn_core.transform import RigidTransform
 from msdpn_data.converters.base import (
     Frame,
     FrameJob,
-    MissingSourceError,
     SequenceJob,
-    SourceFormatError,
-    read_color_image,
     require_dir,
-    require_file,
 )
 from msdpn_data.converters.velodyne import (
     SliceConfig,
     estimate_ring_height,
     read_kitti_velodyne,
     simulate_scan,
+)
+from msdpn_data.files import (
+    MissingSourceError,
+    SourceFormatError,
+    read_color_image,
+    require_file,
 )
 
 CAMERA_INDEX = 2
@@ -89,7 +91,7 @@ def project_cloud(points: np.ndarray, camera: PinholeCamera, velo_to_camera: Rig
 
 
 def _loader(image: Path, scan: Path, camera: PinholeCamera, velo_to_camera: RigidTransform,
-            config: SliceConfig, height: float) -> Callable[[], Frame]:
+            config: SliceConfig) -> Callable[[], Frame]:
     def load() -> Frame:
         rgb = read_color_image(image)
         if rgb.shape[:2] != camera.size:
@@ -99,7 +101,7 @@ def _loader(image: Path, scan: Path, camera: PinholeCamera, velo_to_camera: Rigi
             )
         cloud = read_kitti_velodyne(scan)
         depth = project_cloud(cloud, camera, velo_to_camera)
-        return Frame(rgb, depth, simulate_scan(cloud, config, height=height, source=scan))
+        return Frame(rgb, depth, simulate_scan(cloud, config, height=config.height, source=scan))
 
     return load
 
@@ -107,13 +109,13 @@ def _loader(image: Path, scan: Path, camera: PinholeCamera, velo_to_camera: Rigi
 def _sequence_job(name: str, split: str, camera: PinholeCamera, velo: RigidTransform,
                   images: Sequence[Path], scans: dict[str, Path], times: np.ndarray,
                   config: SliceConfig, provenance: dict[str, object]) -> SequenceJob:
-    """The job of one sequence. The lasers' firing height is estimated once, from the first
-    frame that has a scan, so every frame of the sequence shares one laser frame: the Velodyne
-    frame raised to that height (level, like the Velodyne)."""
+    """The job of one sequence. Every frame of the sequence shares one laser frame: the Velodyne
+    frame raised to the height the sliced laser fires from (level, like the Velodyne), estimated
+    once, from the first frame that has a scan, unless ``config.height`` fixes it."""
     height = config.height
     if height is None:
         first = next((scans[p.stem] for p in images if p.stem in scans), None)
-        height = estimate_ring_height(read_kitti_velodyne(first), config) if first is not None else 0.0
+        height = 0.0 if first is None else estimate_ring_height(read_kitti_velodyne(first), config, first)
     laser_to_velo = RigidTransform(np.eye(3), np.array([0.0, 0.0, height]))
     frames = []
     for img, t in zip(images, times, strict=True):
@@ -121,7 +123,7 @@ def _sequence_job(name: str, split: str, camera: PinholeCamera, velo: RigidTrans
         if scan is None:
             frames.append(FrameJob(img.stem, float(t), skip_reason="no Velodyne scan for the image"))
         else:
-            frames.append(FrameJob(img.stem, float(t), _loader(img, scan, camera, velo, config, height)))
+            frames.append(FrameJob(img.stem, float(t), _loader(img, scan, camera, velo, config)))
     return SequenceJob(name=name, split=split, camera=camera, laser_to_camera=velo @ laser_to_velo,
                        frames=frames, provenance={**provenance, "slice_height_m": height})
 

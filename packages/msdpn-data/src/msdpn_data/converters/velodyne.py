@@ -1,8 +1,9 @@
 """Velodyne point clouds: reading KITTI and NCLT binaries, and simulating a 2D scan from them.
 
 The simulated scan follows Liao et al. (ICRA 2017), which the MSDPN paper uses on KITTI: keep one
-horizontal slice of the 3D cloud and resample it like a 2D laser. KITTI's ``.bin`` has no ring
-field, so the ring is recovered from the elevation angle (see :func:`find_rings`).
+horizontal ring of the 3D cloud and resample it like a 2D laser. KITTI's ``.bin`` has no ring
+field, but it stores a sweep laser by laser, so each ring is recovered from the order of the
+points (:func:`find_rings`), not from their elevations, which real sweeps blur.
 """
 
 from __future__ import annotations
@@ -13,7 +14,12 @@ from pathlib import Path
 import numpy as np
 from msdpn_core.scan import LaserScan
 
-from msdpn_data.converters.base import EmptyScanError, MissingSourceError, TruncatedFileError
+from msdpn_data.files import (
+    EmptyScanError,
+    MissingSourceError,
+    SourceFormatError,
+    TruncatedFileError,
+)
 
 #: Bytes of one KITTI point: float32 x, y, z, reflectance (metres, metres, metres, [0, 1]).
 KITTI_POINT_BYTES = 16
@@ -21,6 +27,14 @@ KITTI_POINT_BYTES = 16
 NCLT_POINT_DTYPE = np.dtype([("x", "<u2"), ("y", "<u2"), ("z", "<u2"), ("i", "u1"), ("l", "u1")])
 #: NCLT's fixed-point scaling: metres = value * 0.005 - 100.
 NCLT_SCALE, NCLT_OFFSET = 0.005, -100.0
+#: A ring ends where the azimuth, counted from the seam, falls back by more than this (degrees).
+#: Within a ring it falls back by at most 0.02 deg on real sweeps (a laser a few centimetres off
+#: the spin axis cannot make it more than about 1 deg at 1.5 m), between rings by 320 deg or more.
+RING_WRAP_DEG = 10.0
+#: A ring's cone apex is fitted only when its far points' ranges spread (standard deviation) at
+#: least this much, metres: over a narrower spread, as when a laser sees nothing but flat ground
+#: at one distance, centimetres of elevation jitter would set the fitted slope.
+APEX_MIN_SPREAD = 0.5
 
 
 def read_kitti_velodyne(path: Path) -> np.ndarray:
@@ -78,135 +92,172 @@ class SliceConfig:
         elevation_deg: the slice plane's elevation; the ring whose elevation is nearest is kept.
         resolution_deg: angular resolution of the simulated scan.
         fov_deg: field of view, centred on the laser's +x axis (360 = all around).
-        bin_deg: width of the elevation histogram bins used to find rings.
-        ring_min_range: only points farther than this (metres, horizontal) shape the histogram.
-        height: height (metres, sensor z) the lasers fire from, so that a ring's points satisfy
-            ``z = height + rho * tan(elevation)``; ``None`` estimates it (:func:`estimate_ring_height`).
-            Multi-beam lidars fire from points above their origin; seen from the origin, a ring's
-            elevation then changes with range and neighbouring rings mix.
-        height_search: ``height`` is searched in ``[-height_search, height_search]`` metres.
+        seam_deg: the azimuth (``atan2(y, x)``, degrees) where the stored sweep starts each
+            laser's revolution; KITTI's is 0 (straight ahead).
+        lasers: the sensor's laser count (the HDL-64E's 64); a cloud that splits into more rings
+            is not stored laser by laser.
+        ring_min_range: only points farther than this (metres, horizontal) shape a ring's fit.
+        height: the height (metres, sensor z) the rings' elevations are seen from and the laser
+            frame is raised to. Each laser fires from its own point above (and ahead of) the
+            origin, so its ring lies on a cone ``z = h + rho * tan(elevation)``; ``None`` sees
+            each ring from its own apex ``h`` and raises the laser frame to the sliced laser's
+            (:func:`estimate_ring_height`).
         range_max: the simulated sensor's largest range, metres.
     """
 
     elevation_deg: float = 0.0
     resolution_deg: float = 0.25
     fov_deg: float = 360.0
-    bin_deg: float = 0.02
+    seam_deg: float = 0.0
+    lasers: int = 64
     ring_min_range: float = 4.0
     height: float | None = None
-    height_search: float = 0.3
     range_max: float = 120.0
 
-    def as_options(self) -> dict[str, float | None]:
+    def as_options(self) -> dict[str, float | int | None]:
         return {
             "slice_elevation_deg": self.elevation_deg,
             "slice_resolution_deg": self.resolution_deg,
             "slice_fov_deg": self.fov_deg,
-            "slice_bin_deg": self.bin_deg,
+            "slice_seam_deg": self.seam_deg,
+            "slice_lasers": self.lasers,
             "slice_ring_min_range": self.ring_min_range,
             "slice_height_m": self.height,
-            "slice_height_search_m": self.height_search,
             "slice_range_max": self.range_max,
         }
 
 
-def elevation_deg(points: np.ndarray, height: float = 0.0) -> np.ndarray:
-    """Elevation seen from ``(0, 0, height)``, degrees. ``points`` ``(N, >=3)`` metres."""
-    rho = np.hypot(points[:, 0], points[:, 1])
-    return np.degrees(np.arctan2(points[:, 2] - height, rho))
+def find_rings(points: np.ndarray, config: SliceConfig, source: object = "cloud") -> np.ndarray:
+    """The ring (laser) of each point, from the order the points are stored in.
+
+    KITTI stores a sweep laser by laser, top laser first, each laser's returns in azimuth order
+    from the seam (``config.seam_deg``) counter-clockwise round to the seam again, and a
+    no-return as a missing point. So a ring ends where the azimuth counted from the seam falls
+    back by more than :data:`RING_WRAP_DEG`: this needs no elevation, and no bin width. Rings are
+    numbered in storage order; a laser without any return has none.
+
+    Args:
+        points: ``(N, >=3)`` metres, sensor frame, in stored order.
+        config: the seam and the laser count.
+        source: named in the error.
+
+    Returns:
+        ``(N,)`` int64 ring numbers ``0 .. R-1``, non-decreasing.
+
+    Raises:
+        SourceFormatError: more rings than ``config.lasers``: the points are not in that order.
+    """
+    seam = np.radians((config.seam_deg + 180.0) % 360.0 - 180.0)  # in [-pi, pi)
+    azimuth = np.arctan2(points[:, 1], points[:, 0]) - seam  # in (-2 pi, 2 pi)
+    azimuth[azimuth < 0] += 2 * np.pi  # [0, 2 pi) from the seam; cheaper than %
+    ring = np.r_[0, np.cumsum(np.diff(azimuth) < -np.radians(RING_WRAP_DEG))]
+    if ring[-1] >= config.lasers:
+        raise SourceFormatError(
+            source, f"splits into {ring[-1] + 1} rings for {config.lasers} lasers: the points "
+            "are not stored laser by laser, as KITTI stores them",
+        )
+    return ring
 
 
-def estimate_ring_height(points: np.ndarray, config: SliceConfig, *, max_points: int = 20000) -> float:
-    """The height the lasers near the slice plane fire from: the one that makes rings sharpest.
-
-    For each candidate ``h`` in ``[-height_search, height_search]`` (1 cm steps), the elevations
-    ``atan2(z - h, rho)`` of the points farther than ``ring_min_range`` and within 6 deg of the
-    slice elevation are binned (``bin_deg``); the sharpness is the sum of squared bin counts,
-    which is largest when each ring collapses to its own narrow band. Candidates within 1 % of
-    the sharpest are ties, resolved to the smallest ``|h|`` (a cloud whose points all lie at one
-    range cannot tell heights apart).
+def ring_cones(points: np.ndarray, ring: np.ndarray, config: SliceConfig,
+               height: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Each ring's cone ``z = h + rho * tan(e)``, fitted (least squares) to its points farther
+    than ``ring_min_range`` (all its points if the cloud has none that far).
 
     Args:
         points: ``(N, >=3)`` metres, sensor frame.
-        config: the slice settings.
-        max_points: the points used are thinned to at most this many (every k-th).
+        ring: ``(N,)`` ring numbers (:func:`find_rings`).
+        config: ``ring_min_range``.
+        height: every cone's apex, metres, so that ``e`` is the ring's elevation seen from
+            ``(0, 0, height)``; ``None`` fits each apex too. A ring whose points' ranges spread
+            less than :data:`APEX_MIN_SPREAD` cannot place its apex (a laser that only sees flat
+            ground); it takes the apex of the nearest ring, in storage order, that can (the
+            neighbouring laser's), or 0 if none can.
 
     Returns:
-        The height, metres.
+        ``h`` ``(R,)`` metres and ``e`` ``(R,)`` degrees; ``e`` is NaN for a ring left without
+        points.
     """
     rho = np.hypot(points[:, 0], points[:, 1])
-    elev0 = np.degrees(np.arctan2(points[:, 2], rho))
-    use = (rho > config.ring_min_range) & (np.abs(elev0 - config.elevation_deg) < 6.0)
-    pts, rho = points[use], rho[use]
-    if pts.shape[0] == 0:
-        return 0.0
-    step = max(1, pts.shape[0] // max_points)
-    z, rho = pts[::step, 2].astype(np.float64), rho[::step]
-    heights = np.round(np.arange(-config.height_search, config.height_search + 1e-9, 0.01), 6)
-    elev = np.degrees(np.arctan2(z[None, :] - heights[:, None], rho[None, :]))
-    nbins = int(np.ceil(16.0 / config.bin_deg))
-    idx = np.floor((elev - (config.elevation_deg - 8.0)) / config.bin_deg).astype(np.int64)
-    ok = (idx >= 0) & (idx < nbins)
-    rows = np.broadcast_to(np.arange(heights.size)[:, None], idx.shape)
-    counts = np.bincount((rows * nbins + idx)[ok], minlength=heights.size * nbins)
-    sharp = (counts.reshape(heights.size, nbins).astype(np.float64) ** 2).sum(axis=1)
-    ties = np.flatnonzero(sharp >= 0.99 * sharp.max())
-    return float(heights[ties[np.argmin(np.abs(heights[ties]))]])
+    use = rho > config.ring_min_range
+    if not use.any():
+        use[:] = True
+    r, rho, z = ring[use], rho[use], points[use, 2].astype(np.float64)
+    count = np.bincount(r, minlength=ring[-1] + 1).astype(np.float64)
+
+    def total(values: np.ndarray) -> np.ndarray:
+        return np.bincount(r, weights=values, minlength=count.size)
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if height is None:
+            rho_mean, z_mean = total(rho) / count, total(z) / count
+            d_rho = rho - rho_mean[r]
+            var = total(d_rho**2)
+            fitted = z_mean - total(d_rho * (z - z_mean[r])) / var * rho_mean
+            apex = _from_nearest(fitted, (count > 0) & (var >= count * APEX_MIN_SPREAD**2))
+        else:
+            apex = np.full(count.size, float(height))
+        # the least-squares slope of the line through (0, apex); for a fitted apex the same slope
+        tan_e = total(rho * (z - apex[r])) / total(rho**2)
+    return apex, np.degrees(np.arctan(tan_e))
 
 
-def find_rings(elevation: np.ndarray, bin_deg: float) -> np.ndarray:
-    """Ring centres from the elevation histogram.
+def _from_nearest(values: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """``values`` where ``ok``, elsewhere the value at the nearest ``ok`` index (0 if none)."""
+    good = np.flatnonzero(ok)
+    if good.size == 0:
+        return np.zeros_like(values)
+    i = np.arange(values.size)
+    pos = np.searchsorted(good, i)
+    below, above = good[np.maximum(pos - 1, 0)], good[np.minimum(pos, good.size - 1)]
+    return values[np.where(np.abs(i - below) <= np.abs(above - i), below, above)]
 
-    A spinning multi-beam lidar puts each laser's returns in a narrow elevation band, so the
-    histogram of elevations (bins of ``bin_deg``) has one peak per ring, separated by empty or
-    nearly empty bins. A ring is a maximal run of bins holding more than 5 % of the median count
-    of the non-empty bins; its centre is the count-weighted mean of the run's bin centres.
+
+def nearest_ring(points: np.ndarray, config: SliceConfig, height: float | None = None,
+                 source: object = "cloud") -> tuple[np.ndarray, float]:
+    """The ring whose elevation (:func:`ring_cones`) is nearest ``config.elevation_deg``.
 
     Args:
-        elevation: ``(N,)`` degrees.
-        bin_deg: histogram bin width, degrees.
+        points: ``(N, >=3)`` metres, sensor frame, in stored order.
+        config: the slice settings.
+        height: the apex the elevations are seen from; ``None`` fits each ring's own.
+        source: named in errors.
 
     Returns:
-        ``(R,)`` float64 ring centres, degrees, ascending.
+        ``(N,)`` bool, the ring's points, and its cone's apex (metres).
     """
-    lo, hi = np.floor(elevation.min() / bin_deg), np.ceil(elevation.max() / bin_deg) + 1
-    edges = np.arange(lo, hi + 1) * bin_deg
-    counts, _ = np.histogram(elevation, bins=edges)
-    occupied = counts > 0.05 * np.median(counts[counts > 0])
-    starts = occupied & ~np.r_[False, occupied[:-1]]
-    run = (np.cumsum(starts) - 1)[occupied]  # ring number of each occupied bin
-    mids = ((edges[:-1] + edges[1:]) / 2)[occupied]
-    c = counts[occupied].astype(np.float64)
-    return np.bincount(run, weights=c * mids) / np.bincount(run, weights=c)
+    ring = find_rings(points, config, source)
+    apex, elevation = ring_cones(points, ring, config, height)
+    k = int(np.nanargmin(np.abs(elevation - config.elevation_deg)))
+    return ring == k, float(apex[k])
 
 
-def slice_bounds(centres: np.ndarray, target_deg: float) -> tuple[float, float]:
-    """``[low, high)`` elevation bounds (degrees) of the ring nearest ``target_deg``.
+def finite_points(points: np.ndarray, source: object = "cloud") -> np.ndarray:
+    """The points with finite coordinates off the vertical axis, in stored order.
 
-    The band reaches half-way to the neighbouring rings' centres; a ring at either end of the
-    fan gets the same half-width on its open side as on its other side.
+    Raises:
+        EmptyScanError: there is none.
     """
-    b = int(np.argmin(np.abs(centres - target_deg)))
-    if centres.size == 1:
-        return -np.inf, np.inf
-    below = (centres[b] - centres[b - 1]) / 2 if b > 0 else (centres[b + 1] - centres[b]) / 2
-    above = (centres[b + 1] - centres[b]) / 2 if b + 1 < centres.size else below
-    return centres[b] - below, centres[b] + above
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & ((x != 0) | (y != 0))
+    if not finite.any():
+        raise EmptyScanError(source, "no finite points to slice a 2D scan from")
+    return points if finite.all() else points[finite]
 
 
-def slice_mask(points: np.ndarray, config: SliceConfig, height: float = 0.0) -> np.ndarray:
-    """``(N,)`` bool: the points of the ring nearest ``config.elevation_deg``.
+def estimate_ring_height(points: np.ndarray, config: SliceConfig, source: object = "cloud") -> float:
+    """The height the laser nearest the slice plane fires from: its fitted cone's apex, metres.
 
-    Elevations are seen from ``(0, 0, height)``. Rings are found (:func:`find_rings`) from the
-    points farther than ``ring_min_range``; every point whose elevation is nearer that ring's
-    centre than any other ring's belongs to it (:func:`slice_bounds`). ``points`` ``(N, >=3)``
-    metres in the sensor frame.
+    ``points`` ``(N, >=3)`` metres in the Velodyne frame, in stored order.
     """
-    elev = elevation_deg(points, height)
-    far = np.hypot(points[:, 0], points[:, 1]) > config.ring_min_range
-    centres = find_rings(elev[far] if far.any() else elev, config.bin_deg)
-    low, high = slice_bounds(centres, config.elevation_deg)
-    return (elev >= low) & (elev < high)
+    return nearest_ring(finite_points(points, source), config, None, source)[1]
+
+
+def slice_mask(points: np.ndarray, config: SliceConfig, height: float | None = None) -> np.ndarray:
+    """``(N,)`` bool: the points of the ring nearest ``config.elevation_deg``, seen from
+    ``(0, 0, height)`` (``None``: from each ring's own apex). ``points`` ``(N, >=3)`` metres
+    in the sensor frame, in stored order."""
+    return nearest_ring(points, config, height)[0]
 
 
 def resample_scan(points: np.ndarray, config: SliceConfig) -> LaserScan:
@@ -239,23 +290,21 @@ def resample_scan(points: np.ndarray, config: SliceConfig) -> LaserScan:
     return LaserScan(ranges.astype(np.float32), angle_min, res, 0.0, config.range_max)
 
 
-def simulate_scan(points: np.ndarray, config: SliceConfig, *, height: float = 0.0,
+def simulate_scan(points: np.ndarray, config: SliceConfig, *, height: float | None = None,
                   source: object = "cloud") -> LaserScan:
     """A 2D scan from a 3D cloud: the ring nearest the slice plane, resampled (Liao et al.).
 
     The scan may have no valid beam (every return beyond ``range_max``); callers decide.
 
     Args:
-        points: ``(N, >=3)`` metres in the Velodyne frame.
+        points: ``(N, >=3)`` metres in the Velodyne frame, in stored order.
         config: the slice and the scan layout.
-        height: the lasers' firing height (metres), see :class:`SliceConfig`.
+        height: the apex the rings' elevations are seen from (metres), see :class:`SliceConfig`.
         source: named in the error when the cloud has no usable point.
 
     Raises:
         EmptyScanError: no point of the cloud is finite and off the vertical axis.
+        SourceFormatError: the points are not stored laser by laser (:func:`find_rings`).
     """
-    finite = np.all(np.isfinite(points[:, :3]), axis=1) & (np.hypot(points[:, 0], points[:, 1]) > 0)
-    pts = points[finite]
-    if pts.shape[0] == 0:
-        raise EmptyScanError(source, "no finite points to slice a 2D scan from")
-    return resample_scan(pts[slice_mask(pts, config, height)], config)
+    pts = finite_points(points, source)
+    return resample_scan(pts[nearest_ring(pts, config, height, source)[0]], config)

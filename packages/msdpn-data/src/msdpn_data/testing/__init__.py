@@ -2,6 +2,8 @@
 
 - :mod:`~msdpn_data.testing.stores`: a tiny, real, geometrically consistent store;
 - :mod:`~msdpn_data.testing.kitti_nclt`: KITTI and NCLT sources in their exact on-disk formats;
+- :mod:`~msdpn_data.testing.sweeps`: HDL-64E sweeps that behave like real ones, and the real
+  KITTI frames of the shared data folder laid out as the converter expects;
 - :mod:`~msdpn_data.testing.bags`: real ROS bags written with rosbags' own writers;
 - :mod:`~msdpn_data.testing.resume`: the SIGKILL-and-resume check of every converter.
 

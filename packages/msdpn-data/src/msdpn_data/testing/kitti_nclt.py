@@ -6,12 +6,15 @@ except that the NCLT fixture is 1/8 of the Ladybug3 size to keep the U2D map sma
 
 The scene is analytic so tests can compute the expected ground truth and scans themselves:
 a Velodyne with rings at :data:`RING_ELEVATIONS` inside a cylinder of radius 30 m, with a wall
-in front (|y| < 5 m) that ring ``k`` sees at x = 10 + 0.2 k m (so each ring has its own ranges).
+in front (|y| < 5 m) that ring ``k`` sees at x = 10 + 0.2 k m (so each ring has its own ranges),
+stored ring by ring in KITTI's order. The KITTI writers take ``clouds`` to write other sweeps,
+e.g. the real-like ones of :mod:`msdpn_data.testing.sweeps`.
 """
 
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -56,8 +59,10 @@ def scene_rho(azimuth_rad: np.ndarray, wall_x: float = 10.0) -> np.ndarray:
 
 
 def scene_azimuths() -> np.ndarray:
-    """Cloud azimuths in radians: bin centres of a 0.25 deg scan, minus the gap."""
-    az_deg = -180.0 + CLOUD_AZ_STEP / 2 + CLOUD_AZ_STEP * np.arange(int(360 / CLOUD_AZ_STEP))
+    """Cloud azimuths in radians: bin centres of a 0.25 deg scan, minus the gap, in KITTI's
+    firing order (counter-clockwise from straight ahead: 0 to 180 deg, then -180 to 0)."""
+    az_deg = CLOUD_AZ_STEP / 2 + CLOUD_AZ_STEP * np.arange(int(360 / CLOUD_AZ_STEP))
+    az_deg = np.where(az_deg >= 180.0, az_deg - 360.0, az_deg)
     keep = ~((az_deg >= GAP_DEG[0]) & (az_deg < GAP_DEG[1]))
     return np.radians(az_deg[keep])
 
@@ -85,9 +90,17 @@ def noise_image(width: int, height: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).integers(0, 256, (height, width, 3), dtype=np.uint8)
 
 
+def analytic_clouds(i: int) -> np.ndarray:
+    """Frame ``i`` of the analytic scene: the wall 0.5 m farther each frame."""
+    return velodyne_cloud(shift=0.5 * i)
+
+
 def write_kitti_odometry(root: Path, sequences: dict[str, int], size: tuple[int, int] = KITTI_SIZE,
-                         missing_scan: tuple[str, int] | None = None) -> Path:
-    """``root/dataset/sequences/NN/{image_2, velodyne, calib.txt, times.txt}``; returns ``root/dataset``."""
+                         missing_scan: tuple[str, int] | None = None,
+                         clouds: Callable[[int], np.ndarray] = analytic_clouds) -> Path:
+    """``root/dataset/sequences/NN/{image_2, velodyne, calib.txt, times.txt}``; returns ``root/dataset``.
+
+    ``clouds(i)`` is frame ``i``'s ``(N, 4)`` float32 Velodyne sweep."""
     base = root / "dataset" / "sequences"
     for seq, n in sequences.items():
         d = base / seq
@@ -100,13 +113,16 @@ def write_kitti_odometry(root: Path, sequences: dict[str, int], size: tuple[int,
         for i in range(n):
             cv2.imwrite(str(d / "image_2" / f"{i:06d}.png"), noise_image(*size, seed=100 * int(seq) + i))
             if missing_scan != (seq, i):
-                velodyne_cloud(shift=0.5 * i).tofile(d / "velodyne" / f"{i:06d}.bin")
+                clouds(i).astype("<f4").tofile(d / "velodyne" / f"{i:06d}.bin")
     return root / "dataset"
 
 
 def write_kitti_raw(root: Path, n: int, size: tuple[int, int] = KITTI_SIZE,
-                    rect_size: tuple[int, int] | None = None) -> Path:
-    """``root/2011_09_26/{calib_*.txt, 2011_09_26_drive_0001_sync/...}``; returns the date folder."""
+                    rect_size: tuple[int, int] | None = None,
+                    clouds: Callable[[int], np.ndarray] = analytic_clouds) -> Path:
+    """``root/2011_09_26/{calib_*.txt, 2011_09_26_drive_0001_sync/...}``; returns the date folder.
+
+    ``clouds(i)`` is frame ``i``'s ``(N, 4)`` float32 Velodyne sweep."""
     date = root / "2011_09_26"
     drive = date / "2011_09_26_drive_0001_sync"
     rs = rect_size or size
@@ -132,7 +148,7 @@ def write_kitti_raw(root: Path, n: int, size: tuple[int, int] = KITTI_SIZE,
     (drive / "velodyne_points" / "timestamps.txt").write_text("\n".join(stamps) + "\n")
     for i in range(n):
         cv2.imwrite(str(drive / "image_02" / "data" / f"{i:010d}.png"), noise_image(*size, seed=i))
-        velodyne_cloud(shift=0.5 * i).tofile(drive / "velodyne_points" / "data" / f"{i:010d}.bin")
+        clouds(i).astype("<f4").tofile(drive / "velodyne_points" / "data" / f"{i:010d}.bin")
     return date
 
 
