@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+import torch
+from click.testing import Result
 from msdpn_data.testing.stores import make_store
 
 #: A run small enough for a test: the example plugin's U-Net at 48x64, 2 steps per epoch.
@@ -23,3 +26,29 @@ def tiny_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """16 frames (8 train, 8 test) of 48x64 in two sequences."""
     return make_store(tmp_path_factory.mktemp("store") / "tiny.h5", frames=8, sequences=2,
                       size=(48, 64))
+
+
+@pytest.fixture(scope="module")
+def one_thread() -> Iterator[None]:
+    """torch on one thread for a module: two cores shared with other jobs, and OpenMP spinning
+    against them costs more than the second thread gains."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _one_line_error(result: Result, *needles: str) -> None:
+    assert result.exit_code == 1, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert "Traceback" not in result.output
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+@pytest.fixture(scope="session")
+def one_line_error() -> Callable[..., None]:
+    """``one_line_error(result, *needles)``: the command failed with exit code 1 and one line
+    ``error: ...`` on stderr holding every needle, and no traceback."""
+    return _one_line_error

@@ -9,32 +9,16 @@ import json
 from pathlib import Path
 
 import pytest
-import torch
 from click.testing import CliRunner
-from msdpn_bench.ablation import AblationError, csfa_variants, loss_variants, variants
 from msdpn_bench.cli import main
 from msdpn_bench.config import build_config
+from msdpn_bench.experiments.ablation import AblationError, csfa_variants, loss_variants, variants
+
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 #: msdpn at 32x64, one step of 4 frames per run.
 SETS = ("data.size=[32, 64]", "optim.batch_size=4", "optim.epochs=1", "data.max_train_frames=4",
         "data.num_workers=0", "data.augment=false")
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # two cores shared with other jobs: one thread avoids OpenMP spinning against them
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
-def _one_line_error(result, *needles: str) -> None:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 1, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
-    for needle in needles:
-        assert needle in lines[0], lines[0]
 
 
 def test_the_rows_are_the_papers() -> None:
@@ -56,7 +40,7 @@ def test_the_rows_are_the_papers() -> None:
     # ... and Table II's "1" is the quick preset's msdpn run of compare
     assert csfa[0].config(base).key(ident) == base.for_run("msdpn", "ref-d").key(ident)
     cfg = loss[0].config(base)
-    assert cfg["loss"] == "liao" and cfg["model"] == "msdpn" and cfg.model_args == {"head": "bins"}
+    assert cfg.loss.kind == "liao" and cfg.model == "msdpn" and cfg.builder_args == {"head": "bins"}
     assert [v.name for v in variants("csfa", rows=["4-conv", "1"])] == ["1", "4-conv"]
     with pytest.raises(AblationError, match="unknown row"):
         variants("loss", rows=["2-conv"])
@@ -64,7 +48,7 @@ def test_the_rows_are_the_papers() -> None:
         variants("csfa", ["proj-d", "ref-d"])
 
 
-def test_tables_one_and_two_end_to_end(tiny_store: Path, tmp_path: Path) -> None:
+def test_tables_one_and_two_end_to_end(tiny_store: Path, tmp_path: Path, one_line_error) -> None:
     runner = CliRunner()
     cache = tmp_path / "runs"
     sets = [a for s in SETS for a in ("--set", s)]
@@ -100,7 +84,7 @@ def test_tables_one_and_two_end_to_end(tiny_store: Path, tmp_path: Path) -> None
     assert r"\checkmark" in (tmp_path / "t2" / "ablation-csfa.tex").read_text()
 
     bad = ["ablation", "--out", str(tmp_path / "bad"), *common]
-    _one_line_error(runner.invoke(main, bad + ["--table", "csfa", "--rows", "3-conv"]), "unknown row", "2-conv")
-    _one_line_error(runner.invoke(main, bad + ["--table", "loss", "--input-methods", "rgb"]), "proj-d and ref-d")
+    one_line_error(runner.invoke(main, bad + ["--table", "csfa", "--rows", "3-conv"]), "unknown row", "2-conv")
+    one_line_error(runner.invoke(main, bad + ["--table", "loss", "--input-methods", "rgb"]), "proj-d and ref-d")
     res = runner.invoke(main, bad + ["--table", "stages"])
     assert res.exit_code == 2 and "stages" in res.output

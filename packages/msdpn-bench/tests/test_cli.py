@@ -17,15 +17,6 @@ def _sets(items: list[str]) -> list[str]:
     return [a for s in items for a in ("--set", s)]
 
 
-def _one_line_error(result, *needles: str) -> None:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 1, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
-    assert "Traceback" not in result.output
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-
-
 def test_profile_json_and_paper_table() -> None:
     runner = CliRunner()
     res = runner.invoke(main, ["profile", "--model", "example-unet", "--size", "48x64", "--json"])
@@ -41,14 +32,14 @@ def test_profile_json_and_paper_table() -> None:
     assert "63.6M" in rows["ma-karaman"] and "42.8G" in rows["ma-karaman"]
 
 
-def test_profile_bad_input() -> None:
+def test_profile_bad_input(one_line_error) -> None:
     runner = CliRunner()
-    _one_line_error(runner.invoke(main, ["profile", "--model", "nope"]), "unknown model", "msdpn")
+    one_line_error(runner.invoke(main, ["profile", "--model", "nope"]), "unknown model", "msdpn")
     res = runner.invoke(main, ["profile", "--size", "228by304"])
     assert res.exit_code == 2 and "HxW" in res.output
 
 
-def test_train_evaluate_and_their_errors(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:
+def test_train_evaluate_and_their_errors(tiny: list[str], tiny_store: Path, tmp_path: Path, one_line_error) -> None:
     runner = CliRunner()
     out = tmp_path / "run"
     base = ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method", "proj-d",
@@ -56,13 +47,13 @@ def test_train_evaluate_and_their_errors(tiny: list[str], tiny_store: Path, tmp_
     res = runner.invoke(main, base)
     assert res.exit_code == 0, res.output
     ckpt = out / "last.safetensors"
-    _one_line_error(runner.invoke(main, base), "already holds a run", "--resume")
-    _one_line_error(runner.invoke(main, base[:-2] + ["--set", "optim.lrr=1"]), "optim.lrr")
-    _one_line_error(runner.invoke(main, ["train", "--dataset", str(tiny_store), "--model", "nope",
+    one_line_error(runner.invoke(main, base), "already holds a run", "--resume")
+    one_line_error(runner.invoke(main, base[:-2] + ["--set", "optim.lrr=1"]), "optim.lrr")
+    one_line_error(runner.invoke(main, ["train", "--dataset", str(tiny_store), "--model", "nope",
                                          "--out", str(tmp_path / "x")]), "unknown model 'nope'")
     other = ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method", "ref-d",
              "--out", str(tmp_path / "ft"), "--init-from", str(ckpt), *_sets(tiny)]
-    _one_line_error(runner.invoke(main, other), "made for model 'example-unet' with input method 'proj-d'")
+    one_line_error(runner.invoke(main, other), "made for model 'example-unet' with input method 'proj-d'")
     # --debug shows the traceback instead: the exception reaches the caller
     res = runner.invoke(main, ["--debug", *other])
     assert isinstance(res.exception, CheckpointError)
@@ -78,13 +69,13 @@ def test_train_evaluate_and_their_errors(tiny: list[str], tiny_store: Path, tmp_
 
     foreign = tmp_path / "weights.safetensors"
     save_file({"w": torch.zeros(1)}, str(foreign))
-    _one_line_error(runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(foreign)]),
+    one_line_error(runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(foreign)]),
                     "not an msdpn checkpoint")
-    _one_line_error(runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint",
+    one_line_error(runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint",
                                          str(tmp_path / "none.safetensors")]), "no such checkpoint")
 
 
-def test_compare_writes_four_tables_and_reuses_runs(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:
+def test_compare_writes_four_tables_and_reuses_runs(tiny: list[str], tiny_store: Path, tmp_path: Path, one_line_error) -> None:
     runner = CliRunner()
     args = ["compare", "--dataset", str(tiny_store), "--preset", "quick", "--models", "example-unet",
             "--input-methods", "rgb,ref-d", "--out", str(tmp_path / "cmp"), "--no-progress",
@@ -100,20 +91,20 @@ def test_compare_writes_four_tables_and_reuses_runs(tiny: list[str], tiny_store:
     again = runner.invoke(main, args)
     assert again.exit_code == 0 and again.stderr.count("reusing") == 2
     assert again.stdout == res.stdout
-    _one_line_error(runner.invoke(main, args[:-2] + ["--input-methods", "lidar"]), "lidar")
+    one_line_error(runner.invoke(main, args[:-2] + ["--input-methods", "lidar"]), "lidar")
 
 
 @pytest.mark.parametrize("name", ["example-unet"])
-def test_compare_refuses_unknown_models(name: str, tiny_store: Path, tmp_path: Path) -> None:
+def test_compare_refuses_unknown_models(name: str, tiny_store: Path, tmp_path: Path, one_line_error) -> None:
     res = CliRunner().invoke(main, ["compare", "--dataset", str(tiny_store), "--models", f"{name},nope",
                                     "--out", str(tmp_path)])
-    _one_line_error(res, "unknown model 'nope'")
+    one_line_error(res, "unknown model 'nope'")
 
 
-def test_unknown_dataset_and_missing_store_say_what_to_do(tmp_path: Path) -> None:
+def test_unknown_dataset_and_missing_store_say_what_to_do(tmp_path: Path, one_line_error) -> None:
     runner = CliRunner()
     res = runner.invoke(main, ["train", "--dataset", "kity", "--out", str(tmp_path / "r")])
-    _one_line_error(res, "kity", "known:", "synthetic", "kitti", "msdpn-data convert kitti")
+    one_line_error(res, "kity", "known:", "synthetic", "kitti", "msdpn-data convert kitti")
     res = runner.invoke(main, ["train", "--dataset", "nclt", "--out", str(tmp_path / "r")],
                         env={"MSDPN_DATA_ROOT": str(tmp_path / "root")})
-    _one_line_error(res, str(tmp_path / "root" / "nclt.h5"), "create it with: msdpn-data convert nclt")
+    one_line_error(res, str(tmp_path / "root" / "nclt.h5"), "create it with: msdpn-data convert nclt")

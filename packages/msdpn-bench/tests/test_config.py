@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -10,22 +11,22 @@ from msdpn_bench.config import ConfigError, RunConfig, build_config
 
 def test_paper_preset_is_the_papers_training() -> None:
     cfg = build_config("paper")
-    o = cfg["optim"]
-    assert (o["lr"], o["betas"], o["weight_decay"], o["lr_decay"]) == (1e-4, [0.9, 0.999], 1e-4, 0.98)
-    assert (o["batch_size"], o["epochs"]) == (20, 30)
-    assert cfg.size == (228, 304) and cfg["model"] == "msdpn" and cfg.model_args == {}
+    o = cfg.optim
+    assert (o.lr, o.betas, o.weight_decay, o.lr_decay) == (1e-4, (0.9, 0.999), 1e-4, 0.98)
+    assert (o.batch_size, o.epochs) == (20, 30)
+    assert cfg.size == (228, 304) and cfg.model == "msdpn" and cfg.builder_args == {}
 
 
 def test_file_then_overrides(tmp_path: Path) -> None:
     toml = tmp_path / "run.toml"
     toml.write_text('input_method = "proj-d"\n[optim]\nlr = 3e-4\n[model_args.msdpn]\nstages = 4\n')
     cfg = build_config("quick", toml, ["optim.epochs=2", "data.size=[48, 64]"])
-    assert cfg["input_method"] == "proj-d" and cfg["optim"]["lr"] == 3e-4
-    assert cfg["optim"]["epochs"] == 2 and cfg.size == (48, 64)
-    assert cfg.model_args == {"stages": 4}
+    assert cfg.input_method == "proj-d" and cfg.optim.lr == 3e-4
+    assert cfg.optim.epochs == 2 and cfg.size == (48, 64)
+    assert cfg.builder_args == {"stages": 4}
     yml = tmp_path / "run.yaml"
     yml.write_text("optim:\n  batch_size: 4\n")
-    assert build_config("paper", yml)["optim"]["batch_size"] == 4
+    assert build_config("paper", yml).optim.batch_size == 4
 
 
 def test_bad_keys_and_values_are_named(tmp_path: Path) -> None:
@@ -58,9 +59,53 @@ def test_key_changes_with_training_settings_only() -> None:
     cfg = build_config("quick")
     ident = {"name": "synthetic", "frames": 8}
     run = cfg.for_run("msdpn", "rgb")
-    assert run.model_args == {"stages": 1}
+    assert run.builder_args == {"stages": 1}
     same = build_config("quick", overrides=["eval.batch_size=2", "compare.models=[liao]"])
     assert same.for_run("msdpn", "rgb").key(ident) == run.key(ident)
     assert cfg.for_run("msdpn", "ref-d").key(ident) != run.key(ident)
     assert run.key({"name": "synthetic", "frames": 9}) != run.key(ident)
     assert RunConfig.from_json(run.to_json(), "quick").key(ident) == run.key(ident)
+
+
+def test_set_replaces_a_whole_value_and_files_merge(tmp_path: Path) -> None:
+    # a table given with --set replaces the key's value, it is not merged into the preset's
+    assert build_config("quick").builder_args == {"stages": 1}
+    assert build_config("quick", overrides=["model_args={}"]).builder_args == {}
+    assert build_config("quick", overrides=["model_args.msdpn={}"]).builder_args == {}
+    assert build_config("quick", overrides=["model_args.msdpn.csfa=none"]).builder_args == {"stages": 1, "csfa": "none"}
+    # a section given as a table: the keys left out take the paper's values, not the preset's
+    optim = build_config("quick", overrides=["optim={lr: 0.5}"]).optim
+    assert (optim.lr, optim.epochs, optim.batch_size) == (0.5, 30, 20)
+    with pytest.raises(ConfigError, match="optim is a section"):
+        build_config("quick", overrides=["optim=3"])
+    # a config file's tables merge key by key
+    toml = tmp_path / "run.toml"
+    toml.write_text("[model_args.msdpn]\ncsfa = 'none'\n[optim]\nlr = 0.5\n")
+    cfg = build_config("quick", toml)
+    assert cfg.builder_args == {"stages": 1, "csfa": "none"} and (cfg.optim.lr, cfg.optim.epochs) == (0.5, 3)
+    # the loss as a string, as earlier releases wrote it, is the loss section's kind
+    assert build_config("quick", overrides=["loss=liao"]).loss.kind == "liao"
+
+
+#: Cache keys of earlier releases, for the dataset identity below: runs they trained are reused.
+EARLIER_KEYS = {
+    ("paper", "msdpn", "rgb"): "af52b71aaa2fd98d", ("paper", "msdpn", "ref-d"): "6c721ca28b36fc05",
+    ("paper", "liao", "proj-d"): "fcc730847d4d0437", ("paper", "ma-karaman", "ref-d"): "b1a53eca1a7259fe",
+    ("paper", "cheng-cspn", "proj-d"): "e6e30622a3ee88a7", ("quick", "msdpn", "rgb"): "c0a7c4b4ad0d165c",
+    ("quick", "msdpn", "proj-d"): "8de577cca4c63be9", ("quick", "msdpn", "ref-d"): "e7476321f3ae4926",
+    ("quick", "liao", "ref-d"): "f678433b16f37d6a", ("quick", "cheng-cspn", "rgb"): "98317841af8840fd",
+}
+
+
+def test_cache_keys_are_those_of_earlier_releases() -> None:
+    ident = {"dataset": "synthetic", "frames": 10, "splits": ["train", "test"], "content": "abc"}
+    for (preset, model, method), key in EARLIER_KEYS.items():
+        assert build_config(preset).for_run(model, method).key(ident) == key, (preset, model, method)
+    liao_loss = build_config("quick", overrides=["loss=liao", "model_args.msdpn.head=bins", "model_args.msdpn.stages=2"])
+    assert liao_loss.for_run("msdpn", "ref-d").key(ident) == "6e8bca3b02020864"
+    other = build_config("paper", overrides=["data.keep_ratio=0.5", "weights=/x/y.pth", "optim.epochs=2"])
+    assert other.for_run("msdpn", "proj-d").key(ident) == "d64fcde7e8bf4d8f"
+    # a checkpoint of an earlier release stored the loss as a string
+    old = json.loads(build_config("quick").to_json())
+    old["loss"] = "l1"
+    assert RunConfig.from_json(json.dumps(old), "quick").key(ident) == build_config("quick").key(ident)

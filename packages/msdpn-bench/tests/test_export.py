@@ -21,13 +21,7 @@ from msdpn_bench.export import _sparse_mode, example_inputs
 from msdpn_models import hookimpl
 from msdpn_models.registry import PluginSource, default_registry
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +118,7 @@ def test_an_export_that_does_not_generalise_is_refused(tmp_path: Path) -> None:
         cfg = build_config("quick", overrides=["model=size-frozen", "input_method=ref-d", "data.size=[48, 64]"])
         ckpt = save_checkpoint(tmp_path / "frozen.safetensors", model_state=_SizeFrozen().state_dict(),
                                meta={"model": "size-frozen", "model_args": {}, "input_method": "ref-d",
-                                     "config": cfg.data, "preset": "quick"})
+                                     "config": cfg.to_dict(), "preset": "quick"})
         res = CliRunner().invoke(main, ["export", "--checkpoint", str(ckpt), "--format", "torchscript",
                                         "--out", str(tmp_path / "frozen.pt")])
     finally:

@@ -35,7 +35,7 @@ def test_sparse_goes_only_to_models_that_take_it() -> None:
 
 
 def test_registry_errors_are_user_errors() -> None:
-    with pytest.raises(BenchModelError, match="unknown model 'nope'; registered: .*msdpn"):
+    with pytest.raises(BenchModelError, match="unknown model 'nope': .*known models: .*msdpn"):
         create("nope", "rgb")
     with pytest.raises(BenchModelError, match="msdpn"):
         create("msdpn", "rgb", {"stagez": 2})
@@ -50,7 +50,7 @@ def test_liao_loss_uses_the_bin_head_and_l1_the_reference() -> None:
              "proj_d": torch.zeros(2, 1, 32, 32), "gt": torch.full((2, 1, 32, 32), 2.5),
              "mask": torch.ones(2, 1, 32, 32, dtype=torch.bool)}
     cfg = build_config("quick", overrides=["loss=liao", "model_args.msdpn.head=bins"])
-    model = create("msdpn", "ref-d", cfg.model_args)
+    model = create("msdpn", "ref-d", cfg.builder_args)
     args, kwargs, targets = model_inputs(batch, "ref-d", torch.device("cpu"), sparse=accepts_sparse(model))
     liao = make_loss(cfg)(model, args, kwargs, targets)
     l1 = make_loss(build_config("quick", overrides=["model_args.msdpn.head=bins"]))(model, args, kwargs, targets)

@@ -15,10 +15,12 @@ import torch
 from click.testing import CliRunner
 from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.cli import main
-from msdpn_bench.plots import GAP, TITLE_HEIGHT
+from msdpn_bench.report.plots import GAP, TITLE_HEIGHT
 from msdpn_core.calibration import LaserSpec, Rig, write_rig
 from msdpn_data.store import open_store
 from safetensors.torch import save_file
+
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 FRAME = 3
 
@@ -31,14 +33,6 @@ class _RunsCode:
 
     def __reduce__(self):  # type: ignore[no-untyped-def]
         return (os.system, (self.command,))
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")
@@ -73,14 +67,6 @@ def files(tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[st
     paths["json"].write_text(json.dumps({"angle_min": scan.angle_min, "angle_increment": scan.angle_increment,
                                          "ranges": ranges}))
     return paths
-
-
-def _one_line_error(result, *needles: str) -> None:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 1, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
-    for needle in needles:
-        assert needle in lines[0], lines[0]
 
 
 def _outputs(out: Path, panels: int) -> np.ndarray:
@@ -129,35 +115,35 @@ def test_store_frame_and_files_give_the_same_depth(checkpoint: Path, tiny_store:
     assert res.exit_code == 0 and np.load(tmp_path / "small" / "depth_m.npy").shape == (24, 32)
 
 
-def test_bad_input_is_one_line(checkpoint: Path, tiny_store: Path, files: dict[str, Path], tmp_path: Path) -> None:
+def test_bad_input_is_one_line(checkpoint: Path, tiny_store: Path, files: dict[str, Path], tmp_path: Path, one_line_error) -> None:
     runner = CliRunner()
     ck = ["predict", "--checkpoint", str(checkpoint), "--out", str(tmp_path / "o")]
     frame = ["--image", str(files["image"]), "--rig", str(files["rig"])]
     short = tmp_path / "short.csv"
     short.write_text("1.0, 2.0, 3.0\n")
-    _one_line_error(runner.invoke(main, [*ck, *frame, "--scan", str(short)]), "short.csv", "3 ranges", "181 beams")
+    one_line_error(runner.invoke(main, [*ck, *frame, "--scan", str(short)]), "short.csv", "3 ranges", "181 beams")
     word = tmp_path / "word.csv"
     word.write_text("1.0\nfar\n")
-    _one_line_error(runner.invoke(main, [*ck, *frame, "--scan", str(word)]), "word.csv", "line 2", "'far'")
+    one_line_error(runner.invoke(main, [*ck, *frame, "--scan", str(word)]), "word.csv", "line 2", "'far'")
     tilted = tmp_path / "tilted.json"
     tilted.write_text(json.dumps({"angle_min": 0.5, "ranges": [1.0] * 181}))
-    _one_line_error(runner.invoke(main, [*ck, *frame, "--scan", str(tilted)]), "tilted.json", "angle_min", "rig")
+    one_line_error(runner.invoke(main, [*ck, *frame, "--scan", str(tilted)]), "tilted.json", "angle_min", "rig")
     big = tmp_path / "big.png"
     cv2.imwrite(str(big), np.zeros((50, 64, 3), np.uint8))
-    _one_line_error(runner.invoke(main, [*ck, "--image", str(big), "--rig", str(files["rig"]), "--scan",
+    one_line_error(runner.invoke(main, [*ck, "--image", str(big), "--rig", str(files["rig"]), "--scan",
                                          str(files["npy"])]), "big.png", "64x50", "64x48")
-    _one_line_error(runner.invoke(main, [*ck, "--image", str(files["image"]), "--scan", str(files["npy"])]),
+    one_line_error(runner.invoke(main, [*ck, "--image", str(files["image"]), "--scan", str(files["npy"])]),
                     "--rig")
-    _one_line_error(runner.invoke(main, [*ck, "--store", str(tiny_store), "--frame", "99"]), "frame 99", "16 frames")
-    _one_line_error(runner.invoke(main, [*ck, "--model", "example-unet", "--store", str(tiny_store), "--frame", "1"]),
+    one_line_error(runner.invoke(main, [*ck, "--store", str(tiny_store), "--frame", "99"]), "frame 99", "16 frames")
+    one_line_error(runner.invoke(main, [*ck, "--model", "example-unet", "--store", str(tiny_store), "--frame", "1"]),
                     "not both")
-    _one_line_error(runner.invoke(main, ["predict", "--model", "example-unet", "--weights", str(checkpoint),
+    one_line_error(runner.invoke(main, ["predict", "--model", "example-unet", "--weights", str(checkpoint),
                                          "--store", str(tiny_store), "--frame", "1"]), "pass it with --checkpoint")
     marker = tmp_path / "ran"
     with open(tmp_path / "evil.pt", "wb") as fh:
         pickle.dump({"conv.weight": _RunsCode(f"touch {marker}")}, fh)
-    _one_line_error(runner.invoke(main, ["predict", "--model", "example-unet", "--weights", str(tmp_path / "evil.pt"),
+    one_line_error(runner.invoke(main, ["predict", "--model", "example-unet", "--weights", str(tmp_path / "evil.pt"),
                                          "--store", str(tiny_store), "--frame", "1"]), "evil.pt", "could run code")
     assert not marker.exists()
-    _one_line_error(runner.invoke(main, ["predict", "--model", "nope", "--weights", str(checkpoint),
+    one_line_error(runner.invoke(main, ["predict", "--model", "nope", "--weights", str(checkpoint),
                                          "--store", str(tiny_store), "--frame", "1"]), "unknown model 'nope'")

@@ -11,27 +11,12 @@ from pathlib import Path
 
 import cv2
 import pytest
-import torch
 from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.evaluate import evaluate
-from msdpn_bench.sweep import SweepError, parse_keep_ratios
+from msdpn_bench.experiments.sweep import SweepError, parse_keep_ratios
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
-def _one_line_error(result, *needles: str) -> None:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 1, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
-    for needle in needles:
-        assert needle in lines[0], lines[0]
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def _png(path: Path) -> None:
@@ -47,7 +32,7 @@ def test_parse_keep_ratios() -> None:
             parse_keep_ratios(bad)
 
 
-def test_sweep_dropout_end_to_end(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:
+def test_sweep_dropout_end_to_end(tiny: list[str], tiny_store: Path, tmp_path: Path, one_line_error) -> None:
     runner = CliRunner()
     sets = [a for s in tiny + ["optim.epochs=1"] for a in ("--set", s)]
     out = tmp_path / "sweep"
@@ -81,6 +66,6 @@ def test_sweep_dropout_end_to_end(tiny: list[str], tiny_store: Path, tmp_path: P
     assert [float(r["decimate_deg"]) for r in dec] == [2.0, 2.0]
     assert float(dec[1]["rmse"]) != float(rows[3]["rmse"])
 
-    _one_line_error(runner.invoke(main, [*args, "--keep-ratios", "1.0,2"]), "--keep-ratios", "outside [0, 1]")
-    _one_line_error(runner.invoke(main, [*args, "--decimate-deg", "0.1"]), "finer than")
-    _one_line_error(runner.invoke(main, [*args, "--input-methods", "lidar"]), "lidar")
+    one_line_error(runner.invoke(main, [*args, "--keep-ratios", "1.0,2"]), "--keep-ratios", "outside [0, 1]")
+    one_line_error(runner.invoke(main, [*args, "--decimate-deg", "0.1"]), "finer than")
+    one_line_error(runner.invoke(main, [*args, "--input-methods", "lidar"]), "lidar")

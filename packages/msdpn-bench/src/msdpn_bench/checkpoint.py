@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from msdpn_core.errors import MsdpnError
+from msdpn_core.errors import MsdpnError, one_line
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
@@ -163,9 +163,8 @@ def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path)
     try:
         model.load_state_dict(ckpt.model_state, strict=True)
     except RuntimeError as exc:
-        first = str(exc).splitlines()[0]
         raise CheckpointError(f"{path}: weights do not fit this {ckpt.model} model "
-                              f"(other builder arguments?): {first}") from None
+                              f"(other builder arguments?): {one_line(exc)}") from None
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:

@@ -1,95 +1,249 @@
-"""Run configuration: two presets (``paper``, ``quick``), TOML/YAML files, ``--set`` overrides.
+"""Run configuration: typed sections, two presets, TOML/YAML files and ``--set`` overrides.
 
-A configuration is a nested mapping with fixed sections; ``model_args`` is free-form: per model
-name, the builder's keyword arguments. Layers apply in order: preset, then a config file, then each
-``--set key=value`` (values parsed as YAML scalars: ``1e-4``, ``[96, 128]``, ``true``, ``null``).
-Unknown keys are refused, naming the key and the source, so a typo never silently does nothing.
+A :class:`RunConfig` is a frozen dataclass of settings and sections (:class:`DataConfig`,
+:class:`OptimConfig`, :class:`LossConfig`, :class:`EvalConfig`, :class:`CompareConfig`);
+``model_args`` is free-form: per model name, the builder's keyword arguments. The dataclass
+defaults are the paper's settings (the ``paper`` preset).
+
+Layers apply in order: a preset, then a config file, then each ``--set key=value``:
+
+- a config file's tables *merge* key by key into the preset (``[optim] lr = 3e-4`` changes the
+  learning rate and nothing else);
+- ``--set`` *replaces* the value its key names, whole: ``--set model_args={}`` empties the
+  preset's builder arguments, ``--set model_args.msdpn.stages=2`` sets one of them, and a table
+  given to a section (``--set 'optim={lr: 3e-4}'``) leaves its other keys at the paper's values.
+
+Values are parsed as YAML scalars (``1e-4``, ``[96, 128]``, ``true``, ``null``). Unknown keys and
+values of the wrong type are refused, naming the key and where it came from, so a typo never
+silently does nothing.
 """
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import hashlib
 import json
 import tomllib
-from dataclasses import dataclass
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
-from msdpn_core.errors import MsdpnError
+from msdpn_core.errors import MsdpnError, one_line
+from msdpn_core.inputs import INPUT_METHODS, InputMethod
 
 
 class ConfigError(MsdpnError, ValueError):
     """A config file, preset name or override is invalid."""
 
 
-#: The paper's training settings (Sec. IV-B) at its input size (Table III's 228x304).
-PAPER: dict[str, Any] = {
-    "model": "msdpn",
-    "model_args": {},          # per model name: the builder's keyword arguments
-    "input_method": "ref-d",
-    "seed": 0,
-    "data": {
-        "size": [228, 304],     # (H, W) the view resizes to
-        "crop": None,           # (top, left, h, w) before resizing, e.g. KITTI's lower part
-        "train_split": "train",
-        "eval_split": "test",
-        "keep_ratio": 1.0,      # scan dropout: share of beams kept
-        "dropout_mode": "random",
-        "dropout_bridge": True,  # ref-d joins the kept beams across dropped ones (concepts/reference-depth.md)
-        "augment": True,
-        "max_train_frames": None,  # a fixed, seeded subset of the training split
-        "num_workers": 4,
-    },
-    "optim": {
-        "lr": 1e-4,
-        "betas": [0.9, 0.999],
-        "weight_decay": 1e-4,
-        "lr_decay": 0.98,       # multiplied into the learning rate after every epoch
-        "batch_size": 20,       # the global batch, over all processes
-        "micro_batches": 1,     # gradient accumulation: chunks per batch and process
-        "epochs": 30,
-    },
-    "loss": "l1",              # loss_for(input_method, kind=...): "l1" (L_r) or "liao" (L_r + L_c)
-    "weights": None,           # local torchvision ImageNet checkpoint(s): a path, or {arch: path}
-    "device": "auto",          # "auto" (cuda when present), "cpu", "cuda", "cuda:1"
-    "amp": "auto",             # "auto" (fp16 + GradScaler on CUDA), "off", "fp16", "bf16"
-    "channels_last": "auto",   # "auto" (on CUDA), true, false
-    "deterministic": True,
-    "eval": {"batch_size": 8, "mode": "pixels"},
-    "compare": {
-        "models": ["liao", "ma-karaman", "msdpn"],
-        "input_methods": ["proj-d", "ref-d"],
-    },
-}
+# ---- sections ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class DataConfig:
+    """What the model sees: the views' size and crop, splits, scan dropout, augmentation."""
+
+    size: tuple[int, int] = (228, 304)  # (H, W) the view resizes to (Table III's 228x304)
+    crop: tuple[int, int, int, int] | Literal["kitti"] | None = None  # (top, left, h, w) before resizing
+    train_split: str = "train"
+    eval_split: str = "test"
+    keep_ratio: float = 1.0  # scan dropout: share of beams kept
+    dropout_mode: Literal["random", "decimate"] = "random"
+    dropout_bridge: bool = True  # ref-d joins the kept beams across dropped ones (concepts/reference-depth.md)
+    augment: bool = True
+    max_train_frames: int | None = None  # a fixed, seeded subset of the training split
+    num_workers: int = 4
+
+    def __post_init__(self) -> None:
+        if min(self.size) < 1:
+            raise ConfigError(f"data.size: expected [H, W] in pixels, got {list(self.size)}")
+        if not 0.0 < self.keep_ratio <= 1.0:
+            raise ConfigError(f"data.keep_ratio: expected (0, 1], got {self.keep_ratio!r}")
+        if self.max_train_frames is not None and self.max_train_frames < 1:
+            raise ConfigError(f"data.max_train_frames: expected a positive integer or null, got {self.max_train_frames}")
+        if self.num_workers < 0:
+            raise ConfigError(f"data.num_workers: expected 0 or more, got {self.num_workers}")
 
 
-def _quick() -> dict[str, Any]:
-    cfg = copy.deepcopy(PAPER)
-    cfg["model_args"] = {"msdpn": {"stages": 1}}
+@dataclass(frozen=True)
+class OptimConfig:
+    """The paper's Sec. IV-B: Adam, the learning rate decayed after every epoch."""
+
+    lr: float = 1e-4
+    betas: tuple[float, float] = (0.9, 0.999)
+    weight_decay: float = 1e-4
+    lr_decay: float = 0.98  # multiplied into the learning rate after every epoch
+    batch_size: int = 20  # the global batch, over all processes
+    micro_batches: int = 1  # gradient accumulation: chunks per batch and process
+    epochs: int = 30
+
+    def __post_init__(self) -> None:
+        for key in ("batch_size", "epochs", "micro_batches"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"optim.{key}: expected a positive integer, got {getattr(self, key)!r}")
+        if self.batch_size % self.micro_batches:
+            raise ConfigError(f"optim.batch_size {self.batch_size} is not a multiple of "
+                              f"optim.micro_batches {self.micro_batches}")
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """The training loss: ``kind="l1"`` is L_r (Eq. 4 or 5), ``"liao"`` L_r + L_c (Table I)."""
+
+    kind: Literal["l1", "liao"] = "l1"
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """How evaluation batches and pools its metrics (``pixels``: the paper's formula)."""
+
+    batch_size: int = 8
+    mode: Literal["pixels", "images"] = "pixels"
+
+    def __post_init__(self) -> None:
+        if self.batch_size < 1:
+            raise ConfigError(f"eval.batch_size: expected a positive integer, got {self.batch_size}")
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    """The rows of ``msdpn-bench compare`` by default: models x input methods."""
+
+    models: tuple[str, ...] = ("liao", "ma-karaman", "msdpn")
+    input_methods: tuple[InputMethod, ...] = ("proj-d", "ref-d")
+
+#: The sections of a run configuration, by key.
+SECTIONS: dict[str, type] = {"data": DataConfig, "optim": OptimConfig, "loss": LossConfig,
+                             "eval": EvalConfig, "compare": CompareConfig}
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One run's settings. The defaults are the paper's; see :func:`build_config`.
+
+    ``preset`` names the preset the configuration was built from; it is not a setting.
+    """
+
+    model: str = "msdpn"
+    model_args: dict[str, dict[str, Any]] = field(default_factory=dict)  # per model: builder kwargs
+    input_method: InputMethod = "ref-d"
+    seed: int = 0
+    data: DataConfig = DataConfig()
+    optim: OptimConfig = OptimConfig()
+    loss: LossConfig = LossConfig()
+    weights: str | dict[str, str] | None = None  # local torchvision ImageNet checkpoint(s): a path, or {arch: path}
+    device: str = "auto"  # "auto" (cuda when present), "cpu", "cuda", "cuda:1"
+    amp: Literal["auto", "off", "fp16", "bf16"] = "auto"  # "auto": fp16 + GradScaler on CUDA
+    channels_last: bool | Literal["auto"] = "auto"  # "auto": on CUDA
+    deterministic: bool = True
+    eval: EvalConfig = EvalConfig()
+    compare: CompareConfig = CompareConfig()
+    preset: str = field(default="paper", compare=False)
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ConfigError(f"seed: expected a non-negative integer, got {self.seed}")
+
+    @property
+    def builder_args(self) -> dict[str, Any]:
+        """Keyword arguments for the configured model's builder (a copy)."""
+        return self.model_args_for(self.model)
+
+    def model_args_for(self, model: str) -> dict[str, Any]:
+        """The builder arguments ``model_args`` gives ``model`` (a copy)."""
+        return dict(self.model_args.get(model) or {})
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """The view's ``(H, W)``."""
+        return self.data.size
+
+    def replace(self, **changes: Any) -> RunConfig:
+        """A copy with top-level fields replaced (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def for_run(self, model: str, input_method: str) -> RunConfig:
+        """This configuration for one model and input method of a comparison."""
+        return self.replace(model=model, input_method=input_method)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings as plain JSON types, sections as nested mappings (no ``preset``)."""
+        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "preset"}
+
+    def to_json(self) -> str:
+        """The full configuration as JSON (stored in every checkpoint)."""
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str, preset_name: str = "paper") -> RunConfig:
+        """Inverse of :meth:`to_json`: keys missing from an older run take the preset's value."""
+        data = preset(preset_name).to_dict()
+        merge(data, _legacy(json.loads(text)), "checkpoint config")
+        return from_dict(data, "checkpoint config", preset_name)
+
+    def training_identity(self) -> dict[str, Any]:
+        """The settings a trained model depends on: not the comparison lists, not evaluation,
+        only the arguments of its own model, and not the number of loader workers (the views
+        draw augmentation from (seed, epoch, frame): workers do not change results).
+
+        Laid out as the first releases laid it out, so that runs cached by them are reused:
+        the loss is its kind alone while its other settings keep their defaults.
+        """
+        ident = {k: v for k, v in self.to_dict().items() if k not in ("compare", "eval", "model_args")}
+        ident["model_args"] = self.model_args_for(self.model)
+        ident["data"].pop("num_workers")
+        loss = ident.pop("loss")
+        defaults = _plain(LossConfig())
+        ident["loss"] = loss["kind"] if {**loss, "kind": defaults["kind"]} == defaults else loss
+        return ident
+
+    def key(self, dataset_identity: dict[str, Any]) -> str:
+        """A hash of the training identity and the dataset: the cache key of a trained run."""
+        blob = json.dumps({"config": self.training_identity(), "dataset": dataset_identity},
+                          sort_keys=True, default=str)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _plain(value: Any) -> Any:
+    """Dataclasses, tuples and mappings as JSON types (dicts, lists)."""
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+# ---- presets ----------------------------------------------------------------------------------
+
+def _quick() -> RunConfig:
     # docs/reproducing.md explains these numbers: small enough for minutes on 2 CPU cores,
-    # large enough that the laser's advantage over RGB alone is clear.
-    cfg["data"].update(size=[72, 96], max_train_frames=256, num_workers=0, augment=False)
-    # From scratch and few epochs: a larger step than the paper's 1e-4.
-    cfg["optim"].update(lr=1e-3, batch_size=8, epochs=3, lr_decay=0.9)
-    cfg["compare"] = {
-        "models": ["msdpn"],
-        "input_methods": ["rgb", "proj-d", "ref-d"],
-    }
-    return cfg
+    # large enough that the laser's advantage over RGB alone is clear. From scratch and few
+    # epochs: a larger step than the paper's 1e-4.
+    return RunConfig(
+        model_args={"msdpn": {"stages": 1}},
+        data=DataConfig(size=(72, 96), max_train_frames=256, num_workers=0, augment=False),
+        optim=OptimConfig(lr=1e-3, batch_size=8, epochs=3, lr_decay=0.9),
+        compare=CompareConfig(models=("msdpn",), input_methods=INPUT_METHODS),
+        preset="quick",
+    )
 
 
-#: Preset name -> configuration.
-PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER, "quick": _quick()}
+#: Preset name -> configuration: ``paper`` (Sec. IV-B at 228x304), ``quick`` (minutes on a CPU).
+PRESETS: dict[str, RunConfig] = {"paper": RunConfig(), "quick": _quick()}
 
 
-def preset(name: str) -> dict[str, Any]:
-    """A fresh copy of preset ``name``."""
+def preset(name: str) -> RunConfig:
+    """Preset ``name``."""
     if name not in PRESETS:
         raise ConfigError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
-    return copy.deepcopy(PRESETS[name])
+    return PRESETS[name]
 
+
+# ---- files and overrides ----------------------------------------------------------------------
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
     """Read a ``.toml``, ``.yaml`` or ``.yml`` config file into a mapping."""
@@ -106,22 +260,32 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
         else:
             raise ConfigError(f"{path}: config files must end in .toml, .yaml or .yml")
     except (tomllib.TOMLDecodeError, yaml.YAMLError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError(f"{path}: not valid {path.suffix[1:].upper()}: {first}") from None
+        raise ConfigError(f"{path}: not valid {path.suffix[1:].upper()}: {one_line(exc)}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of sections")
     return data
 
 
-def merge(base: dict[str, Any], update: dict[str, Any], source: str, prefix: str = "") -> None:
-    """Merge ``update`` into ``base`` in place; keys must exist except under free-form maps."""
+def _known_keys(path: list[str]) -> list[str] | None:
+    """The keys allowed below ``path`` (``None``: free-form, as under ``model_args``)."""
+    if not path:
+        return [f.name for f in dataclasses.fields(RunConfig) if f.name != "preset"]
+    if path[0] == "model_args":
+        return None
+    if len(path) == 1 and path[0] in SECTIONS:
+        return [f.name for f in dataclasses.fields(SECTIONS[path[0]])]
+    return None
+
+
+def merge(base: dict[str, Any], update: Mapping[str, Any], source: str, prefix: str = "") -> None:
+    """Merge ``update`` into ``base`` in place, table by table; refuses unknown keys."""
+    path = prefix.rstrip(".").split(".") if prefix else []
+    known = _known_keys(path)
     for key, value in update.items():
         dotted = f"{prefix}{key}"
-        free = prefix.startswith("model_args.")
-        if key not in base and not free:
-            known = ", ".join(sorted(base))
-            raise ConfigError(f"{source}: unknown config key {dotted!r} (known here: {known})")
-        if isinstance(base.get(key), dict) and isinstance(value, dict):
+        if known is not None and key not in known:
+            raise ConfigError(f"{source}: unknown config key {dotted!r} (known here: {', '.join(sorted(known))})")
+        if isinstance(base.get(key), dict) and isinstance(value, Mapping):
             merge(base[key], value, source, dotted + ".")
         else:
             base[key] = value
@@ -139,103 +303,136 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     return key.strip().split("."), value
 
 
-def apply_override(cfg: dict[str, Any], item: str) -> None:
-    """Apply one ``key=value`` override to ``cfg`` in place."""
+def apply_override(data: dict[str, Any], item: str) -> None:
+    """Apply one ``key=value`` to the mapping form of a configuration: the value replaces
+    whatever the key held, whole (a table too)."""
     path, value = parse_override(item)
-    nested: Any = value
-    for part in reversed(path):
-        nested = {part: nested}
-    merge(cfg, nested, f"--set {item}")
+    source = f"--set {item}"
+    node = data
+    for depth, part in enumerate(path):
+        known = _known_keys(path[:depth])
+        if known is not None and part not in known:
+            dotted = ".".join(path[:depth + 1])
+            raise ConfigError(f"{source}: unknown config key {dotted!r} (known here: {', '.join(sorted(known))})")
+        if depth == len(path) - 1:
+            break
+        if not isinstance(node.get(part), dict):
+            node[part] = {}
+        node = node[part]
+    last = path[-1]
+    if path[0] in SECTIONS and len(path) == 1:
+        if not isinstance(value, Mapping):
+            value = _legacy({last: value})[last]  # ``loss=liao`` is ``loss.kind=liao``
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{source}: {last} is a section; set its keys ({last}.KEY=VALUE) or give a table")
+        merge(defaults := _plain(SECTIONS[last]()), value, source, f"{last}.")
+        value = defaults
+    node[last] = value
+
+
+def _legacy(data: dict[str, Any]) -> dict[str, Any]:
+    """Spellings of earlier releases in their current form: ``loss = "liao"`` (a string before
+    the loss had a section) is ``loss.kind``."""
+    if isinstance(data.get("loss"), str):
+        data = {**data, "loss": {"kind": data["loss"]}}
+    return data
 
 
 def build_config(preset_name: str = "paper", config_file: str | Path | None = None,
                  overrides: tuple[str, ...] | list[str] = ()) -> RunConfig:
     """Preset, then file, then overrides; validated."""
-    cfg = preset(preset_name)
+    data = preset(preset_name).to_dict()
     if config_file is not None:
-        merge(cfg, read_config_file(config_file), str(config_file))
+        merge(data, _legacy(read_config_file(config_file)), str(config_file))
     for item in overrides:
-        apply_override(cfg, item)
-    return RunConfig(cfg, preset_name)
+        apply_override(data, item)
+    return from_dict(data, "configuration", preset_name)
 
 
-@dataclass
-class RunConfig:
-    """A validated configuration (``data`` holds the nested mapping) and its preset's name."""
+# ---- from mappings to typed values ------------------------------------------------------------
 
-    data: dict[str, Any]
-    preset: str = "paper"
+def from_dict(data: Mapping[str, Any], source: str, preset_name: str = "paper") -> RunConfig:
+    """A :class:`RunConfig` from its mapping form, every value checked against its field's type."""
+    return _build(RunConfig, data, source, "", preset=preset_name)
 
-    def __post_init__(self) -> None:
-        self.validate()
 
-    def __getitem__(self, key: str) -> Any:
-        return self.data[key]
+def _build(cls: type, data: Mapping[str, Any], source: str, prefix: str, **extra: Any) -> Any:
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: {prefix.rstrip('.')}: expected a table of settings, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.name not in extra]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ConfigError(f"{source}: unknown config key {prefix + unknown[0]!r} (known here: {', '.join(sorted(names))})")
+    values = {name: _convert(data[name], hints[name], f"{prefix}{name}", source)
+              for name in names if name in data}
+    return cls(**values, **extra)
 
-    def validate(self) -> None:
-        """Refuse values no run could use, naming the key."""
-        d, o = self.data["data"], self.data["optim"]
-        if self.data["input_method"] not in ("rgb", "proj-d", "ref-d"):
-            raise ConfigError(f"input_method: {self.data['input_method']!r} is not rgb, proj-d or ref-d")
-        size = d["size"]
-        if not (isinstance(size, list | tuple) and len(size) == 2 and all(int(s) > 0 for s in size)):
-            raise ConfigError(f"data.size: expected [H, W] in pixels, got {size!r}")
-        for key in ("batch_size", "epochs", "micro_batches"):
-            if not isinstance(o[key], int) or o[key] < 1:
-                raise ConfigError(f"optim.{key}: expected a positive integer, got {o[key]!r}")
-        if o["batch_size"] % o["micro_batches"]:
-            raise ConfigError(f"optim.batch_size {o['batch_size']} is not a multiple of "
-                              f"optim.micro_batches {o['micro_batches']}")
-        if not 0.0 < float(d["keep_ratio"]) <= 1.0:
-            raise ConfigError(f"data.keep_ratio: expected (0, 1], got {d['keep_ratio']!r}")
-        if not isinstance(d["dropout_bridge"], bool):
-            raise ConfigError(f"data.dropout_bridge: expected true or false, got {d['dropout_bridge']!r}")
-        if self.data["amp"] not in ("auto", "off", "fp16", "bf16"):
-            raise ConfigError(f"amp: expected auto, off, fp16 or bf16, got {self.data['amp']!r}")
-        if self.data["eval"]["mode"] not in ("pixels", "images"):
-            raise ConfigError(f"eval.mode: expected pixels or images, got {self.data['eval']['mode']!r}")
 
-    @property
-    def model_args(self) -> dict[str, Any]:
-        """Keyword arguments for the configured model's builder."""
-        return dict(self.data["model_args"].get(self.data["model"], {}) or {})
+def _convert(value: Any, hint: Any, key: str, source: str) -> Any:
+    """``value`` as the type ``hint`` describes, or :class:`ConfigError` naming ``key``."""
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, value, source, key + ".")
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        for option in sorted(args, key=lambda a: a is str):  # a string is the last resort
+            try:
+                return _convert(value, option, key, source)
+            except ConfigError:
+                continue
+        raise ConfigError(f"{key}: expected {_describe(hint)}, got {value!r}")
+    if origin is Literal:
+        if value in args:
+            return value
+        raise ConfigError(f"{key}: expected {_describe(hint)}, got {value!r}")
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key}: expected {_describe(hint)}, got {value!r}")
+        items = args[:1] * len(value) if len(args) == 2 and args[1] is Ellipsis else args
+        if len(items) != len(value):
+            raise ConfigError(f"{key}: expected {_describe(hint)}, got {value!r}")
+        return tuple(_convert(v, t, key, source) for v, t in zip(value, items, strict=True))
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key}: expected a table, got {value!r}")
+        return {str(k): _convert(v, args[1], f"{key}.{k}", source) for k, v in value.items()}
+    if hint is type(None):
+        if value is None:
+            return None
+    elif hint is bool:
+        if isinstance(value, bool):
+            return value
+    elif hint is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif hint is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        if isinstance(value, str):  # YAML 1.1 reads 1e-3 (no dot) as a string
+            try:
+                return float(value)
+            except ValueError:
+                pass
+    elif hint is str:
+        if isinstance(value, str):
+            return value
+    elif hint is Any:
+        return value
+    raise ConfigError(f"{key}: expected {_describe(hint)}, got {value!r}")
 
-    @property
-    def size(self) -> tuple[int, int]:
-        """The view's ``(H, W)``."""
-        h, w = self.data["data"]["size"]
-        return int(h), int(w)
 
-    def for_run(self, model: str, input_method: str) -> RunConfig:
-        """This configuration for one model and input method of a comparison."""
-        cfg = copy.deepcopy(self.data)
-        cfg["model"] = model
-        cfg["input_method"] = input_method
-        return RunConfig(cfg, self.preset)
-
-    def training_identity(self) -> dict[str, Any]:
-        """The settings a trained model depends on: not the comparison lists, not evaluation,
-        and only the arguments of its own model; not the number of loader workers."""
-        skip = ("compare", "eval", "model_args")
-        ident = copy.deepcopy({k: v for k, v in self.data.items() if k not in skip})
-        ident["model_args"] = self.model_args
-        # the views draw augmentation from (seed, epoch, frame): workers do not change results
-        ident["data"].pop("num_workers", None)
-        return ident
-
-    def key(self, dataset_identity: dict[str, Any]) -> str:
-        """A hash of the training identity and the dataset: the cache key of a trained run."""
-        blob = json.dumps({"config": self.training_identity(), "dataset": dataset_identity},
-                          sort_keys=True, default=str)
-        return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-    def to_json(self) -> str:
-        """The full configuration as JSON (stored in every checkpoint)."""
-        return json.dumps(self.data, sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str, preset_name: str = "paper") -> RunConfig:
-        """Inverse of :meth:`to_json`: keys missing from an older run take the preset's value."""
-        cfg = preset(preset_name)
-        merge(cfg, json.loads(text), "checkpoint config")
-        return cls(cfg, preset_name)
+def _describe(hint: Any) -> str:
+    """A type as a user reads it: ``true or false``, ``[H, W]``, ``one of 'l1', 'liao'``."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in args)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in args)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_describe(args[0])}"
+        plural = {int: "integers", float: "numbers", str: "strings"}
+        return f"a list of {len(args)} {plural.get(args[0], _describe(args[0]))}"
+    names = {bool: "true or false", int: "an integer", float: "a number", str: "a string",
+             type(None): "null", dict: "a table"}
+    return names.get(hint, getattr(hint, "__name__", str(hint)))

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from msdpn_data.datasets import DatasetHandle, open_dataset
 from msdpn_data.loading import keep_freed_memory, prepare_loader_process
 from msdpn_data.views import DropoutConfig
 from torch import nn
@@ -117,32 +118,30 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
     return acc
 
 
-def evaluate(checkpoint: str | Path, dataset: str | Path, *, split: str | None = None,
+def evaluate(checkpoint: str | Path, dataset: DatasetHandle | str | Path, *, split: str | None = None,
              mode: Mode | None = None, batch_size: int | None = None,
              data_root: str | Path | None = None, device: str = "auto",
-             keep_ratio: float | None = None, progress: bool = True) -> EvalResult:
+             dropout: DropoutConfig | None = None, progress: bool = True) -> EvalResult:
     """Evaluate ``checkpoint`` on ``split`` (default: the run's ``data.eval_split``).
 
     Args:
         checkpoint: a ``.safetensors`` checkpoint from ``msdpn-bench train``.
-        dataset: a store path or dataset name.
+        dataset: a dataset handle, a store path or a dataset name.
         mode: ``"pixels"`` (pooled, the paper) or ``"images"``; default: the run's ``eval.mode``.
-        keep_ratio: evaluate with another scan dropout than the run's (sweep-dropout).
+        dropout: evaluate with another scan dropout than the run's (the dropout study).
     """
     ckpt = load_checkpoint(checkpoint)
     cfg = run_config(ckpt)
-    store_path = bench_data.resolve(dataset, data_root)
-    facts = bench_data.store_facts(store_path)
-    split = split or cfg["data"]["eval_split"]
-    dropout: DropoutConfig = bench_data.dropout_config(cfg, keep_ratio)
-    view = bench_data.view(cfg, store_path, split, train=False, dropout=dropout)
+    data = open_dataset(dataset, data_root=data_root)
+    split = split or cfg.data.eval_split
+    dropout = dropout or bench_data.dropout_config(cfg)
+    view = bench_data.view(cfg, data, split, train=False, dropout=dropout)
     model = model_from_checkpoint(ckpt, checkpoint)
     dev = pick_device(device)
-    acc = evaluate_model(model, view, ckpt.input_method, units=facts["depth_units"],
-                         batch_size=batch_size or int(cfg["eval"]["batch_size"]), device=dev,
-                         progress=progress)
-    mode = mode or cfg["eval"]["mode"]
-    return EvalResult(acc.result(mode), acc.by_sequence(mode), facts["dataset"], split,
-                      facts["depth_units"], ckpt.model, ckpt.input_method, str(checkpoint),
+    acc = evaluate_model(model, view, ckpt.input_method, units=data.depth_units,
+                         batch_size=batch_size or cfg.eval.batch_size, device=dev, progress=progress)
+    mode = mode or cfg.eval.mode
+    return EvalResult(acc.result(mode), acc.by_sequence(mode), data.name, split,
+                      data.depth_units, ckpt.model, ckpt.input_method, str(checkpoint),
                       {"frames": len(view), "keep_ratio": dropout.keep_ratio,
                        "input_size": list(cfg.size), "epochs": ckpt.meta.get("epoch")})

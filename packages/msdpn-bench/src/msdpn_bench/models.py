@@ -1,19 +1,22 @@
-"""The bench's side of the model API: build from a config, feed a batch, compute the loss.
+"""The bench's side of the model API: look up, build from a config, feed a batch, compute the loss.
 
-Registry errors (an unknown model, a bad builder argument) become :class:`BenchModelError`, a
-:class:`~msdpn_core.errors.MsdpnError`, so the CLI prints them as one line.
+Every call into the registry goes through :func:`registry_errors`, the one place where its
+errors (an unknown model, with its "did you mean" hint; a bad builder argument) become
+:class:`BenchModelError`, a :class:`~msdpn_core.errors.MsdpnError` the CLI prints as one line.
 """
 
 from __future__ import annotations
 
+import contextlib
 import inspect
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import msdpn_models
 import torch
-from msdpn_core.errors import MsdpnError
+from msdpn_core.errors import MsdpnError, one_line
+from msdpn_models.cards import ModelCard
 from msdpn_models.losses import loss_for
 from torch import nn
 
@@ -27,20 +30,48 @@ class BenchModelError(MsdpnError, ValueError):
     """A model name, builder argument, input method or weights file the registry refuses."""
 
 
-def create(name: str, input_method: str, args: dict[str, Any] | None = None) -> nn.Module:
-    """``msdpn_models.create_model`` with registry errors turned into one-line user errors."""
+@contextlib.contextmanager
+def registry_errors(context: str = "") -> Iterator[None]:
+    """Turn the registry's errors into :class:`BenchModelError`, its message (and hints) kept,
+    prefixed by ``context`` when given."""
     try:
-        return msdpn_models.create_model(name, input_method=input_method, **(args or {}))
-    except msdpn_models.UnknownModelError:
-        raise BenchModelError(f"unknown model {name!r}; registered: "
-                              f"{', '.join(msdpn_models.list_models())}") from None
-    except (msdpn_models.RegistryError, TypeError, ValueError) as exc:
-        raise BenchModelError(f"model {name!r} with input method {input_method!r}: {exc}") from None
+        yield
+    except msdpn_models.UnknownModelError as exc:
+        raise BenchModelError(str(exc)) from None
+    except msdpn_models.RegistryError as exc:
+        raise BenchModelError(f"{context}{exc}") from None
+
+
+def card(name: str) -> ModelCard:
+    """The model card of registered model ``name``."""
+    with registry_errors():
+        return msdpn_models.get_card(name)
+
+
+def check_input_method(name: str, input_method: str) -> None:
+    """Refuse an input method that model ``name``'s card does not list."""
+    methods = card(name).input_methods
+    if input_method not in methods:
+        raise BenchModelError(f"model {name!r} does not take input method {input_method!r} "
+                              f"(it takes {', '.join(methods)})")
+
+
+def create(name: str, input_method: str, args: dict[str, Any] | None = None) -> nn.Module:
+    """``msdpn_models.create_model``, with registry errors and the builder's own refusals
+    (``ValueError``, ``TypeError``) as one-line user errors."""
+    context = f"model {name!r} with input method {input_method!r}: "
+    try:
+        with registry_errors(context):
+            return msdpn_models.create_model(name, input_method=input_method, **(args or {}))
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, MsdpnError):
+            raise
+        raise BenchModelError(context + one_line(exc)) from None
 
 
 def build_model(cfg: RunConfig) -> nn.Module:
     """The run's model, freshly initialised (seed torch first for a repeatable init)."""
-    return create(cfg["model"], cfg["input_method"], cfg.model_args)
+    return create(cfg.model, cfg.input_method, cfg.builder_args)
 
 
 def load_backbone_weights(model: nn.Module, weights: str | Path | dict[str, str]) -> None:
@@ -64,7 +95,7 @@ def load_backbone_weights(model: nn.Module, weights: str | Path | dict[str, str]
         try:
             load_imagenet_weights(encoder, path)
         except (ValueError, RuntimeError, OSError) as exc:
-            raise BenchModelError(str(exc).splitlines()[0]) from None
+            raise BenchModelError(one_line(exc)) from None
 
 
 def describe(name: str, args: dict[str, Any]) -> str:
@@ -104,12 +135,12 @@ def model_inputs(batch: dict[str, Any], input_method: str, device: torch.device,
 
 
 def make_loss(cfg: RunConfig) -> LossFn:
-    """The input method's loss, ``loss_for(input_method, kind=cfg["loss"])``, around a forward.
+    """The input method's loss, ``loss_for(input_method, kind=cfg.loss.kind)``, around a forward.
 
     ``"l1"`` is Eq. 4 (rgb, proj-d) or Eq. 5 against the ref-d input; ``"liao"`` adds the bin
     classification term and needs a model with a bin head (``return_logits``, ``bin_centres``).
     """
-    method, kind = cfg["input_method"], cfg["loss"]
+    method, kind = cfg.input_method, cfg.loss.kind
     try:
         criterion = loss_for(method, kind=kind)
     except (ValueError, KeyError) as exc:

@@ -7,7 +7,7 @@ import warnings
 from typing import Any
 
 import msdpn_models
-from msdpn_core.errors import MsdpnError
+from msdpn_core.errors import MsdpnError, one_line
 from msdpn_models import PluginReport, PluginWarning, RegistryError
 from msdpn_models.registry import DISABLE_ENV
 
@@ -23,7 +23,7 @@ def load_report() -> PluginReport:
         try:
             return msdpn_models.plugin_report()
         except RegistryError as exc:
-            raise PluginsError(str(exc).splitlines()[0]) from None
+            raise PluginsError(one_line(exc)) from None
 
 
 def as_json(report: PluginReport) -> dict[str, Any]:

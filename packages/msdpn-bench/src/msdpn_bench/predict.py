@@ -1,9 +1,9 @@
 """Depth for one frame: from an image + scan + rig file, or from a frame of a store.
 
-The frame is rendered exactly as training and evaluation render it: image files are written to
-a one-frame temporary store and read back through the same :class:`~msdpn_data.views.DepthView`
-(crop, resize, proj-d, ref-d), so a robot's frame meets the model in the geometry it was trained
-on. Every beam is kept (no scan dropout). The prediction is at the model's input size, in the
+The frame is rendered exactly as training and evaluation render it, by the same
+:class:`~msdpn_data.render.FrameRenderer` (crop, resize, proj-d, ref-d) the views use, so a
+robot's frame meets the model in the geometry it was trained on. Every beam is kept (no scan
+dropout). The prediction is at the model's input size, in the
 camera of the rendered sample (written to ``prediction.json``). Files written (docs/predict-export.md):
 
 - ``depth_mm.png``: uint16 millimetres, 0 = no value, clipped at 65535 (65.535 m);
@@ -14,36 +14,32 @@ camera of the rendered sample (written to ``prediction.json``). Files written (d
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import math
 import pickle
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import cv2
-import msdpn_models
 import numpy as np
 import torch
-from msdpn_core.calibration import read_rig
-from msdpn_core.calibration.rig import LaserSpec, Rig
+from msdpn_core.calibration import Rig, read_rig
 from msdpn_core.camera import PinholeCamera
-from msdpn_core.errors import MsdpnError
-from msdpn_core.scan import LaserScan
-from msdpn_data.store import StoreWriter, open_store
-from msdpn_data.store.schema import decode_depth
-from msdpn_data.views import DepthView, DropoutConfig
+from msdpn_core.errors import MsdpnError, one_line
+from msdpn_data.colour import colourise_depth, depth_range
+from msdpn_data.datasets import DatasetHandle
+from msdpn_data.files import read_color_image, read_depth_png, read_scan_file
+from msdpn_data.render import DropoutConfig, FrameRenderer
 from torch import nn
 
-from msdpn_bench import data as bench_data
 from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
-from msdpn_bench.config import RunConfig, build_config
+from msdpn_bench.config import DataConfig, RunConfig
 from msdpn_bench.evaluate import model_from_checkpoint, run_config
-from msdpn_bench.models import BenchModelError, accepts_sparse, create, model_inputs
-from msdpn_bench.plots import colourise, depth_range, scan_overlay, side_by_side, write_rgb_png
+from msdpn_bench.models import accepts_sparse, card, create, model_inputs
 from msdpn_bench.profile import default_input_method
+from msdpn_bench.report.plots import scan_overlay, side_by_side, write_rgb_png
 
 #: The files :func:`write_outputs` writes.
 OUTPUTS = ("depth_mm.png", "depth_m.npy", "preview.png", "prediction.json")
@@ -51,114 +47,6 @@ OUTPUTS = ("depth_mm.png", "depth_m.npy", "preview.png", "prediction.json")
 
 class PredictError(MsdpnError, ValueError):
     """An input file (image, scan, ground truth, weights) that cannot be used."""
-
-
-# ---- input files ---------------------------------------------------------------------------
-
-def read_scan(path: str | Path, laser: LaserSpec) -> LaserScan:
-    """A scan file with the rig's laser geometry; formats in docs/predict-export.md.
-
-    - ``.npy``: a 1-D float array of ``laser.beams`` ranges in metres (no pickles).
-    - ``.csv`` / ``.txt``: the ranges in metres, beam 0 first, separated by commas, spaces or
-      newlines; ``nan``, ``inf`` or an empty field mean no return; lines starting with ``#``
-      are comments; a comma at the end of a line is ignored.
-    - ``.json``: a list of ranges (``null`` = no return), or an object with ``"ranges"`` and,
-      optionally, ``angle_min``, ``angle_increment``, ``range_min``, ``range_max`` (a ROS
-      LaserScan message as JSON), which must then agree with the rig's laser.
-    """
-    path = Path(path)
-    suffix = path.suffix.lower()
-    try:
-        if suffix == ".npy":
-            ranges = np.load(path, allow_pickle=False)
-        elif suffix in (".csv", ".txt"):
-            ranges = _text_ranges(path)
-        elif suffix == ".json":
-            ranges = _json_ranges(path, laser)
-        else:
-            raise PredictError(f"{path}: unknown scan format {suffix!r}; use .csv, .txt, .npy or .json")
-    except (OSError, ValueError) as exc:
-        if isinstance(exc, MsdpnError):
-            raise
-        if isinstance(exc, FileNotFoundError):
-            raise PredictError(f"{path}: no such scan file") from None
-        raise PredictError(f"{path}: not a readable {suffix[1:]} scan ({str(exc).splitlines()[0]})") from None
-    ranges = np.asarray(ranges)
-    if ranges.ndim != 1 or not (np.issubdtype(ranges.dtype, np.floating) or np.issubdtype(ranges.dtype, np.integer)):
-        raise PredictError(f"{path}: expected a 1-D array of ranges, got {ranges.dtype} {ranges.shape}")
-    if ranges.size != laser.beams:
-        raise PredictError(f"{path}: {ranges.size} ranges, but the rig's laser has {laser.beams} beams")
-    return laser.scan(ranges.astype(np.float32))
-
-
-def _text_ranges(path: Path) -> np.ndarray:
-    values = []
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        if line.lstrip().startswith("#"):
-            continue
-        # commas separate fields (an empty one is no return); otherwise whitespace does
-        line = line.rstrip().removesuffix(",")  # a trailing comma ends a line, it is no field
-        items = line.split(",") if "," in line else line.split()
-        for item in (i.strip() for i in items):
-            try:
-                values.append(float(item) if item else math.nan)
-            except ValueError:
-                raise PredictError(f"{path}: line {n}: {item!r} is not a range in metres") from None
-    return np.asarray(values, dtype=np.float64)
-
-
-def _json_ranges(path: Path, laser: LaserSpec) -> np.ndarray:
-    data = json.loads(path.read_text())
-    if isinstance(data, dict):
-        if "ranges" not in data:
-            raise PredictError(f"{path}: a JSON scan object needs a 'ranges' list")
-        for key in ("angle_min", "angle_increment", "range_min", "range_max"):
-            if key in data and not math.isclose(float(data[key]), getattr(laser, key), rel_tol=1e-6, abs_tol=1e-9):
-                raise PredictError(f"{path} [{key}]: {data[key]} disagrees with the rig file's laser "
-                                   f"({getattr(laser, key)})")
-        data = data["ranges"]
-    if not isinstance(data, list):
-        raise PredictError(f"{path}: expected a list of ranges or an object with 'ranges'")
-    try:
-        return np.asarray([math.nan if v is None else float(v) for v in data], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise PredictError(f"{path}: every range must be a number or null") from None
-
-
-def read_image(path: str | Path, camera: PinholeCamera) -> np.ndarray:
-    """An 8-bit colour (or grey) image of the rig camera's size as ``(H, W, 3)`` uint8 RGB."""
-    path = Path(path)
-    if not path.is_file():
-        raise PredictError(f"{path}: no such image file")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise PredictError(f"{path}: not an image OpenCV can read")
-    if img.dtype != np.uint8:
-        raise PredictError(f"{path}: expected an 8-bit image, got {img.dtype}")
-    if img.ndim == 2:
-        img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
-    elif img.shape[2] == 4:
-        img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
-    else:
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-    if img.shape[:2] != (camera.height, camera.width):
-        raise PredictError(f"{path}: image is {img.shape[1]}x{img.shape[0]}, but the rig camera is "
-                           f"{camera.width}x{camera.height}")
-    return img
-
-
-def read_depth_png(path: str | Path, camera: PinholeCamera) -> np.ndarray:
-    """A 16-bit millimetre depth PNG (0 = no value) of the camera's size -> ``(H, W)`` float32 m."""
-    path = Path(path)
-    if not path.is_file():
-        raise PredictError(f"{path}: no such depth file")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None or img.dtype != np.uint16 or img.ndim != 2:
-        raise PredictError(f"{path}: expected a single-channel 16-bit PNG of millimetres")
-    if img.shape != (camera.height, camera.width):
-        raise PredictError(f"{path}: depth is {img.shape[1]}x{img.shape[0]}, but the rig camera is "
-                           f"{camera.width}x{camera.height}")
-    return decode_depth(img)
 
 
 # ---- the model -----------------------------------------------------------------------------
@@ -180,7 +68,15 @@ class Predictor:
     @property
     def input_method(self) -> str:
         """``"rgb"``, ``"proj-d"`` or ``"ref-d"``."""
-        return str(self.config["input_method"])
+        return self.config.input_method
+
+    def renderer(self, rig: Rig | Any, where: Path | str, name: str = "") -> FrameRenderer:
+        """A renderer of ``rig``'s frames (anything with ``camera``, ``laser_to_camera`` and
+        ``gravity``) for this model: its size, crop and input method, every beam kept."""
+        cfg = self.config
+        return FrameRenderer(rig.camera, rig.laser_to_camera, rig.gravity, input_method=cfg.input_method,
+                             size=cfg.size, crop=cfg.data.crop, dropout=DropoutConfig(seed=cfg.seed),
+                             seed=cfg.seed, where=where, name=name)
 
 
 def predictor_from_checkpoint(path: str | Path, size: tuple[int, int] | None = None) -> Predictor:
@@ -188,7 +84,7 @@ def predictor_from_checkpoint(path: str | Path, size: tuple[int, int] | None = N
     ckpt = load_checkpoint(path)
     cfg = run_config(ckpt)
     if size is not None:
-        cfg.data["data"]["size"] = list(size)
+        cfg = cfg.replace(data=dataclasses.replace(cfg.data, size=tuple(size)))
     return Predictor(model_from_checkpoint(ckpt, path).eval(), cfg, str(path))
 
 
@@ -202,8 +98,7 @@ def predictor_from_weights(name: str, weights: str | Path, input_method: str | N
     """
     from safetensors import SafetensorError, safe_open
 
-    if name not in msdpn_models.list_models():
-        raise BenchModelError(f"unknown model {name!r}; registered: {', '.join(msdpn_models.list_models())}")
+    card(name)  # an unknown model fails before any file is read
     input_method = input_method or default_input_method(name)
     weights = Path(weights)
     if not weights.is_file():
@@ -224,15 +119,13 @@ def predictor_from_weights(name: str, weights: str | Path, input_method: str | N
     except (SafetensorError, OSError, RuntimeError, ValueError, EOFError) as exc:
         if isinstance(exc, MsdpnError):
             raise
-        raise PredictError(f"{weights}: not a state dict file ({str(exc).splitlines()[0]})") from None
+        raise PredictError(f"{weights}: not a state dict file ({one_line(exc)})") from None
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise PredictError(f"{weights}: expected a state dict (names -> tensors)")
     model = create(name, input_method, model_args)
     load_model_state(model, Checkpoint({"model": name}, state), weights)
-    h, w = size or default_size or (228, 304)
-    cfg = build_config("paper", overrides=[f"model={name}", f"input_method={input_method}",
-                                           f"data.size=[{h}, {w}]"])
-    cfg.data["model_args"][name] = dict(model_args or {})
+    cfg = RunConfig(model=name, input_method=input_method, model_args={name: dict(model_args or {})},
+                    data=DataConfig(size=tuple(size or default_size or (228, 304))))
     return Predictor(model.eval(), cfg, str(weights))
 
 
@@ -255,50 +148,34 @@ class Sample:
     name: str
 
 
-def _render(view: DepthView, frame: Any) -> tuple[dict[str, Any], PinholeCamera]:
-    sample = view.render(frame)
-    return sample, view.sample_geometry(int(frame.index), str(frame.sequence)).camera
-
-
-def _keep_all(cfg: RunConfig) -> DropoutConfig:
-    return DropoutConfig(mode="random", keep_ratio=1.0, seed=int(cfg["seed"]))
-
-
-def sample_from_store(predictor: Predictor, store_path: str | Path, frame: int) -> Sample:
+def sample_from_store(predictor: Predictor, dataset: DatasetHandle, frame: int) -> Sample:
     """Frame ``frame`` (a store index, as ``msdpn-data info`` counts) of a store."""
-    store = open_store(store_path)
+    store = dataset.open()
     try:
-        _check_frame(store, store_path, frame)
+        _check_frame(store, dataset.path, frame)
         item = store[frame]
-        view = bench_data.view(predictor.config, store_path, str(item.split), train=False,
-                               dropout=_keep_all(predictor.config))
-        sample, camera = _render(view, item)
+        info = store.sequences[item.sequence]
     finally:
         store.close()
-    return Sample(sample, camera, bool(np.any(sample["gt"].numpy() > 0)),
-                  f"{store_path} frame {frame} ({item.sequence}/{item.key})")
+    renderer = predictor.renderer(info, dataset.path, item.sequence)
+    meta = {"index": int(item.index), "sequence": item.sequence, "key": item.key, "split": item.split,
+            "timestamp": float(item.timestamp)}
+    sample = renderer.render(item.rgb, item.depth, item.scan, index=int(item.index), meta=meta)
+    return Sample(sample, renderer.camera, bool(np.any(sample["gt"].numpy() > 0)),
+                  f"{dataset.path} frame {frame} ({item.sequence}/{item.key})")
 
 
 def sample_from_files(predictor: Predictor, image: str | Path, scan: str | Path, rig_path: str | Path,
                       gt: str | Path | None = None) -> Sample:
     """An image, a scan and a rig file (and optionally a 16-bit millimetre ground-truth PNG)."""
     rig: Rig = read_rig(rig_path)
-    rgb = read_image(image, rig.camera)
-    laser_scan = read_scan(scan, rig.laser)
-    no_gt = np.zeros((rig.camera.height, rig.camera.width), np.float32)
-    depth = read_depth_png(gt, rig.camera) if gt is not None else no_gt
-    with tempfile.TemporaryDirectory(prefix="msdpn-predict-") as tmp:
-        path = Path(tmp) / "frame.h5"
-        with StoreWriter.open(path, dataset="predict", depth_units="m", depth_range=(0.0, 65.535),
-                              command="msdpn-bench predict", options={}) as writer:
-            writer.add_sequence("input", camera=rig.camera, laser_to_camera=rig.laser_to_camera,
-                                gravity=tuple(rig.gravity), provenance={"sources": [str(image), str(scan)]})
-            writer.add_frame("input", key="0", rgb=rgb, depth=depth, scan=laser_scan, timestamp=0.0,
-                             split="test")
-        view = bench_data.view(predictor.config, path, "test", train=False, dropout=_keep_all(predictor.config))
-        sample = view[0]
-        camera = view.sample_geometry(0, "input").camera
-    return Sample(sample, camera, gt is not None, f"{image} + {scan}")
+    size = rig.camera.size
+    rgb = read_color_image(Path(image), size)
+    laser_scan = read_scan_file(Path(scan), rig.laser)
+    depth = read_depth_png(Path(gt), size) if gt is not None else np.zeros(size, np.float32)
+    renderer = predictor.renderer(rig, rig_path)
+    sample = renderer.render(rgb, depth, laser_scan, meta={"index": 0, "image": str(image), "scan": str(scan)})
+    return Sample(sample, renderer.camera, gt is not None, f"{image} + {scan}")
 
 
 # ---- prediction and outputs ----------------------------------------------------------------
@@ -324,10 +201,10 @@ def preview(sample: Sample, depth: np.ndarray) -> np.ndarray:
     rgb = (s["rgb"].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
     gt = s["gt"][0].numpy() if sample.has_gt else None
     lo, hi = depth_range(gt, depth)
-    panels = [rgb, scan_overlay(rgb, s["proj_d"][0].numpy(), lo, hi), colourise(depth, lo, hi)]
+    panels = [rgb, scan_overlay(rgb, s["proj_d"][0].numpy(), lo, hi), colourise_depth(depth, lo, hi)]
     titles = ["RGB", "Laser scan", "Prediction"]
     if gt is not None:
-        panels.append(colourise(gt, lo, hi))
+        panels.append(colourise_depth(gt, lo, hi))
         titles.append("Ground truth")
     return side_by_side(panels, titles)
 
@@ -343,7 +220,7 @@ def write_outputs(out: str | Path, predictor: Predictor, sample: Sample, depth: 
     write_rgb_png(paths[2], preview(sample, depth))
     cam = sample.camera
     paths[3].write_text(json.dumps({
-        "frame": sample.name, "model": predictor.config["model"], "input_method": predictor.input_method,
+        "frame": sample.name, "model": predictor.config.model, "input_method": predictor.input_method,
         "weights": predictor.source, "size": [int(depth.shape[0]), int(depth.shape[1])],
         "camera": {"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "skew": cam.skew,
                    "width": cam.width, "height": cam.height},
@@ -364,14 +241,14 @@ def check_frame_source(image: Path | None, scan: Path | None, rig: Path | None, 
         raise PredictError("pass --image, --scan and --rig (or --store and --frame)")
 
 
-def native_size(store_path: Path | None, frame: int | None, rig: Path | None) -> tuple[int, int]:
+def native_size(dataset: DatasetHandle | None, frame: int | None, rig: Path | None) -> tuple[int, int]:
     """``(H, W)`` of the frame's own camera: the store sequence's, or the rig file's."""
-    if store_path is None:
+    if dataset is None:
         cam = read_rig(rig).camera  # type: ignore[arg-type]
         return cam.height, cam.width
-    store = open_store(store_path)
+    store = dataset.open()
     try:
-        _check_frame(store, store_path, frame)  # type: ignore[arg-type]
+        _check_frame(store, dataset.path, frame)  # type: ignore[arg-type]
         cam = store[int(frame)].camera  # type: ignore[arg-type]
     finally:
         store.close()

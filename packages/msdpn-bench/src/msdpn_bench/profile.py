@@ -14,8 +14,8 @@ import msdpn_models
 import torch
 from msdpn_models.profile import profile_model
 
-from msdpn_bench.models import BenchModelError, create
-from msdpn_bench.tables import format_count
+from msdpn_bench.models import card, create
+from msdpn_bench.report.tables import format_count
 
 #: Input method profiled by default: the paper's Table III counts the 4-channel (laser) models.
 PREFERRED_METHODS: tuple[str, ...] = ("proj-d", "ref-d", "rgb")
@@ -40,7 +40,7 @@ class ModelProfile:
 
 def default_input_method(name: str) -> str:
     """The first of proj-d, ref-d, rgb that the model's card lists."""
-    methods = msdpn_models.get_card(name).input_methods
+    methods = card(name).input_methods
     return next(m for m in PREFERRED_METHODS if m in methods)
 
 
@@ -57,7 +57,7 @@ def profile(name: str, input_size: tuple[int, int] = (228, 304), input_method: s
         model = create(name, method, args)
         counts = profile_model(model, input_size, method)
     return ModelProfile(name, method, int(counts.params), int(counts.macs), tuple(input_size),
-                        backbone_of(model) or msdpn_models.get_card(name).backbone)
+                        backbone_of(model) or card(name).backbone)
 
 
 def backbone_of(model: torch.nn.Module) -> str:
@@ -75,11 +75,9 @@ def backbone_of(model: torch.nn.Module) -> str:
 def profile_many(names: list[str] | None = None, input_size: tuple[int, int] = (228, 304),
                  input_method: str | None = None, args: dict[str, Any] | None = None) -> list[ModelProfile]:
     """Profile ``names`` (default: every registered model) in registry order."""
-    known = msdpn_models.list_models()
-    names = names or known
-    unknown = [n for n in names if n not in known]
-    if unknown:
-        raise BenchModelError(f"unknown model(s) {', '.join(unknown)}; registered: {', '.join(known)}")
+    names = names or msdpn_models.list_models()
+    for name in names:  # every name known before the first is profiled
+        card(name)
     return [profile(n, input_size, input_method, args) for n in names]
 
 

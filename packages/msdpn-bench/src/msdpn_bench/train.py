@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 from msdpn_core.errors import MsdpnError
+from msdpn_data.datasets import DatasetHandle, open_dataset
 from msdpn_data.loading import keep_freed_memory, prepare_loader_process
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
@@ -101,7 +102,7 @@ def train_subset(dataset: Dataset, max_frames: int | None, seed: int) -> Dataset
 
 def _amp(cfg: RunConfig, device: torch.device) -> tuple[torch.dtype | None, bool]:
     """(autocast dtype or None, whether to scale gradients)."""
-    mode = cfg["amp"]
+    mode = cfg.amp
     if device.type != "cuda" or mode == "off":
         return None, False
     if mode == "bf16":
@@ -114,7 +115,7 @@ class Trainer:
 
     Args:
         cfg: the run's configuration.
-        dataset: a store path or a dataset name (resolved under ``data_root``).
+        dataset: a dataset handle, a store path or a dataset name (resolved under ``data_root``).
         out: the run folder.
         resume: continue from ``out/last.safetensors`` when it exists.
         init_from: a checkpoint of the same model and input method to start from (fine-tuning).
@@ -123,52 +124,50 @@ class Trainer:
         echo: print one line per epoch to stderr (main process only).
     """
 
-    def __init__(self, cfg: RunConfig, dataset: str | Path, out: str | Path, *, resume: bool = False,
+    def __init__(self, cfg: RunConfig, dataset: DatasetHandle | str | Path, out: str | Path, *, resume: bool = False,
                  init_from: str | Path | None = None, data_root: str | Path | None = None,
                  progress: bool = True, echo: bool = True) -> None:
         self.cfg, self.out, self.progress, self.echo = cfg, Path(out), progress, echo
-        self.ctx: DistContext = setup(cfg["device"])
-        self.store_path = bench_data.resolve(dataset, data_root)
-        self.dataset_identity = bench_data.identity(self.store_path)
-        self.seed = int(cfg["seed"])
-        if cfg["deterministic"]:
+        self.ctx: DistContext = setup(cfg.device)
+        self.dataset = open_dataset(dataset, data_root=data_root)
+        self.seed = cfg.seed
+        if cfg.deterministic:
             torch.backends.cudnn.benchmark = False
             torch.backends.cudnn.deterministic = True
         seed_everything(self.seed + self.ctx.rank)
 
         device = self.ctx.device
         model = build_model(cfg)  # first: a bad model name fails before any data is read
-        split = cfg["data"]["train_split"]
-        view = bench_data.view(cfg, self.store_path, split, train=True)
+        split = cfg.data.train_split
+        view = bench_data.view(cfg, self.dataset, split, train=True)
         self.view = view
-        self.train_set = train_subset(view, cfg["data"]["max_train_frames"], self.seed)
-        o = cfg["optim"]
-        if len(self.train_set) < o["batch_size"]:
-            raise MsdpnError(f"{self.store_path}: split {split!r} has {len(self.train_set)} frames, "
-                             f"fewer than one batch (optim.batch_size={o['batch_size']})")
-        local = o["batch_size"] // self.ctx.world_size
-        if o["batch_size"] % self.ctx.world_size or local % o["micro_batches"]:
-            raise MsdpnError(f"optim.batch_size={o['batch_size']} does not split into "
-                             f"{self.ctx.world_size} process(es) x {o['micro_batches']} micro-batch(es)")
-        self.sampler = GlobalBatchSampler(len(self.train_set), o["batch_size"], self.seed,
+        self.train_set = train_subset(view, cfg.data.max_train_frames, self.seed)
+        o = cfg.optim
+        if len(self.train_set) < o.batch_size:
+            raise MsdpnError(f"{self.dataset.path}: split {split!r} has {len(self.train_set)} frames, "
+                             f"fewer than one batch (optim.batch_size={o.batch_size})")
+        local = o.batch_size // self.ctx.world_size
+        if o.batch_size % self.ctx.world_size or local % o.micro_batches:
+            raise MsdpnError(f"optim.batch_size={o.batch_size} does not split into "
+                             f"{self.ctx.world_size} process(es) x {o.micro_batches} micro-batch(es)")
+        self.sampler = GlobalBatchSampler(len(self.train_set), o.batch_size, self.seed,
                                           self.ctx.rank, self.ctx.world_size)
         self.loader_generator = torch.Generator().manual_seed(self.seed + self.ctx.rank)
 
-        if cfg["weights"]:
-            load_backbone_weights(model, cfg["weights"])
+        if cfg.weights:
+            load_backbone_weights(model, cfg.weights)
         if init_from is not None:
             ckpt = load_checkpoint(init_from)
-            ckpt.check_matches(init_from, cfg["model"], cfg["input_method"])
+            ckpt.check_matches(init_from, cfg.model, cfg.input_method)
             load_model_state(model, ckpt, init_from)
-        self.channels_last = device.type == "cuda" if cfg["channels_last"] == "auto" else bool(cfg["channels_last"])
+        self.channels_last = device.type == "cuda" if cfg.channels_last == "auto" else bool(cfg.channels_last)
         model.to(device)
         if self.channels_last:
             model.to(memory_format=torch.channels_last)
         self.model = model
         self.sparse = accepts_sparse(model)
-        self.optimizer = torch.optim.Adam(model.parameters(), lr=float(o["lr"]),
-                                          betas=tuple(o["betas"]), weight_decay=float(o["weight_decay"]))
-        self.scheduler = torch.optim.lr_scheduler.ExponentialLR(self.optimizer, gamma=float(o["lr_decay"]))
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, betas=o.betas, weight_decay=o.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.ExponentialLR(self.optimizer, gamma=o.lr_decay)
         self.amp_dtype, scale = _amp(cfg, device)
         self.scaler = torch.amp.GradScaler("cuda", enabled=scale)
         self.loss_fn = make_loss(cfg)
@@ -180,7 +179,7 @@ class Trainer:
             (self.out / "metrics.jsonl").write_text("")
         if self.ctx.is_main:
             (self.out / "config.json").write_text(json.dumps(
-                {"preset": cfg.preset, "config": cfg.data, "dataset": self.dataset_identity},
+                {"preset": cfg.preset, "config": cfg.to_dict(), "dataset": self.dataset.identity},
                 indent=2, default=str) + "\n")
         self.net: nn.Module = model
         if self.ctx.distributed:
@@ -194,7 +193,7 @@ class Trainer:
 
     def _resume(self, path: Path) -> None:
         ckpt = load_checkpoint(path)
-        ckpt.check_matches(path, self.cfg["model"], self.cfg["input_method"])
+        ckpt.check_matches(path, self.cfg.model, self.cfg.input_method)
         saved = RunConfig.from_json(json.dumps(ckpt.meta["config"]), self.cfg.preset)
         if saved.training_identity() != self.cfg.training_identity():
             raise CheckpointError(f"{path}: this run folder was trained with another configuration; "
@@ -213,11 +212,11 @@ class Trainer:
         """Write ``last.safetensors`` for the epochs done so far (main process only)."""
         tensors, extra = rng_state(self.loader_generator)
         meta = {
-            "model": self.cfg["model"], "model_args": self.cfg.model_args,
-            "input_method": self.cfg["input_method"], "preset": self.cfg.preset,
-            "config": self.cfg.data, "dataset": self.dataset_identity,
+            "model": self.cfg.model, "model_args": self.cfg.builder_args,
+            "input_method": self.cfg.input_method, "preset": self.cfg.preset,
+            "config": self.cfg.to_dict(), "dataset": self.dataset.identity,
             "epoch": self.epoch, "step": self.step,
-            "complete": self.epoch >= self.cfg["optim"]["epochs"],
+            "complete": self.epoch >= self.cfg.optim.epochs,
             "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
             "rng": extra, "world_size": self.ctx.world_size, "torch": torch.__version__,
         }
@@ -239,7 +238,7 @@ class Trainer:
 
     def _loader(self) -> DataLoader:
         # more workers than cores only adds contention
-        workers = min(int(self.cfg["data"]["num_workers"]), len(os.sched_getaffinity(0)))
+        workers = min(self.cfg.data.num_workers, len(os.sched_getaffinity(0)))
         if workers == 0:  # this process loads the samples itself
             keep_freed_memory()
         return DataLoader(self.train_set, batch_sampler=self.sampler, num_workers=workers,
@@ -248,7 +247,7 @@ class Trainer:
                           persistent_workers=False)
 
     def _chunks(self, batch: dict[str, Any]) -> Iterator[dict[str, Any]]:
-        size = batch["rgb"].shape[0] // int(self.cfg["optim"]["micro_batches"])
+        size = batch["rgb"].shape[0] // self.cfg.optim.micro_batches
         for start in range(0, batch["rgb"].shape[0], size):
             yield {key: v[start:start + size] for key, v in batch.items() if isinstance(v, torch.Tensor)}
 
@@ -261,7 +260,7 @@ class Trainer:
             sync = i == len(chunks) - 1 or not isinstance(self.net, DistributedDataParallel)
             ctx = contextlib.nullcontext() if sync else self.net.no_sync()
             with ctx:
-                args, kwargs, target = model_inputs(chunk, self.cfg["input_method"], self.ctx.device,
+                args, kwargs, target = model_inputs(chunk, self.cfg.input_method, self.ctx.device,
                                                     self.channels_last, self.sparse)
                 with torch.autocast(self.ctx.device.type, dtype=self.amp_dtype or torch.float32,
                                     enabled=self.amp_dtype is not None):
@@ -275,7 +274,7 @@ class Trainer:
 
     def run(self, stop_after: int | None = None) -> TrainResult:
         """Train until ``optim.epochs`` (or ``stop_after`` more epochs), saving after each."""
-        epochs = int(self.cfg["optim"]["epochs"])
+        epochs = self.cfg.optim.epochs
         last = epochs if stop_after is None else min(epochs, self.epoch + stop_after)
         seen, seconds = 0, 0.0
         self.net.train()
@@ -289,12 +288,12 @@ class Trainer:
                        desc=f"epoch {self.epoch + 1}/{epochs}", unit="batch", leave=False, dynamic_ncols=True)
             for batch in bar:
                 losses.append(self.train_step(batch))
-                rate = len(losses) * self.cfg["optim"]["batch_size"] / (time.perf_counter() - start)
+                rate = len(losses) * self.cfg.optim.batch_size / (time.perf_counter() - start)
                 bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}", samples_s=f"{rate:.1f}")
             bar.close()
             loss = _mean_over_processes(float(np.mean(losses)), self.ctx)
             elapsed = time.perf_counter() - start
-            samples = len(losses) * self.cfg["optim"]["batch_size"]
+            samples = len(losses) * self.cfg.optim.batch_size
             seen, seconds = seen + samples, seconds + elapsed
             lr = self.optimizer.param_groups[0]["lr"]
             self.scheduler.step()
@@ -337,7 +336,7 @@ def _truncate_log(path: Path, epochs: int) -> None:
     path.write_text("".join(line + "\n" for line in keep))
 
 
-def train(cfg: RunConfig, dataset: str | Path, out: str | Path, *, resume: bool = False,
+def train(cfg: RunConfig, dataset: DatasetHandle | str | Path, out: str | Path, *, resume: bool = False,
           init_from: str | Path | None = None, data_root: str | Path | None = None,
           progress: bool = True, stop_after: int | None = None) -> TrainResult:
     """Train ``cfg`` on ``dataset`` into the run folder ``out``; see :class:`Trainer`."""

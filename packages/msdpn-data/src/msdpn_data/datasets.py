@@ -8,17 +8,24 @@
 - ``kitti``, ``nclt``, ``kaist`` are ``<data root>/<name>.h5``, where the data root is the
   argument, else ``$MSDPN_DATA_ROOT``, else ``~/msdpn-data``; they are converted once by the
   user with ``msdpn-data convert``.
+
+:func:`open_dataset` resolves a name or path once into a :class:`DatasetHandle` that carries the
+store's path, name, depth units and content identity to everything that needs them.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
+from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 from msdpn_core.errors import MsdpnError
 
-from msdpn_data.store import StoreError, open_store
+from msdpn_data.store import Store, StoreError, open_store
 from msdpn_data.synthetic.generate import GENERATOR_VERSION, SynthConfig, write_synthetic
 
 #: Named synthetic configurations.
@@ -133,3 +140,65 @@ def _complete(store: Path) -> bool:
     except StoreError:
         return False
     return True
+
+
+@dataclass(frozen=True)
+class DatasetHandle:
+    """A resolved dataset: its store and the facts about it that runs and reports need.
+
+    Attributes:
+        path: the store.
+        name: the store's ``dataset`` attribute, e.g. ``"synthetic"`` or ``"kitti-raw"``.
+        depth_units: the unit metrics are reported in, ``"mm"`` or ``"m"``.
+        depth_range: ``(low, high)`` metres, the valid ground-truth range.
+    """
+
+    path: Path
+    name: str
+    depth_units: str
+    depth_range: tuple[float, float]
+
+    @classmethod
+    def of_store(cls, path: str | Path) -> DatasetHandle:
+        """The handle of the store at ``path`` (read once)."""
+        store = open_store(path)
+        try:
+            attrs = store.attrs
+            return cls(Path(path), str(attrs["dataset"]), str(attrs["depth_units"]),
+                       tuple(float(x) for x in attrs["depth_range"]))  # type: ignore[arg-type]
+        finally:
+            store.close()
+
+    def open(self) -> Store:
+        """The store, opened (close it when done)."""
+        return open_store(self.path)
+
+    @cached_property
+    def identity(self) -> dict[str, Any]:
+        """What makes the store's content unique: name, frames, splits and a hash of every
+        frame's checksum, so a cache keyed on it survives a move but not a change of the data."""
+        store = self.open()
+        try:
+            digest = hashlib.sha256()
+            for name in sorted(store.sequences):
+                digest.update(name.encode())
+                digest.update(store.checksums(name).tobytes())
+            return {"dataset": store.attrs["dataset"], "frames": len(store),
+                    "splits": list(store.split_names), "content": digest.hexdigest()[:16]}
+        finally:
+            store.close()
+
+
+def open_dataset(dataset: str | Path | DatasetHandle, *, data_root: str | Path | None = None,
+                 workers: int | None = None, progress: bool | None = None) -> DatasetHandle:
+    """Resolve a dataset name or store path (:func:`resolve_dataset`) into a handle; a handle is
+    returned as it is.
+
+    Args:
+        workers: rendering processes if a synthetic dataset must be generated first (default:
+            every core this process may use; the frames do not depend on it).
+    """
+    if isinstance(dataset, DatasetHandle):
+        return dataset
+    workers = workers or max(1, len(os.sched_getaffinity(0)))
+    return DatasetHandle.of_store(resolve_dataset(dataset, data_root=data_root, workers=workers, progress=progress))

@@ -1,8 +1,9 @@
-"""Pictures: the dropout sweep's curves (Fig. 4) and depth side by side with its inputs (Fig. 6).
+"""Pictures: the dropout study's curves and depth side by side with its inputs.
 
-Depth is coloured with matplotlib's ``turbo`` map over one range shared by every panel of a
-picture (near = blue, far = red); pixels without a value are black. Sparse laser hits cover a
-single pixel each, so they are drawn dilated to 3x3 pixels to be visible, as the paper does.
+Depth is coloured with :func:`msdpn_data.colour.colourise_depth` over one range shared by every
+panel of a picture (near red, far blue); pixels without a value are black. Sparse laser hits
+cover a single pixel each, so they are drawn dilated to 3x3 pixels to be visible, as the paper
+does.
 """
 
 from __future__ import annotations
@@ -14,12 +15,11 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 from msdpn_core.errors import MsdpnError
+from msdpn_data.colour import colourise_depth
 
 if TYPE_CHECKING:
-    from msdpn_bench.sweep import SweepPoint
+    from msdpn_bench.experiments.sweep import SweepPoint
 
-#: Colour map of every depth picture.
-CMAP = "turbo"
 #: Height of the title strip above the panels of :func:`side_by_side`, pixels.
 TITLE_HEIGHT = 20
 #: Pixels between panels.
@@ -37,7 +37,7 @@ def plot_sweep(points: Sequence[SweepPoint], rmse_path: str | Path, delta_path: 
     matplotlib.use("Agg", force=False)
     from matplotlib import pyplot as plt
 
-    units = points[0].rmse_units if points else "m"
+    units = points[0].metrics.units if points else "m"
     panels = ((rmse_path, "rmse", f"RMSE [{units}] (lower is better)"),
               (delta_path, "delta1", "δ1 [%] (higher is better)"))
     methods = list(dict.fromkeys(p.input_method for p in points))
@@ -46,7 +46,7 @@ def plot_sweep(points: Sequence[SweepPoint], rmse_path: str | Path, delta_path: 
         for method in methods:
             mine = sorted((p for p in points if p.input_method == method), key=lambda p: p.keep_ratio)
             colour, marker = _STYLE.get(method, ("black", "x"))
-            ax.plot([100 * p.keep_ratio for p in mine], [getattr(p, key) for p in mine],
+            ax.plot([100 * p.keep_ratio for p in mine], [getattr(p.metrics, key) for p in mine],
                     color=colour, marker=marker, label=method)
         decimated = points and points[0].decimate_deg is not None
         ax.set_xlabel("beams kept after decimation [%]" if decimated else "scan beams kept [%]")
@@ -58,30 +58,6 @@ def plot_sweep(points: Sequence[SweepPoint], rmse_path: str | Path, delta_path: 
         fig.tight_layout()
         fig.savefig(path)
         plt.close(fig)
-
-
-def depth_range(*depths: np.ndarray | None) -> tuple[float, float]:
-    """``(vmin, vmax)`` metres over the valid (finite, > 0) pixels of the first depth image
-    that has any; ``(0, 1)`` when none has."""
-    for d in depths:
-        if d is None:
-            continue
-        valid = d[np.isfinite(d) & (d > 0)]
-        if valid.size:
-            lo, hi = float(valid.min()), float(valid.max())
-            return lo, hi if hi > lo else lo + 1e-3
-    return 0.0, 1.0
-
-
-def colourise(depth: np.ndarray, vmin: float, vmax: float) -> np.ndarray:
-    """``(H, W)`` metres -> ``(H, W, 3)`` uint8 RGB; no value (0, NaN) is black."""
-    from matplotlib import colormaps
-
-    valid = np.isfinite(depth) & (depth > 0)
-    t = np.clip((np.nan_to_num(depth) - vmin) / (vmax - vmin), 0.0, 1.0)
-    rgb = (colormaps[CMAP](t)[..., :3] * 255).round().astype(np.uint8)
-    rgb[~valid] = 0
-    return rgb
 
 
 def scan_overlay(rgb: np.ndarray, sparse: np.ndarray, vmin: float, vmax: float) -> np.ndarray:
@@ -96,7 +72,7 @@ def scan_overlay(rgb: np.ndarray, sparse: np.ndarray, vmin: float, vmax: float) 
     spread = cv2.dilate(np.where(hits > 0, sparse, 0).astype(np.float32), np.ones((3, 3), np.uint8))
     mask = cv2.dilate(hits, np.ones((3, 3), np.uint8)) > 0
     out = (rgb.astype(np.float32) * 0.45).astype(np.uint8)
-    out[mask] = colourise(spread, vmin, vmax)[mask]
+    out[mask] = colourise_depth(spread, vmin, vmax)[mask]
     return out
 
 

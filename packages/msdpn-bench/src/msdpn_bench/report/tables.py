@@ -1,4 +1,5 @@
-"""The paper's comparison table (Table III) as Markdown, CSV, LaTeX (booktabs) and JSON.
+"""The paper's tables (Table III's comparison, Tables I and II's ablations) as Markdown, CSV,
+LaTeX (booktabs) and JSON, and :func:`write_table`, which writes all four.
 
 Numbers are formatted like the paper: params and multiply-accumulates with one decimal and a
 suffix (``47.4M``, ``30.0G``), RMSE in the dataset's unit, REL with three decimals, deltas in
@@ -15,6 +16,7 @@ import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from msdpn_bench.metrics import DepthMetrics
@@ -210,3 +212,60 @@ class ComparisonTable:
             })
         return json.dumps({"caption": self.caption, "rmse_units": self.units, "rows": rows},
                           indent=2) + "\n"
+
+
+#: How the paper writes the losses of Table I, in text and in LaTeX.
+LOSS_LABELS = {"liao": "L_r + L_c", "l1": "L_r"}
+LOSS_LATEX = {"liao": r"$L_{r} + L_{c}$", "l1": r"$L_{r}$"}
+
+
+class AblationTable(ComparisonTable):
+    """The ablation rows in the paper's order and label columns; numbers as in Table III.
+
+    Table I's labels are Loss, Input, Backbone; Table II's are Stages, Connection, Conv.
+    (each row's ``info`` holds ``loss``, ``stages`` and ``csfa``).
+    """
+
+    def __init__(self, table: str, rows: Sequence[ResultRow], caption: str = "") -> None:
+        super().__init__(rows, caption)
+        self.table = table
+        self.rows = list(rows)  # the paper's order, not grouped by input method
+
+    @property
+    def label_headers(self) -> list[str]:
+        """The three label columns."""
+        return ["Loss", "Input", "Backbone"] if self.table == "loss" else ["Stages", "Connection", "Conv."]
+
+    def _label_cells(self, row: ResultRow) -> list[str]:
+        info = row.info
+        if self.table == "loss":
+            return [LOSS_LABELS[info["loss"]], INPUT_LABELS[row.input_method], row.backbone]
+        return [row.backbone, "✓" if info["csfa"] in ("connection", "conv") else "",
+                "✓" if info["csfa"] == "conv" else ""]
+
+    def latex_label_cells(self, row: ResultRow) -> list[str]:
+        """The label cells in LaTeX: math for the losses, ``\\checkmark`` for CSFA parts."""
+        info = row.info
+        if self.table == "loss":
+            return [LOSS_LATEX[info["loss"]], rf"\texttt{{{row.input_method}}}", row.backbone.replace("x", r"$\times$")]
+        return [row.backbone.replace("x", r"$\times$"),
+                r"\checkmark" if info["csfa"] in ("connection", "conv") else "",
+                r"\checkmark" if info["csfa"] == "conv" else ""]
+
+
+#: The formats :func:`write_table` writes, as file suffixes.
+TABLE_FORMATS = ("md", "csv", "tex", "json")
+
+
+def table_files(stem: str) -> tuple[str, ...]:
+    """The file names :func:`write_table` gives a table called ``stem``."""
+    return tuple(f"{stem}.{ext}" for ext in TABLE_FORMATS)
+
+
+def write_table(table: ComparisonTable, folder: Path, stem: str) -> list[Path]:
+    """Write ``table`` as ``<folder>/<stem>.{md,csv,tex,json}``; returns the paths."""
+    texts = (table.to_markdown(), table.to_csv(), table.to_latex(), table.to_json())
+    paths = [folder / name for name in table_files(stem)]
+    for path, text in zip(paths, texts, strict=True):
+        path.write_text(text)
+    return paths

@@ -1,0 +1,34 @@
+"""``msdpn-bench ablation``: the paper's Table I (loss) or Table II (stages and CSFA)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from msdpn_bench.cli.options import default_out, echo_err, experiment_options, names, run_config
+
+
+@click.command("ablation")
+@experiment_options("results/<dataset>-<preset>")
+@click.option("--table", type=click.Choice(["loss", "csfa"]), required=True,
+              help="loss: Table I (loss x input method); csfa: Table II (stages x CSFA).")
+@click.option("--input-methods", multiple=True, callback=names,
+              help="Table I: proj-d,ref-d (default both); Table II: one (default ref-d).")
+@click.option("--rows", multiple=True, callback=names,
+              help="Only these rows, e.g. liao-ref-d or 1,2-conv (default all).")
+def command(dataset: str, table: str, preset: str, config_file: Path | None, overrides: tuple[str, ...],
+            input_methods: list[str] | None, rows: list[str] | None, out: Path | None, cache: Path | None,
+            no_progress: bool, data_root: Path | None) -> None:
+    """Train (or reuse) and evaluate the msdpn variants of the paper's Table I or II."""
+    from msdpn_data.datasets import open_dataset
+
+    from msdpn_bench.experiments.ablation import ablation, outputs, variants
+
+    variants(table, input_methods, rows)  # bad rows fail before any data is prepared
+    cfg = run_config(preset, config_file, overrides)
+    out = out or default_out(dataset, preset)
+    result = ablation(cfg, open_dataset(dataset, data_root=data_root), table, out, input_methods=input_methods,
+                      rows=rows, cache=cache, progress=not no_progress, echo=echo_err)
+    click.echo(result.to_markdown(), nl=False)
+    echo_err(f"wrote {', '.join(str(out / name) for name in outputs(table))}")

@@ -1,0 +1,115 @@
+"""Options and value parsers that several ``msdpn-bench`` commands share."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+from msdpn_core.inputs import INPUT_METHODS
+
+from msdpn_bench.config import RunConfig, build_config, parse_override
+
+Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
+
+#: ``--input-method``'s choices.
+INPUT_METHOD = click.Choice(INPUT_METHODS)
+
+
+def size(_ctx: click.Context, _param: click.Parameter, value: str | None) -> tuple[int, int] | None:
+    """``"228x304"`` -> ``(228, 304)``: an image size as ``HxW``."""
+    if value is None:
+        return None
+    h, sep, w = value.lower().partition("x")
+    if not sep or not h.isdigit() or not w.isdigit() or int(h) < 1 or int(w) < 1:
+        raise click.BadParameter(f"{value!r}: expected HxW in pixels, e.g. 228x304")
+    return int(h), int(w)
+
+
+def names(_ctx: click.Context, _param: click.Parameter, value: tuple[str, ...]) -> list[str] | None:
+    """``--models a,b --models c`` -> ``["a", "b", "c"]``; nothing given -> ``None``."""
+    found = [n.strip() for v in value for n in v.split(",") if n.strip()]
+    return found or None
+
+
+def model_args(items: tuple[str, ...]) -> dict[str, Any]:
+    """``--arg stages=4 --arg csfa=none`` -> ``{"stages": 4, "csfa": "none"}``."""
+    args: dict[str, Any] = {}
+    for item in items:
+        path, value = parse_override(item)
+        args[".".join(path)] = value
+    return args
+
+
+def data_root_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--data-root DIR`` (env ``MSDPN_DATA_ROOT``): where named datasets live."""
+    return click.option("--data-root", type=click.Path(file_okay=False, path_type=Path),
+                        envvar="MSDPN_DATA_ROOT", show_envvar=True, default=None,
+                        help="Folder of the named datasets' stores.")(f)
+
+
+def dataset_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--dataset NAME|PATH``, required."""
+    return click.option("--dataset", required=True,
+                        help="A dataset name (synthetic, kitti, nclt, kaist) or a store path.")(f)
+
+
+def config_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--preset``, ``--config FILE`` and ``--set key=value`` (repeatable)."""
+    f = click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+                     help="Override one config key, e.g. optim.lr=3e-4 (repeatable; a value replaces "
+                          "the key's whole value).")(f)
+    f = click.option("--config", "config_file", type=click.Path(dir_okay=False, path_type=Path),
+                     help="A TOML or YAML config file applied on top of the preset.")(f)
+    return click.option("--preset", type=click.Choice(["paper", "quick"]), default="paper",
+                        show_default=True, help="Base settings: the paper's, or a few-minute CPU run.")(f)
+
+
+def results_options(default_out: str) -> Decorator:
+    """``--out DIR``, ``--cache DIR`` and ``--no-progress``: where an experiment writes, where
+    its runs are cached; ``default_out`` is shown in ``--out``'s help."""
+    def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
+        f = click.option("--no-progress", is_flag=True, help="No progress bars.")(f)
+        f = click.option("--cache", type=click.Path(file_okay=False, path_type=Path), default=None,
+                         help="Folder of trained runs to reuse (default: <out>/runs).")(f)
+        return click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+                            help=f"Folder for the files written (default: {default_out}).")(f)
+    return decorate
+
+
+def experiment_options(default_out: str) -> Decorator:
+    """What every experiment command takes: ``--dataset``, the config options, the results
+    options (``default_out`` shown in ``--out``'s help) and ``--data-root``."""
+    def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
+        for option in (data_root_option, results_options(default_out), config_options, dataset_option):
+            f = option(f)
+        return f
+    return decorate
+
+
+def run_config(preset: str, config_file: Path | None, overrides: tuple[str, ...], **flags: Any) -> RunConfig:
+    """The preset, the file, the ``--set`` overrides, then the command's own flags (those given)."""
+    extra = [f"{key}={json.dumps(value)}" for key, value in flags.items() if value is not None]
+    return build_config(preset, config_file, list(overrides) + extra)
+
+
+def default_out(dataset: str, preset: str, suffix: str = "") -> Path:
+    """``results/<dataset>-<preset><suffix>``: where an experiment writes without ``--out``."""
+    return Path("results") / f"{Path(dataset).stem}-{preset}{suffix}"
+
+
+def echo_err(line: str) -> None:
+    """A progress line, on stderr (stdout carries the command's result)."""
+    click.echo(line, err=True)
+
+
+def open_dataset_timed(dataset: str, data_root: Path | None) -> tuple[Any, float]:
+    """The dataset's handle and the seconds it took (generating synthetic data, if needed)."""
+    from msdpn_data.datasets import open_dataset
+
+    start = time.perf_counter()
+    handle = open_dataset(dataset, data_root=data_root)
+    return handle, time.perf_counter() - start

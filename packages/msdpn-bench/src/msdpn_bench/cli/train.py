@@ -1,0 +1,52 @@
+"""``msdpn-bench train``: one model with one input method, resumable."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from msdpn_bench.cli.options import (
+    INPUT_METHOD,
+    config_options,
+    data_root_option,
+    dataset_option,
+    run_config,
+)
+
+
+@click.command("train")
+@dataset_option
+@click.option("--model", default=None, help="Registered model name (default: the preset's, msdpn).")
+@click.option("--input-method", type=INPUT_METHOD, default=None, help="rgb, proj-d or ref-d (default: ref-d).")
+@config_options
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Run folder (default: runs/<dataset>/<model>-<input method>).")
+@click.option("--init-from", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Start from this checkpoint's weights (same model and input method).")
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last checkpoint.")
+@click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="A local torchvision ImageNet ResNet checkpoint for the encoder(s).")
+@click.option("--seed", type=int, default=None, help="Seed (default: the preset's, 0).")
+@click.option("--device", default=None, help="auto, cpu, cuda or cuda:N.")
+@click.option("--no-progress", is_flag=True, help="No progress bar (epoch lines only).")
+@data_root_option
+def command(dataset: str, model: str | None, input_method: str | None, preset: str,
+            config_file: Path | None, overrides: tuple[str, ...], out: Path | None,
+            init_from: Path | None, resume: bool, weights: Path | None, seed: int | None,
+            device: str | None, no_progress: bool, data_root: Path | None) -> None:
+    """Train one model with one input method; writes checkpoints and a JSONL log into --out."""
+    from msdpn_bench.config import ConfigError
+    from msdpn_bench.train import LAST, train
+
+    cfg = run_config(preset, config_file, overrides, model=model, input_method=input_method,
+                     seed=seed, device=device, weights=str(weights) if weights else None)
+    if out is None:
+        out = Path("runs") / Path(dataset).stem / f"{cfg.model}-{cfg.input_method}"
+    if (out / LAST).is_file() and not resume:
+        raise ConfigError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
+    if resume and init_from is not None:
+        raise ConfigError("--resume continues a run, --init-from starts a new one: pass only one")
+    result = train(cfg, dataset, out, resume=resume, init_from=init_from, data_root=data_root,
+                   progress=not no_progress)
+    click.echo(f"{result.epochs} epochs done, {result.samples_per_s:.1f} samples/s; checkpoint {result.checkpoint}")

@@ -1,0 +1,155 @@
+"""The loop every table and figure shares: a plan of runs, train or reuse, evaluate, profile.
+
+An :class:`Experiment` is one dataset, one output folder and one run cache. Each :class:`Run`
+trains into ``<cache>/<model>-<input method>-<key>``, where ``key`` hashes the run's training
+settings and the store's identity (:meth:`RunConfig.key`,
+:attr:`msdpn_data.datasets.DatasetHandle.identity`): a folder whose checkpoint is complete is
+reused as it is, a partial one is resumed, so every command that shares a cache (``compare``,
+``ablation``, ``sweep-dropout``) trains a given run once. The experiment modules beside this one
+only say which runs make which table or figure.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from msdpn_data.datasets import DatasetHandle
+from msdpn_data.views import DropoutConfig
+
+from msdpn_bench.checkpoint import load_checkpoint
+from msdpn_bench.config import RunConfig
+from msdpn_bench.evaluate import EvalResult, evaluate
+from msdpn_bench.models import check_input_method
+from msdpn_bench.profile import ModelProfile, profile
+from msdpn_bench.train import LAST, train
+
+Echo = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class Run:
+    """One training run of an experiment and the folder it lives in."""
+
+    config: RunConfig
+    folder: Path
+
+    @property
+    def model(self) -> str:
+        return self.config.model
+
+    @property
+    def input_method(self) -> str:
+        return self.config.input_method
+
+    @property
+    def checkpoint(self) -> Path:
+        """The run's ``last.safetensors``."""
+        return self.folder / LAST
+
+    def is_complete(self) -> bool:
+        """True when the folder holds a finished run's checkpoint."""
+        return self.checkpoint.is_file() and bool(load_checkpoint(self.checkpoint).meta.get("complete"))
+
+
+@dataclass(frozen=True)
+class Measured:
+    """A run after :meth:`Experiment.measure`: its evaluation, its size, and what it took.
+
+    Attributes:
+        timing: ``train_s`` and ``evaluate_s`` (seconds) and ``cached`` (reused as it was).
+    """
+
+    run: Run
+    result: EvalResult
+    profile: ModelProfile
+    timing: dict[str, Any] = field(default_factory=dict)
+
+    def log(self, **extra: Any) -> dict[str, Any]:
+        """The run's entry in the experiment's ``*runs.json``."""
+        return {"model": self.run.model, "input_method": self.run.input_method,
+                "model_args": self.run.config.builder_args, "folder": str(self.run.folder),
+                **self.timing, **extra, "metrics": self.result.overall.as_dict()}
+
+
+class Experiment:
+    """One experiment on one dataset.
+
+    Args:
+        dataset: the resolved dataset every run trains and is evaluated on.
+        out: the folder for the experiment's files (created).
+        cache: where runs live (default ``<out>/runs``); share it between experiments to reuse.
+        progress: progress bars while training and evaluating.
+        echo: where the one-line progress reports go.
+        device: where runs are evaluated (``"auto"``: CUDA when present); each run trains on
+            its configuration's ``device``.
+    """
+
+    def __init__(self, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
+                 progress: bool = True, echo: Echo = print, device: str = "auto") -> None:
+        self.dataset = dataset
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.cache = Path(cache) if cache is not None else self.out / "runs"
+        self.progress, self.echo, self.device = progress, echo, device
+        self._started, self._cpu_started = time.perf_counter(), time.process_time()
+
+    def plan(self, cfg: RunConfig) -> Run:
+        """The run of ``cfg``; refuses a model that is not registered or does not take the
+        configured input method."""
+        check_input_method(cfg.model, cfg.input_method)
+        return Run(cfg, self.cache / f"{cfg.model}-{cfg.input_method}-{cfg.key(self.dataset.identity)}")
+
+    def plan_grid(self, base: RunConfig, models: Sequence[str], input_methods: Sequence[str]) -> list[Run]:
+        """Every model x input method, each model's rows together."""
+        return [self.plan(base.for_run(m, method)) for m in models for method in input_methods]
+
+    def train(self, run: Run, what: str) -> bool:
+        """Make sure ``run`` is trained: reuse it, resume it or train it. True when reused."""
+        if run.is_complete():
+            self.echo(f"{what}: reusing {run.folder}")
+            return True
+        self.echo(f"{what}: training into {run.folder}")
+        train(run.config, self.dataset, run.folder, resume=True, progress=self.progress)
+        return False
+
+    def evaluate(self, run: Run, *, dropout: DropoutConfig | None = None) -> EvalResult:
+        """``run``'s checkpoint on its evaluation split (with another scan dropout, if given)."""
+        return evaluate(run.checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress)
+
+    def measure(self, runs: Sequence[Run], names: Sequence[str]) -> list[Measured]:
+        """Train or reuse, evaluate and profile every run in turn, one line each to ``echo``.
+
+        Args:
+            names: what each run is called in the progress lines, e.g. ``"msdpn ref-d"``.
+        """
+        measured = []
+        for i, (run, name) in enumerate(zip(runs, names, strict=True), 1):
+            what = f"[{i}/{len(runs)}] {name}"
+            t0 = time.perf_counter()
+            cached = self.train(run, what)
+            t1 = time.perf_counter()
+            result = self.evaluate(run)
+            timing = {"train_s": round(t1 - t0, 2), "evaluate_s": round(time.perf_counter() - t1, 2),
+                      "cached": cached}
+            cfg = run.config
+            measured.append(Measured(run, result, profile(run.model, cfg.size, run.input_method, cfg.builder_args),
+                                     timing))
+            m = result.overall
+            self.echo(f"{what}: RMSE {m.rmse:.4g} {m.units}, REL {m.rel:.4f}, d1 {m.delta1:.2f}%")
+        return measured
+
+    def write_log(self, name: str, runs: Sequence[dict[str, Any]], **extra: Any) -> Path:
+        """``<out>/<name>``: the dataset, the runs (folders, timings, metrics) and the wall and
+        CPU time since the experiment began."""
+        path = self.out / name
+        path.write_text(json.dumps(
+            {"dataset": self.dataset.identity, "store": str(self.dataset.path), **extra,
+             "wall_s": round(time.perf_counter() - self._started, 1),
+             "cpu_s": round(time.process_time() - self._cpu_started, 1), "runs": list(runs)},
+            indent=2, default=str) + "\n")
+        return path

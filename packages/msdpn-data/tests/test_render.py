@@ -1,0 +1,77 @@
+"""FrameRenderer: one rig's frames rendered with no store, exactly as a DepthView renders them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from msdpn_core.calibration import read_rig
+from msdpn_data.render import DropoutConfig, FrameRenderer, ViewError
+from msdpn_data.store import open_store
+from msdpn_data.testing.stores import make_store
+from msdpn_data.views import AugmentConfig, DepthView
+
+SETTINGS = {"size": (24, 32), "crop": (2, 4, 40, 56), "dropout": DropoutConfig(keep_ratio=0.6, seed=3),
+            "seed": 5}
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_store(tmp_path_factory.mktemp("render") / "s.h5", frames=6, sequences=2, size=(48, 64))
+
+
+@pytest.mark.parametrize("method", ["rgb", "proj-d", "ref-d"])
+@pytest.mark.parametrize("augment", [None, AugmentConfig()])
+def test_a_renderer_on_arrays_equals_the_view_on_the_store(store: Path, method: str,
+                                                           augment: AugmentConfig | None) -> None:
+    view = DepthView(store, "train", method, augment=augment, **SETTINGS)
+    view.set_epoch(2)
+    s = open_store(store)
+    for i in range(len(view)):
+        frame = s[int(view.frame_indices[i])]
+        info = s.sequences[frame.sequence]
+        renderer = FrameRenderer(info.camera, info.laser_to_camera, info.gravity, input_method=method,
+                                 augment=augment, **SETTINGS)
+        got = renderer.render(frame.rgb, frame.depth, frame.scan, index=frame.index, epoch=2)
+        want = view[i]
+        assert set(got) == set(want)
+        for key, value in want.items():
+            if isinstance(value, torch.Tensor):
+                assert torch.equal(got[key], value), (i, key)
+        assert renderer.sample_geometry(frame.index, 2).camera == view.sample_geometry(frame.index, frame.sequence).camera
+    s.close()
+
+
+def test_depth_in_millimetres_or_metres_renders_the_same(store: Path) -> None:
+    s = open_store(store)
+    frame, info = s[0], s.sequences[s[0].sequence]
+    raw = s.read(0, ("depth_mm",))["depth_mm"]
+    renderer = FrameRenderer(info.camera, info.laser_to_camera, info.gravity, **SETTINGS)
+    assert np.issubdtype(raw.dtype, np.integer)
+    assert torch.equal(renderer.render(frame.rgb, raw, frame.scan)["gt"],
+                       renderer.render(frame.rgb, frame.depth, frame.scan)["gt"])
+    s.close()
+
+
+def test_a_rig_file_is_enough(tmp_path: Path) -> None:
+    from msdpn_core.calibration import LaserSpec, Rig, write_rig
+    from msdpn_data.testing.stores import rig, wall_scan
+
+    camera, laser_to_camera = rig((48, 64))
+    scan = wall_scan(3.0)
+    spec = LaserSpec(beams=len(scan), angle_min=scan.angle_min, angle_increment=scan.angle_increment,
+                     range_min=scan.range_min, range_max=scan.range_max)
+    path = tmp_path / "rig.yaml"
+    write_rig(path, Rig(camera, laser_to_camera, spec))
+    loaded = read_rig(path)
+    renderer = FrameRenderer(loaded.camera, loaded.laser_to_camera, loaded.gravity, input_method="proj-d",
+                             size=None, where=path)
+    sample = renderer.render(np.zeros((48, 64, 3), np.uint8), np.zeros((48, 64), np.float32), scan)
+    hits = sample["proj_d"][0]
+    assert hits.shape == (48, 64) and torch.allclose(hits[hits > 0], torch.tensor(3.0), atol=1e-4)
+    with pytest.raises(ViewError, match="rig.yaml: crop .* lies outside the 64x48 images"):
+        FrameRenderer(loaded.camera, loaded.laser_to_camera, crop=(0, 0, 49, 64), where=path)
+    with pytest.raises(ViewError, match="rig.yaml: unknown input method 'lidar'"):
+        FrameRenderer(loaded.camera, loaded.laser_to_camera, input_method="lidar", where=path)  # type: ignore[arg-type]
