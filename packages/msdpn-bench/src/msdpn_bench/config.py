@@ -42,6 +42,12 @@ class ConfigError(MsdpnError, ValueError):
 
 # ---- sections ---------------------------------------------------------------------------------
 
+def later(default: Any) -> Any:
+    """A setting added after the first release: it enters a run's cache key only when it differs
+    from ``default``, so that the runs earlier releases trained are still reused."""
+    return field(default=default, metadata={"later": True})
+
+
 @dataclass(frozen=True)
 class DataConfig:
     """What the model sees: the views' size and crop, splits, scan dropout, augmentation."""
@@ -191,12 +197,12 @@ class RunConfig:
         Laid out as the first releases laid it out, so that runs cached by them are reused:
         the loss is its kind alone while its other settings keep their defaults.
         """
-        ident = {k: v for k, v in self.to_dict().items() if k not in ("compare", "eval", "model_args")}
+        ident = {k: v for k, v in _identity(self).items() if k not in ("compare", "eval", "model_args")}
         ident["model_args"] = self.model_args_for(self.model)
         ident["data"].pop("num_workers")
-        loss = ident.pop("loss")
-        defaults = _plain(LossConfig())
-        ident["loss"] = loss["kind"] if {**loss, "kind": defaults["kind"]} == defaults else loss
+        loss = ident["loss"]
+        if list(loss) == ["kind"]:
+            ident["loss"] = loss["kind"]
         return ident
 
     def key(self, dataset_identity: dict[str, Any]) -> str:
@@ -204,6 +210,14 @@ class RunConfig:
         blob = json.dumps({"config": self.training_identity(), "dataset": dataset_identity},
                           sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _identity(value: Any) -> Any:
+    """:func:`_plain`, leaving out the :func:`later` settings that keep their defaults."""
+    if not dataclasses.is_dataclass(value):
+        return _plain(value)
+    return {f.name: _identity(getattr(value, f.name)) for f in dataclasses.fields(value)
+            if f.name != "preset" and not (f.metadata.get("later") and getattr(value, f.name) == f.default)}
 
 
 def _plain(value: Any) -> Any:
