@@ -53,7 +53,7 @@ def test_train_step(benchmark, stores: dict, tmp_path: Path, name: str, part: st
     size, batch = (SMOKE, 2) if smoke else (SIZE, BATCH)
     extra = ["data.num_workers=0"] if smoke else []
     cfg = build_config("paper", overrides=[f"model={name}", f"data.size=[{size[0]}, {size[1]}]",
-                                           f"optim.batch_size={batch}", "data.augment=true", *extra])
+                                           f"optim.batch_size={batch}", "data.augment=true", "weights=null", *extra])
     key = (name, size)
     if key not in _TRAINERS:  # one model per name for both parts: building one costs seconds
         _TRAINERS.clear()

@@ -100,10 +100,15 @@ EARLIER_KEYS = {
 def test_cache_keys_are_those_of_earlier_releases() -> None:
     ident = {"dataset": "synthetic", "frames": 10, "splits": ["train", "test"], "content": "abc"}
     for (preset, model, method), key in EARLIER_KEYS.items():
-        assert build_config(preset).for_run(model, method).key(ident) == key, (preset, model, method)
+        # earlier releases trained every model with L_r, and the paper preset from scratch;
+        # Liao et al. now train with their own loss, the paper preset from ImageNet
+        earlier = ["loss.kind=l1"] + (["weights=null"] if preset == "paper" else [])
+        cfg = build_config(preset, overrides=earlier)
+        assert cfg.for_run(model, method).key(ident) == key, (preset, model, method)
     liao_loss = build_config("quick", overrides=["loss=liao", "model_args.msdpn.head=bins", "model_args.msdpn.stages=2"])
     assert liao_loss.for_run("msdpn", "ref-d").key(ident) == "6e8bca3b02020864"
     other = build_config("paper", overrides=["data.keep_ratio=0.5", "weights=/x/y.pth", "optim.epochs=2"])
+    assert build_config("quick").for_run("liao", "ref-d").loss_kind == "liao"
     assert other.for_run("msdpn", "proj-d").key(ident) == "d64fcde7e8bf4d8f"
     # a checkpoint of an earlier release stored the loss as a string
     old = json.loads(build_config("quick").to_json())

@@ -40,20 +40,25 @@ def test_sweep_dropout_end_to_end(tiny: list[str], tiny_store: Path, tmp_path: P
     args = [*base, "--keep-ratios", "1.0,0.5,0.1", "--out", str(out)]
     res = runner.invoke(main, args)
     assert res.exit_code == 0, res.output
-    assert res.stdout.splitlines()[0] == "input_method,keep_ratio,rmse [m],delta1 [%]"
+    assert res.stdout.splitlines()[0] == "curve,keep_ratio,rmse [m],delta1 [%]"
     rows = list(csv.DictReader(io.StringIO((out / "dropout.csv").read_text())))
-    assert [(r["input_method"], float(r["keep_ratio"])) for r in rows] == [
-        (m, k) for m in ("proj-d", "ref-d") for k in (1.0, 0.5, 0.1)]
+    # ref-d has both readings wherever beams are dropped: bridged and not bridged
+    assert [(r["input_method"], float(r["keep_ratio"]), r["bridge"]) for r in rows] == [
+        ("proj-d", 1.0, ""), ("proj-d", 0.5, ""), ("proj-d", 0.1, ""),
+        ("ref-d", 1.0, ""), ("ref-d", 0.5, "True"), ("ref-d", 0.5, "False"), ("ref-d", 0.1, "True"),
+        ("ref-d", 0.1, "False")]
     assert all(r["rmse_units"] == "m" and math.isfinite(float(r["rmse"])) and r["decimate_deg"] == "" for r in rows)
     # at keep ratio 1 the sweep is exactly what evaluate reports for the same checkpoint
-    for r in rows[::3]:
+    for r in (rows[0], rows[3]):
         m = evaluate(r["checkpoint"], tiny_store, progress=False).overall
         assert float(r["rmse"]) == m.rmse and float(r["delta1"]) == m.delta1
-    # dropping beams changes what the ref-d model sees, so its error changes
+    # dropping beams changes what the ref-d model sees, so its error changes; so does bridging
     ref = [float(r["rmse"]) for r in rows if r["input_method"] == "ref-d"]
-    assert len(set(ref)) == 3
+    assert len(set(ref)) == 5
+    assert len({r["checkpoint"] for r in rows}) == 2  # evaluate-only: one run per input method
     data = json.loads((out / "dropout.json").read_text())
-    assert data["rmse_units"] == "m" and data["delta_units"] == "%" and len(data["points"]) == 6
+    assert data["rmse_units"] == "m" and data["delta_units"] == "%" and len(data["points"]) == 8
+    assert data["protocol"] == "evaluate-only"
     _png(out / "dropout_rmse.png")
     _png(out / "dropout_delta1.png")
 
@@ -69,3 +74,36 @@ def test_sweep_dropout_end_to_end(tiny: list[str], tiny_store: Path, tmp_path: P
     one_line_error(runner.invoke(main, [*args, "--keep-ratios", "1.0,2"]), "--keep-ratios", "outside [0, 1]")
     one_line_error(runner.invoke(main, [*args, "--decimate-deg", "0.1"]), "finer than")
     one_line_error(runner.invoke(main, [*args, "--input-methods", "lidar"]), "lidar")
+
+
+def test_retrain_and_resolution_protocols(tiny: list[str], tiny_store: Path, tmp_path: Path,
+                                          one_line_error) -> None:
+    runner = CliRunner()
+    sets = [a for s in tiny + ["optim.epochs=1", "model=msdpn", "model_args.msdpn.stages=1",
+                               "data.size=[32, 48]"] for a in ("--set", s)]
+    cache = tmp_path / "runs"
+    base = ["sweep-dropout", "--dataset", str(tiny_store), "--preset", "quick", "--no-progress",
+            "--cache", str(cache), *sets]
+    # one model per keep ratio and reading, trained and evaluated on the same scans
+    res = runner.invoke(main, [*base, "--retrain", "--keep-ratios", "1.0,0.5", "--out", str(tmp_path / "re")])
+    assert res.exit_code == 0, res.output
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "re" / "dropout.csv").read_text())))
+    assert [(r["input_method"], float(r["keep_ratio"]), r["bridge"]) for r in rows] == [
+        ("proj-d", 1.0, ""), ("proj-d", 0.5, ""), ("ref-d", 1.0, ""), ("ref-d", 0.5, "True"), ("ref-d", 0.5, "False")]
+    assert len({r["checkpoint"] for r in rows}) == 5
+    assert json.loads((tmp_path / "re" / "dropout.json").read_text())["protocol"] == "retrain"
+    # the run trained on full scans is the one compare and the evaluate-only sweep use
+    res = runner.invoke(main, [*base, "--keep-ratios", "1.0", "--out", str(tmp_path / "eval")])
+    assert res.exit_code == 0 and res.stderr.count("reusing") == 2, res.output
+    # resolution mode: the 2/3-deg scan decimated to 2 and 4 degrees between beams
+    out = tmp_path / "res"
+    res = runner.invoke(main, [*base, "--mode", "resolution", "--resolutions", "2,4", "--retrain", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert res.stdout.splitlines()[0] == "curve,resolution_deg,rmse [m],delta1 [%]"
+    rows = list(csv.DictReader(io.StringIO((out / "resolution.csv").read_text())))
+    assert [(r["input_method"], float(r["decimate_deg"])) for r in rows] == [
+        ("proj-d", 2.0), ("proj-d", 4.0), ("ref-d", 2.0), ("ref-d", 4.0)]
+    assert len({r["checkpoint"] for r in rows}) == 4
+    _png(out / "resolution_rmse.png")
+    one_line_error(runner.invoke(main, [*base, "--mode", "resolution", "--resolutions", "0.1", "--out", str(out)]),
+                   "--resolutions", "finer than")

@@ -5,7 +5,9 @@ A :class:`RunConfig` is a frozen dataclass of settings and sections (:class:`Dat
 ``model_args`` is free-form: per model name, the builder's keyword arguments. The dataclass
 defaults are the paper's settings (the ``paper`` preset).
 
-Layers apply in order: a preset, then a config file, then each ``--set key=value``:
+Layers apply in order: a preset, then the dataset's protocol (:mod:`msdpn_bench.protocols`:
+how the paper runs on KITTI, NCLT or indoor data), then a config file, then each
+``--set key=value``:
 
 - a config file's tables *merge* key by key into the preset (``[optim] lr = 3e-4`` changes the
   learning rate and nothing else);
@@ -35,6 +37,8 @@ import yaml
 from msdpn_core.errors import MsdpnError, one_line
 from msdpn_core.inputs import INPUT_METHODS, InputMethod
 
+from msdpn_bench.protocols import Protocol
+
 
 class ConfigError(MsdpnError, ValueError):
     """A config file, preset name or override is invalid."""
@@ -53,11 +57,12 @@ class DataConfig:
     """What the model sees: the views' size and crop, splits, scan dropout, augmentation."""
 
     size: tuple[int, int] = (228, 304)  # (H, W) the view resizes to (Table III's 228x304)
-    crop: tuple[int, int, int, int] | Literal["kitti"] | None = None  # (top, left, h, w) before resizing
+    crop: tuple[int, int, int, int] | Literal["kitti", "centre"] | None = None  # (top, left, h, w) before resizing
     train_split: str = "train"
     eval_split: str = "test"
     keep_ratio: float = 1.0  # scan dropout: share of beams kept
     dropout_mode: Literal["random", "decimate"] = "random"
+    decimate_deg: float | None = later(None)  # "decimate": degrees between the beams kept
     dropout_bridge: bool = True  # ref-d joins the kept beams across dropped ones (concepts/reference-depth.md)
     augment: bool = True
     max_train_frames: int | None = None  # a fixed, seeded subset of the training split
@@ -68,6 +73,9 @@ class DataConfig:
             raise ConfigError(f"data.size: expected [H, W] in pixels, got {list(self.size)}")
         if not 0.0 < self.keep_ratio <= 1.0:
             raise ConfigError(f"data.keep_ratio: expected (0, 1], got {self.keep_ratio!r}")
+        if self.dropout_mode == "decimate" and not (self.decimate_deg and self.decimate_deg > 0):
+            raise ConfigError(f"data.decimate_deg: the decimate dropout mode needs a positive angle in "
+                              f"degrees, got {self.decimate_deg!r}")
         if self.max_train_frames is not None and self.max_train_frames < 1:
             raise ConfigError(f"data.max_train_frames: expected a positive integer or null, got {self.max_train_frames}")
         if self.num_workers < 0:
@@ -97,9 +105,17 @@ class OptimConfig:
 
 @dataclass(frozen=True)
 class LossConfig:
-    """The training loss: ``kind="l1"`` is L_r (Eq. 4 or 5), ``"liao"`` L_r + L_c (Table I)."""
+    """The training loss.
 
-    kind: Literal["l1", "liao"] = "l1"
+    ``kind``: ``"l1"`` is L_r (Eq. 4 or 5), ``"liao"`` L_r + L_c (Table I); ``"auto"``, the
+    default, is the loss the model's own paper trains it with (its card's ``loss``: L_r + L_c for
+    Liao et al., L_r for the others). ``stages``: ``"last"`` supervises the final output only,
+    ``"all"`` adds an L1 term on every stage's output of a multi-stage model (docs/reproducing.md
+    says why the default is ``"last"``).
+    """
+
+    kind: Literal["auto", "l1", "liao"] = "auto"
+    stages: Literal["last", "all"] = later("last")
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -139,7 +155,9 @@ class RunConfig:
     data: DataConfig = DataConfig()
     optim: OptimConfig = OptimConfig()
     loss: LossConfig = LossConfig()
-    weights: str | dict[str, str] | None = None  # local torchvision ImageNet checkpoint(s): a path, or {arch: path}
+    # ImageNet encoders: "imagenet" (torchvision's, through torch's hub cache), a local
+    # checkpoint, {arch: path}, or null (from scratch); the paper is silent (docs/reproducing.md)
+    weights: str | dict[str, str] | None = "imagenet"
     device: str = "auto"  # "auto" (cuda when present), "cpu", "cuda", "cuda:1"
     amp: Literal["auto", "off", "fp16", "bf16"] = "auto"  # "auto": fp16 + GradScaler on CUDA
     channels_last: bool | Literal["auto"] = "auto"  # "auto": on CUDA
@@ -160,6 +178,16 @@ class RunConfig:
     def model_args_for(self, model: str) -> dict[str, Any]:
         """The builder arguments ``model_args`` gives ``model`` (a copy)."""
         return dict(self.model_args.get(model) or {})
+
+    @property
+    def loss_kind(self) -> str:
+        """The loss this run trains with: ``loss.kind``, ``"auto"`` resolved through the model's
+        card (``"liao"`` for Liao et al., ``"l1"`` for the others)."""
+        if self.loss.kind != "auto":
+            return self.loss.kind
+        from msdpn_bench.models import card  # the registry, imported only when needed
+
+        return card(self.model).loss
 
     @property
     def size(self) -> tuple[int, int]:
@@ -200,9 +228,8 @@ class RunConfig:
         ident = {k: v for k, v in _identity(self).items() if k not in ("compare", "eval", "model_args")}
         ident["model_args"] = self.model_args_for(self.model)
         ident["data"].pop("num_workers")
-        loss = ident["loss"]
-        if list(loss) == ["kind"]:
-            ident["loss"] = loss["kind"]
+        loss = {**ident["loss"], "kind": self.loss_kind}
+        ident["loss"] = loss["kind"] if list(loss) == ["kind"] else loss
         return ident
 
     def key(self, dataset_identity: dict[str, Any]) -> str:
@@ -239,6 +266,7 @@ def _quick() -> RunConfig:
     # epochs: a larger step than the paper's 1e-4.
     return RunConfig(
         model_args={"msdpn": {"stages": 1}},
+        weights=None,  # offline, and from scratch like the runs it is compared with in the docs
         data=DataConfig(size=(72, 96), max_train_frames=256, num_workers=0, augment=False),
         optim=OptimConfig(lr=1e-3, batch_size=8, epochs=3, lr_decay=0.9),
         compare=CompareConfig(models=("msdpn",), input_methods=INPUT_METHODS),
@@ -353,9 +381,11 @@ def _legacy(data: dict[str, Any]) -> dict[str, Any]:
 
 
 def build_config(preset_name: str = "paper", config_file: str | Path | None = None,
-                 overrides: tuple[str, ...] | list[str] = ()) -> RunConfig:
-    """Preset, then file, then overrides; validated."""
+                 overrides: tuple[str, ...] | list[str] = (), protocol: Protocol | None = None) -> RunConfig:
+    """Preset, then the dataset's protocol (if given), then file, then overrides; validated."""
     data = preset(preset_name).to_dict()
+    for item in protocol.overrides(preset_name) if protocol is not None else ():
+        apply_override(data, item)
     if config_file is not None:
         merge(data, _legacy(read_config_file(config_file)), str(config_file))
     for item in overrides:

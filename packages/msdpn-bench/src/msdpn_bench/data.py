@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from msdpn_data.datasets import DatasetHandle
 from msdpn_data.views import AugmentConfig, DepthView, DropoutConfig
 
@@ -12,7 +14,9 @@ def dropout_config(cfg: RunConfig, keep_ratio: float | None = None) -> DropoutCo
     """The run's scan dropout, optionally with another keep ratio (the dropout sweep)."""
     d = cfg.data
     ratio = float(d.keep_ratio if keep_ratio is None else keep_ratio)
-    return DropoutConfig(mode=d.dropout_mode, keep_ratio=ratio, seed=cfg.seed, bridge=d.dropout_bridge)
+    increment = math.radians(d.decimate_deg) if d.dropout_mode == "decimate" else None
+    return DropoutConfig(mode=d.dropout_mode, keep_ratio=ratio, target_increment=increment, seed=cfg.seed,
+                         bridge=d.dropout_bridge)
 
 
 def view(cfg: RunConfig, dataset: DatasetHandle, split: str, *, train: bool,

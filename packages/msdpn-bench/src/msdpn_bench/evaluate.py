@@ -26,7 +26,7 @@ from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
 from msdpn_bench.config import RunConfig
 from msdpn_bench.distributed import pick_device
 from msdpn_bench.metrics import DepthMetrics, MetricAccumulator, Mode
-from msdpn_bench.models import accepts_sparse, create, model_inputs
+from msdpn_bench.models import accepts_sparse, clamp_depth, create, model_inputs
 
 
 @dataclass(frozen=True)
@@ -92,8 +92,17 @@ def run_config(ckpt: Checkpoint) -> RunConfig:
 
 
 @torch.inference_mode()
+def depth_range_of(ckpt: Checkpoint, fallback: tuple[float, float] | None = None) -> tuple[float, float] | None:
+    """The valid depth range (metres) of the dataset ``ckpt`` was trained on, which inference
+    clamps predictions to (:func:`~msdpn_bench.models.clamp_depth`); ``fallback`` for a
+    checkpoint of an earlier release, which does not record it."""
+    saved = ckpt.meta.get("depth_range")
+    return (float(saved[0]), float(saved[1])) if saved else fallback
+
+
 def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, units: str,
-                   batch_size: int = 8, device: torch.device | str = "cpu", num_workers: int = 0,
+                   depth_range: tuple[float, float] | None = None, batch_size: int = 8,
+                   device: torch.device | str = "cpu", num_workers: int = 0,
                    progress: bool = False) -> MetricAccumulator:
     """Run ``model`` over a view and accumulate the metrics (per image and sequence).
 
@@ -102,6 +111,7 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
         dataset: a :class:`~msdpn_data.views.DepthView` (or a subset of one).
         input_method: the model's input method.
         units: the RMSE unit, the store's ``depth_units``.
+        depth_range: predictions are clamped to it (:func:`~msdpn_bench.models.clamp_depth`).
     """
     device = torch.device(device)
     model.to(device).eval()
@@ -113,8 +123,8 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
     sparse = accepts_sparse(model)
     for batch in tqdm(loader, desc="evaluate", unit="batch", leave=False, disable=not progress):
         args, kwargs, targets = model_inputs(batch, input_method, device, sparse=sparse)
-        pred = model(*args, **kwargs)
-        acc.update(pred.float(), targets["gt"], targets["mask"], sequences=list(batch["meta"]["sequence"]))
+        pred = clamp_depth(model(*args, **kwargs).float(), depth_range)
+        acc.update(pred, targets["gt"], targets["mask"], sequences=list(batch["meta"]["sequence"]))
     return acc
 
 
@@ -139,6 +149,7 @@ def evaluate(checkpoint: str | Path, dataset: DatasetHandle | str | Path, *, spl
     model = model_from_checkpoint(ckpt, checkpoint)
     dev = pick_device(device)
     acc = evaluate_model(model, view, ckpt.input_method, units=data.depth_units,
+                         depth_range=depth_range_of(ckpt, data.depth_range),
                          batch_size=batch_size or cfg.eval.batch_size, device=dev, progress=progress)
     mode = mode or cfg.eval.mode
     return EvalResult(acc.result(mode), acc.by_sequence(mode), data.name, split,

@@ -4,7 +4,9 @@ The exported graph takes the tensors the model takes in evaluation, by position:
 ``rgb`` ``(B, 3, H, W)`` float32 in [0, 1]; ``depth`` ``(B, 1, H, W)`` float32 metres (the proj-d
 or ref-d image; absent for rgb models); and ``sparse`` ``(B, 1, H, W)`` metres (the projected
 hits) only when the model uses it and it differs from ``depth`` (e.g. cheng-cspn with ref-d).
-It returns ``prediction`` ``(B, 1, H, W)`` float32 metres. Batch, height and width are dynamic in
+It returns ``prediction`` ``(B, 1, H, W)`` float32 metres, clamped to the valid depth range of the
+training data as every msdpn-bench output is (:func:`~msdpn_bench.models.clamp_depth`; the range
+is in the metadata). Batch, height and width are dynamic in
 both formats. ONNX uses the TorchScript-based exporter (``dynamo=False``, no onnxscript needed)
 at opset :data:`OPSET`; both files carry a JSON description (model, input method, inputs, units)
 in ONNX ``metadata_props["msdpn"]`` or the TorchScript extra file ``msdpn.json``.
@@ -26,8 +28,8 @@ from msdpn_core.errors import MsdpnError
 from torch import nn
 
 from msdpn_bench.checkpoint import load_checkpoint
-from msdpn_bench.evaluate import model_from_checkpoint, run_config
-from msdpn_bench.models import accepts_sparse
+from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint, run_config
+from msdpn_bench.models import accepts_sparse, clamp_depth
 
 FORMATS = ("onnx", "torchscript")
 OPSET = 17
@@ -50,13 +52,16 @@ class Exported(nn.Module):
         sparse: ``"none"`` (do not pass ``sparse=``), ``"depth"`` (pass the depth input, as
             evaluation does for proj-d, where the two are the same image) or ``"input"`` (a
             third input).
+        depth_range: metres, what the output is clamped to (``None``: at 0 only).
     """
 
-    def __init__(self, model: nn.Module, input_method: str, sparse: str) -> None:
+    def __init__(self, model: nn.Module, input_method: str, sparse: str,
+                 depth_range: tuple[float, float] | None = None) -> None:
         super().__init__()
         self.model = model
         self.input_method = input_method
         self.sparse = sparse
+        self.depth_range = depth_range
         self.eval()
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
@@ -67,7 +72,7 @@ class Exported(nn.Module):
             extra["sparse"] = depth
         elif self.sparse == "input":
             extra["sparse"] = inputs[-1]
-        return self.model(rgb, depth, **extra)
+        return clamp_depth(self.model(rgb, depth, **extra), self.depth_range)
 
 
 @dataclass(frozen=True)
@@ -129,10 +134,12 @@ def prepare(checkpoint: str | Path) -> tuple[Exported, tuple[str, ...], dict[str
     size = cfg.size
     mode = _sparse_mode(model, method, size)
     names = ("rgb",) + (() if method == "rgb" else ("depth",)) + (("sparse",) if mode == "input" else ())
+    depth_range = depth_range_of(ckpt)
     meta = {"model": ckpt.model, "model_args": ckpt.meta.get("model_args", {}), "input_method": method,
             "inputs": list(names), "output": "prediction", "units": "metres", "rgb_range": [0, 1],
+            "depth_range": list(depth_range) if depth_range else None,
             "trained_size": list(size), "checkpoint": str(checkpoint), "epoch": ckpt.meta.get("epoch")}
-    return Exported(model, method, mode), names, meta, size
+    return Exported(model, method, mode, depth_range), names, meta, size
 
 
 def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:

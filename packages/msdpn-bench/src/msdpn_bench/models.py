@@ -74,28 +74,30 @@ def build_model(cfg: RunConfig) -> nn.Module:
     return create(cfg.model, cfg.input_method, cfg.builder_args)
 
 
-def load_backbone_weights(model: nn.Module, weights: str | Path | dict[str, str]) -> None:
-    """Fill the model's ResNet encoder(s) from local torchvision ImageNet checkpoints.
+def load_backbone_weights(model: nn.Module, weights: str | Path | dict[str, str]) -> bool:
+    """Fill the model's ResNet encoder(s) with torchvision ImageNet weights
+    (:func:`msdpn_models.pretrained.load_imagenet_encoders`).
 
     Args:
-        weights: one checkpoint for every encoder, or ``{arch: path}`` (e.g.
+        weights: ``"imagenet"`` (torchvision's checkpoints, through torch's hub cache), one local
+            checkpoint for every encoder, or ``{arch: "imagenet" | path}`` (e.g.
             ``{"resnet18": ..., "resnet50": ...}``) so one config serves models of either depth.
-    """
-    from msdpn_models.blocks.resnet import ResNetEncoder, load_imagenet_weights
 
-    encoders = [m for m in model.modules() if isinstance(m, ResNetEncoder)]
-    if not encoders:
-        raise BenchModelError("weights: this model has no ResNet encoder to load ImageNet weights into")
-    for encoder in encoders:
-        path = weights.get(encoder.arch) if isinstance(weights, dict) else weights
-        if path is None:
-            raise BenchModelError(f"weights: no checkpoint for {encoder.arch} (given: {', '.join(weights)})")
-        if not Path(path).is_file():
-            raise BenchModelError(f"{path}: no such ImageNet checkpoint file")
-        try:
-            load_imagenet_weights(encoder, path)
-        except (ValueError, RuntimeError, OSError) as exc:
-            raise BenchModelError(one_line(exc)) from None
+    Returns:
+        False when ``weights`` is ``"imagenet"`` (the paper preset's default) and the model has
+        no ResNet encoder: a plugin's network keeps its own initialisation. A checkpoint given
+        for such a model is refused.
+    """
+    from msdpn_models.blocks.resnet import ResNetEncoder
+    from msdpn_models.pretrained import PretrainedWeightsError, load_imagenet_encoders
+
+    if weights == "imagenet" and not any(isinstance(m, ResNetEncoder) for m in model.modules()):
+        return False
+    try:
+        load_imagenet_encoders(model, weights)
+    except PretrainedWeightsError as exc:
+        raise BenchModelError(f"weights: {exc}") from None
+    return True
 
 
 def describe(name: str, args: dict[str, Any]) -> str:
@@ -105,14 +107,26 @@ def describe(name: str, args: dict[str, Any]) -> str:
     return name + " (" + ", ".join(f"{k}={v}" for k, v in sorted(args.items())) + ")"
 
 
+def _takes(model: nn.Module, name: str, *, open_ended: bool = False) -> bool:
+    """True when ``model``'s forward takes the keyword ``name`` (or, with ``open_ended``, any
+    keyword through ``**extra``). A built-in model's forward hands its extra keywords to its
+    ``_forward`` (:class:`~msdpn_models.architectures.base.DepthModel`), which names them."""
+    model = getattr(model, "module", model)  # DDP
+    for method in (model.forward, getattr(model, "_forward", None)):
+        try:
+            params = inspect.signature(method).parameters.values()
+        except (TypeError, ValueError):
+            continue
+        if any(p.name == name for p in params):
+            return True
+        if open_ended and any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+            return True
+    return False
+
+
 def accepts_sparse(model: nn.Module) -> bool:
     """True when ``model``'s forward takes ``sparse=`` (by name or through ``**extra``)."""
-    model = getattr(model, "module", model)  # DDP
-    try:
-        params = inspect.signature(model.forward).parameters.values()
-    except (TypeError, ValueError):
-        return False
-    return any(p.name == "sparse" or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+    return _takes(model, "sparse", open_ended=True)
 
 
 def model_inputs(batch: dict[str, Any], input_method: str, device: torch.device,
@@ -134,25 +148,48 @@ def model_inputs(batch: dict[str, Any], input_method: str, device: torch.device,
     return (rgb, depth), kwargs, targets
 
 
+def clamp_depth(pred: torch.Tensor, depth_range: tuple[float, float] | None) -> torch.Tensor:
+    """A prediction as msdpn-bench reports it at inference (``evaluate``, ``predict``, ``export``):
+    clamped to the valid depth range ``(low, high)`` metres of the dataset the model was trained
+    on, so that no depth is negative (ref-d plus a residual can be) or beyond what the sensor
+    measures; with no range known, clamped at 0. Training sees the raw output."""
+    if depth_range is None:
+        return pred.clamp_min(0.0)
+    low, high = depth_range
+    return pred.clamp(float(low), float(high))
+
+
 def make_loss(cfg: RunConfig) -> LossFn:
-    """The input method's loss, ``loss_for(input_method, kind=cfg.loss.kind)``, around a forward.
+    """The input method's loss, ``loss_for(input_method, kind=cfg.loss_kind)``, around a forward.
 
     ``"l1"`` is Eq. 4 (rgb, proj-d) or Eq. 5 against the ref-d input; ``"liao"`` adds the bin
     classification term and needs a model with a bin head (``return_logits``, ``bin_centres``).
+    With ``loss.stages="all"`` every stage's prediction of a multi-stage model (one whose forward
+    takes ``return_stages``) adds its own L1 term (Eq. 4 or 5); a one-stage model has only its
+    output to supervise.
     """
-    method, kind = cfg.input_method, cfg.loss.kind
+    method, kind = cfg.input_method, cfg.loss_kind
     try:
         criterion = loss_for(method, kind=kind)
+        stage_l1 = loss_for(method, kind="l1")
     except (ValueError, KeyError) as exc:
         raise BenchModelError(f"loss {kind!r}: {exc}") from None
+    every_stage = cfg.loss.stages == "all"
 
     def loss(net: nn.Module, args: tuple, kwargs: dict, targets: dict) -> torch.Tensor:
         reference = args[1] if method == "ref-d" else None
+        flags = {"return_stages": True} if every_stage and _takes(net, "return_stages") else {}
         if kind == "liao":
-            pred, logits = net(*args, return_logits=True, **kwargs)
+            out, logits = net(*args, return_logits=True, **flags, **kwargs)
             centres = getattr(net, "module", net).bin_centres
-            return criterion(pred.float(), targets["gt"], reference, logits=logits.float(), centres=centres)
-        pred = net(*args, **kwargs)
-        return criterion(pred.float(), targets["gt"], reference)
+            *earlier, pred = out if flags else [out]
+            total = criterion(pred.float(), targets["gt"], reference, logits=logits.float(), centres=centres)
+        else:
+            out = net(*args, **flags, **kwargs)
+            *earlier, pred = out if flags else [out]
+            total = criterion(pred.float(), targets["gt"], reference)
+        for stage in earlier:
+            total = total + stage_l1(stage.float(), targets["gt"], reference)
+        return total
 
     return loss

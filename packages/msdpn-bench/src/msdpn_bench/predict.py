@@ -36,8 +36,8 @@ from torch import nn
 
 from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
 from msdpn_bench.config import DataConfig, RunConfig
-from msdpn_bench.evaluate import model_from_checkpoint, run_config
-from msdpn_bench.models import accepts_sparse, card, create, model_inputs
+from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint, run_config
+from msdpn_bench.models import accepts_sparse, card, clamp_depth, create, model_inputs
 from msdpn_bench.profile import default_input_method
 from msdpn_bench.report.plots import scan_overlay, side_by_side, write_rgb_png
 
@@ -59,11 +59,14 @@ class Predictor:
         model: the network.
         config: size, crop and seed of the view (the checkpoint's, or built for ``--weights``).
         source: the checkpoint or weights file.
+        depth_range: metres, what predictions are clamped to (the training dataset's; ``None``:
+            unknown, clamped at 0 only; :func:`~msdpn_bench.models.clamp_depth`).
     """
 
     model: nn.Module
     config: RunConfig
     source: str
+    depth_range: tuple[float, float] | None = None
 
     @property
     def input_method(self) -> str:
@@ -85,7 +88,7 @@ def predictor_from_checkpoint(path: str | Path, size: tuple[int, int] | None = N
     cfg = run_config(ckpt)
     if size is not None:
         cfg = cfg.replace(data=dataclasses.replace(cfg.data, size=tuple(size)))
-    return Predictor(model_from_checkpoint(ckpt, path).eval(), cfg, str(path))
+    return Predictor(model_from_checkpoint(ckpt, path).eval(), cfg, str(path), depth_range_of(ckpt))
 
 
 def predictor_from_weights(name: str, weights: str | Path, input_method: str | None,
@@ -186,7 +189,7 @@ def predict_sample(predictor: Predictor, sample: Sample) -> np.ndarray:
     batch = {k: v[None] for k, v in sample.sample.items() if isinstance(v, torch.Tensor)}
     args, kwargs, _ = model_inputs(batch, predictor.input_method, torch.device("cpu"),
                                    sparse=accepts_sparse(predictor.model))
-    return predictor.model(*args, **kwargs)[0, 0].float().numpy()
+    return clamp_depth(predictor.model(*args, **kwargs).float(), predictor.depth_range)[0, 0].numpy()
 
 
 def depth_to_png16(depth: np.ndarray) -> np.ndarray:

@@ -154,8 +154,11 @@ class Trainer:
                                           self.ctx.rank, self.ctx.world_size)
         self.loader_generator = torch.Generator().manual_seed(self.seed + self.ctx.rank)
 
-        if cfg.weights:
-            load_backbone_weights(model, cfg.weights)
+        # ImageNet starts a new run only: a resumed or fine-tuned one overwrites the encoders
+        starting = init_from is None and not (resume and (self.out / LAST).is_file())
+        if cfg.weights and starting and not load_backbone_weights(model, cfg.weights) and self.ctx.is_main and echo:
+            tqdm.write(f"{cfg.model} has no ResNet encoder: it starts from its own initialisation, "
+                       "not from ImageNet", file=sys.stderr)
         if init_from is not None:
             ckpt = load_checkpoint(init_from)
             ckpt.check_matches(init_from, cfg.model, cfg.input_method)
@@ -219,6 +222,7 @@ class Trainer:
             "complete": self.epoch >= self.cfg.optim.epochs,
             "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
             "rng": extra, "world_size": self.ctx.world_size, "torch": torch.__version__,
+            "depth_range": list(self.dataset.depth_range),  # what inference clamps predictions to
         }
         return save_checkpoint(self.out / LAST, model_state=self.model.state_dict(), meta=meta,
                                optimizer_state=self.optimizer.state_dict(), rng_tensors=tensors)

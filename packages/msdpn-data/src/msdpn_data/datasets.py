@@ -174,6 +174,15 @@ class DatasetHandle:
         return open_store(self.path)
 
     @cached_property
+    def split_sizes(self) -> dict[str, int]:
+        """Frames per split, e.g. ``{"test": 100, "train": 600}``."""
+        store = self.open()
+        try:
+            return {name: int((store.table.split == name).sum()) for name in store.split_names}
+        finally:
+            store.close()
+
+    @cached_property
     def identity(self) -> dict[str, Any]:
         """What makes the store's content unique: name, frames, splits and a hash of every
         frame's checksum, so a cache keyed on it survives a move but not a change of the data."""

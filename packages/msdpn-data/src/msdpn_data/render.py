@@ -134,6 +134,18 @@ def kitti_crop(height: int, width: int) -> tuple[int, int, int, int]:
     return round(top * sy), round(left * sx), max(1, round(h * sy)), max(1, round(w * sx))
 
 
+def centre_crop(height: int, width: int, size: tuple[int, int] | None) -> tuple[int, int, int, int] | None:
+    """The ``crop="centre"`` preset: the largest centred box of an ``height x width`` image with
+    the aspect ratio of the output ``size`` ``(H, W)``, so that resizing never squashes; ``None``
+    (no crop) without an output size. ``(top, left, height, width)``, pixels."""
+    if size is None:
+        return None
+    out_h, out_w = size
+    h, w = (height, round(height * out_w / out_h)) if width * out_h > height * out_w else (round(width * out_h / out_w), width)
+    h, w = min(h, height), min(w, width)
+    return (height - h) // 2, (width - w) // 2, h, w
+
+
 def check_render_options(where: Path | str, input_method: str, size: Any, dropout: Any, augment: Any,
                          seed: Any) -> tuple[int, int] | None:
     """Refuse render options no frame could use, naming ``where``; returns the checked size."""
@@ -191,7 +203,9 @@ class FrameRenderer:
         input_method: ``"rgb"``, ``"proj-d"`` or ``"ref-d"``; decides ``sample["depth"]``.
         size: output ``(H, W)`` pixels after the crop; ``None`` keeps the crop's (or image's).
         crop: ``(top, left, height, width)`` in image pixels, applied before resizing;
-            ``"kitti"`` for sparse-to-dense's KITTI crop (:func:`kitti_crop`); ``None``: none.
+            ``"kitti"`` for sparse-to-dense's KITTI crop (:func:`kitti_crop`); ``"centre"`` for
+            the largest centred box with the output's aspect ratio (:func:`centre_crop`);
+            ``None``: none.
         dropout: scan dropout, deterministic per frame.
         augment: training augmentation, or ``None`` (evaluation: samples never change).
         seed: augmentation seed; frame ``i`` in epoch ``e`` draws from ``(seed, e, i)``.
@@ -351,7 +365,7 @@ class FrameRenderer:
 
     def _rig_geometry(self, source: PinholeCamera, laser_to_camera: RigidTransform,
                       gravity: Sequence[float] | np.ndarray, crop: Any, where: Path | str, name: str) -> _Geometry:
-        box = _resolve_crop(crop, source, where, name)
+        box = _resolve_crop(crop, source, self.size, where, name)
         camera = source
         if box is not None:
             top, left, h, w = box
@@ -387,18 +401,21 @@ def _depth_tensor(depth: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32)[None])
 
 
-def _resolve_crop(crop: Any, camera: PinholeCamera, where: Path | str, name: str) -> tuple[int, int, int, int] | None:
+def _resolve_crop(crop: Any, camera: PinholeCamera, size: tuple[int, int] | None, where: Path | str,
+                  name: str) -> tuple[int, int, int, int] | None:
     """The crop box for one rig's images, checked against their size."""
     if crop is None:
         return None
     if isinstance(crop, str):
-        if crop != "kitti":
-            raise ViewError(f"{where}: unknown crop preset {crop!r}; use 'kitti' or (top, left, height, width)")
-        return kitti_crop(camera.height, camera.width)
+        if crop == "kitti":
+            return kitti_crop(camera.height, camera.width)
+        if crop == "centre":
+            return centre_crop(camera.height, camera.width, size)
+        raise ViewError(f"{where}: unknown crop preset {crop!r}; use 'kitti', 'centre' or (top, left, height, width)")
     try:
         top, left, h, w = (int(c) for c in crop)
     except (TypeError, ValueError):
-        raise ViewError(f"{where}: crop must be (top, left, height, width), 'kitti' or None, got {crop!r}") from None
+        raise ViewError(f"{where}: crop must be (top, left, height, width), 'kitti', 'centre' or None, got {crop!r}") from None
     if (top, left, h, w) != tuple(crop) or h <= 0 or w <= 0:
         raise ViewError(f"{where}: crop must be whole pixels with positive size, got {crop!r}")
     if top < 0 or left < 0 or top + h > camera.height or left + w > camera.width:

@@ -45,7 +45,8 @@ class DepthView(Dataset):
             size.
         crop: ``(top, left, height, width)`` in stored-image pixels, applied before resizing;
             ``"kitti"`` for sparse-to-dense's KITTI crop (:func:`kitti_crop`, use it with
-            ``size=(228, 912)`` or ``None``); ``None`` for the whole image.
+            ``size=(228, 912)`` or ``None``); ``"centre"`` for the largest centred box with the
+            output's aspect ratio; ``None`` for the whole image.
         dropout: scan dropout, deterministic per frame.
         augment: training augmentation, or ``None`` (evaluation: the samples never change).
         seed: augmentation seed; frame ``i`` in epoch ``e`` draws from ``(seed, e, i)``.

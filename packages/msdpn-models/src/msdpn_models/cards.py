@@ -7,6 +7,10 @@ from typing import Any
 
 from msdpn_core.inputs import INPUT_METHODS, InputMethod
 
+#: The training losses of :mod:`msdpn_models.losses`: ``"l1"`` is L_r (Eq. 4 or 5), ``"liao"``
+#: Liao et al.'s L_r + L_c.
+LOSS_KINDS: tuple[str, ...] = ("l1", "liao")
+
 
 @dataclass(frozen=True)
 class ModelCard:
@@ -22,6 +26,9 @@ class ModelCard:
         channels: input channels for each input method, e.g. ``{"rgb": 3, "proj-d": 4}``.
         paper_params: params the paper reports, if any.
         paper_macs: multiply-accumulates the paper reports (its "FLOPs"), if any, at 228x304.
+        loss: the loss the model's own paper trains it with (one of :data:`LOSS_KINDS`);
+            msdpn-bench trains it with that loss unless told otherwise.
+        recipe: what the model's paper says about training, and what msdpn-bench does with it.
         notes: choices made where the paper is silent.
     """
 
@@ -34,9 +41,13 @@ class ModelCard:
     channels: dict[str, int] = field(default_factory=lambda: {"rgb": 3, "proj-d": 4, "ref-d": 4})
     paper_params: float | None = None
     paper_macs: float | None = None
+    loss: str = "l1"
+    recipe: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         unknown = set(self.input_methods) - set(INPUT_METHODS)
         if unknown:
             raise ValueError(f"model card {self.name!r}: unknown input methods {sorted(unknown)}")
+        if self.loss not in LOSS_KINDS:
+            raise ValueError(f"model card {self.name!r}: loss {self.loss!r} is not one of {', '.join(LOSS_KINDS)}")

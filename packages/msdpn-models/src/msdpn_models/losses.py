@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from msdpn_core.inputs import INPUT_METHODS
 from torch import nn
 
-_KINDS = ("l1", "liao")
+from msdpn_models.cards import LOSS_KINDS
 
 
 def _same_shape(name: str, t: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:
@@ -152,8 +152,8 @@ def loss_for(input_method: str, kind: str = "l1", weight: float = 1.0) -> nn.Mod
     """
     if input_method not in INPUT_METHODS:
         raise ValueError(f"input_method must be one of {', '.join(INPUT_METHODS)}, got {input_method!r}")
-    if kind not in _KINDS:
-        raise ValueError(f"loss kind must be one of {list(_KINDS)}, got {kind!r}")
+    if kind not in LOSS_KINDS:
+        raise ValueError(f"loss kind must be one of {list(LOSS_KINDS)}, got {kind!r}")
     residual = input_method == "ref-d"
     if kind == "liao":
         return LiaoLoss(residual, weight)

@@ -6,29 +6,33 @@ from pathlib import Path
 
 import click
 
-from msdpn_bench.cli.options import default_out, echo_err, experiment_options, names, run_config
+from msdpn_bench.cli import options as opt
 
 
 @click.command("ablation")
-@experiment_options("results/<dataset>-<preset>")
+@opt.experiment_options("results/<dataset>-<preset>")
 @click.option("--table", type=click.Choice(["loss", "csfa"]), required=True,
               help="loss: Table I (loss x input method); csfa: Table II (stages x CSFA).")
-@click.option("--input-methods", multiple=True, callback=names,
+@click.option("--input-methods", multiple=True, callback=opt.names,
               help="Table I: proj-d,ref-d (default both); Table II: one (default ref-d).")
-@click.option("--rows", multiple=True, callback=names,
+@click.option("--rows", multiple=True, callback=opt.names,
               help="Only these rows, e.g. liao-ref-d or 1,2-conv (default all).")
 def command(dataset: str, table: str, preset: str, config_file: Path | None, overrides: tuple[str, ...],
             input_methods: list[str] | None, rows: list[str] | None, out: Path | None, cache: Path | None,
-            no_progress: bool, data_root: Path | None) -> None:
+            no_progress: bool, data_root: Path | None, dry_run: bool, as_json: bool) -> None:
     """Train (or reuse) and evaluate the msdpn variants of the paper's Table I or II."""
     from msdpn_data.datasets import open_dataset
 
-    from msdpn_bench.experiments.ablation import ablation, outputs, variants
+    from msdpn_bench.experiments import ablation as a
 
-    variants(table, input_methods, rows)  # bad rows fail before any data is prepared
-    cfg = run_config(preset, config_file, overrides)
-    out = out or default_out(dataset, preset)
-    result = ablation(cfg, open_dataset(dataset, data_root=data_root), table, out, input_methods=input_methods,
-                      rows=rows, cache=cache, progress=not no_progress, echo=echo_err)
-    click.echo(result.to_markdown(), nl=False)
-    echo_err(f"wrote {', '.join(str(out / name) for name in outputs(table))}")
+    a.variants(table, input_methods, rows)  # bad rows fail before any data is prepared
+    handle = open_dataset(dataset, data_root=data_root)
+    cfg = opt.run_config(preset, config_file, overrides, handle)
+    out = out or opt.default_out(dataset, preset)
+    if dry_run:
+        opt.echo_plan(a.dry_run(cfg, handle, table, out, input_methods=input_methods, rows=rows, cache=cache), as_json)
+        return
+    result = a.ablation(cfg, handle, table, out, input_methods=input_methods, rows=rows, cache=cache,
+                        progress=not no_progress, echo=opt.echo_err)
+    click.echo(result.to_json() if as_json else result.to_markdown(), nl=False)
+    opt.echo_err(f"wrote {', '.join(str(out / name) for name in a.outputs(table))}")

@@ -18,12 +18,26 @@ from msdpn_bench.cli.options import data_root_option, dataset_option
 @click.option("--batch-size", type=int, default=None, help="Evaluation batch size.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 @click.option("--device", default="auto", show_default=True)
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Draw RMSE and delta1 per sequence as a PNG (default on NCLT, whose sequences are its "
+                   "dates, like the paper's Fig. 6: <checkpoint folder>/<split>-per-date.png).")
 @data_root_option
 def command(dataset: str, checkpoint: Path, split: str | None, per_image: bool,
-            batch_size: int | None, as_json: bool, device: str, data_root: Path | None) -> None:
+            batch_size: int | None, as_json: bool, device: str, plot: Path | None, data_root: Path | None) -> None:
     """RMSE, REL and delta1-3 of a checkpoint, overall and per sequence; units stated."""
-    from msdpn_bench.evaluate import evaluate
+    from msdpn_data.datasets import open_dataset
 
-    result = evaluate(checkpoint, dataset, split=split, mode="images" if per_image else "pixels",
-                      batch_size=batch_size, data_root=data_root, device=device, progress=not as_json)
+    from msdpn_bench.evaluate import evaluate
+    from msdpn_bench.protocols import NCLT, protocol_for
+    from msdpn_bench.report.plots import plot_per_sequence
+
+    handle = open_dataset(dataset, data_root=data_root)
+    result = evaluate(checkpoint, handle, split=split, mode="images" if per_image else "pixels",
+                      batch_size=batch_size, device=device, progress=not as_json)
     click.echo(result.to_json() if as_json else result.to_text(), nl=False)
+    if plot is None and protocol_for(handle.name) is NCLT:
+        plot = checkpoint.parent / f"{result.split}-per-date.png"
+    if plot is not None:
+        plot_per_sequence({f"{result.model} {result.input_method}": result}, plot,
+                          title=f"{handle.name} [{result.split}], {result.overall.mode} mode")
+        click.echo(f"wrote {plot}", err=True)

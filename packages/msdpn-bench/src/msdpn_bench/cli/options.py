@@ -6,12 +6,16 @@ import json
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from msdpn_core.inputs import INPUT_METHODS
 
 from msdpn_bench.config import RunConfig, build_config, parse_override
+from msdpn_bench.protocols import protocol_for
+
+if TYPE_CHECKING:
+    from msdpn_data.datasets import DatasetHandle
 
 Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
 
@@ -80,20 +84,37 @@ def results_options(default_out: str) -> Decorator:
     return decorate
 
 
+def plan_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--dry-run`` (print the plan, train nothing) and ``--json``."""
+    f = click.option("--json", "as_json", is_flag=True, help="Print JSON (the plan with --dry-run, else the results).")(f)
+    return click.option("--dry-run", is_flag=True,
+                        help="Print the plan, one entry per run with its estimated time here; train nothing.")(f)
+
+
 def experiment_options(default_out: str) -> Decorator:
     """What every experiment command takes: ``--dataset``, the config options, the results
-    options (``default_out`` shown in ``--out``'s help) and ``--data-root``."""
+    options (``default_out`` shown in ``--out``'s help), ``--data-root``, ``--dry-run`` and
+    ``--json``."""
     def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
-        for option in (data_root_option, results_options(default_out), config_options, dataset_option):
+        for option in (plan_options, data_root_option, results_options(default_out), config_options, dataset_option):
             f = option(f)
         return f
     return decorate
 
 
-def run_config(preset: str, config_file: Path | None, overrides: tuple[str, ...], **flags: Any) -> RunConfig:
-    """The preset, the file, the ``--set`` overrides, then the command's own flags (those given)."""
+def echo_plan(entries: list[dict[str, Any]], as_json: bool) -> None:
+    """Print a ``--dry-run`` plan: ``{"runs": [...]}`` as JSON, or a table."""
+    from msdpn_bench.experiments.core import format_plan
+
+    click.echo(json.dumps({"runs": entries}, indent=2) if as_json else format_plan(entries))
+
+
+def run_config(preset: str, config_file: Path | None, overrides: tuple[str, ...], dataset: DatasetHandle,
+               **flags: Any) -> RunConfig:
+    """The preset, the dataset's protocol, the file, the ``--set`` overrides, then the command's
+    own flags (those given)."""
     extra = [f"{key}={json.dumps(value)}" for key, value in flags.items() if value is not None]
-    return build_config(preset, config_file, list(overrides) + extra)
+    return build_config(preset, config_file, list(overrides) + extra, protocol=protocol_for(dataset.name))
 
 
 def default_out(dataset: str, preset: str, suffix: str = "") -> Path:
@@ -106,7 +127,7 @@ def echo_err(line: str) -> None:
     click.echo(line, err=True)
 
 
-def open_dataset_timed(dataset: str, data_root: Path | None) -> tuple[Any, float]:
+def open_dataset_timed(dataset: str, data_root: Path | None) -> tuple[DatasetHandle, float]:
     """The dataset's handle and the seconds it took (generating synthetic data, if needed)."""
     from msdpn_data.datasets import open_dataset
 

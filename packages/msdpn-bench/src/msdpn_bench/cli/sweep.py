@@ -1,47 +1,61 @@
-"""``msdpn-bench sweep-dropout``: RMSE and delta1 against the share of the scan's beams kept."""
+"""``msdpn-bench sweep-dropout``: RMSE and delta1 as the 2D scan gets sparser (the paper's Fig. 5)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import click
 
-from msdpn_bench.cli.options import default_out, echo_err, experiment_options, names, run_config
+from msdpn_bench.cli import options as opt
 
 
 @click.command("sweep-dropout")
-@experiment_options("results/<dataset>-<preset>-dropout")
+@opt.experiment_options("results/<dataset>-<preset>-<mode>")
 @click.option("--model", default=None, help="Registered model (default: the preset's).")
+@click.option("--mode", type=click.Choice(["dropout", "resolution"]), default="dropout", show_default=True,
+              help="dropout: random beams dropped (--keep-ratios); resolution: decimation to a "
+                   "sensor's angular resolution (--resolutions).")
 @click.option("--keep-ratios", default="1.0,0.75,0.5,0.25,0.1", show_default=True,
-              help="Shares of the scan's beams kept, comma-separated.")
-@click.option("--input-methods", multiple=True, callback=names, help="Default: proj-d,ref-d.")
+              help="dropout mode: shares of the scan's beams kept, comma-separated.")
+@click.option("--resolutions", default="0.25,0.5,1.0", show_default=True,
+              help="resolution mode: degrees between beams (0.25: a Hokuyo UST-20LX; 1.0: an LDS-01).")
+@click.option("--retrain", is_flag=True,
+              help="Train one model per point on scans thinned the same way (default: one model "
+                   "per input method, trained on full scans, evaluated at every point).")
+@click.option("--input-methods", multiple=True, callback=opt.names, help="Default: proj-d,ref-d.")
 @click.option("--decimate-deg", type=float, default=None,
-              help="First keep every k-th beam, this many degrees apart (1.0: an LDS-01 from a UST-20LX).")
+              help="dropout mode: first keep every k-th beam, this many degrees apart.")
 @click.option("--device", default="auto", show_default=True, help="Where the runs are evaluated.")
 def command(dataset: str, preset: str, config_file: Path | None, overrides: tuple[str, ...],
-            model: str | None, keep_ratios: str, input_methods: list[str] | None,
-            decimate_deg: float | None, out: Path | None, cache: Path | None, device: str,
-            no_progress: bool, data_root: Path | None) -> None:
-    """RMSE and delta1 against the scan keep ratio, proj-d vs ref-d (the paper's Fig. 5)."""
+            out: Path | None, cache: Path | None, no_progress: bool, data_root: Path | None,
+            dry_run: bool, as_json: bool, model: str | None, mode: str, keep_ratios: str, resolutions: str,
+            retrain: bool, input_methods: list[str] | None, decimate_deg: float | None, device: str) -> None:
+    """RMSE and delta1 against the scan's density, proj-d vs ref-d, bridged and not (Fig. 5)."""
     from msdpn_core.inputs import LASER_INPUT_METHODS
     from msdpn_data.datasets import open_dataset
 
-    from msdpn_bench.experiments.sweep import (
-        OUTPUTS,
-        check_options,
-        parse_keep_ratios,
-        sweep_dropout,
-    )
+    from msdpn_bench.experiments import sweep as s
 
-    ratios = parse_keep_ratios(keep_ratios)
+    values = s.parse_keep_ratios(keep_ratios) if mode == "dropout" else s.parse_resolutions(resolutions)
     methods = input_methods or LASER_INPUT_METHODS
-    check_options(ratios, methods, decimate_deg)  # before any data is prepared
-    cfg = run_config(preset, config_file, overrides)
-    out = out or default_out(dataset, preset, "-dropout")
-    points = sweep_dropout(cfg, open_dataset(dataset, data_root=data_root), out, keep_ratios=ratios,
-                           input_methods=methods, model=model, decimate_deg=decimate_deg, cache=cache,
-                           device=device, progress=not no_progress, echo=echo_err)
-    click.echo(f"input_method,keep_ratio,rmse [{points[0].metrics.units}],delta1 [%]")
+    s.check_options(methods, decimate_deg)  # before any data is prepared
+    s.degradations(mode, values, decimate_deg)
+    handle = open_dataset(dataset, data_root=data_root)
+    cfg = opt.run_config(preset, config_file, overrides, handle)
+    out = out or opt.default_out(dataset, preset, f"-{mode}")
+    options = {"mode": mode, "values": values, "input_methods": methods, "model": model,
+               "decimate_deg": decimate_deg, "retrain": retrain, "cache": cache}
+    if dry_run:
+        opt.echo_plan(s.dry_run(cfg, handle, out, **options), as_json)
+        return
+    points = s.sweep_dropout(cfg, handle, out, **options, device=device, progress=not no_progress, echo=opt.echo_err)
+    if as_json:
+        click.echo(json.dumps({"points": [p.as_row() for p in points]}, indent=2))
+        return
+    x = "keep_ratio" if mode == "dropout" else "resolution_deg"
+    click.echo(f"curve,{x},rmse [{points[0].metrics.units}],delta1 [%]")
     for p in points:
-        click.echo(f"{p.input_method},{p.keep_ratio:g},{p.metrics.rmse:.4g},{p.metrics.delta1:.2f}")
-    echo_err(f"wrote {', '.join(str(out / name) for name in OUTPUTS)}")
+        value = p.keep_ratio if mode == "dropout" else p.decimate_deg
+        click.echo(f"{p.curve},{value:g},{p.metrics.rmse:.4g},{p.metrics.delta1:.2f}")
+    opt.echo_err(f"wrote {', '.join(str(out / name) for name in s.outputs(mode))}")

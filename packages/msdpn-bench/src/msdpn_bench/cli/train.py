@@ -25,28 +25,32 @@ from msdpn_bench.cli.options import (
 @click.option("--init-from", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Start from this checkpoint's weights (same model and input method).")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last checkpoint.")
-@click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="A local torchvision ImageNet ResNet checkpoint for the encoder(s).")
+@click.option("--weights", metavar="imagenet|PATH", default=None,
+              help="ImageNet weights for the ResNet encoder(s): 'imagenet' (torchvision's, through "
+                   "torch's hub cache) or a local torchvision checkpoint (default: the preset's; "
+                   "--set weights=null for none).")
 @click.option("--seed", type=int, default=None, help="Seed (default: the preset's, 0).")
 @click.option("--device", default=None, help="auto, cpu, cuda or cuda:N.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (epoch lines only).")
 @data_root_option
 def command(dataset: str, model: str | None, input_method: str | None, preset: str,
             config_file: Path | None, overrides: tuple[str, ...], out: Path | None,
-            init_from: Path | None, resume: bool, weights: Path | None, seed: int | None,
+            init_from: Path | None, resume: bool, weights: str | None, seed: int | None,
             device: str | None, no_progress: bool, data_root: Path | None) -> None:
     """Train one model with one input method; writes checkpoints and a JSONL log into --out."""
+    from msdpn_data.datasets import open_dataset
+
     from msdpn_bench.config import ConfigError
     from msdpn_bench.train import LAST, train
 
-    cfg = run_config(preset, config_file, overrides, model=model, input_method=input_method,
-                     seed=seed, device=device, weights=str(weights) if weights else None)
+    handle = open_dataset(dataset, data_root=data_root)
+    cfg = run_config(preset, config_file, overrides, handle, model=model, input_method=input_method,
+                     seed=seed, device=device, weights=weights)
     if out is None:
         out = Path("runs") / Path(dataset).stem / f"{cfg.model}-{cfg.input_method}"
     if (out / LAST).is_file() and not resume:
         raise ConfigError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
     if resume and init_from is not None:
         raise ConfigError("--resume continues a run, --init-from starts a new one: pass only one")
-    result = train(cfg, dataset, out, resume=resume, init_from=init_from, data_root=data_root,
-                   progress=not no_progress)
+    result = train(cfg, handle, out, resume=resume, init_from=init_from, progress=not no_progress)
     click.echo(f"{result.epochs} epochs done, {result.samples_per_s:.1f} samples/s; checkpoint {result.checkpoint}")

@@ -164,6 +164,14 @@ def ablation(base: RunConfig, dataset: DatasetHandle, table: str, out: str | Pat
     return result
 
 
+def dry_run(base: RunConfig, dataset: DatasetHandle, table: str, out: str | Path, *,
+            input_methods: Sequence[str] | None = None, rows: Sequence[str] | None = None,
+            cache: str | Path | None = None) -> list[dict]:
+    """The plan of :func:`ablation`, one entry per row's run; nothing runs."""
+    exp = Experiment(dataset, out, cache=cache)
+    return [exp.plan_entry(exp.plan(v.config(base)), v.name) for v in variants(table, input_methods, rows)]
+
+
 def _row(variant: Variant, m: Measured) -> ResultRow:
     cfg = m.run.config
     info = {**variant.info(), "model_args": cfg.builder_args, "split": m.result.split,

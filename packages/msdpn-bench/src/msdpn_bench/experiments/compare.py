@@ -12,9 +12,15 @@ from pathlib import Path
 from msdpn_data.datasets import DatasetHandle
 
 from msdpn_bench.config import RunConfig
-from msdpn_bench.experiments.core import Echo, Experiment, Measured
+from msdpn_bench.experiments.core import Echo, Experiment, Measured, Run
 from msdpn_bench.models import describe
-from msdpn_bench.report.tables import ComparisonTable, ResultRow, table_files, write_table
+from msdpn_bench.report.tables import (
+    LOSS_LABELS,
+    ComparisonTable,
+    ResultRow,
+    table_files,
+    write_table,
+)
 
 STEM = "comparison"
 #: The files :func:`compare` writes into its output folder.
@@ -35,21 +41,48 @@ def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models:
         prepare_s: seconds spent preparing the dataset (generating synthetic data), for the log.
     """
     exp = Experiment(dataset, out, cache=cache, progress=progress, echo=echo)
-    runs = exp.plan_grid(base, models or base.compare.models, input_methods or base.compare.input_methods)
+    runs = plan(exp, base, models, input_methods)
     measured = exp.measure(runs, [f"{r.model} {r.input_method}" for r in runs])
     h, w = base.size
     split = measured[0].result.split if measured else base.data.eval_split
     caption = (f"{dataset.name} ({split} split), preset {base.preset}, input {h}x{w}; "
-               f"FLOPs = multiply-accumulates at {h}x{w}")
+               f"{losses_caption(measured)}; FLOPs = multiply-accumulates at {h}x{w}")
     table = ComparisonTable([_row(m) for m in measured], caption)
     write_table(table, exp.out, STEM)
     exp.write_log("runs.json", [m.log() for m in measured], prepare_s=round(prepare_s, 1))
     return table
 
 
+def plan(exp: Experiment, base: RunConfig, models: Sequence[str] | None = None,
+         input_methods: Sequence[str] | None = None) -> list[Run]:
+    """The table's runs: every model x input method (default: the configuration's lists)."""
+    return exp.plan_grid(base, models or base.compare.models, input_methods or base.compare.input_methods)
+
+
+def dry_run(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models: Sequence[str] | None = None,
+            input_methods: Sequence[str] | None = None, cache: str | Path | None = None) -> list[dict]:
+    """The plan of :func:`compare`, one entry per run (:meth:`Experiment.plan_entry`); nothing runs."""
+    exp = Experiment(dataset, out, cache=cache)
+    return [exp.plan_entry(r, f"{r.model} {r.input_method}") for r in plan(exp, base, models, input_methods)]
+
+
+def losses_caption(measured: Sequence[Measured]) -> str:
+    """Which loss each model trained with, e.g. ``"loss: L_r + L_c for liao, L_r for the others"``."""
+    kinds: dict[str, list[str]] = {}
+    for m in measured:
+        models = kinds.setdefault(m.run.config.loss_kind, [])
+        if m.run.model not in models:
+            models.append(m.run.model)
+    if len(kinds) == 1:
+        return f"loss: {LOSS_LABELS[next(iter(kinds))]}"
+    common = max(kinds, key=lambda k: len(kinds[k]))
+    parts = [f"{LOSS_LABELS[k]} for {', '.join(names)}" for k, names in kinds.items() if k != common]
+    return f"loss: {', '.join(parts)}, {LOSS_LABELS[common]} for the others"
+
+
 def _row(m: Measured) -> ResultRow:
     cfg = m.run.config
     return ResultRow(m.run.input_method, describe(m.run.model, cfg.builder_args), m.profile.backbone,
                      m.profile.params, m.profile.macs, cfg.size, m.result.overall,
-                     {"split": m.result.split, "folder": str(m.run.folder), **m.timing})
+                     {"split": m.result.split, "loss": cfg.loss_kind, "folder": str(m.run.folder), **m.timing})
 

@@ -81,7 +81,7 @@ class Experiment:
 
     Args:
         dataset: the resolved dataset every run trains and is evaluated on.
-        out: the folder for the experiment's files (created).
+        out: the folder for the experiment's files (created when the first is written).
         cache: where runs live (default ``<out>/runs``); share it between experiments to reuse.
         progress: progress bars while training and evaluating.
         echo: where the one-line progress reports go.
@@ -93,7 +93,6 @@ class Experiment:
                  progress: bool = True, echo: Echo = print, device: str = "auto") -> None:
         self.dataset = dataset
         self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
         self.cache = Path(cache) if cache is not None else self.out / "runs"
         self.progress, self.echo, self.device = progress, echo, device
         self._started, self._cpu_started = time.perf_counter(), time.process_time()
@@ -121,6 +120,25 @@ class Experiment:
         """``run``'s checkpoint on its evaluation split (with another scan dropout, if given)."""
         return evaluate(run.checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress)
 
+    def plan_entry(self, run: Run, name: str, evaluations: int = 1) -> dict[str, Any]:
+        """What ``--dry-run`` shows of a run: the model, its arguments, input method, loss, epochs,
+        training frames, whether it is cached, and how long it would take here."""
+        from msdpn_bench.estimate import run_seconds
+
+        cfg = run.config
+        sizes = self.dataset.split_sizes
+        frames = sizes.get(cfg.data.train_split, 0)
+        if cfg.data.max_train_frames is not None:
+            frames = min(frames, cfg.data.max_train_frames)
+        cached = run.is_complete()
+        eval_frames = sizes.get(cfg.data.eval_split, 0)
+        seconds = run_seconds(cfg, 0 if cached else frames, eval_frames, evaluations)
+        return {"run": name, "model": run.model, "model_args": cfg.builder_args, "input_method": run.input_method,
+                "loss": cfg.loss_kind, "loss_stages": cfg.loss.stages, "epochs": cfg.optim.epochs,
+                "batch_size": cfg.optim.batch_size, "frames": frames, "size": list(cfg.size),
+                "weights": cfg.weights, "cached": cached, "estimated_s": round(seconds, 1),
+                "folder": str(run.folder)}
+
     def measure(self, runs: Sequence[Run], names: Sequence[str]) -> list[Measured]:
         """Train or reuse, evaluate and profile every run in turn, one line each to ``echo``.
 
@@ -143,13 +161,39 @@ class Experiment:
             self.echo(f"{what}: RMSE {m.rmse:.4g} {m.units}, REL {m.rel:.4f}, d1 {m.delta1:.2f}%")
         return measured
 
+    def path(self, name: str) -> Path:
+        """``<out>/<name>``, the output folder created if needed."""
+        self.out.mkdir(parents=True, exist_ok=True)
+        return self.out / name
+
     def write_log(self, name: str, runs: Sequence[dict[str, Any]], **extra: Any) -> Path:
         """``<out>/<name>``: the dataset, the runs (folders, timings, metrics) and the wall and
         CPU time since the experiment began."""
-        path = self.out / name
+        path = self.path(name)
         path.write_text(json.dumps(
             {"dataset": self.dataset.identity, "store": str(self.dataset.path), **extra,
              "wall_s": round(time.perf_counter() - self._started, 1),
              "cpu_s": round(time.process_time() - self._cpu_started, 1), "runs": list(runs)},
             indent=2, default=str) + "\n")
         return path
+
+
+def format_plan(entries: Sequence[dict[str, Any]]) -> str:
+    """A ``--dry-run`` plan as a Markdown table, with the total estimated time."""
+    lines = ["| run | model | input | loss | epochs | frames | cached | estimated |",
+             "|---|---|---|---|---:|---:|---|---:|"]
+    for e in entries:
+        args = ", ".join(f"{k}={v}" for k, v in sorted(e["model_args"].items()))
+        model = f"{e['model']} ({args})" if args else e["model"]
+        lines.append(f"| {e['run']} | {model} | {e['input_method']} | {e['loss']} | {e['epochs']} | "
+                     f"{e['frames']} | {'yes' if e['cached'] else 'no'} | {_duration(e['estimated_s'])} |")
+    total = sum(e["estimated_s"] for e in entries)
+    return "\n".join(lines) + f"\n\n{len(entries)} runs, about {_duration(total)} on this machine (an estimate)\n"
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"

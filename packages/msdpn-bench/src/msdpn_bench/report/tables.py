@@ -265,6 +265,7 @@ def table_files(stem: str) -> tuple[str, ...]:
 def write_table(table: ComparisonTable, folder: Path, stem: str) -> list[Path]:
     """Write ``table`` as ``<folder>/<stem>.{md,csv,tex,json}``; returns the paths."""
     texts = (table.to_markdown(), table.to_csv(), table.to_latex(), table.to_json())
+    folder.mkdir(parents=True, exist_ok=True)
     paths = [folder / name for name in table_files(stem)]
     for path, text in zip(paths, texts, strict=True):
         path.write_text(text)

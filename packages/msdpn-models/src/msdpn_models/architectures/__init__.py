@@ -41,6 +41,13 @@ _MSDPN_CARD = ModelCard(
         "decoder outputs are cropped (top-left) to the encoder feature's size",
         "head='bins' (Table I's L_r + L_c) replaces the last 64->1 head by Liao's bin head",
     ),
+    recipe=(
+        "trained with L_r alone (Eq. 4 or 5), the paper's choice (Table I)",
+        "the shared recipe is the paper's Sec. IV-B: Adam, lr 1e-4 decayed by 0.98 per epoch, "
+        "weight decay 1e-4, batch 20, 30 epochs",
+        "initialisation: the paper is silent; msdpn-bench starts every model of a comparison from "
+        "ImageNet encoders (docs/reproducing.md)",
+    ),
 )
 
 _MA_CARD = ModelCard(
@@ -52,6 +59,11 @@ _MA_CARD = ModelCard(
     paper_params=63.6e6,
     paper_macs=42.8e9,
     notes=("backbone='resnet18' halves a 512-channel bridge: 512->256, UpProj to 16 channels",),
+    recipe=(
+        "trained with L1 (its paper's best loss, the same as L_r)",
+        "its paper trains with SGD (lr 0.01, reduced to 20% every 5 epochs, weight decay 1e-4); "
+        "msdpn-bench keeps the comparison's shared recipe, so that the rows differ only in the model",
+    ),
 )
 
 _LIAO_CARD = ModelCard(
@@ -67,6 +79,12 @@ _LIAO_CARD = ModelCard(
         "ref-d: residual bins evenly spaced over [-10, 10] m; proj-d / rgb: depth bins log-spaced over [0.1, 80] m",
         "bilinear x2 upsampling; logits resized to the input size before the softmax",
     ),
+    loss="liao",
+    recipe=(
+        "trained with its paper's tightly coupled loss, L_r + L_c (regression plus bin "
+        "classification), the baseline at full strength; --set loss.kind=l1 trains it with L_r",
+        "optimiser, schedule, data and augmentation: the comparison's shared recipe",
+    ),
 )
 
 _CHENG_CARD = ModelCard(
@@ -80,6 +98,19 @@ _CHENG_CARD = ModelCard(
         "ref-d: the residual is added to ref-d before propagation",
         "cspn_norm='abs' (default): |affinities| first, as the released code (stable); 'signed': the paper's formula",
         "centre weight applied to the current depth, as in the paper (the released code uses the initial one)",
+        "backbone='resnet18' (default) matches the public KITTI network (cspn_unet), whose guided "
+        "decoder is sized for ResNet-18 channels: 23.61M params, 15.30G MACs at 228x304 "
+        "(45.81G at KITTI's 228x912)",
+        "backbone='resnet50' matches the public NYU network (guided decoder 2048-1024-512-256-64): "
+        "218.12M params, 130.82G MACs at 228x304, as counted here; the MSDPN paper's remark that "
+        "Cheng et al. use ResNet-50 most likely refers to it",
+        "msdpn-bench compare picks the variant per dataset protocol: resnet18 on KITTI (Table IV), "
+        "resnet50 on indoor data (msdpn_bench/protocols.py)",
+    ),
+    recipe=(
+        "trained with L1 on its output after propagation (its paper's loss)",
+        "optimiser, schedule, data and augmentation: the comparison's shared recipe; its paper's own "
+        "schedule is not applied, so that the rows differ only in the model",
     ),
 )
 

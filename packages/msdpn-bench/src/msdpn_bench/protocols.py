@@ -1,0 +1,77 @@
+"""How the paper runs its experiments on each kind of dataset.
+
+A store's ``dataset`` name selects a :class:`Protocol`; its settings sit between the preset and
+the user's config file and ``--set`` overrides (:func:`msdpn_bench.config.build_config`), so
+``--preset paper`` on a KITTI store trains and evaluates as the paper's Table IV does, with no
+``--set``. docs/reproducing.md gives every protocol's settings and the reasons for them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """One dataset family's way of running the paper's experiments.
+
+    Attributes:
+        name: ``"indoor"``, ``"kitti"`` or ``"nclt"``.
+        what: the datasets and the paper's tables and figures it stands for.
+        paper: ``--set`` items the ``paper`` preset takes on such a dataset.
+        quick: ``--set`` items the ``quick`` preset takes (the same geometry, smaller).
+        experiments: what ``msdpn-bench reproduce`` runs: ``"compare"`` (Table III or IV),
+            ``"loss"`` and ``"csfa"`` (Tables I and II), ``"dropout"`` (Fig. 5), ``"dates"`` (Fig. 6).
+    """
+
+    name: str
+    what: str
+    paper: tuple[str, ...] = ()
+    quick: tuple[str, ...] = ()
+    experiments: tuple[str, ...] = ("compare",)
+
+    def overrides(self, preset: str) -> tuple[str, ...]:
+        """The ``--set`` items of this protocol for ``preset``."""
+        return self.paper if preset == "paper" else self.quick
+
+
+#: Indoor data (KAIST RGBD-scan, synthetic, a robot's own bags): Tables I-III and Fig. 5 at
+#: 228x304. Cheng et al.'s indoor network is their ResNet-50 NYU one (its card says why).
+INDOOR = Protocol(
+    "indoor", "KAIST RGBD-scan and other indoor data: Tables I, II, III and Fig. 5",
+    paper=("model_args.cheng-cspn.backbone=resnet50",),
+    experiments=("compare", "loss", "csfa", "dropout"),
+)
+
+#: KITTI (Table IV): sparse-to-dense's crop of the lower 228x912 pixels, RGB and RGB + scan
+#: rows, Cheng et al.'s KITTI network (ResNet-18). The quick preset keeps the crop at 1/4 size.
+KITTI = Protocol(
+    "kitti", "KITTI odometry or raw, 2D scans sliced from the Velodyne: Table IV",
+    paper=("data.crop=kitti", "data.size=[228, 912]", "compare.models=[liao, ma-karaman, cheng-cspn, msdpn]",
+           "compare.input_methods=[rgb, proj-d]", "model_args.cheng-cspn.backbone=resnet18"),
+    quick=("data.crop=kitti", "data.size=[57, 228]"),
+)
+
+#: NCLT (Fig. 6): the upright Ladybug3 images are portrait, so the sample is 304x228 (H x W)
+#: from the largest centred 3:4 box, never a squash to landscape; MSDPN with proj-d and ref-d,
+#: evaluated per test date.
+NCLT = Protocol(
+    "nclt", "NCLT, proj-d against ref-d on unseen dates: Fig. 6",
+    paper=("data.crop=centre", "data.size=[304, 228]", "compare.models=[msdpn]",
+           "compare.input_methods=[proj-d, ref-d]"),
+    quick=("data.crop=centre", "data.size=[96, 72]", "compare.input_methods=[proj-d, ref-d]"),
+    experiments=("compare", "dates"),
+)
+
+PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (INDOOR, KITTI, NCLT)}
+
+
+def protocol_for(dataset: str) -> Protocol:
+    """The protocol of a store whose ``dataset`` attribute is ``dataset`` (``"kitti-odometry"``,
+    ``"kitti-raw"``, ``"nclt"``, ``"kaist"``, ``"synthetic"``, ...): indoor unless KITTI or NCLT."""
+    name = dataset.lower()
+    if name.startswith("kitti"):
+        return KITTI
+    if name.startswith("nclt"):
+        return NCLT
+    return INDOOR
