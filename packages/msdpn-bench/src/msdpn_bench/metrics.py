@@ -171,7 +171,7 @@ class MetricAccumulator:
         return metrics_from_sums(self.sums, self.units, mode)
 
     def by_sequence(self, mode: Mode = "pixels") -> dict[str, DepthMetrics]:
-        """Metrics per sequence (e.g. NCLT's test dates, the paper's Fig. 5), in name order."""
+        """Metrics per sequence (e.g. NCLT's test dates, the paper's Fig. 6), in name order."""
         sums = self.sums
         names = np.asarray(self._sequences)
         return {

@@ -8,7 +8,7 @@ camera of the rendered sample (written to ``prediction.json``). Files written (d
 
 - ``depth_mm.png``: uint16 millimetres, 0 = no value, clipped at 65535 (65.535 m);
 - ``depth_m.npy``: ``(H, W)`` float32 metres;
-- ``preview.png``: RGB | laser scan | prediction | ground truth (when known), like Fig. 6;
+- ``preview.png``: RGB | laser scan | prediction | ground truth (when known), like the paper's Figs. 8 and 9;
 - ``prediction.json``: model, input method, size, the sample camera's intrinsics, units.
 """
 
@@ -183,10 +183,15 @@ def sample_from_files(predictor: Predictor, image: str | Path, scan: str | Path,
 
 # ---- prediction and outputs ----------------------------------------------------------------
 
-@torch.inference_mode()
 def predict_sample(predictor: Predictor, sample: Sample) -> np.ndarray:
     """``(H, W)`` float32 metres: the model on one rendered frame (CPU)."""
-    batch = {k: v[None] for k, v in sample.sample.items() if isinstance(v, torch.Tensor)}
+    return predict_depth(predictor, sample.sample)
+
+
+@torch.inference_mode()
+def predict_depth(predictor: Predictor, sample: dict[str, Any]) -> np.ndarray:
+    """``(H, W)`` float32 metres, clamped: the model on one sample of a view or renderer (CPU)."""
+    batch = {k: v[None] for k, v in sample.items() if isinstance(v, torch.Tensor)}
     args, kwargs, _ = model_inputs(batch, predictor.input_method, torch.device("cpu"),
                                    sparse=accepts_sparse(predictor.model))
     return clamp_depth(predictor.model(*args, **kwargs).float(), predictor.depth_range)[0, 0].numpy()

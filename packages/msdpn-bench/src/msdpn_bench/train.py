@@ -216,7 +216,7 @@ class Trainer:
         tensors, extra = rng_state(self.loader_generator)
         meta = {
             "model": self.cfg.model, "model_args": self.cfg.builder_args,
-            "input_method": self.cfg.input_method, "preset": self.cfg.preset,
+            "input_method": self.cfg.input_method, "loss": self.cfg.loss_kind, "preset": self.cfg.preset,
             "config": self.cfg.to_dict(), "dataset": self.dataset.identity,
             "epoch": self.epoch, "step": self.step,
             "complete": self.epoch >= self.cfg.optim.epochs,

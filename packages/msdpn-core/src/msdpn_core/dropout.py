@@ -1,4 +1,4 @@
-"""Scan dropout (the paper's Fig. 4 study) and angular decimation (a coarser sensor).
+"""Scan dropout (the paper's Fig. 5 study) and angular decimation (a coarser sensor).
 
 Both are deterministic: dropout draws from ``numpy.random.default_rng(seed)`` only, so one
 ``(scan, keep_ratio, seed)`` always gives the same beams on every machine and numpy version that

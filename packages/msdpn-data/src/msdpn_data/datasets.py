@@ -18,6 +18,8 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -91,7 +93,8 @@ def synthetic_store_path(config: SynthConfig, cache: str | Path | None = None) -
 
 
 def resolve_dataset(name_or_path: str | Path, *, data_root: str | Path | None = None,
-                    progress: bool | None = None, workers: int = 1, **synth_overrides: object) -> Path:
+                    progress: bool | None = None, workers: int = 1,
+                    echo: Callable[[str], None] | None = None, **synth_overrides: object) -> Path:
     """The store path for a dataset name or path, generating a synthetic one if needed.
 
     Args:
@@ -99,6 +102,8 @@ def resolve_dataset(name_or_path: str | Path, *, data_root: str | Path | None = 
         data_root: folder of the converted real stores (see :func:`data_root_dir`).
         progress: progress bar while generating (``None``: only on a terminal).
         workers: rendering processes while generating.
+        echo: where a line goes before and after generating (say, stderr when no progress bar
+            shows: a first synthetic dataset takes minutes).
         **synth_overrides: :class:`SynthConfig` fields replacing the preset's (synthetic only),
             e.g. ``frames=100, seed=3``; they change the cache file name.
 
@@ -116,7 +121,13 @@ def resolve_dataset(name_or_path: str | Path, *, data_root: str | Path | None = 
         store = synthetic_store_path(config)
         if not _complete(store):
             store.parent.mkdir(parents=True, exist_ok=True)
-            write_synthetic(config, store, progress=progress, workers=workers)
+            total = config.frames + config.test_frames
+            if echo:
+                echo(f"{key}: generating {total} frames into {store} ({workers} process(es), minutes the first time)")
+            start = time.perf_counter()
+            summary = write_synthetic(config, store, progress=progress, workers=workers)
+            if echo:
+                echo(f"{key}: {summary['written']} frames generated in {time.perf_counter() - start:.0f} s")
         return store
     if synth_overrides:
         raise UnknownDatasetError(f"synthetic options ({', '.join(sorted(synth_overrides))}) "
@@ -199,15 +210,18 @@ class DatasetHandle:
 
 
 def open_dataset(dataset: str | Path | DatasetHandle, *, data_root: str | Path | None = None,
-                 workers: int | None = None, progress: bool | None = None) -> DatasetHandle:
+                 workers: int | None = None, progress: bool | None = None,
+                 echo: Callable[[str], None] | None = None) -> DatasetHandle:
     """Resolve a dataset name or store path (:func:`resolve_dataset`) into a handle; a handle is
     returned as it is.
 
     Args:
         workers: rendering processes if a synthetic dataset must be generated first (default:
             every core this process may use; the frames do not depend on it).
+        progress, echo: as :func:`resolve_dataset`'s.
     """
     if isinstance(dataset, DatasetHandle):
         return dataset
     workers = workers or max(1, len(os.sched_getaffinity(0)))
-    return DatasetHandle.of_store(resolve_dataset(dataset, data_root=data_root, workers=workers, progress=progress))
+    return DatasetHandle.of_store(resolve_dataset(dataset, data_root=data_root, workers=workers, progress=progress,
+                                                  echo=echo))

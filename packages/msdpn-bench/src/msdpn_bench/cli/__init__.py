@@ -20,6 +20,7 @@ from msdpn_bench.cli import (
     plugins,
     predict,
     profile,
+    reproduce,
     sweep,
     train,
 )
@@ -31,5 +32,5 @@ def main() -> None:
     """Profile, train, evaluate and compare depth models on msdpn stores."""
 
 
-for _module in (profile, train, evaluate, compare, ablation, sweep, predict, export, plugins):
+for _module in (profile, train, evaluate, compare, ablation, sweep, reproduce, predict, export, plugins):
     main.add_command(_module.command)

@@ -21,12 +21,11 @@ def command(dataset: str, table: str, preset: str, config_file: Path | None, ove
             input_methods: list[str] | None, rows: list[str] | None, out: Path | None, cache: Path | None,
             no_progress: bool, data_root: Path | None, dry_run: bool, as_json: bool) -> None:
     """Train (or reuse) and evaluate the msdpn variants of the paper's Table I or II."""
-    from msdpn_data.datasets import open_dataset
 
     from msdpn_bench.experiments import ablation as a
 
     a.variants(table, input_methods, rows)  # bad rows fail before any data is prepared
-    handle = open_dataset(dataset, data_root=data_root)
+    handle = opt.dataset(dataset, data_root)
     cfg = opt.run_config(preset, config_file, overrides, handle)
     out = out or opt.default_out(dataset, preset)
     if dry_run:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import click
@@ -25,7 +26,9 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
     for method in input_methods or []:
         if method not in INPUT_METHODS:
             raise ConfigError(f"--input-methods: {method!r} is not one of {', '.join(INPUT_METHODS)}")
-    handle, prepare_s = opt.open_dataset_timed(dataset, data_root)
+    start = time.perf_counter()
+    handle = opt.dataset(dataset, data_root)
+    prepare_s = time.perf_counter() - start
     cfg = opt.run_config(preset, config_file, overrides, handle)
     out = out or opt.default_out(dataset, preset)
     if dry_run:

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import click
 
-from msdpn_bench.cli.options import data_root_option, dataset_option
+from msdpn_bench.cli import options as opt
 
 
 @click.command("evaluate")
-@dataset_option
+@opt.dataset_option
 @click.option("--checkpoint", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="A checkpoint written by msdpn-bench train.")
 @click.option("--split", default=None, help="Split to evaluate (default: the run's, test).")
@@ -21,17 +21,16 @@ from msdpn_bench.cli.options import data_root_option, dataset_option
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Draw RMSE and delta1 per sequence as a PNG (default on NCLT, whose sequences are its "
                    "dates, like the paper's Fig. 6: <checkpoint folder>/<split>-per-date.png).")
-@data_root_option
+@opt.data_root_option
 def command(dataset: str, checkpoint: Path, split: str | None, per_image: bool,
             batch_size: int | None, as_json: bool, device: str, plot: Path | None, data_root: Path | None) -> None:
     """RMSE, REL and delta1-3 of a checkpoint, overall and per sequence; units stated."""
-    from msdpn_data.datasets import open_dataset
 
     from msdpn_bench.evaluate import evaluate
     from msdpn_bench.protocols import NCLT, protocol_for
     from msdpn_bench.report.plots import plot_per_sequence
 
-    handle = open_dataset(dataset, data_root=data_root)
+    handle = opt.dataset(dataset, data_root)
     result = evaluate(checkpoint, handle, split=split, mode="images" if per_image else "pixels",
                       batch_size=batch_size, device=device, progress=not as_json)
     click.echo(result.to_json() if as_json else result.to_text(), nl=False)

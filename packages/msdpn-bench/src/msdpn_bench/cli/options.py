@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -127,10 +126,8 @@ def echo_err(line: str) -> None:
     click.echo(line, err=True)
 
 
-def open_dataset_timed(dataset: str, data_root: Path | None) -> tuple[DatasetHandle, float]:
-    """The dataset's handle and the seconds it took (generating synthetic data, if needed)."""
+def dataset(name: str, data_root: Path | None) -> DatasetHandle:
+    """The dataset's handle; generating a synthetic one first says so on stderr."""
     from msdpn_data.datasets import open_dataset
 
-    start = time.perf_counter()
-    handle = open_dataset(dataset, data_root=data_root)
-    return handle, time.perf_counter() - start
+    return open_dataset(name, data_root=data_root, echo=echo_err)

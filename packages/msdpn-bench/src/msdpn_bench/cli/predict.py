@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from msdpn_bench.cli.options import INPUT_METHOD, data_root_option, model_args, size
+from msdpn_bench.cli import options as opt
 
 
 @click.command("predict")
@@ -15,7 +15,7 @@ from msdpn_bench.cli.options import INPUT_METHOD, data_root_option, model_args, 
 @click.option("--model", default=None, help="A registered model, with --weights instead of --checkpoint.")
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Its state dict: .safetensors, or .pt/.pth (loaded with weights_only).")
-@click.option("--input-method", type=INPUT_METHOD, default=None,
+@click.option("--input-method", type=opt.INPUT_METHOD, default=None,
               help="With --model: rgb, proj-d or ref-d (default: the model's).")
 @click.option("--arg", "args", multiple=True, metavar="KEY=VALUE",
               help="With --model: a builder argument, e.g. stages=1 (repeatable).")
@@ -29,27 +29,26 @@ from msdpn_bench.cli.options import INPUT_METHOD, data_root_option, model_args, 
               help="Optional ground truth for --image: a 16-bit PNG of millimetres.")
 @click.option("--store", default=None, help="Instead of files: a store path or dataset name ...")
 @click.option("--frame", type=int, default=None, help="... and a frame index in it.")
-@click.option("--size", "render_size", default=None, callback=size,
+@click.option("--size", "render_size", default=None, callback=opt.size,
               help="Render at HxW (default: the checkpoint's training size; with --weights the image's).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("prediction"),
               show_default=True, help="Output folder.")
-@data_root_option
+@opt.data_root_option
 def command(checkpoint: Path | None, model: str | None, weights: Path | None, input_method: str | None,
             args: tuple[str, ...], image: Path | None, scan: Path | None, rig: Path | None,
             gt: Path | None, store: str | None, frame: int | None, render_size: tuple[int, int] | None,
             out: Path, data_root: Path | None) -> None:
     """Dense depth for one frame: 16-bit PNG (mm), .npy (m) and a side-by-side picture."""
-    from msdpn_data.datasets import open_dataset
 
     from msdpn_bench import predict as p
 
     p.check_weights_source(checkpoint, model, weights)
     p.check_frame_source(image, scan, rig, gt, store, frame)
-    dataset = open_dataset(store, data_root=data_root) if store is not None else None
+    dataset = opt.dataset(store, data_root) if store is not None else None
     if checkpoint is not None:
         predictor = p.predictor_from_checkpoint(checkpoint, render_size)
     else:
-        predictor = p.predictor_from_weights(model, weights, input_method, render_size, model_args(args),
+        predictor = p.predictor_from_weights(model, weights, input_method, render_size, opt.model_args(args),
                                              default_size=p.native_size(dataset, frame, rig))
     if dataset is not None:
         if predictor.depth_range is None:  # bare weights, or a checkpoint of an earlier release

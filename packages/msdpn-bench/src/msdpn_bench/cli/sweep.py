@@ -33,7 +33,6 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
             retrain: bool, input_methods: list[str] | None, decimate_deg: float | None, device: str) -> None:
     """RMSE and delta1 against the scan's density, proj-d vs ref-d, bridged and not (Fig. 5)."""
     from msdpn_core.inputs import LASER_INPUT_METHODS
-    from msdpn_data.datasets import open_dataset
 
     from msdpn_bench.experiments import sweep as s
 
@@ -41,7 +40,7 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
     methods = input_methods or LASER_INPUT_METHODS
     s.check_options(methods, decimate_deg)  # before any data is prepared
     s.degradations(mode, values, decimate_deg)
-    handle = open_dataset(dataset, data_root=data_root)
+    handle = opt.dataset(dataset, data_root)
     cfg = opt.run_config(preset, config_file, overrides, handle)
     out = out or opt.default_out(dataset, preset, f"-{mode}")
     options = {"mode": mode, "values": values, "input_methods": methods, "model": model,

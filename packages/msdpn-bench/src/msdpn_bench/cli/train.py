@@ -6,20 +6,14 @@ from pathlib import Path
 
 import click
 
-from msdpn_bench.cli.options import (
-    INPUT_METHOD,
-    config_options,
-    data_root_option,
-    dataset_option,
-    run_config,
-)
+from msdpn_bench.cli import options as opt
 
 
 @click.command("train")
-@dataset_option
+@opt.dataset_option
 @click.option("--model", default=None, help="Registered model name (default: the preset's, msdpn).")
-@click.option("--input-method", type=INPUT_METHOD, default=None, help="rgb, proj-d or ref-d (default: ref-d).")
-@config_options
+@click.option("--input-method", type=opt.INPUT_METHOD, default=None, help="rgb, proj-d or ref-d (default: ref-d).")
+@opt.config_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Run folder (default: runs/<dataset>/<model>-<input method>).")
 @click.option("--init-from", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -32,19 +26,18 @@ from msdpn_bench.cli.options import (
 @click.option("--seed", type=int, default=None, help="Seed (default: the preset's, 0).")
 @click.option("--device", default=None, help="auto, cpu, cuda or cuda:N.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (epoch lines only).")
-@data_root_option
+@opt.data_root_option
 def command(dataset: str, model: str | None, input_method: str | None, preset: str,
             config_file: Path | None, overrides: tuple[str, ...], out: Path | None,
             init_from: Path | None, resume: bool, weights: str | None, seed: int | None,
             device: str | None, no_progress: bool, data_root: Path | None) -> None:
     """Train one model with one input method; writes checkpoints and a JSONL log into --out."""
-    from msdpn_data.datasets import open_dataset
 
     from msdpn_bench.config import ConfigError
     from msdpn_bench.train import LAST, train
 
-    handle = open_dataset(dataset, data_root=data_root)
-    cfg = run_config(preset, config_file, overrides, handle, model=model, input_method=input_method,
+    handle = opt.dataset(dataset, data_root)
+    cfg = opt.run_config(preset, config_file, overrides, handle, model=model, input_method=input_method,
                      seed=seed, device=device, weights=weights)
     if out is None:
         out = Path("runs") / Path(dataset).stem / f"{cfg.model}-{cfg.input_method}"

@@ -1,7 +1,7 @@
-"""Table III: every model x input method on one dataset, with params and FLOPs.
+"""Table III (Table IV on KITTI): every model x input method on one dataset, with params and FLOPs.
 
-The table goes to ``<out>/comparison.{md,csv,tex,json}`` and the runs' timings to
-``<out>/runs.json``.
+The table goes to ``<out>/comparison.{md,csv,tex,json}``, a qualitative comparison like the
+paper's Figs. 8 and 9 to ``<out>/comparison.png`` and the runs' timings to ``<out>/runs.json``.
 """
 
 from __future__ import annotations
@@ -9,11 +9,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+from msdpn_data.colour import colourise_depth, depth_range
 from msdpn_data.datasets import DatasetHandle
 
+from msdpn_bench import data as bench_data
+from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.config import RunConfig
+from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint
 from msdpn_bench.experiments.core import Echo, Experiment, Measured, Run
 from msdpn_bench.models import describe
+from msdpn_bench.predict import Predictor, predict_depth
+from msdpn_bench.report.plots import comparison_grid, scan_overlay, write_rgb_png
 from msdpn_bench.report.tables import (
     LOSS_LABELS,
     ComparisonTable,
@@ -23,8 +30,10 @@ from msdpn_bench.report.tables import (
 )
 
 STEM = "comparison"
+#: The qualitative comparison, like the paper's Figs. 8 and 9.
+PICTURE = "comparison.png"
 #: The files :func:`compare` writes into its output folder.
-OUTPUTS = table_files(STEM)
+OUTPUTS = (*table_files(STEM), PICTURE)
 
 
 def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models: Sequence[str] | None = None,
@@ -49,6 +58,8 @@ def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models:
                f"{losses_caption(measured)}; FLOPs = multiply-accumulates at {h}x{w}")
     table = ComparisonTable([_row(m) for m in measured], caption)
     write_table(table, exp.out, STEM)
+    if measured:
+        write_rgb_png(exp.path(PICTURE), qualitative(dataset, measured))
     exp.write_log("runs.json", [m.log() for m in measured], prepare_s=round(prepare_s, 1))
     return table
 
@@ -66,6 +77,32 @@ def dry_run(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models:
     return [exp.plan_entry(r, f"{r.model} {r.input_method}") for r in plan(exp, base, models, input_methods)]
 
 
+def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: int = 3) -> np.ndarray:
+    """The paper's qualitative comparison (Figs. 8 and 9) for a few test frames, evenly spread
+    over the split: RGB with the scan over it, the ground truth and every row's prediction, on
+    one colour scale per frame (the ground truth's)."""
+    runs = [m.run for m in measured]
+    first = bench_data.view(runs[0].config, dataset, runs[0].config.data.eval_split, train=False)
+    picks = np.unique(np.linspace(0, len(first) - 1, min(frames, len(first))).round().astype(int))
+    predictions = []
+    for run in runs:
+        ckpt = load_checkpoint(run.checkpoint)
+        predictor = Predictor(model_from_checkpoint(ckpt, run.checkpoint).eval(), run.config, str(run.checkpoint),
+                              depth_range_of(ckpt, dataset.depth_range))
+        view = bench_data.view(run.config, dataset, run.config.data.eval_split, train=False)
+        predictions.append([predict_depth(predictor, view[int(i)]) for i in picks])
+    rows = []
+    for k, i in enumerate(picks):
+        sample = first[int(i)]
+        rgb = (sample["rgb"].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
+        gt = sample["gt"][0].numpy()
+        lo, hi = depth_range(gt, predictions[0][k])
+        rows.append([scan_overlay(rgb, sample["proj_d"][0].numpy(), lo, hi), colourise_depth(gt, lo, hi),
+                     *(colourise_depth(p[k], lo, hi) for p in predictions)])
+    titles = ["RGB + scan", "Ground truth", *(f"{r.model} {r.input_method}" for r in runs)]
+    return comparison_grid(rows, titles)
+
+
 def losses_caption(measured: Sequence[Measured]) -> str:
     """Which loss each model trained with, e.g. ``"loss: L_r + L_c for liao, L_r for the others"``."""
     kinds: dict[str, list[str]] = {}
@@ -75,7 +112,7 @@ def losses_caption(measured: Sequence[Measured]) -> str:
             models.append(m.run.model)
     if len(kinds) == 1:
         return f"loss: {LOSS_LABELS[next(iter(kinds))]}"
-    common = max(kinds, key=lambda k: len(kinds[k]))
+    common = "l1" if "l1" in kinds else max(kinds, key=lambda k: len(kinds[k]))  # L_r: the usual
     parts = [f"{LOSS_LABELS[k]} for {', '.join(names)}" for k, names in kinds.items() if k != common]
     return f"loss: {', '.join(parts)}, {LOSS_LABELS[common]} for the others"
 
@@ -84,5 +121,6 @@ def _row(m: Measured) -> ResultRow:
     cfg = m.run.config
     return ResultRow(m.run.input_method, describe(m.run.model, cfg.builder_args), m.profile.backbone,
                      m.profile.params, m.profile.macs, cfg.size, m.result.overall,
-                     {"split": m.result.split, "loss": cfg.loss_kind, "folder": str(m.run.folder), **m.timing})
+                     {"model": m.run.model, "split": m.result.split, "loss": cfg.loss_kind,
+                      "folder": str(m.run.folder), **m.timing})
 

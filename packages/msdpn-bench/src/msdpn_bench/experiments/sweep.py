@@ -240,7 +240,7 @@ def sweep_dropout(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, m
     check_options(input_methods, decimate_deg)
     points = degradations(mode, values, decimate_deg)
     for deg in {p.decimate_deg for p in points if p.decimate_deg is not None}:
-        _check_decimation(dataset, math.radians(deg), "--resolutions" if mode == "resolution" else "--decimate-deg")
+        check_decimation(dataset, math.radians(deg), "--resolutions" if mode == "resolution" else "--decimate-deg")
     exp = Experiment(dataset, out, cache=cache, progress=progress, echo=echo, device=device)
     evaluations = plan(exp, base, points, input_methods, model=model, retrain=retrain)
     runs = list({e.run.folder: e.run for e in evaluations}.values())
@@ -282,7 +282,7 @@ def _point_label(point: Degradation, mode: str) -> str:
     return f"keep {point.keep_ratio:g}"
 
 
-def _check_decimation(dataset: DatasetHandle, increment: float, option: str) -> None:
+def check_decimation(dataset: DatasetHandle, increment: float, option: str) -> None:
     """Refuse, before any training, a decimation finer than some sequence's laser."""
     store = dataset.open()
     try:

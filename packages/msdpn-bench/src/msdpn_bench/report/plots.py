@@ -143,6 +143,20 @@ def side_by_side(panels: Sequence[np.ndarray], titles: Sequence[str]) -> np.ndar
     return canvas
 
 
+def comparison_grid(rows: Sequence[Sequence[np.ndarray]], titles: Sequence[str], min_width: int = 160) -> np.ndarray:
+    """Rows of panels (one row per frame), each row titled as :func:`side_by_side` titles it,
+    :data:`GAP` white pixels apart; panels narrower than ``min_width`` are enlarged by a whole
+    factor (nearest neighbour, so that single-pixel laser hits stay single pixels)."""
+    if not rows:
+        raise MsdpnError("comparison_grid needs at least one row")
+    w = rows[0][0].shape[1]
+    factor = max(1, -(-min_width // w))
+    strips = [side_by_side([cv2.resize(p, None, fx=factor, fy=factor, interpolation=cv2.INTER_NEAREST)
+                            for p in row], titles) for row in rows]
+    gap = np.full((GAP, strips[0].shape[1], 3), 255, np.uint8)
+    return np.concatenate([part for strip in strips for part in (strip, gap)][:-1])
+
+
 def write_rgb_png(path: str | Path, rgb: np.ndarray) -> None:
     """Write ``(H, W, 3)`` uint8 RGB as a PNG."""
     if not cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
