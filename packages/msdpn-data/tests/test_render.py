@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 from msdpn_core.calibration import read_rig
-from msdpn_data.render import DropoutConfig, FrameRenderer, ViewError
+from msdpn_data.render import DropoutConfig, FrameRenderer, ViewError, centre_crop
 from msdpn_data.store import open_store
-from msdpn_data.testing.stores import make_store
+from msdpn_data.testing.stores import make_store, rig, wall_scan
 from msdpn_data.views import AugmentConfig, DepthView
 
 SETTINGS = {"size": (24, 32), "crop": (2, 4, 40, 56), "dropout": DropoutConfig(keep_ratio=0.6, seed=3),
@@ -57,7 +57,6 @@ def test_depth_in_millimetres_or_metres_renders_the_same(store: Path) -> None:
 
 def test_a_rig_file_is_enough(tmp_path: Path) -> None:
     from msdpn_core.calibration import LaserSpec, Rig, write_rig
-    from msdpn_data.testing.stores import rig, wall_scan
 
     camera, laser_to_camera = rig((48, 64))
     scan = wall_scan(3.0)
@@ -75,3 +74,15 @@ def test_a_rig_file_is_enough(tmp_path: Path) -> None:
         FrameRenderer(loaded.camera, loaded.laser_to_camera, crop=(0, 0, 49, 64), where=path)
     with pytest.raises(ViewError, match="rig.yaml: unknown input method 'lidar'"):
         FrameRenderer(loaded.camera, loaded.laser_to_camera, input_method="lidar", where=path)  # type: ignore[arg-type]
+
+
+def test_centre_crop_keeps_the_output_aspect() -> None:
+    # NCLT's upright 1232x1616 image to a 304x228 (H x W) sample: 10 pixels off each side
+    assert centre_crop(1616, 1232, (304, 228)) == (0, 10, 1616, 1212)
+    # a landscape image to a landscape sample of another aspect: rows off top and bottom
+    assert centre_crop(480, 640, (228, 912)) == (160, 0, 160, 640)
+    assert centre_crop(48, 64, None) is None
+    camera, laser_to_camera = rig((64, 48))
+    renderer = FrameRenderer(camera, laser_to_camera, crop="centre", size=(32, 24))
+    assert renderer.camera.size == (32, 24)
+    assert abs(renderer.camera.fx / renderer.camera.fy - camera.fx / camera.fy) < 1e-9  # no squash
