@@ -19,6 +19,7 @@ from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
+from msdpn_data.testing import compare as cm
 from msdpn_data.testing import resume as rc
 
 SCENE = fr.Scene(frames=5)
@@ -153,3 +154,8 @@ def test_sigkill_then_resume_equals_clean_run(tmp_path: Path) -> None:
     for key in a:
         for x, y in zip(a[key], b[key], strict=True):
             np.testing.assert_array_equal(x, y)
+
+
+def test_workers_write_the_same_store(tmp_path: Path) -> None:
+    src = write_source(tmp_path / "src")
+    cm.workers_agree(["convert", "kaist", str(src)], tmp_path / "k.zarr")

@@ -20,6 +20,7 @@ from msdpn_data.converters.nclt import (
     upright_rotation,
 )
 from msdpn_data.store import open_store
+from msdpn_data.testing import compare as cm
 from msdpn_data.testing import kitti_nclt as fx
 
 W, H = fx.NCLT_SIZE  # raw (unrotated) image: 202 x 154
@@ -271,3 +272,8 @@ def test_u2d_map_reader(tmp_path: Path) -> None:
     assert map_u.shape == (5, 7)
     np.testing.assert_array_equal(map_u, np.arange(7)[None, :] + fx.U2D_SHIFT[0] + np.zeros((5, 1)))
     np.testing.assert_array_equal(map_v, np.arange(5)[:, None] + fx.U2D_SHIFT[1] + np.zeros((1, 7)))
+
+
+def test_workers_write_the_same_store(tmp_path: Path) -> None:
+    src = fx.write_nclt(tmp_path / "src", DATES, scan_gap_frame=1)
+    cm.workers_agree(["convert", "nclt", str(src), "--dates", ",".join(DATES)], tmp_path / "n.h5")

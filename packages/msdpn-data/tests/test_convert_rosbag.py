@@ -20,6 +20,7 @@ from msdpn_data.cli import main
 from msdpn_data.converters.rosbag import tf_chain
 from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
+from msdpn_data.testing import compare as cm
 from msdpn_data.testing import resume as rc
 
 
@@ -313,3 +314,11 @@ def test_info_shows_where_the_scan_lands(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     line = next(ln for ln in result.output.splitlines() if ln.strip().startswith("at the stored size"))
     assert f"min v {v.min():.1f} ± 0.0 px" in line and f"{pixels:.1f} beams in the image per frame" in line
+
+
+def test_workers_write_the_same_store(tmp_path: Path) -> None:
+    bags = []
+    for k, fmt in enumerate(("ros1", "mcap")):
+        spec = fr.BagSpec(scene=fr.Scene(frames=4, drop_scans_near=(k,)), fmt=fmt)
+        bags.append(str(fr.write_bag(tmp_path / f"{k}-{fr.bag_name(fmt)}", spec)))
+    cm.workers_agree(["convert", "rosbag", *bags, "--preset", "kaist"], tmp_path / "r.h5")

@@ -12,6 +12,7 @@ from msdpn_data.datasets import (
     DatasetNotFoundError,
     UnknownDatasetError,
     known_datasets,
+    open_dataset,
     resolve_dataset,
     synthetic_config,
     synthetic_store_path,
@@ -24,6 +25,7 @@ from msdpn_data.synthetic.generate import (
     open_writer,
     plan_sequences,
 )
+from msdpn_data.testing.stores import make_store
 
 TINY = {"frames": 4, "test_frames": 2, "width": 40, "height": 30, "min_length": 2, "max_length": 3}
 
@@ -128,3 +130,12 @@ def test_known_datasets_cover_presets_and_real_ones() -> None:
     assert set(names) == set(SYNTHETIC_PRESETS) | set(REAL_DATASETS)
     assert "generated on first use" in names["synthetic"]
     assert "msdpn-data convert kaist" in names["kaist"]
+
+
+def test_identity_follows_the_frames_a_view_serves(tmp_path: Path) -> None:
+    plain = open_dataset(make_store(tmp_path / "a.h5", frames=4)).identity
+    again = open_dataset(make_store(tmp_path / "b.h5", frames=4)).identity
+    assert plain == again  # the content, not the path
+    # the same frames with every scan flagged (181 beams < 200): other frames for the views
+    flagged = open_dataset(make_store(tmp_path / "c.h5", frames=4, min_valid_beams=200)).identity
+    assert flagged["content"] == plain["content"] and flagged != plain

@@ -227,3 +227,31 @@ def test_the_writer_refuses_foreign_files_and_other_settings(tmp_path: Path) -> 
     with open_writer(path):
         pass
     assert len(open_store(path)) == 0
+
+
+@pytest.mark.parametrize("suffix", ["h5", "zarr"])
+def test_sequences_done_early_give_the_same_store(tmp_path: Path, suffix: str) -> None:
+    """``sequence_done`` writes a sequence into the store being assembled at once (a conversion
+    overlaps assembling with converting); the store is the one ``close`` alone writes."""
+    from msdpn_data.testing.compare import tree_bytes
+
+    camera, t = rig(SIZE)
+    stores = []
+    for early in (False, True):
+        path = tmp_path / str(early) / f"s.{suffix}"
+        path.parent.mkdir()
+        with open_writer(path, min_valid_beams=30) as w:
+            for name in ("b", "a"):
+                w.add_sequence(name, camera=camera, laser_to_camera=t, provenance={})
+            for name, split in (("b", "test"), ("a", "train")):  # "test" sorts first, comes first
+                for k, (key, rgb, depth, scan) in enumerate(frames(3, seed=ord(name))):
+                    w.add_frame(name, key=key, rgb=rgb, depth=depth, scan=scan, timestamp=k, split=split)
+                if early:
+                    w.sequence_done(name)
+                    with pytest.raises(StoreError, match=f"sequence {name} is done"):
+                        w.add_frame(name, key="late", rgb=rgb, depth=depth, scan=scan, timestamp=9, split=split)
+        stores.append(tree_bytes(path))
+    assert stores[0] == stores[1]
+    store = open_store(path)
+    assert list(store.sequences) == ["b", "a"] and list(store.table.split) == ["test"] * 3 + ["train"] * 3
+    assert store.table.flags.tolist() == [1, 0, 0] * 2  # 27 valid beams of 30, then 32 and 37

@@ -7,33 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from msdpn_data.store import StoreError, copy_store, open_store
-from msdpn_data.store.backends import open_reader
-from msdpn_data.store.schema import FRAME_ARRAYS, META_ARRAYS
+from msdpn_data.testing.compare import assert_same, content
 from msdpn_data.testing.stores import make_store
-
-
-def content(path: Path) -> dict[str, object]:
-    """Every attribute and array of a store, by node path, read through its backend."""
-    store = open_store(path)
-    h = open_reader(path, store.backend)
-    out: dict[str, object] = {"/": h.attrs("")}
-    for name in store.sequences:
-        g = f"sequences/{name}"
-        out[g] = h.attrs(g)
-        for a in FRAME_ARRAYS + META_ARRAYS:
-            out[f"{g}/{a}"] = h.read(f"{g}/{a}")
-    return out
-
-
-def assert_same(a: dict[str, object], b: dict[str, object]) -> None:
-    assert a.keys() == b.keys()
-    for k, x in a.items():
-        y = b[k]
-        if isinstance(x, np.ndarray):
-            assert isinstance(y, np.ndarray) and x.dtype == y.dtype and x.shape == y.shape, k
-            np.testing.assert_array_equal(x, y, err_msg=k)  # NaN equals NaN here
-        else:
-            assert x == y, k
 
 
 def test_hdf5_to_zarr_and_back_is_identical(tmp_path: Path) -> None:

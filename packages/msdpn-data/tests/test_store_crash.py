@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 from msdpn_data.store import StoreError, StoreIncompleteError, open_store
+from msdpn_data.testing.compare import tree_bytes
 
 # The test's own converter: two sequences, 14 frames each, every 5th frame skipped, batches of 4.
 # MSDPN_TEST_KILL="<point>:<n>" makes it SIGKILL itself at the n-th occurrence of <point>.
@@ -85,13 +86,6 @@ def run_writer(script: Path, out: Path, kill: str = "", options: str = OPTIONS,
     env = dict(os.environ, MSDPN_TEST_KILL=kill, MSDPN_TEST_DELAY=str(delay))
     return subprocess.run([sys.executable, str(script), str(out), options], env=env,
                           capture_output=True, text=True, timeout=120)
-
-
-def tree_bytes(path: Path) -> dict[str, bytes]:
-    """Every file's bytes, by relative path (a file store is one entry)."""
-    if path.is_file():
-        return {"": path.read_bytes()}
-    return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")

@@ -67,6 +67,7 @@ class DataConfig:
     augment: bool = True
     max_train_frames: int | None = None  # a fixed, seeded subset of the training split
     num_workers: int = 4
+    include_flagged: bool = later(False)  # keep the frames the store flags (too few valid beams)
 
     def __post_init__(self) -> None:
         if min(self.size) < 1:

@@ -25,5 +25,5 @@ def view(cfg: RunConfig, dataset: DatasetHandle, split: str, *, train: bool,
     return DepthView(
         dataset.path, split=split, input_method=cfg.input_method, size=cfg.size, crop=cfg.data.crop,
         dropout=dropout or dropout_config(cfg), augment=AugmentConfig() if (train and cfg.data.augment) else None,
-        seed=cfg.seed,
+        seed=cfg.seed, include_flagged=cfg.data.include_flagged,
     )

@@ -25,6 +25,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from msdpn_core.errors import MsdpnError
 
 from msdpn_data.store import Store, StoreError, open_store
@@ -196,15 +197,22 @@ class DatasetHandle:
     @cached_property
     def identity(self) -> dict[str, Any]:
         """What makes the store's content unique: name, frames, splits and a hash of every
-        frame's checksum, so a cache keyed on it survives a move but not a change of the data."""
+        frame's checksum, so a cache keyed on it survives a move but not a change of the data.
+        A store that flags frames (too few valid beams) adds its threshold and flags, which decide
+        the frames a view serves; an older store's identity is what it always was."""
         store = self.open()
         try:
             digest = hashlib.sha256()
             for name in sorted(store.sequences):
                 digest.update(name.encode())
                 digest.update(store.checksums(name).tobytes())
-            return {"dataset": store.attrs["dataset"], "frames": len(store),
-                    "splits": list(store.split_names), "content": digest.hexdigest()[:16]}
+            identity = {"dataset": store.attrs["dataset"], "frames": len(store),
+                        "splits": list(store.split_names), "content": digest.hexdigest()[:16]}
+            threshold = store.attrs.get("min_valid_beams")
+            if threshold is not None:
+                flags = hashlib.sha256(np.ascontiguousarray(store.table.flags).tobytes()).hexdigest()[:16]
+                identity |= {"min_valid_beams": int(threshold), "flags": flags}
+            return identity
         finally:
             store.close()
 

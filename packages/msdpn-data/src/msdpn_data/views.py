@@ -11,6 +11,7 @@ docs/concepts/views.md explains every option; :mod:`msdpn_data.render` how a fra
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,8 @@ class DepthView(Dataset):
         augment: training augmentation, or ``None`` (evaluation: the samples never change).
         seed: augmentation seed; frame ``i`` in epoch ``e`` draws from ``(seed, e, i)``.
         ref_max_gap: ``max_gap`` of :func:`msdpn_core.reference.reference_depth`, metres.
+        include_flagged: keep the frames the store flags (too few valid beams); by default they
+            are left out, with a warning that counts them.
 
     ``view[i]`` is a dict: ``rgb`` ``(3, H, W)`` float32 in ``[0, 1]``; ``depth`` ``(1, H, W)``
     float32 metres, the method's input (zeros for ``rgb``); ``proj_d`` ``(1, H, W)`` metres;
@@ -72,6 +75,7 @@ class DepthView(Dataset):
         augment: AugmentConfig | None = None,
         seed: int = 0,
         ref_max_gap: float = 0.3,
+        include_flagged: bool = False,
     ) -> None:
         opened = isinstance(path_or_store, (str, os.PathLike))
         where = Path(path_or_store) if opened else Path(getattr(path_or_store, "path", "<store>"))
@@ -87,7 +91,7 @@ class DepthView(Dataset):
         self.augment = augment
         self.seed = int(seed)
         self.ref_max_gap = float(ref_max_gap)
-        self._indices = _split_indices(store, split, self.path)
+        self._indices = _split_indices(store, split, self.path, include_flagged)
         used = np.unique(store.table.sequence_index[self._indices])
         names = list(store.sequences)
         self._renderers = {
@@ -205,13 +209,23 @@ def _meta(index: int, sequence: str, key: str, split: str, timestamp: float) -> 
 CONVENTIONAL_SPLITS = ("train", "val", "test")
 
 
-def _split_indices(store: Any, split: str, where: Path) -> np.ndarray:
-    """``(N,)`` int64 store indices of ``split``'s frames; ViewError if unknown or empty."""
+def _split_indices(store: Any, split: str, where: Path, include_flagged: bool = False) -> np.ndarray:
+    """``(N,)`` int64 store indices of ``split``'s frames, without the flagged ones unless
+    ``include_flagged`` (a warning counts those left out); ViewError if unknown or empty."""
     present = {name: int(np.count_nonzero(store.table.split == name)) for name in store.split_names}
     have = ", ".join(f"{k} ({v} frames)" for k, v in present.items() if v) or "no frames at all"
     if not isinstance(split, str) or (split not in present and split not in CONVENTIONAL_SPLITS):
         raise ViewError(f"{where}: unknown split {split!r}; the store has {have}")
     indices = store.indices(split=split)
+    flagged = store.table.flags[indices] != 0
+    if flagged.any() and not include_flagged:
+        indices = indices[~flagged]
+        threshold = store.attrs["min_valid_beams"]
+        warnings.warn(f"{where}: split {split!r}: left out {int(flagged.sum())} flagged frames (scans with "
+                      f"fewer than {threshold} valid beams); include_flagged=True keeps them", stacklevel=3)
+        if indices.size == 0:
+            raise ViewError(f"{where}: every frame of split {split!r} is flagged (scans with fewer than "
+                            f"{threshold} valid beams); include_flagged=True keeps them")
     if indices.size == 0:
         raise ViewError(f"{where}: split {split!r} is empty; the store has {have}")
     return indices.astype(np.int64)

@@ -1,4 +1,4 @@
-"""``msdpn-data``: convert datasets into the store, inspect and verify stores, synthesise data.
+"""``msdpn-data``: convert datasets into the store, inspect, verify and merge stores, synthesise data.
 
 One module per command, each defining ``command``; options that several commands share are in
 :mod:`msdpn_data.cli.options`; :mod:`msdpn_data.cli.group` turns user errors into one line.
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import click
 
-from msdpn_data.cli import convert, copy, info, overlay, synth, verify
+from msdpn_data.cli import convert, copy, info, merge, overlay, synth, verify
 from msdpn_data.cli.group import MsdpnGroup
 
 
@@ -19,5 +19,5 @@ def main() -> None:
     """Build and inspect msdpn stores: one chunked file of RGB, ground-truth depth and 2D scans."""
 
 
-for _module in (convert, verify, info, copy, synth, overlay):
+for _module in (convert, verify, info, copy, merge, synth, overlay):
     main.add_command(_module.command)

@@ -1,7 +1,8 @@
 """``msdpn-data convert DATASET SOURCE --out PATH [options]``: one subcommand per dataset.
 
 Each subcommand turns its options into the dataset converter's jobs
-(:mod:`msdpn_data.converters`); :func:`write_jobs` writes them and prints the summary.
+(:mod:`msdpn_data.converters`); :func:`write_jobs` writes them and prints the summary: per
+sequence the frames written and skipped and the scans' quality, and the frames flagged.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from typing import Any
 
 import click
 
-from msdpn_data.cli.options import item_list, split_option, store_options
+from msdpn_data.cli.options import conversion_options, item_list, split_option, store_options
 from msdpn_data.converters.base import SequenceJob, parse_groups, resume_command, run_conversion
 
 
@@ -22,18 +23,21 @@ def command() -> None:
 
 
 def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_frames: int,
-               progress: bool | None, dataset: str, depth_units: str,
-               depth_range: tuple[float, float], options: dict[str, Any],
+               progress: bool | None, workers: int, min_valid_beams: int, dataset: str,
+               depth_units: str, depth_range: tuple[float, float], options: dict[str, Any],
                jobs: Sequence[SequenceJob], notes: Sequence[str] = ()) -> None:
     """Write ``jobs`` into the store at ``out`` and print the summary."""
     from msdpn_data.store import StoreWriter
+    from msdpn_data.store.info import store_info
 
     with StoreWriter.open(
         out, dataset=dataset, depth_units=depth_units, depth_range=depth_range,
         command=resume_command(ctx), options=options, backend=backend, batch_frames=batch_frames,
+        min_valid_beams=min_valid_beams,
     ) as writer:
-        summary = run_conversion(writer, jobs, progress=progress)
+        summary = run_conversion(writer, jobs, progress=progress, workers=workers)
     summary.notes.extend(notes)
+    summary.store = store_info(out)
     click.echo(f"{out}: {dataset} store complete")
     click.echo(summary.format())
 
@@ -41,6 +45,7 @@ def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_fram
 @command.command("kitti")
 @click.argument("source", type=click.Path(path_type=Path))
 @store_options
+@conversion_options
 @click.option("--layout", type=click.Choice(["auto", "odometry", "raw"]), default="auto", show_default=True,
               help="Source layout; auto finds dataset/sequences (odometry) or DATE/calib_cam_to_cam.txt (raw).")
 @click.option("--sequences", default=None, metavar="LIST",
@@ -57,9 +62,9 @@ def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_fram
               help="Field of view (deg) of the simulated 2D scan, centred straight ahead.")
 @click.pass_context
 def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | None, batch_frames: int,
-                  progress: bool | None, layout: str, sequences: str | None, split: tuple[str, ...],
-                  slice_elevation: float, slice_height: float | None, scan_resolution: float,
-                  scan_fov: float) -> None:
+                  progress: bool | None, workers: int, min_valid_beams: int, layout: str,
+                  sequences: str | None, split: tuple[str, ...], slice_elevation: float,
+                  slice_height: float | None, scan_resolution: float, scan_fov: float) -> None:
     """KITTI odometry (dataset/sequences/NN) or raw (DATE/DATE_drive_NNNN_sync) into a store."""
     from msdpn_data.converters.kitti import DEPTH_RANGE, KittiOptions, kitti_jobs
     from msdpn_data.converters.velodyne import SliceConfig
@@ -72,6 +77,7 @@ def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | No
     )
     found, jobs = kitti_jobs(source, opts)
     write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
+               workers=workers, min_valid_beams=min_valid_beams,
                dataset=f"kitti-{found}", depth_units="m", depth_range=DEPTH_RANGE,
                options=opts.as_options(found), jobs=jobs)
 
@@ -79,6 +85,7 @@ def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | No
 @command.command("nclt")
 @click.argument("source", type=click.Path(path_type=Path))
 @store_options
+@conversion_options
 @click.option("--dates", default=None, metavar="LIST",
               help="Dates to convert, e.g. 2012-01-08,2012-01-15; default the paper's seven that are present.")
 @split_option
@@ -95,9 +102,9 @@ def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | No
               help="Frame of the velodyne_sync points (see docs/datasets/nclt.md).")
 @click.pass_context
 def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | None, batch_frames: int,
-                 progress: bool | None, dates: str | None, split: tuple[str, ...], calib_dir: Path | None,
-                 camera: int, laser: str, tolerance_ms: float, gt_tolerance_ms: float,
-                 velodyne_frame: str) -> None:
+                 progress: bool | None, workers: int, min_valid_beams: int, dates: str | None,
+                 split: tuple[str, ...], calib_dir: Path | None, camera: int, laser: str,
+                 tolerance_ms: float, gt_tolerance_ms: float, velodyne_frame: str) -> None:
     """NCLT (Ladybug3 + Hokuyo + velodyne_sync, by date) into a store."""
     from msdpn_data.converters.nclt import DEPTH_RANGE, NcltOptions, nclt_jobs
 
@@ -109,6 +116,7 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
     )
     jobs, notes = nclt_jobs(source, opts)
     write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
+               workers=workers, min_valid_beams=min_valid_beams,
                dataset="nclt", depth_units="m", depth_range=DEPTH_RANGE,
                options=opts.as_options(), jobs=jobs, notes=notes)
 
@@ -116,6 +124,7 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
 @command.command("rosbag")
 @click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
 @store_options
+@conversion_options
 @click.option("--preset", type=click.Choice(["realsense-hokuyo", "kaist"]), default=None,
               help="Topic names of a known rig (RealSense colour + aligned depth, Hokuyo /scan); flags override.")
 @click.option("--image-topic", default=None, help="Colour Image or CompressedImage topic.")
@@ -141,9 +150,10 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
 @click.option("--dataset", "dataset_name", default="rosbag", show_default=True, help="Dataset name in the store.")
 @click.pass_context
 def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backend: str | None, batch_frames: int,
-                   progress: bool | None, preset: str | None, image_topic: str | None, depth_topic: str | None,
-                   scan_topic: str | None, camera_info_topic: str | None, rig: Path | None,
-                   camera_frame: str | None, laser_frame: str | None, base_frame: str, tolerance_ms: float,
+                   progress: bool | None, workers: int, min_valid_beams: int, preset: str | None,
+                   image_topic: str | None, depth_topic: str | None, scan_topic: str | None,
+                   camera_info_topic: str | None, rig: Path | None, camera_frame: str | None,
+                   laser_frame: str | None, base_frame: str, tolerance_ms: float,
                    depth_tolerance_ms: float | None, clock: str, split: str, depth_min: float,
                    depth_max: float, dataset_name: str) -> None:
     """ROS 1 .bag files or ROS 2 bag folders (sqlite3, mcap) into a store: one sequence per bag."""
@@ -161,6 +171,7 @@ def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backen
     with ExitStack() as stack:
         jobs, notes = rosbag_jobs(list(bags), opts, stack)
         write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
+                   workers=workers, min_valid_beams=min_valid_beams,
                    dataset=dataset_name, depth_units="mm", depth_range=opts.depth_range,
                    options=opts.as_options(), jobs=jobs, notes=notes)
 
@@ -168,13 +179,15 @@ def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backen
 @command.command("kaist")
 @click.argument("source", type=click.Path(path_type=Path))
 @store_options
+@conversion_options
 @click.option("--scenes", default=None, metavar="LIST", help="Scenes to convert (comma separated); default all.")
 @split_option
 @click.option("--tolerance-ms", type=click.FloatRange(min=0.0), default=12.5, show_default=True,
               help="Largest image-to-scan time difference; frames without a scan that close are skipped.")
 @click.pass_context
 def kaist_command(ctx: click.Context, source: Path, out: Path, backend: str | None, batch_frames: int,
-                  progress: bool | None, scenes: str | None, split: tuple[str, ...], tolerance_ms: float) -> None:
+                  progress: bool | None, workers: int, min_valid_beams: int, scenes: str | None,
+                  split: tuple[str, ...], tolerance_ms: float) -> None:
     """KAIST RGBD-scan in msdpn's folder layout (docs/datasets/kaist.md) into a store."""
     from msdpn_data.converters.kaist import DEPTH_RANGE, KaistOptions, kaist_jobs
 
@@ -182,5 +195,6 @@ def kaist_command(ctx: click.Context, source: Path, out: Path, backend: str | No
                         split=parse_groups(split, "--split") or None, tolerance=tolerance_ms / 1e3)
     jobs, notes = kaist_jobs(source, opts)
     write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
+               workers=workers, min_valid_beams=min_valid_beams,
                dataset="kaist", depth_units="mm", depth_range=DEPTH_RANGE,
                options=opts.as_options(), jobs=jobs, notes=notes)

@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from msdpn_data.converters.base import expand_items
+from msdpn_data.converters.base import MIN_VALID_BEAMS, expand_items
 
 #: ``--progress/--no-progress``: a progress bar, by default only on a terminal.
 progress_option = click.option("--progress/--no-progress", default=None,
@@ -26,6 +26,21 @@ def store_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--batch-frames", type=click.IntRange(min=1), default=64, show_default=True,
                      help="Frames per committed batch: at most this much work is lost to a kill."),
         progress_option,
+    ]):
+        fn = option(fn)
+    return fn
+
+
+def conversion_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """The options of every ``convert`` subcommand: parallel sequences, and the scan threshold."""
+    for option in reversed([
+        click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+                     help="Convert this many sequences at a time, each in a process of its own "
+                          "(the store is the same for any number)."),
+        click.option("--min-valid-beams", type=click.IntRange(min=0), default=MIN_VALID_BEAMS,
+                     show_default=True,
+                     help="Flag frames whose scan has fewer valid beams: they are kept and reported, "
+                          "and training views leave them out (0 flags none)."),
     ]):
         fn = option(fn)
     return fn

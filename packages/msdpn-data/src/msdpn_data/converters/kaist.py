@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import fnmatch
 from collections.abc import Callable
-from dataclasses import dataclass
+from contextlib import ExitStack
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -232,5 +234,11 @@ def kaist_jobs(source: Path, options: KaistOptions) -> tuple[list[SequenceJob], 
             gravity=tuple(float(x) for x in rig.gravity),  # type: ignore[arg-type]
             provenance={"dataset": "kaist", "sources": [str(folder)], "rig": str(rig_path),
                         "scans": str(scan_file)},
+            reopen=partial(_reopen, source, options, name),
         ))
     return jobs, notes
+
+
+def _reopen(source: Path, options: KaistOptions, scene: str, _stack: ExitStack) -> SequenceJob:
+    """The job of ``scene`` alone, built again (in a conversion worker)."""
+    return kaist_jobs(source, replace(options, scenes=(scene,)))[0][0]

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import fnmatch
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from contextlib import ExitStack
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -282,4 +284,10 @@ def kitti_jobs(source: Path, options: KittiOptions) -> tuple[str, list[SequenceJ
         require_dir(root, "KITTI odometry sequences")
     else:
         layout, root = "raw", require_dir(source, "KITTI raw source")
-    return layout, (odometry_jobs(root, options) if layout == "odometry" else raw_jobs(root, options))
+    jobs = odometry_jobs(root, options) if layout == "odometry" else raw_jobs(root, options)
+    return layout, [replace(job, reopen=partial(_reopen, source, options, job.name)) for job in jobs]
+
+
+def _reopen(source: Path, options: KittiOptions, name: str, _stack: ExitStack) -> SequenceJob:
+    """The job of sequence (or drive) ``name`` alone, built again (in a conversion worker)."""
+    return kitti_jobs(source, replace(options, sequences=(name,)))[1][0]

@@ -10,7 +10,8 @@ from __future__ import annotations
 import functools
 import re
 from collections.abc import Callable
-from dataclasses import dataclass
+from contextlib import ExitStack
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -419,5 +420,11 @@ def nclt_jobs(source: Path, options: NcltOptions) -> tuple[list[SequenceJob], li
             provenance={"dataset": "nclt", "sources": [str(image_dir), str(vel_dir), str(hokuyo)],
                         "calibration": [str(k), str(x), str(u2d)], "image_rotation": geo.rotation,
                         "velodyne_frame": options.velodyne_frame, "laser": laser.file},
+            reopen=functools.partial(_reopen, source, options, date),
         ))
     return jobs, notes
+
+
+def _reopen(source: Path, options: NcltOptions, date: str, _stack: ExitStack) -> SequenceJob:
+    """The job of ``date`` alone, built again (in a conversion worker)."""
+    return nclt_jobs(source, replace(options, dates=(date,)))[0][0]

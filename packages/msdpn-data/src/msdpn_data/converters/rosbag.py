@@ -9,6 +9,7 @@ See docs/datasets/rosbag.md for every choice.
 from __future__ import annotations
 
 import contextlib
+import functools
 import sqlite3
 import struct
 from collections import deque
@@ -484,8 +485,14 @@ def bag_job(path: Path, opts: RosbagOptions, stack: ExitStack, name: str) -> tup
             "depth_topic": depth.topic if depth else None, "scan_topic": scan.topic,
             "camera_info_topic": opts.camera_info_topic, "clock": opts.clock, **geo.provenance}
     job = SequenceJob(name=name, split=opts.split, camera=geo.camera, laser_to_camera=geo.laser_to_camera,
-                      frames=frames, gravity=geo.gravity, provenance=prov)
+                      frames=frames, gravity=geo.gravity, provenance=prov,
+                      reopen=functools.partial(_reopen, path, opts, name))
     return job, notes
+
+
+def _reopen(path: Path, opts: RosbagOptions, name: str, stack: ExitStack) -> SequenceJob:
+    """The job of the bag at ``path`` alone, built again (in a conversion worker)."""
+    return bag_job(path, opts, stack, name)[0]
 
 
 def _loader(stream: BagStream, i: int, wanted: list[tuple[str, int]], camera: PinholeCamera,

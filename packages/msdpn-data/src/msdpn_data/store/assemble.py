@@ -1,16 +1,18 @@
-"""Write a whole store in one go, from blocks of frames: the last step of a conversion, and the
-body of ``copy_store``. The caller writes to a temporary path and renames it into place."""
+"""Write a whole store from blocks of frames, sequence by sequence: the last step of a conversion
+(which writes each sequence as soon as its frames are in, while others are still converted), and
+the body of ``copy_store`` and ``merge_stores``. The caller writes to a temporary path and renames
+it into place."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from msdpn_data.store import backends
+from msdpn_data.store import backends, schema
 from msdpn_data.store.errors import StoreError
 
 
@@ -19,8 +21,8 @@ class FrameBlock:
     """Consecutive frames of one sequence (``k`` frames).
 
     Attributes:
-        rgb: ``(k, H, W, 3)`` uint8.
-        depth: ``(k, H, W)`` uint16/uint32 millimetres, 0 = none.
+        rgb: ``(k, H, W, 3)`` uint8, or its encoded chunks.
+        depth: ``(k, H, W)`` uint16/uint32 millimetres, 0 = none, or its encoded chunks.
         ranges: ``(k, B_block)`` float32 metres, NaN past each frame's beam count.
         beams: ``(k,)`` int32 beam count of each scan.
         params: ``(k, 4)`` float64 ``[angle_min, angle_increment, range_min, range_max]``.
@@ -30,8 +32,8 @@ class FrameBlock:
         checksum: ``(k, 4)`` uint32 (see ``schema.frame_checksum``).
     """
 
-    rgb: np.ndarray
-    depth: np.ndarray
+    rgb: np.ndarray | backends.EncodedFrames
+    depth: np.ndarray | backends.EncodedFrames
     ranges: np.ndarray
     beams: np.ndarray
     params: np.ndarray
@@ -58,18 +60,66 @@ class SequencePlan:
 
 
 def write_store(path: Path, backend: str, root_attrs: dict[str, Any], plans: list[SequencePlan]) -> None:
-    """Write a complete store at ``path`` (which must not exist). ``root_attrs`` holds every root
-    attribute except ``complete``, which is set last."""
-    depth_dtype = root_attrs["depth_encoding"]["dtype"]
-    split_code = {s: i for i, s in enumerate(root_attrs["splits"])}
-    out = backends.create_writer(path, backend)
+    """Write a complete store at ``path`` (which must not exist) in one go (:class:`StoreAssembler`)."""
+    out = StoreAssembler(path, backend, depth_dtype=root_attrs["depth_encoding"]["dtype"],
+                         min_valid_beams=root_attrs.get(schema.MIN_VALID_BEAMS))
     try:
-        out.set_attrs("", {k: v for k, v in root_attrs.items() if k != "complete"} | {"complete": False})
         for plan in plans:
-            _write_sequence(out, plan, depth_dtype, split_code)
-        out.set_attrs("", {"complete": True})
+            out.add(plan)
+        out.finish(root_attrs)
     finally:
         out.close()
+
+
+class StoreAssembler:
+    """Writes a store at ``path`` (which must not exist): the sequences one by one, in order
+    (:meth:`add`), then what needs them all (:meth:`finish`): each sequence's ``split`` codes,
+    which index the sorted names of every split, and the root attributes, ``complete`` last.
+    The file's layout depends only on what it holds, not on when each sequence came.
+
+    Args:
+        depth_dtype: the store's depth encoding dtype.
+        min_valid_beams: each sequence gets its ``flags``, computed here from the scans (so a
+            copy or a merge computes the same flags); ``None`` (an older store, copied): none.
+    """
+
+    def __init__(self, path: Path, backend: str, *, depth_dtype: str, min_valid_beams: int | None) -> None:
+        self._out = backends.create_writer(path, backend)
+        self._depth_dtype = depth_dtype
+        self._min_valid_beams = min_valid_beams
+        self._splits: list[tuple[str, list[str]]] = []  # each sequence written: its frames' splits
+        self._closed = False
+
+    def add(self, plan: SequencePlan) -> None:
+        """Write the sequence ``plan`` describes, all but its ``split`` codes."""
+        splits: list[str] = []
+
+        def blocks() -> Iterator[FrameBlock]:
+            for block in plan.blocks():
+                splits.extend(block.split)
+                yield block
+
+        _write_sequence(self._out, replace(plan, blocks=blocks), self._depth_dtype, self._min_valid_beams)
+        self._splits.append((plan.name, splits))
+        # to disk now, while a conversion's workers still run: the fsync at the end (HDF5) or
+        # os.sync (zarr) then waits for the last sequence only, not for the whole store
+        self._out.sync()
+
+    def finish(self, root_attrs: dict[str, Any]) -> None:
+        """Write the split codes and ``root_attrs`` (all but ``complete``, set last), and close."""
+        code = {s: i for i, s in enumerate(root_attrs["splits"])}
+        for name, splits in self._splits:
+            codes = np.array([code[x] for x in splits], np.uint8)
+            self._out.create_array(f"sequences/{name}/split", codes.shape, "uint8", per_frame=False)[...] = codes
+        self._out.set_attrs("", {k: v for k, v in root_attrs.items() if k != "complete"} | {"complete": False})
+        self._out.set_attrs("", {"complete": True})
+        self.close()
+
+    def close(self) -> None:
+        """Close the file, finished or not (an unfinished one is left for the caller to delete)."""
+        if not self._closed:
+            self._closed = True
+            self._out.close()
 
 
 #: Frames per write. Fixed, so that the HDF5 file's layout (the order chunks are allocated in)
@@ -99,10 +149,16 @@ def _reblock(blocks: Iterator[FrameBlock], beams: int) -> Iterator[FrameBlock]:
 def _concat(blocks: list[FrameBlock]) -> FrameBlock:
     if len(blocks) == 1:
         return blocks[0]
-    arrays = {f: np.concatenate([getattr(b, f) for b in blocks])
+    arrays = {f: _join([getattr(b, f) for b in blocks])
               for f in ("rgb", "depth", "ranges", "beams", "params", "timestamp", "checksum")}
     return FrameBlock(**arrays, split=[x for b in blocks for x in b.split],
                       key=[x for b in blocks for x in b.key])
+
+
+def _join(parts: list[Any]) -> Any:
+    if isinstance(parts[0], backends.EncodedFrames):  # a plan gives one kind or the other
+        return backends.EncodedFrames([c for p in parts for c in p.chunks])
+    return np.concatenate(parts)
 
 
 def _split(block: FrameBlock, k: int) -> tuple[FrameBlock, list[FrameBlock]]:
@@ -116,7 +172,8 @@ def _split(block: FrameBlock, k: int) -> tuple[FrameBlock, list[FrameBlock]]:
 
 
 def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: str,
-                    split_code: dict[str, int]) -> None:
+                    min_valid_beams: int | None) -> None:
+    """Write one sequence but its split codes."""
     g = f"sequences/{plan.name}"
     n, h, w, b = plan.num_frames, plan.height, plan.width, max(1, plan.beams_max)
     out.set_attrs(g, plan.attrs | {"num_frames": n})
@@ -126,8 +183,8 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
     beams = np.zeros(n, np.int32)
     params = np.zeros((n, 4), np.float64)
     stamps = np.zeros(n, np.float64)
-    codes = np.zeros(n, np.uint8)
     checksum = np.zeros((n, 4), np.uint32)
+    valid = np.zeros(n, np.int64)
     keys: list[str] = []
     i = 0
     for block in _reblock(plan.blocks(), b):
@@ -139,7 +196,8 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
         depth[s] = block.depth
         ranges[s] = block.ranges
         beams[s], params[s], stamps[s], checksum[s] = block.beams, block.params, block.timestamp, block.checksum
-        codes[s] = [split_code[x] for x in block.split]
+        if min_valid_beams is not None:
+            valid[s] = schema.valid_beams(block.ranges, block.beams, block.params)
         keys.extend(block.key)
         i += k
     if i != n:
@@ -148,10 +206,12 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
     offsets = np.zeros(n + 1, np.int64)
     offsets[1:] = np.cumsum([len(e) for e in encoded])
     meta = {
-        "scan_beams": beams, "scan_params": params, "timestamp": stamps, "split": codes,
+        "scan_beams": beams, "scan_params": params, "timestamp": stamps,
         "key_offsets": offsets, "key_utf8": np.frombuffer(b"".join(encoded), np.uint8),
         "checksum": checksum,
     }
+    if min_valid_beams is not None:
+        meta[schema.FLAGS] = schema.frame_flags(valid, min_valid_beams)
     for name, value in meta.items():
         arr = out.create_array(f"{g}/{name}", value.shape, value.dtype.name, per_frame=False)
         arr[...] = value

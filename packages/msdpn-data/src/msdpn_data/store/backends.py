@@ -17,6 +17,8 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -48,12 +50,13 @@ def backend_for(path: Path, backend: str | None = None) -> str:
 
 
 class ArrayWriter(Protocol):
-    def __setitem__(self, key: slice, value: np.ndarray) -> None: ...
+    def __setitem__(self, key: slice, value: np.ndarray | EncodedFrames) -> None: ...
 
 
 class WriteHandle(Protocol):
     def set_attrs(self, group: str, attrs: dict[str, Any]) -> None: ...
     def create_array(self, name: str, shape: tuple[int, ...], dtype: str, *, per_frame: bool) -> ArrayWriter: ...
+    def sync(self) -> None: ...
     def close(self) -> None: ...
 
 
@@ -81,11 +84,37 @@ def compress_frame(frame: np.ndarray) -> bytes:
     smaller. Dense depth shrinks more shuffled, sparse depth (a projected LiDAR) unshuffled, and
     the smaller chunk also decodes faster; Blosc's header records the choice for any reader."""
     data = np.ascontiguousarray(frame)
-    shuffled = blosc.compress(data, _CNAME, _CLEVEL, _SHUFFLE)
+    shuffled = _compress(data, _SHUFFLE)
     if data.dtype.itemsize == 1:  # bytes have nothing to shuffle
         return shuffled
-    plain = blosc.compress(data, _CNAME, _CLEVEL, blosc.NOSHUFFLE)
+    plain = _compress(data, blosc.NOSHUFFLE)
     return plain if len(plain) < len(shuffled) else shuffled
+
+
+def _compress(data: np.ndarray, shuffle: int) -> bytes:
+    """Blosc/LZ4 in one thread: Blosc's threads lay a chunk's blocks out in the order they finish,
+    so the same frame could give other bytes (a KITTI depth frame did), and stores made by
+    different runs would differ."""
+    threads, blosc.use_threads = blosc.use_threads, False
+    try:
+        return blosc.compress(data, _CNAME, _CLEVEL, shuffle)
+    finally:
+        blosc.use_threads = threads
+
+
+@dataclass(frozen=True)
+class EncodedFrames:
+    """Frames already encoded as the store's chunks (:func:`compress_frame`), one ``bytes`` each:
+    written as they are. Assembling a store from its staged batches copies their chunks so,
+    instead of decoding and encoding every image again (most of the assembly's time)."""
+
+    chunks: list[bytes]
+
+    def __len__(self) -> int:
+        return len(self.chunks)
+
+    def __getitem__(self, part: slice) -> EncodedFrames:
+        return EncodedFrames(self.chunks[part])
 
 
 #: Blosc's header is 16 bytes and a chunk never exceeds its data by more; bit 0x02 of the flags
@@ -139,6 +168,12 @@ class Hdf5Writer:
         if not per_frame:
             return self.f.create_dataset(name, shape=shape, dtype=dtype, track_times=False)
         return create_frame_dataset(self.f, name, shape, dtype)
+
+    def sync(self) -> None:
+        """Make what is written so far durable (the writes' own cost is then spread out)."""
+        self.f.flush()
+        with open(self.path, "rb") as fh:
+            os.fsync(fh.fileno())
 
     def close(self) -> None:
         self.f.close()
@@ -220,6 +255,18 @@ class _Hdf5Frames:
         return decompress_frame(chunk, self.dtype, self.shape)
 
 
+def read_encoded(ds: h5py.Dataset) -> EncodedFrames | np.ndarray:
+    """The whole frame dataset as its Blosc chunks, or decoded (:func:`read_frames`) if any
+    chunk is not one (another filter, a skipped one)."""
+    if not _is_blosc(ds):
+        return ds[()]
+    zeros = (0,) * (ds.ndim - 1)
+    chunks = [ds.id.read_direct_chunk((i, *zeros)) for i in range(ds.shape[0])]
+    if any(mask for mask, _ in chunks):
+        return read_frames(ds)
+    return EncodedFrames([bytes(raw) for _, raw in chunks])
+
+
 def read_frames(ds: h5py.Dataset) -> np.ndarray:
     """The whole dataset, frame by frame."""
     if not _is_blosc(ds):
@@ -238,9 +285,18 @@ class _DirectChunks:
         self.ds = ds
         self.zeros = (0,) * (ds.ndim - 1)
 
-    def __setitem__(self, key: slice, value: np.ndarray) -> None:
-        for i, frame in zip(range(*key.indices(self.ds.shape[0])), value, strict=True):
-            self.ds.id.write_direct_chunk((i, *self.zeros), compress_frame(frame))
+    def __setitem__(self, key: slice, value: np.ndarray | EncodedFrames) -> None:
+        for i, chunk in zip(range(*key.indices(self.ds.shape[0])), _chunks(value), strict=True):
+            self.ds.id.write_direct_chunk((i, *self.zeros), chunk)
+
+
+def _chunks(frames: np.ndarray | EncodedFrames) -> Iterator[bytes]:
+    """Each frame's chunk: as it is, or encoded."""
+    if isinstance(frames, EncodedFrames):
+        yield from frames.chunks
+    else:
+        for frame in frames:
+            yield compress_frame(frame)
 
 
 class Hdf5Reader:
@@ -327,6 +383,9 @@ class ZarrWriter:
         )
         return _ZarrChunks(self.path / name, shape) if per_frame else array
 
+    def sync(self) -> None:
+        os.sync()
+
     def close(self) -> None:
         # kill -9 keeps the page cache; os.sync makes the many chunk files durable in one call.
         os.sync()
@@ -341,11 +400,11 @@ class _ZarrChunks:
         self.count = shape[0]
         self.suffix = "/0" * (len(shape) - 1)
 
-    def __setitem__(self, key: slice, value: np.ndarray) -> None:
-        for i, frame in zip(range(*key.indices(self.count)), value, strict=True):
+    def __setitem__(self, key: slice, value: np.ndarray | EncodedFrames) -> None:
+        for i, chunk in zip(range(*key.indices(self.count)), _chunks(value), strict=True):
             path = Path(f"{self.directory}/c/{i}{self.suffix}")
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_bytes(compress_frame(frame))
+            path.write_bytes(chunk)
 
 
 class ZarrReader:

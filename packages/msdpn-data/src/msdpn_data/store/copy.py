@@ -1,10 +1,13 @@
-"""``copy_store``: the same store in the other backend (or the same one), content identical."""
+"""``copy_store``: the same store in the other backend (or the same one), content identical; and
+the two steps it shares with :mod:`~msdpn_data.store.merge`: a plan that writes a stored sequence
+again, and writing a new store atomically."""
 
 from __future__ import annotations
 
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -20,29 +23,46 @@ _BLOCK = 64
 def copy_store(src: str | Path, dst: str | Path, *, backend: str | None = None) -> Path:
     """Copy the complete store ``src`` to a new store ``dst`` (backend from its suffix or
     ``backend``): every array and attribute is the same (and so is the chunk codec). ``dst`` appears
-    atomically (written as ``dst.partial/`` first)."""
+    atomically (:func:`write_new_store`)."""
     src, dst = Path(src), Path(dst)
-    if dst.exists():
-        raise StoreError(f"{dst}: already exists; copy_store writes a new store")
     kind = backend_for(dst, backend)
-    partial = staging.partial_dir(dst)
     with open_store(src) as store:
-        if partial.exists():
-            shutil.rmtree(partial)
-        partial.mkdir(parents=True)
-        tmp = partial / ("copy.zarr" if kind == "zarr" else "copy.h5")
-        try:
-            write_store(tmp, kind, dict(store.attrs_all), [_plan(store, name) for name in store.sequences])
-        except BaseException:
-            shutil.rmtree(partial)
-            raise
-    tmp.replace(dst)
-    staging.fsync_dir(dst.parent)
-    shutil.rmtree(partial)
+        write_new_store(dst, kind, dict(store.attrs_all), [store_plan(store, name) for name in store.sequences])
     return dst
 
 
-def _plan(store: Store, name: str) -> SequencePlan:
+def check_new_store(dst: Path) -> None:
+    """Refuse to write a new store over an existing one, or over an unfinished conversion."""
+    if dst.exists():
+        raise StoreError(f"{dst}: already exists; write the new store elsewhere or delete it")
+    partial = staging.partial_dir(dst)
+    if (partial / staging.MANIFEST).exists():
+        raise StoreError(f"{dst}: {partial} holds an unfinished conversion into it; "
+                         f"finish or delete it first")
+
+
+def write_new_store(dst: Path, backend: str, root_attrs: dict[str, Any], plans: list[SequencePlan]) -> None:
+    """:func:`~msdpn_data.store.assemble.write_store` at ``dst`` (refused by
+    :func:`check_new_store`), atomically: the store is written inside ``dst.partial/`` and renamed
+    into place, and a failure leaves nothing behind."""
+    check_new_store(dst)
+    partial = staging.partial_dir(dst)
+    if partial.exists():  # left by a copy or merge that was killed
+        shutil.rmtree(partial)
+    partial.mkdir(parents=True)
+    tmp = partial / ("new.zarr" if backend == "zarr" else "new.h5")
+    try:
+        write_store(tmp, backend, root_attrs, plans)
+    except BaseException:
+        shutil.rmtree(partial)
+        raise
+    tmp.replace(dst)
+    staging.fsync_dir(dst.parent)
+    shutil.rmtree(partial)
+
+
+def store_plan(store: Store, name: str) -> SequencePlan:
+    """The plan that writes sequence ``name`` of ``store`` again, frame for frame."""
     h = store._reader()
     info = store.sequences[name]
     group = f"sequences/{name}"
@@ -51,6 +71,10 @@ def _plan(store: Store, name: str) -> SequencePlan:
     ranges_shape = h.shape(f"{group}/scan_ranges")
     first = int(store.indices(sequence=name)[0]) if n else 0
 
+    def frames(array: str, a: int, b: int) -> np.ndarray:
+        # through the Store, so that a damaged chunk is a StoreError naming the frame
+        return np.stack([store._frame_array(group, array, j, first + j) for j in range(a, b)])
+
     def blocks() -> Iterator[FrameBlock]:
         beams, params = store.scan_meta(name)
         checksum = store.checksums(name)
@@ -58,9 +82,7 @@ def _plan(store: Store, name: str) -> SequencePlan:
             b = min(n, a + _BLOCK)
             idx = range(first + a, first + b)
             yield FrameBlock(
-                rgb=np.stack([h.frame(f"{group}/rgb", j) for j in range(a, b)]),
-                depth=np.stack([h.frame(f"{group}/depth", j) for j in range(a, b)]),
-                ranges=np.stack([h.frame(f"{group}/scan_ranges", j) for j in range(a, b)]),
+                rgb=frames("rgb", a, b), depth=frames("depth", a, b), ranges=frames("scan_ranges", a, b),
                 beams=beams[a:b], params=params[a:b],
                 timestamp=store.table.timestamp[first + a: first + b],
                 split=[store.table.split[i] for i in idx], key=[store.table.key[i] for i in idx],

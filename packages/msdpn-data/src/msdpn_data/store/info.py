@@ -1,8 +1,13 @@
-"""``info``: what a store holds, its sensor geometry, and where the scan lands in the image.
+"""``info``: what a store holds, its sensor geometry, where the scan lands in the image, and how
+good the scans are.
 
-The scan statistic is the paper's: per frame, the smallest image row ``v`` among the projected
-valid beams (after the z-buffer), summarised over frames as mean ± std (numpy's population std)
-and 10th/90th percentiles, at the stored image size and with the intrinsics resized to 304x228.
+The scan-row statistic is the paper's: per frame, the smallest image row ``v`` among the
+projected valid beams (after the z-buffer), summarised over frames as mean ± std (numpy's
+population std) and 10th/90th percentiles, at the stored image size and with the intrinsics
+resized to 304x228. Scan quality, per frame: the valid beams (``LaserScan.valid``) and the share
+of them that lands in the image at the stored size (z-buffered hits, i.e. ``proj-d`` pixels, over
+valid beams), each summarised as min / median / max; and the frames the store flags (fewer valid
+beams than its ``min_valid_beams``). ``msdpn-data convert`` prints the same quality lines.
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ from msdpn_data.store.reader import Store, open_store
 
 #: The paper's network input size, (width, height).
 PAPER_SIZE = (304, 228)
+#: Flagged frames named in text (``--json`` lists them all).
+FLAGGED_SHOWN = 10
 
 
 def disk_size(path: Path) -> int:
@@ -35,25 +42,31 @@ def store_info(path: str | Path) -> dict[str, Any]:
 
 def _info(store: Store) -> dict[str, Any]:
     t = store.table
+    summary = store.attrs_all["summary"]
+    by_sequence = summary.get("skipped_by_sequence", {})
     out: dict[str, Any] = {
         "path": str(store.path), "backend": store.backend, "size_bytes": disk_size(store.path),
         "dataset": store.attrs["dataset"], "schema_version": store.attrs["schema_version"],
         "depth_units": store.attrs["depth_units"], "depth_range": list(store.attrs["depth_range"]),
         "depth_encoding": store.attrs["depth_encoding"], "frames": len(store),
         "splits": dict(sorted(Counter(t.split.tolist()).items())),
-        "skipped": store.attrs_all["summary"].get("skipped", {}), "sequences": {},
+        "skipped": summary.get("skipped", {}), "min_valid_beams": store.attrs["min_valid_beams"],
+        "flagged": [f"{q}/{k}" for q, k in zip(t.sequence[t.flags != 0], t.key[t.flags != 0], strict=True)],
+        "sequences": {},
     }
     all_rows: dict[str, list[np.ndarray]] = {"stored": [], "paper": []}
     all_hits: dict[str, list[np.ndarray]] = {"stored": [], "paper": []}
+    all_valid: list[np.ndarray] = []
     for name, info in store.sequences.items():
         idx = store.indices(sequence=name)
         beams, params = store.scan_meta(name)
         cam = info.camera
         sizes = {"stored": cam, "paper": cam.resize(*PAPER_SIZE)}
-        rows, hits = _scan_rows(store, idx, sizes)
+        rows, hits, valid = _scan_rows(store, idx, sizes)
         for k in sizes:
             all_rows[k].append(rows[k])
             all_hits[k].append(hits[k])
+        all_valid.append(valid)
         out["sequences"][name] = {
             "frames": int(idx.size),
             "splits": dict(sorted(Counter(t.split[idx].tolist()).items())),
@@ -63,10 +76,14 @@ def _info(store: Store) -> dict[str, Any]:
             "gravity": list(info.gravity),
             "scan": _scan_geometry(beams, params),
             "scan_rows": {k: _summary(rows[k], hits[k], sizes[k]) for k in sizes},
+            "scan_quality": _quality(valid, hits["stored"]),
+            "skipped": by_sequence.get(name, {}),
+            "flagged": t.key[idx[t.flags[idx] != 0]].tolist(),
         }
     out["scan_rows"] = {
         k: _summary(_cat(all_rows[k]), _cat(all_hits[k]), None) for k in ("stored", "paper")
     }
+    out["scan_quality"] = _quality(_cat(all_valid), _cat(all_hits["stored"]))
     return out
 
 
@@ -74,18 +91,55 @@ def _cat(parts: list[np.ndarray]) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
-def _scan_rows(store: Store, idx: np.ndarray, sizes: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Per frame and size: the minimum row of the hits (NaN without hits) and the hit count."""
+def _scan_rows(store: Store, idx: np.ndarray, sizes: dict[str, Any]
+               ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], np.ndarray]:
+    """Per frame and size: the minimum row of the hits (NaN without hits) and the hit count;
+    and per frame the valid beams."""
     rows = {k: np.full(idx.size, np.nan) for k in sizes}
     hits = {k: np.zeros(idx.size, np.int64) for k in sizes}
+    valid = np.zeros(idx.size, np.int64)
     for n, i in enumerate(idx):
         d = store.read(int(i), ("scan", "laser_to_camera"))
+        valid[n] = np.count_nonzero(d["scan"].valid)
         for k, cam in sizes.items():
             p = project_scan(d["scan"], cam, d["laser_to_camera"])
             hits[k][n] = len(p)
             if len(p):
                 rows[k][n] = p.v.min()
-    return rows, hits
+    return rows, hits, valid
+
+
+def _quality(valid: np.ndarray, hits: np.ndarray) -> dict[str, Any]:
+    """Valid beams per frame and the share of them in the image, as min / median / max."""
+    share = np.divide(hits, valid, out=np.zeros(valid.shape), where=valid > 0)
+    return {"valid_beams": _spread(valid), "in_image_share": _spread(share)}
+
+
+def _spread(x: np.ndarray) -> dict[str, float | None]:
+    if x.size == 0:
+        return {"min": None, "median": None, "max": None}
+    return {"min": x.min().item(), "median": float(np.median(x)), "max": x.max().item()}
+
+
+def quality_text(q: dict[str, Any]) -> str:
+    """One line of :func:`store_info`'s ``scan_quality``."""
+    v, s = q["valid_beams"], q["in_image_share"]
+    if v["min"] is None:
+        return "no frames"
+    return (f"valid beams per scan {v['min']:.0f} / {v['median']:g} / {v['max']:.0f} (min / median / "
+            f"max), in the image {100 * s['min']:.0f}% / {100 * s['median']:.0f}% / {100 * s['max']:.0f}% of them")
+
+
+def flagged_text(names: list[str], min_valid_beams: int | None) -> str:
+    """What the store flags: ``names`` (the first :data:`FLAGGED_SHOWN`) and why."""
+    if min_valid_beams is None:
+        return "not recorded (a store written before msdpn-data flagged frames)"
+    if not names:
+        return f"none (a frame with fewer than {min_valid_beams} valid beams would be)" if min_valid_beams else "off"
+    shown = ", ".join(names[:FLAGGED_SHOWN])
+    more = f" and {len(names) - FLAGGED_SHOWN} more (info --json lists all)" if len(names) > FLAGGED_SHOWN else ""
+    return (f"{len(names)} frame{'s' if len(names) > 1 else ''} with fewer than {min_valid_beams} valid "
+            f"beams (training views leave them out): {shown}{more}")
 
 
 def _summary(rows: np.ndarray, hits: np.ndarray, cam: Any) -> dict[str, Any]:
@@ -130,6 +184,7 @@ def format_info(info: dict[str, Any]) -> str:
     ]
     if info["skipped"]:
         lines.append(f"skipped   {splits(info['skipped'])}")
+    lines.append(f"flagged   {flagged_text(info['flagged'], info['min_valid_beams'])}")
     for name, s in info["sequences"].items():
         c, g = s["camera"], s["scan"]
         t = np.asarray(s["laser_to_camera"])[:3, 3]
@@ -150,6 +205,11 @@ def format_info(info: dict[str, Any]) -> str:
         # One line when the stored size is already the paper's.
         for k in ("stored",) if rows["stored"]["size"] == rows["paper"]["size"] else ("stored", "paper"):
             lines.append(f"  scan rows at {'x'.join(map(str, rows[k]['size']))}: {_rows(rows[k])}")
+        lines.append(f"  scans   {quality_text(s['scan_quality'])}")
+        if s["skipped"]:
+            lines.append(f"  skipped {splits(s['skipped'])}")
+        if s["flagged"]:
+            lines.append(f"  flagged {flagged_text(s['flagged'], info['min_valid_beams'])}")
     lines.append("projected scan rows (per frame, the minimum v of the projected valid beams):")
     lines.append(f"  at the stored size: {_rows(info['scan_rows']['stored'])}")
     seqs = info["sequences"].values()

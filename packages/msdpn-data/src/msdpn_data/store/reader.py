@@ -65,6 +65,7 @@ class FrameTable:
     key: np.ndarray  # object array of keys
     sequence_index: np.ndarray  # int32: position in Store.sequences
     local_index: np.ndarray  # int64: position within the sequence
+    flags: np.ndarray  # uint8 flag bits (schema.FEW_VALID_BEAMS); 0 in stores without flags
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,11 +109,13 @@ class Store:
             "dataset": root["dataset"], "depth_units": root["depth_units"],
             "depth_range": tuple(root["depth_range"]), "schema_version": version,
             "depth_encoding": root["depth_encoding"],
+            # None: an older store, written before frames were flagged
+            "min_valid_beams": root.get(schema.MIN_VALID_BEAMS),
         }
         self.split_names: list[str] = list(root["splits"])
         self.sequences: dict[str, schema.SequenceInfo] = {}
         self._meta: list[_SeqMeta] = []
-        seq_idx, local, stamps, codes, keys = [], [], [], [], []
+        seq_idx, local, stamps, codes, keys, flags = [], [], [], [], [], []
         for s, name in enumerate(root["sequences"]):
             group = f"sequences/{name}"
             where = f"{self.path}: sequence {name}"
@@ -120,6 +123,8 @@ class Store:
                 attrs = h.attrs(group)
                 info = schema.SequenceInfo.from_attrs(name, attrs)
                 arrays = {a: h.read(f"{group}/{a}") for a in schema.META_ARRAYS}
+                if h.has(f"{group}/{schema.FLAGS}"):
+                    arrays[schema.FLAGS] = h.read(f"{group}/{schema.FLAGS}")
             except (KeyError, TypeError, ValueError, OSError) as exc:
                 raise StoreError(f"{where}: missing or unreadable ({one_line(exc, with_type=True)})") from None
             n = info.num_frames
@@ -132,6 +137,7 @@ class Store:
             local.append(np.arange(n, dtype=np.int64))
             stamps.append(arrays["timestamp"])
             codes.append(arrays["split"])
+            flags.append(arrays.get(schema.FLAGS, np.zeros(n, np.uint8)))
         names = np.array(list(self.sequences), dtype=object)
         splits = np.array(self.split_names, dtype=object)
         sidx = np.concatenate(seq_idx) if seq_idx else np.zeros(0, np.int32)
@@ -145,6 +151,7 @@ class Store:
             key=np.array(keys, dtype=object),
             sequence_index=sidx,
             local_index=np.concatenate(local) if local else np.zeros(0, np.int64),
+            flags=np.concatenate(flags) if flags else np.zeros(0, np.uint8),
         )
         self._seq_list = list(self.sequences.values())
 
@@ -152,9 +159,9 @@ class Store:
                       info: schema.SequenceInfo, arrays: dict[str, np.ndarray]) -> None:
         n, H, W = info.num_frames, info.camera.height, info.camera.width  # noqa: N806
         expect = {"scan_beams": (n,), "scan_params": (n, 4), "timestamp": (n,), "split": (n,),
-                  "key_offsets": (n + 1,), "checksum": (n, 4)}
+                  "key_offsets": (n + 1,), "checksum": (n, 4), schema.FLAGS: (n,)}
         for a, shape in expect.items():
-            if arrays[a].shape != shape:
+            if a in arrays and arrays[a].shape != shape:
                 raise StoreError(f"{where}: {a} has shape {arrays[a].shape}, expected {shape}")
         for a, shape in (("rgb", (n, H, W, 3)), ("depth", (n, H, W))):
             if not h.has(f"{group}/{a}") or h.shape(f"{group}/{a}") != shape:

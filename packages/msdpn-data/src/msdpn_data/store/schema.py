@@ -32,6 +32,13 @@ ROOT_ATTRS = (
     "format", "schema_version", "dataset", "depth_units", "depth_range", "depth_encoding",
     "command", "options", "sequences", "splits", "summary", "writer", "complete",
 )
+#: Root attribute of the stores that flag frames (older stores have neither it nor ``flags``):
+#: the valid-beam count below which a frame's scan is flagged.
+MIN_VALID_BEAMS = "min_valid_beams"
+#: Per-frame ``(n,)`` uint8 array of flag bits, one chunk, written with ``MIN_VALID_BEAMS``.
+FLAGS = "flags"
+#: Flag bit: the scan has fewer than ``min_valid_beams`` valid beams.
+FEW_VALID_BEAMS = 1
 SEQUENCE_ATTRS = ("camera", "laser_to_camera", "gravity", "provenance", "num_frames")
 
 #: Largest depth uint16 millimetres can hold; deeper ranges use uint32 millimetres.
@@ -135,6 +142,18 @@ def scan_from_arrays(ranges: np.ndarray, beams: int, params: np.ndarray) -> Lase
     """Rebuild a LaserScan from a stored row: ``ranges[:beams]`` and the 4 parameters."""
     return LaserScan(ranges[:beams], float(params[0]), float(params[1]), float(params[2]),
                      float(params[3]))
+
+
+def valid_beams(ranges: np.ndarray, beams: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """``(k,)`` int64 valid beams of ``k`` stored scans (``LaserScan.valid`` of each):
+    ``ranges`` ``(k, B)``, ``beams`` ``(k,)``, ``params`` ``(k, 4)``."""
+    return np.array([int(np.count_nonzero(scan_from_arrays(r, int(b), p).valid))
+                     for r, b, p in zip(ranges, beams, params, strict=True)], dtype=np.int64)
+
+
+def frame_flags(valid: np.ndarray, min_valid_beams: int) -> np.ndarray:
+    """``(k,)`` uint8 flags of frames whose scans have ``valid`` ``(k,)`` valid beams."""
+    return np.where(np.asarray(valid) < min_valid_beams, FEW_VALID_BEAMS, 0).astype(np.uint8)
 
 
 def _crc(*parts: np.ndarray | bytes) -> int:

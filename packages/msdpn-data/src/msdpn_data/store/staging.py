@@ -3,7 +3,9 @@
 Every file in it appears atomically: written under a ``.tmp`` name, fsynced, then renamed
 (``os.replace``) and the directory fsynced. So after a kill at any instant the directory holds
 ``manifest.json`` (the run's settings and sequences) and whole ``batch-NNNNNN.h5`` files, each a
-committed run of frames of one sequence (frame arrays coded as in the store), plus perhaps a stray ``.tmp`` file that is discarded.
+committed run of frames of one sequence (frame arrays coded as in the store), plus perhaps stray
+``.tmp`` files that are discarded: batches written but not yet committed, by the writer or by
+the workers of a parallel conversion (:mod:`msdpn_data.store.stager`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import h5py
 import numpy as np
 
 from msdpn_data.store.assemble import FrameBlock
-from msdpn_data.store.backends import create_frame_dataset, read_frames
+from msdpn_data.store.backends import create_frame_dataset, read_encoded, read_frames
 from msdpn_data.store.errors import StoreError
 from msdpn_data.store.schema import canonical_json
 
@@ -70,10 +72,9 @@ def batch_path(directory: Path, number: int) -> Path:
     return directory / f"batch-{number:06d}.h5"
 
 
-def write_batch(directory: Path, number: int, sequence: str, block: FrameBlock) -> None:
-    """Commit one block of frames as ``batch-NNNNNN.h5``."""
-    final = batch_path(directory, number)
-    tmp = final.with_name(final.name + ".tmp")
+def write_batch_file(tmp: Path, sequence: str, block: FrameBlock) -> None:
+    """Write one block of frames of ``sequence`` as a batch file at ``tmp`` (a ``*.tmp`` name in
+    the sidecar) and fsync it, ready for :func:`commit_batch`."""
     with h5py.File(tmp, "w") as f:
         f.attrs["sequence"] = sequence
         f.attrs["key"] = json.dumps(block.key)
@@ -83,7 +84,15 @@ def write_batch(directory: Path, number: int, sequence: str, block: FrameBlock) 
             create_frame_dataset(f, name, a.shape, a.dtype)[:] = a
         for name in ("beams", "params", "timestamp", "checksum"):
             f.create_dataset(name, data=getattr(block, name))
+    with open(tmp, "rb+") as fh:  # here, so that workers wait for their own disk writes
+        os.fsync(fh.fileno())
+
+
+def commit_batch(tmp: Path, directory: Path, number: int) -> Path:
+    """Commit the batch file ``tmp`` as ``batch-NNNNNN.h5`` (atomic); returns its path."""
+    final = batch_path(directory, number)
     _commit(tmp, final)
+    return final
 
 
 @dataclass(frozen=True)
@@ -118,8 +127,8 @@ def list_batches(directory: Path) -> list[BatchIndex]:
 
 def read_batch(index: BatchIndex) -> FrameBlock:
     with h5py.File(index.path, "r") as f:
-        return FrameBlock(
-            rgb=read_frames(f["rgb"]), depth=read_frames(f["depth"]), ranges=read_frames(f["ranges"]),
+        return FrameBlock(  # the images as their chunks: the store gets the same ones
+            rgb=read_encoded(f["rgb"]), depth=read_encoded(f["depth"]), ranges=read_frames(f["ranges"]),
             beams=f["beams"][()],
             params=f["params"][()], timestamp=f["timestamp"][()], split=index.split,
             key=index.key, checksum=f["checksum"][()],

@@ -5,6 +5,10 @@ Frames are buffered and committed in batches to the sidecar ``PATH.partial/`` (s
 without an exception. Then the store is assembled under a temporary name inside the sidecar and
 renamed to ``PATH`` in one step, so ``PATH`` is either absent or a complete store. A re-run of the
 same command finds the committed batches, answers ``has_frame`` from them and carries on.
+
+Frames are checked, encoded and written into batch files by :class:`~msdpn_data.store.stager.
+SequenceStager` s: the writer's own, one per sequence, or those it hands to worker processes
+(:meth:`StoreWriter.stager`), whose batches it commits (:meth:`StoreWriter.commit`).
 """
 
 from __future__ import annotations
@@ -23,13 +27,18 @@ from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
 from msdpn_data.store import schema, staging
-from msdpn_data.store.assemble import SequencePlan, write_store
+from msdpn_data.store.assemble import SequencePlan, StoreAssembler
 from msdpn_data.store.backends import backend_for
 from msdpn_data.store.errors import StoreError, StoreIncompleteError
+from msdpn_data.store.stager import SequenceStager, StagedBatch
 
 #: Settings a resumed run must repeat exactly.
-_RESUME_KEYS = ("format", "schema_version", "backend", "dataset", "depth_units", "depth_range", "options")
-_WRITER = "msdpn-data 0.1.0"
+_RESUME_KEYS = ("format", "schema_version", "backend", "dataset", "depth_units", "depth_range", "options",
+                schema.MIN_VALID_BEAMS)
+#: Settings that stores and unfinished conversions of earlier releases lack: any value resumes them.
+_ADDED_LATER = (schema.MIN_VALID_BEAMS,)
+#: The ``writer`` root attribute of the stores this version writes.
+WRITER = "msdpn-data 0.1.0"
 
 
 class StoreWriter:
@@ -45,11 +54,14 @@ class StoreWriter:
         self._sequences: dict[str, dict[str, Any]] = {s["name"]: s for s in settings["sequences"]}
         self._keys: dict[str, set[str]] = {name: set() for name in self._sequences}
         self._batches: list[staging.BatchIndex] = []
-        self._buffer: list[dict[str, Any]] = []
-        self._buffer_sequence: str | None = None
-        self._buffer_bytes = 0
+        self._stagers: dict[str, SequenceStager] = {}  # add_frame's own, one per sequence
+        self._buffer_sequence: str | None = None  # the sequence add_frame last buffered
         self._written = 0
         self._skipped: Counter[str] = Counter()
+        self._skipped_by_sequence: dict[str, Counter[str]] = {}
+        self._done: set[str] = set()  # sequences that get no more frames (sequence_done)
+        self._assembler: StoreAssembler | None = None  # PATH.partial/assembling.*: written so far
+        self._assembled = 0  # how many sequences, in order, it holds
         self._closed = False
         self._lock: int | None = None  # the flock'd file descriptor of PATH.partial/lock
         if complete is not None:
@@ -77,6 +89,7 @@ class StoreWriter:
         options: dict[str, Any],
         backend: str | None = None,
         batch_frames: int = 64,
+        min_valid_beams: int = 0,
     ) -> StoreWriter:
         """Start, or resume, writing the store at ``path``.
 
@@ -90,6 +103,8 @@ class StoreWriter:
             options: the converter's options (JSON); resuming with other options is refused.
             backend: ``"hdf5"`` or ``"zarr"``, overriding the suffix.
             batch_frames: frames per committed batch (work lost to a kill is at most this).
+            min_valid_beams: flag the frames whose scans have fewer valid beams (the store's
+                ``flags``; views leave flagged frames out); 0 flags none.
 
         If ``path`` already holds a complete store written with the same settings, the writer
         only answers ``has_frame`` (every frame is there) and adding frames is refused.
@@ -99,6 +114,9 @@ class StoreWriter:
         settings = _settings(path, backend, dataset, depth_units, depth_range, command, options)
         if batch_frames < 1:
             raise StoreError(f"{path}: batch_frames must be >= 1, got {batch_frames}")
+        if isinstance(min_valid_beams, bool) or not isinstance(min_valid_beams, int) or min_valid_beams < 0:
+            raise StoreError(f"{path}: min_valid_beams must be an integer >= 0, got {min_valid_beams!r}")
+        settings[schema.MIN_VALID_BEAMS] = min_valid_beams
         partial = staging.partial_dir(path)
         if path.exists():
             return cls._open_complete(path, settings, batch_frames)
@@ -108,7 +126,7 @@ class StoreWriter:
             if (partial / staging.MANIFEST).exists():
                 previous = staging.read_manifest(partial)
                 _check_same(path, previous, settings, "the unfinished conversion in " + str(partial))
-                settings = previous  # keep its sequences and the command that started it
+                settings = settings | previous  # keep its sequences and the command that started it
             staging.remove_stray_tmp(partial)
             staging.write_manifest(partial, settings)
             writer = cls(path, settings, batch_frames=batch_frames)
@@ -129,7 +147,8 @@ class StoreWriter:
         except StoreError as exc:
             raise StoreError(f"{path} exists and is not a complete msdpn store ({exc}); "
                              f"move or delete it") from None
-        previous = {k: store.attrs_all.get(k) for k in _RESUME_KEYS} | {"backend": store.backend}
+        previous = {k: store.attrs_all.get(k) for k in _RESUME_KEYS if k in store.attrs_all}
+        previous["backend"] = store.backend
         _check_same(path, previous, settings, "the complete store")
         partial = staging.partial_dir(path)
         if partial.exists():  # killed after the final rename, before the clean-up
@@ -226,52 +245,76 @@ class StoreWriter:
             split: e.g. ``"train"``, ``"val"``, ``"test"``.
         """
         self._check_open()
-        where = f"{self.path}: frame {sequence}/{key}"
         if sequence not in self._sequences:
-            raise StoreError(f"{where}: unknown sequence {sequence!r}; call add_sequence first")
-        if not isinstance(key, str) or not key:
-            raise StoreError(f"{self.path}: frame of sequence {sequence}: key must be a non-empty string, got {key!r}")
-        if self.has_frame(sequence, key):
-            raise StoreError(f"{where}: already in the store; check has_frame before add_frame")
-        if self._complete is not None:
-            raise StoreError(f"{where}: {self.path} is already complete; delete it to convert again")
-        cam = self._sequences[sequence]["camera"]
-        h, w = cam["height"], cam["width"]
-        rgb = np.asarray(rgb)
-        if rgb.dtype != np.uint8 or rgb.shape != (h, w, 3):
-            raise StoreError(f"{where}: rgb is {rgb.dtype} {rgb.shape}, expected uint8 {(h, w, 3)} "
-                             f"(the sequence camera's size)")
-        depth = np.asarray(depth)
-        if depth.shape != (h, w) or not (np.issubdtype(depth.dtype, np.floating) or np.issubdtype(depth.dtype, np.integer)):
-            raise StoreError(f"{where}: depth is {depth.dtype} {depth.shape}, expected real {(h, w)} metres "
-                             f"(the sequence camera's size)")
-        if not isinstance(scan, LaserScan):
-            raise StoreError(f"{where}: scan must be a LaserScan, got {type(scan).__name__}")
-        if not schema.is_finite_number(timestamp):
-            raise StoreError(f"{where}: timestamp must be a finite number of seconds, got {timestamp!r}")
-        if not isinstance(split, str) or not split:
-            raise StoreError(f"{where}: split must be a non-empty string, got {split!r}")
-        depth_mm = schema.encode_depth(depth, self._settings["depth_encoding"], where)
-        params = schema.scan_params(scan)
-        rgb = np.array(rgb, order="C")  # a copy: the caller may reuse its buffer before we commit
-        frame = {
-            "rgb": rgb, "depth": depth_mm, "ranges": scan.ranges,
-            "params": params, "timestamp": float(timestamp), "split": split, "key": key,
-            "checksum": schema.frame_checksum(rgb, depth_mm, scan.ranges, params, float(timestamp), split, key),
-        }
-        if self._buffer_sequence not in (None, sequence):
+            raise StoreError(f"{self.path}: frame {sequence}/{key}: unknown sequence {sequence!r}; "
+                             f"call add_sequence first")
+        self._check_not_done(sequence)
+        if self._buffer_sequence not in (None, sequence):  # a batch holds one sequence's run of frames
             self.flush()
-        self._buffer.append(frame)
+        stager = self._stagers.get(sequence)
+        if stager is None:
+            stager = self._stagers[sequence] = self.stager(sequence)
+        staged = stager.add_frame(key=key, rgb=rgb, depth=depth, scan=scan, timestamp=timestamp, split=split)
         self._buffer_sequence = sequence
-        self._buffer_bytes += rgb.nbytes + depth_mm.nbytes
         self._keys[sequence].add(key)
         self._written += 1
-        if len(self._buffer) >= self._batch_frames or self._buffer_bytes >= 128 << 20:
-            self.flush()
+        if staged is not None:
+            self._commit(staged)
 
-    def skip(self, reason: str) -> None:
-        """Count one source frame that was not written, under ``reason``."""
+    def stager(self, sequence: str) -> SequenceStager:
+        """A new stager of ``sequence``'s frames, which another process may fill: it knows the
+        frames already written, and its batches are committed with :meth:`commit`."""
+        self._check_open()
+        if sequence not in self._sequences:
+            raise StoreError(f"{self.path}: unknown sequence {sequence!r}; call add_sequence first")
+        cam = self._sequences[sequence]["camera"]
+        return SequenceStager(self.path, sequence, size=(cam["height"], cam["width"]),
+                              depth_encoding=self._settings["depth_encoding"],
+                              batch_frames=self._batch_frames, known=self._keys[sequence],
+                              complete=self._complete is not None)
+
+    def commit(self, staged: StagedBatch) -> None:
+        """Commit a batch that a :meth:`stager`'s stager wrote. The batches of a sequence must be
+        committed in the order they were staged (that is the frames' order in the store)."""
+        self._check_open()
+        known = self._keys.get(staged.sequence)
+        if known is None:
+            raise StoreError(f"{self.path}: batch of unknown sequence {staged.sequence!r}")
+        self._check_not_done(staged.sequence)
+        again = next((k for k in staged.key if k in known), None)
+        if again is not None:
+            raise StoreError(f"{self.path}: frame {staged.sequence}/{again}: already in the store")
+        known.update(staged.key)
+        self._written += len(staged.key)
+        self._commit(staged)
+
+    def _commit(self, staged: StagedBatch) -> None:
+        number = self._batches[-1].number + 1 if self._batches else 0
+        path = staging.commit_batch(staged.path, self.partial, number)
+        self._batches.append(staging.BatchIndex(path, number, staged.sequence, staged.key,
+                                                staged.split, staged.beams_max))
+
+    def sequence_done(self, sequence: str) -> None:
+        """``sequence`` gets no more frames: write it into the store being assembled, as soon as
+        the sequences before it are done too. A conversion calls this as each sequence ends, so
+        that assembling overlaps converting the rest; ``close`` does it for every sequence."""
+        self._check_open()
+        if sequence not in self._sequences:
+            raise StoreError(f"{self.path}: unknown sequence {sequence!r}")
+        if self._complete is None:
+            self._done.add(sequence)
+            self._assemble_ready()
+
+    def _check_not_done(self, sequence: str) -> None:
+        if sequence in self._done:
+            raise StoreError(f"{self.path}: sequence {sequence} is done (sequence_done); "
+                             f"it takes no more frames")
+
+    def skip(self, reason: str, sequence: str | None = None) -> None:
+        """Count one source frame that was not written, under ``reason`` (and ``sequence``'s)."""
         self._skipped[str(reason)] += 1
+        if sequence is not None:
+            self._skipped_by_sequence.setdefault(sequence, Counter())[str(reason)] += 1
 
     def summary(self) -> dict[str, Any]:
         """``{"written": frames added by this run, "frames": frames in the store,
@@ -280,18 +323,12 @@ class StoreWriter:
         return {"written": self._written, "frames": total, "skipped": dict(sorted(self._skipped.items()))}
 
     def flush(self) -> None:
-        """Commit the buffered frames as one batch (atomic)."""
-        if not self._buffer:
-            return
-        assert self._buffer_sequence is not None
-        number = self._batches[-1].number + 1 if self._batches else 0
-        block = staging.stack_block(self._buffer)
-        staging.write_batch(self.partial, number, self._buffer_sequence, block)
-        self._batches.append(staging.BatchIndex(
-            staging.batch_path(self.partial, number), number, self._buffer_sequence, block.key,
-            block.split, int(block.beams.max()),
-        ))
-        self._buffer, self._buffer_sequence, self._buffer_bytes = [], None, 0
+        """Commit the frames :meth:`add_frame` buffered, one batch per sequence (atomic)."""
+        for stager in self._stagers.values():
+            staged = stager.flush()
+            if staged is not None:
+                self._commit(staged)
+        self._buffer_sequence = None
 
     def close(self, *, complete: bool = True) -> None:
         """Commit what is buffered; with ``complete``, assemble the store at ``PATH``."""
@@ -306,28 +343,55 @@ class StoreWriter:
             else:
                 self._complete.close()
         finally:
+            if self._assembler is not None:  # unfinished: the next run deletes it
+                self._assembler.close()
             if self._lock is not None:
                 os.close(self._lock)
                 self._lock = None
 
     # ------------------------------------------------------------ assembling
 
+    def _assemble_ready(self) -> None:
+        """Write the done sequences that follow the ones written, in the store's order."""
+        names = [q["name"] for q in self._settings["sequences"]]
+        while self._assembled < len(names) and names[self._assembled] in self._done:
+            self.flush()  # add_frame's buffer may hold its last frames
+            self._assembler_now().add(self._plan(self._sequences[names[self._assembled]]))
+            self._assembled += 1
+
+    def _assembler_now(self) -> StoreAssembler:
+        if self._assembler is None:
+            s = self._settings
+            tmp = self._assembling_path()
+            _remove(tmp)  # left by a killed run
+            self._assembler = StoreAssembler(tmp, s["backend"], depth_dtype=s["depth_encoding"]["dtype"],
+                                             min_valid_beams=s.get(schema.MIN_VALID_BEAMS))
+        return self._assembler
+
+    def _assembling_path(self) -> Path:
+        return self.partial / ("assembling" + (".zarr" if self._settings["backend"] == "zarr" else ".h5"))
+
     def _assemble(self) -> None:
         s = self._settings
-        tmp = self.partial / ("assembling" + (".zarr" if s["backend"] == "zarr" else ".h5"))
-        _remove(tmp)
         splits = sorted({x for b in self._batches for x in b.split})
         if len(splits) > 255:
             raise StoreError(f"{self.path}: {len(splits)} distinct splits; at most 255 are supported")
+        self._done.update(q["name"] for q in s["sequences"])
+        self._assemble_ready()
         root = {k: s[k] for k in ("format", "schema_version", "dataset", "depth_units", "depth_range",
-                                  "depth_encoding", "command", "options")}
-        root |= {
-            "sequences": [q["name"] for q in s["sequences"]], "splits": splits,
-            "summary": {"frames": sum(len(b.key) for b in self._batches),
-                        "skipped": dict(sorted(self._skipped.items()))},
-            "writer": _WRITER,
-        }
-        write_store(tmp, s["backend"], root, [self._plan(q) for q in s["sequences"]])
+                                  "depth_encoding", "command", "options") + _ADDED_LATER if k in s}
+        summary: dict[str, Any] = {"frames": sum(len(b.key) for b in self._batches),
+                                   "skipped": dict(sorted(self._skipped.items()))}
+        if self._skipped_by_sequence:
+            summary["skipped_by_sequence"] = {
+                q["name"]: dict(sorted(self._skipped_by_sequence[q["name"]].items()))
+                for q in s["sequences"] if q["name"] in self._skipped_by_sequence
+            }
+        root |= {"sequences": [q["name"] for q in s["sequences"]], "splits": splits,
+                 "summary": summary, "writer": WRITER}
+        self._assembler_now().finish(root)
+        self._assembler = None
+        tmp = self._assembling_path()
         tmp.replace(self.path)
         staging.fsync_dir(self.path.parent)
         shutil.rmtree(self.partial)
@@ -374,8 +438,8 @@ def _settings(path: Path, backend: str, dataset: Any, depth_units: Any, depth_ra
 
 
 def _check_same(path: Path, previous: dict[str, Any], settings: dict[str, Any], what: str) -> None:
-    diff = [k for k in _RESUME_KEYS
-            if schema.canonical_json(previous.get(k)) != schema.canonical_json(settings[k])]
+    diff = [k for k in _RESUME_KEYS if (k in previous or k not in _ADDED_LATER)
+            and schema.canonical_json(previous.get(k)) != schema.canonical_json(settings[k])]
     if diff:
         detail = "; ".join(f"{k}: {schema.canonical_json(previous.get(k))} there, "
                            f"{schema.canonical_json(settings[k])} now" for k in diff)

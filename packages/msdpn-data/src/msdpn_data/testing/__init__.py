@@ -5,7 +5,8 @@
 - :mod:`~msdpn_data.testing.sweeps`: HDL-64E sweeps that behave like real ones, and the real
   KITTI frames of the shared data folder laid out as the converter expects;
 - :mod:`~msdpn_data.testing.bags`: real ROS bags written with rosbags' own writers;
-- :mod:`~msdpn_data.testing.resume`: the SIGKILL-and-resume check of every converter.
+- :mod:`~msdpn_data.testing.resume`: the SIGKILL-and-resume check of every converter;
+- :mod:`~msdpn_data.testing.compare`: stores compared file by file, or array by array.
 
 Nothing here is imported by msdpn-data itself.
 """

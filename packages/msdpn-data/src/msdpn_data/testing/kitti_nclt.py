@@ -14,7 +14,7 @@ e.g. the real-like ones of :mod:`msdpn_data.testing.sweeps`.
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from pathlib import Path
 
 import cv2
@@ -93,6 +93,23 @@ def noise_image(width: int, height: int, seed: int) -> np.ndarray:
 def analytic_clouds(i: int) -> np.ndarray:
     """Frame ``i`` of the analytic scene: the wall 0.5 m farther each frame."""
     return velodyne_cloud(shift=0.5 * i)
+
+
+def broken_slice_clouds(broken: Collection[int], keep: int = 20) -> Callable[[int], np.ndarray]:
+    """:func:`analytic_clouds`, but in the frames ``broken`` the ring nearest 0 deg (the default
+    slice) keeps only ``keep`` of its points, evenly spread: a scan of about ``keep`` valid beams."""
+    ring = int(np.argmin(np.abs(RING_ELEVATIONS)))
+    n = scene_azimuths().size
+
+    def clouds(i: int) -> np.ndarray:
+        cloud = analytic_clouds(i)
+        if i not in broken:
+            return cloud
+        drop = np.arange(ring * n, (ring + 1) * n)
+        drop = np.delete(drop, np.linspace(0, n - 1, keep).astype(int))
+        return np.delete(cloud, drop, axis=0)
+
+    return clouds
 
 
 def write_kitti_odometry(root: Path, sequences: dict[str, int], size: tuple[int, int] = KITTI_SIZE,

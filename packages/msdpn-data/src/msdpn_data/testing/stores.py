@@ -61,6 +61,7 @@ def make_store(
     dataset: str = "synthetic",
     depth_units: str = "m",
     depth_range: tuple[float, float] = (0.1, 20.0),
+    min_valid_beams: int = 0,
 ) -> Path:
     """Write a complete store of ``frames`` frames per sequence and return its path.
 
@@ -72,7 +73,7 @@ def make_store(
     with StoreWriter.open(
         path, dataset=dataset, depth_units=depth_units, depth_range=depth_range,
         command=f"make_store({str(path)!r})", options={"frames": frames, "size": list(size)},
-        backend=backend,
+        backend=backend, min_valid_beams=min_valid_beams,
     ) as writer:
         for s in range(sequences):
             name = f"seq-{s}"

@@ -1,0 +1,158 @@
+"""Converting sequences in worker processes: what ``convert --workers N`` runs.
+
+Each worker, a spawned process of a ``ProcessPoolExecutor``, takes one sequence at a time,
+builds its job again from the sources (``SequenceJob.reopen``), converts it into the
+``SequenceStager`` the writer made for it (checking, encoding and writing the batch files
+there) and reports every frame and batch on one queue. The main process, which holds the
+store's lock, commits the batches as they come: a sequence's in the order they were staged, so
+the store does not depend on which worker ends first.
+
+A worker dies with the main process (a thread waits on the parent's sentinel), so a ``kill -9``
+of the conversion leaves nothing running; it ignores SIGINT, so that Ctrl-C stops it through
+the main process, after it has staged what it converted.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import threading
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import ExitStack, contextmanager
+from multiprocessing import get_context, parent_process
+from queue import Empty
+from typing import Any
+
+from msdpn_core.errors import MsdpnError
+
+from msdpn_data.converters.base import SequenceJob, convert_sequence
+
+_channel: tuple[Any, Any] | None = None  # this worker's (event queue, stop event)
+#: Thread pools a worker's libraries start (BLAS for numpy's matrix products, OpenCV): one thread
+#: each, unless the user set them. N workers whose BLAS each spin a thread per core oversubscribe
+#: the machine: two workers on 2 cores spent 5.2 s of CPU on what one thread each does in 1.9 s.
+THREAD_LIMITS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OPENCV_FOR_THREADS_NUM")
+
+
+class WorkerTraceback(Exception):
+    """The traceback of an error in a worker: the cause of the error the main process raises."""
+
+
+class _Stopped(Exception):
+    """Raised in a worker when the main process has asked it to stop."""
+
+
+def convert_in_workers(jobs: Sequence[SequenceJob], stagers: Sequence[Any], workers: int,
+                       handle: Callable[[SequenceJob, tuple[Any, ...]], None]) -> None:
+    """Convert ``jobs[i]`` into ``stagers[i]`` in ``workers`` processes, passing each event of
+    :func:`~msdpn_data.converters.base.convert_sequence` to ``handle(job, event)`` here, and
+    ``("done",)`` when a sequence is converted.
+
+    A worker's error stops the others (each after staging what it converted, which is still
+    handled) and is raised then, with the worker's traceback as its cause.
+    """
+    missing = next((job.name for job in jobs if job.reopen is None), None)
+    if missing is not None:
+        raise ValueError(f"sequence {missing}: the job has no reopen, so a worker cannot build it")
+    ctx = get_context("spawn")
+    events, stop = ctx.Queue(), ctx.Event()
+    failure: tuple[BaseException, str] | None = None
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx,
+                             initializer=_start_worker, initargs=(events, stop)) as pool:
+        with _one_thread_each():  # the workers start in submit and read the environment
+            futures = [pool.submit(_run, i, job.reopen, stager)
+                       for i, (job, stager) in enumerate(zip(jobs, stagers, strict=True))]
+        running = len(jobs)
+        try:
+            while running:
+                try:
+                    index, event = events.get(timeout=0.5)
+                except Empty:
+                    dead = next((f.exception() for f in futures
+                                 if f.done() and not f.cancelled() and f.exception()), None)
+                    if dead is not None:  # a worker process died (BrokenProcessPool)
+                        raise dead from None
+                    continue
+                if event[0] in ("stopped", "error"):
+                    running -= 1
+                    if event[0] == "error" and failure is None:
+                        failure = event[1], event[2]
+                        running -= _stop(stop, futures)
+                    continue
+                running -= event[0] == "done"
+                handle(jobs[index], event)
+        except BaseException:
+            _stop(stop, futures)  # leaving the pool waits for the running ones to stop
+            raise
+    if failure is not None:
+        raise failure[0] from WorkerTraceback(failure[1])
+
+
+@contextmanager
+def _one_thread_each() -> Iterator[None]:
+    """:data:`THREAD_LIMITS` at 1 in this process's environment, for the processes it starts."""
+    added = [name for name in THREAD_LIMITS if name not in os.environ]
+    os.environ.update(dict.fromkeys(added, "1"))
+    try:
+        yield
+    finally:
+        for name in added:
+            del os.environ[name]
+
+
+def _stop(stop: Any, futures: list[Any]) -> int:
+    """Ask the running workers to stop at their next frame and cancel the sequences no worker has
+    begun; returns how many were cancelled."""
+    stop.set()
+    return sum(f.cancel() for f in futures)
+
+
+def _start_worker(events: Any, stop: Any) -> None:
+    global _channel
+    _channel = events, stop
+    events.cancel_join_thread()  # exiting never waits on unread events (none are, normally)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = parent_process()
+    if parent is not None:
+        threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
+
+
+def _exit_with(parent: Any) -> None:
+    parent.join()  # returns when the main process has gone, however it went
+    os._exit(1)
+
+
+def _run(index: int, reopen: Callable[[ExitStack], SequenceJob], stager: Any) -> None:
+    """A worker's task: convert one sequence; its last event is ``done``, ``stopped`` (asked
+    to, before the end) or ``error``."""
+    assert _channel is not None
+    events, stop = _channel
+
+    def emit(event: tuple[Any, ...]) -> None:
+        if stop.is_set() and event[0] != "batch":
+            raise _Stopped
+        events.put((index, event))
+
+    try:
+        with ExitStack() as stack:
+            convert_sequence(reopen(stack), stager, emit)
+    except _Stopped:
+        events.put((index, ("stopped",)))
+        return
+    except BaseException as exc:
+        events.put((index, ("error", _portable(exc), traceback.format_exc())))
+        return
+    events.put((index, ("done",)))
+
+
+def _portable(exc: BaseException) -> BaseException:
+    """``exc`` if it survives pickling, else an error with its message (errors whose constructor
+    takes other arguments than their message do not)."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+    except Exception:
+        return MsdpnError(str(exc)) if isinstance(exc, MsdpnError) else RuntimeError(f"{type(exc).__name__}: {exc}")
+    return exc

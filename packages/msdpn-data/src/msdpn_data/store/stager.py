@@ -1,0 +1,121 @@
+"""The frames of one sequence, checked, encoded and written as batch files: the share of writing
+a store that any process can do.
+
+A :class:`SequenceStager` (from :meth:`StoreWriter.stager`) checks each frame, encodes it as the
+store does, and writes every full buffer as a batch file under a temporary ``*.tmp`` name in
+``PATH.partial/``. The writer, in the process holding the store's lock, then commits the
+returned :class:`StagedBatch` es, in order (:meth:`StoreWriter.commit`): committing is a rename,
+so a kill before it leaves a stray ``.tmp`` that the next run deletes. Stagers are picklable,
+so conversion workers stage their sequences in parallel while one writer commits.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from msdpn_core.scan import LaserScan
+
+from msdpn_data.store import schema, staging
+from msdpn_data.store.errors import StoreError
+
+#: A batch is written once it holds this many bytes of images, whatever ``batch_frames`` says.
+BUFFER_BYTES = 128 << 20
+_names = itertools.count()  # temporary batch names: unique per process, with the pid
+
+
+@dataclass(frozen=True)
+class StagedBatch:
+    """A batch file written under a temporary name, and what the writer records of it."""
+
+    path: Path
+    sequence: str
+    key: list[str]
+    split: list[str]
+    beams_max: int
+
+
+class SequenceStager:
+    """Checks, encodes and buffers the frames of one sequence; :meth:`flush` writes the buffer.
+
+    Args:
+        store: the store's path (named in errors).
+        sequence: the sequence's name.
+        size: ``(H, W)`` of the sequence's camera: every frame's size.
+        depth_encoding: the store's (``schema.depth_encoding``).
+        batch_frames: frames per batch.
+        known: keys of the frames the store already holds (adding one again is refused).
+        complete: the store is complete: adding any frame is refused.
+    """
+
+    def __init__(self, store: Path, sequence: str, *, size: tuple[int, int],
+                 depth_encoding: dict[str, Any], batch_frames: int, known: set[str],
+                 complete: bool = False) -> None:
+        self.store = store
+        self.sequence = sequence
+        self.size = size
+        self.depth_encoding = depth_encoding
+        self.batch_frames = batch_frames
+        self.known = set(known)
+        self.complete = complete
+        self._buffer: list[dict[str, Any]] = []
+        self._bytes = 0
+
+    def has_frame(self, key: str) -> bool:
+        """Whether frame ``key`` is in the store or in this stager."""
+        return key in self.known
+
+    def add_frame(self, *, key: str, rgb: np.ndarray, depth: np.ndarray, scan: LaserScan,
+                  timestamp: float, split: str) -> StagedBatch | None:
+        """Check and buffer one frame (arguments as :meth:`StoreWriter.add_frame`); returns the
+        staged batch when the buffer filled up, else ``None``."""
+        where = f"{self.store}: frame {self.sequence}/{key}"
+        if not isinstance(key, str) or not key:
+            raise StoreError(f"{self.store}: frame of sequence {self.sequence}: key must be a "
+                             f"non-empty string, got {key!r}")
+        if key in self.known:
+            raise StoreError(f"{where}: already in the store; check has_frame before add_frame")
+        if self.complete:
+            raise StoreError(f"{where}: {self.store} is already complete; delete it to convert again")
+        h, w = self.size
+        rgb = np.asarray(rgb)
+        if rgb.dtype != np.uint8 or rgb.shape != (h, w, 3):
+            raise StoreError(f"{where}: rgb is {rgb.dtype} {rgb.shape}, expected uint8 {(h, w, 3)} "
+                             f"(the sequence camera's size)")
+        depth = np.asarray(depth)
+        if depth.shape != (h, w) or not (np.issubdtype(depth.dtype, np.floating) or np.issubdtype(depth.dtype, np.integer)):
+            raise StoreError(f"{where}: depth is {depth.dtype} {depth.shape}, expected real {(h, w)} metres "
+                             f"(the sequence camera's size)")
+        if not isinstance(scan, LaserScan):
+            raise StoreError(f"{where}: scan must be a LaserScan, got {type(scan).__name__}")
+        if not schema.is_finite_number(timestamp):
+            raise StoreError(f"{where}: timestamp must be a finite number of seconds, got {timestamp!r}")
+        if not isinstance(split, str) or not split:
+            raise StoreError(f"{where}: split must be a non-empty string, got {split!r}")
+        depth_mm = schema.encode_depth(depth, self.depth_encoding, where)
+        params = schema.scan_params(scan)
+        rgb = np.array(rgb, order="C")  # a copy: the caller may reuse its buffer before we write
+        self._buffer.append({
+            "rgb": rgb, "depth": depth_mm, "ranges": scan.ranges,
+            "params": params, "timestamp": float(timestamp), "split": split, "key": key,
+            "checksum": schema.frame_checksum(rgb, depth_mm, scan.ranges, params, float(timestamp), split, key),
+        })
+        self.known.add(key)
+        self._bytes += rgb.nbytes + depth_mm.nbytes
+        if len(self._buffer) >= self.batch_frames or self._bytes >= BUFFER_BYTES:
+            return self.flush()
+        return None
+
+    def flush(self) -> StagedBatch | None:
+        """Write the buffered frames as one batch file (fsynced); ``None`` if there are none."""
+        if not self._buffer:
+            return None
+        block = staging.stack_block(self._buffer)
+        path = staging.partial_dir(self.store) / f"staged-{os.getpid()}-{next(_names)}.h5.tmp"
+        staging.write_batch_file(path, self.sequence, block)
+        self._buffer, self._bytes = [], 0
+        return StagedBatch(path, self.sequence, block.key, block.split, int(block.beams.max()))
