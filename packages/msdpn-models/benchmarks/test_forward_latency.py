@@ -1,24 +1,23 @@
 """Forward latency of every built-in model at 228x304, batch 1, CPU eager, inference_mode.
 
 Besides the latency, each benchmark records in ``extra_info`` the achieved GFLOP/s and its
-ratio to a 2048^3 fp32 matmul timed in the same run (the practical peak of this CPU):
+ratio to a 2048^3 fp32 matmul timed before every round of the same benchmark (the practical
+peak of this CPU, see ``conftest.py``):
 
 - ``gflops`` / ``ratio``: 2 x the model's MACs as the papers count them (``profile_model``:
-  dense convolutions over un-pooled maps) per second. The target for msdpn is 0.85 or more.
+  dense convolutions over un-pooled maps) per second.
 - ``executed_gflops`` / ``executed_ratio``: the same for the MACs the forward pass really
   executes (it skips the zeros of un-pooled maps, :func:`msdpn_models.blocks.unpool_conv`), i.e.
-  how well the hardware is used.
+  how well the hardware is used. The target for msdpn (2 stages) is 0.70 or more.
 
 Measure with::
 
-    pytest packages/msdpn-models/benchmarks --benchmark-enable
+    pytest packages/msdpn-models/benchmarks/test_forward_latency.py --benchmark-enable
 
 In the ordinary suite (``--benchmark-disable``) each runs once as a smoke test.
 """
 
 from __future__ import annotations
-
-import time
 
 import pytest
 import torch
@@ -29,20 +28,8 @@ SIZE = (228, 304)
 BUILDERS = {name: builder for name, builder, _ in BUILTIN_MODELS}
 
 
-def matmul_gflops(n: int = 2048, repeats: int = 5) -> float:
-    """Best-of-``repeats`` fp32 GFLOP/s of an n^3 matmul (2 n^3 flops) on this CPU."""
-    a, b = torch.rand(n, n), torch.rand(n, n)
-    torch.mm(a, b)  # warm up
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        torch.mm(a, b)
-        best = min(best, time.perf_counter() - start)
-    return 2 * n**3 / best / 1e9
-
-
 @pytest.mark.parametrize("name", list(BUILDERS))
-def test_forward_latency(benchmark, name: str) -> None:
+def test_forward_latency(benchmark, matmul_peak, name: str) -> None:  # type: ignore[no-untyped-def]
     model = BUILDERS[name]().eval()
     rgb = torch.rand(1, 3, *SIZE)
     depth = None if model.input_method == "rgb" else torch.rand(1, 1, *SIZE) * 10
@@ -51,17 +38,14 @@ def test_forward_latency(benchmark, name: str) -> None:
         with torch.inference_mode():
             return model(rgb, depth)
 
-    # best matmul rate from before and after the rounds: other load on the machine slows both
-    peak = matmul_gflops() if benchmark.enabled else 0.0
-    # the warm-up round fills the allocator and oneDNN's primitive caches
-    out = benchmark.pedantic(forward, rounds=5, iterations=1, warmup_rounds=1)
+    # the warm-up round fills the allocator, oneDNN's primitive caches and the packed weights
+    out = benchmark.pedantic(forward, setup=matmul_peak.sample, rounds=5, warmup_rounds=1)
     assert tuple(out.shape) == (1, 1, *SIZE) and torch.isfinite(out).all()
     if benchmark.enabled:
         with torch.device("meta"):
             counted = BUILDERS[name]()
             macs, executed = profile_model(counted, SIZE).macs, executed_macs(counted, SIZE)
-        seconds = benchmark.stats.stats.min
-        peak = max(peak, matmul_gflops())
+        seconds, peak = benchmark.stats.stats.min, matmul_peak.gflops
         nominal, real = 2 * macs / seconds / 1e9, 2 * executed / seconds / 1e9
         benchmark.extra_info.update(
             macs=macs, executed_macs=executed, gflops=round(nominal, 1),

@@ -108,6 +108,42 @@ def test_skipping_the_unpooled_zeros_changes_nothing(name: str) -> None:
     assert torch.allclose(fast, want, rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.parametrize("method", ["ref-d", "proj-d"])
+def test_msdpn_returns_every_stage(method: str) -> None:
+    torch.manual_seed(0)
+    model = MSDPN(input_method=method, stages=3).eval()
+    rgb, depth = inputs(2, 33, 41)
+    with torch.no_grad():
+        stages = model(rgb, depth, return_stages=True)
+        final = model(rgb, depth)
+        # stage 1 by hand: its head on its own decoder output, plus ref-d for ref-d
+        x = torch.cat(((rgb - model.rgb_mean) / model.rgb_std, depth), 1)
+        residual = model.heads[0](unpool(model.stages[0](x)[1][0], (33, 41)))
+    assert isinstance(stages, list) and len(stages) == 3
+    assert all(tuple(s.shape) == (2, 1, 33, 41) for s in stages)
+    assert torch.equal(stages[-1], final)
+    reference = depth if method == "ref-d" else torch.zeros_like(depth)
+    assert torch.allclose(stages[0], residual + reference, atol=1e-5)
+    zero = MSDPN(input_method=method, stages=3).eval()
+    for head in zero.heads:
+        nn.init.zeros_(head.weight)
+    with torch.no_grad():  # every stage's residual is 0: each prediction is ref-d (or 0)
+        assert all(torch.equal(s, reference) for s in zero(rgb, depth, return_stages=True))
+
+
+def test_msdpn_stages_with_a_bin_head() -> None:
+    torch.manual_seed(0)
+    model = MSDPN(input_method="ref-d", stages=2, head="bins", num_bins=16).eval()
+    rgb, depth = inputs(1, 33, 41)
+    with torch.no_grad():
+        final, logits = model(rgb, depth, return_logits=True)
+        stages, same_logits = model(rgb, depth, return_stages=True, return_logits=True)
+    assert len(stages) == 2 and torch.equal(stages[-1], final) and torch.equal(logits, same_logits)
+    readout = (logits.softmax(1) * model.bin_centres.view(1, -1, 1, 1)).sum(1, keepdim=True)
+    assert torch.allclose(stages[-1], readout + depth, atol=1e-5)
+    assert tuple(stages[0].shape) == (1, 1, 33, 41)
+
+
 def test_gradients_flow_through_every_parameter() -> None:
     torch.manual_seed(0)
     model = MSDPN(input_method="proj-d", stages=2, csfa="conv").train()

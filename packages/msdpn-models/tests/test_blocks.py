@@ -1,4 +1,4 @@
-"""Building blocks: ResNet layout and checkpoint loading, un-pooling, UpProj, CSFA, CSPN."""
+"""Building blocks: ResNet layout and checkpoint loading, un-pooling, UpProj, CSFA, CSPN, fusion."""
 
 from __future__ import annotations
 
@@ -15,13 +15,18 @@ from msdpn_models.blocks import (
     UpProj,
     UpProjCat,
     bin_centres,
+    conv_bn,
     load_imagenet_weights,
     normalize_affinity,
     reference_unpool,
+    unfused,
     unpool,
     unpool_conv,
+    unpool_conv_bn,
 )
+from msdpn_models.blocks.fused import frozen
 from safetensors.torch import save_file
+from torch import nn
 
 
 def torchvision_keys(arch: str) -> set[str]:
@@ -302,3 +307,81 @@ def test_upproj_cached_kernels_follow_weight_updates() -> None:
     grad = UpProj(4, 2)
     grad(x).sum().backward()
     assert grad.conv1[0].weight.grad is not None and grad.shortcut[0].weight.grad.abs().sum() > 0
+
+
+def eval_bn(c: int, seed: int = 0) -> nn.BatchNorm2d:
+    """An eval-mode BN with statistics and affine parameters away from the identity."""
+    gen = torch.Generator().manual_seed(seed)
+    bn = nn.BatchNorm2d(c).eval()
+    with torch.no_grad():
+        bn.running_mean.copy_(torch.randn(c, generator=gen) * 0.3)
+        bn.running_var.copy_(torch.rand(c, generator=gen) + 0.5)
+        bn.weight.copy_(torch.rand(c, generator=gen) + 0.5)
+        bn.bias.copy_(torch.randn(c, generator=gen) * 0.3)
+    return bn
+
+
+def onednn_ops(fn) -> set[str]:
+    """Names of the fused oneDNN operators ``fn()`` runs."""
+    with torch.profiler.profile() as prof:
+        fn()
+    return {e.key for e in prof.key_averages() if e.key.startswith("mkldnn::")}
+
+
+@pytest.mark.parametrize("relu", [False, True])
+@pytest.mark.parametrize("residual", [False, True])
+@pytest.mark.parametrize("channels_last", [False, True])
+def test_frozen_conv_bn_equals_the_layers(relu: bool, residual: bool, channels_last: bool) -> None:
+    torch.manual_seed(0)
+    conv, bn = nn.Conv2d(6, 8, 3, 2, 1, bias=False), eval_bn(8)
+    x = torch.randn(2, 6, 9, 11)
+    x = x.contiguous(memory_format=torch.channels_last) if channels_last else x
+    r = torch.randn(2, 8, 5, 6) if residual else None
+    want = bn(conv(x)) + (0 if r is None else r)
+    want = F.relu(want) if relu else want
+    with torch.no_grad():
+        assert frozen(x, bn)
+        got = conv_bn(x, conv, bn, relu=relu, residual=r)
+        assert onednn_ops(lambda: conv_bn(x, conv, bn, relu=relu, residual=r))
+        with unfused():
+            assert not onednn_ops(lambda: conv_bn(x, conv, bn, relu=relu, residual=r))
+    assert torch.allclose(got, want, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("k", [3, 5])
+@pytest.mark.parametrize(("hw", "size"), [((4, 5), None), ((4, 5), (7, 9)), ((3, 3), (5, 6))])
+def test_frozen_unpool_conv_bn_equals_the_layers(k: int, hw, size) -> None:
+    torch.manual_seed(k)
+    conv, bn = nn.Conv2d(3, 4, k, 1, k // 2, bias=False), eval_bn(4)
+    x = torch.randn(2, 3, *hw)
+    want = F.relu(bn(conv(unpool(x, size))))
+    with torch.no_grad():
+        got = unpool_conv_bn(x, conv, bn, size, relu=True)
+        assert "mkldnn::_convolution_transpose_pointwise" in onednn_ops(
+            lambda: unpool_conv_bn(x, conv, bn, size, relu=True)
+        )
+    assert torch.allclose(got, want, rtol=1e-5, atol=1e-5)
+
+
+def test_fusion_only_where_nothing_else_notices() -> None:
+    bn, x = eval_bn(4), torch.rand(1, 4, 5, 5)
+    assert not frozen(x, bn)  # autograd on
+    with torch.no_grad():
+        assert frozen(x, bn) and frozen(x) and not frozen(x, nn.BatchNorm2d(4).train())
+        assert not frozen(x.double(), bn) and not frozen(x.to("meta"), bn)
+        with reference_unpool():
+            assert not frozen(x, bn)
+
+
+def test_frozen_weights_follow_weight_and_statistics_updates() -> None:
+    torch.manual_seed(0)
+    conv, bn, x = nn.Conv2d(4, 4, 3, 1, 1, bias=False), eval_bn(4), torch.randn(1, 4, 6, 6)
+    with torch.no_grad():
+        first = conv_bn(x, conv, bn)
+        conv.weight.mul_(2.0)
+        bn.running_mean.add_(1.0)  # e.g. a training step or load_state_dict in between
+        got = conv_bn(x, conv, bn)
+        with unfused():
+            want = conv_bn(x, conv, bn)
+        assert torch.allclose(got, want, atol=1e-5) and not torch.allclose(first, want)
+        assert torch.allclose(conv_bn(x[:, :, :5], conv, bn), bn(conv(x[:, :, :5])), atol=1e-5)

@@ -8,6 +8,7 @@ import torch
 from torch import nn
 from torch.utils.flop_counter import FlopCounterMode
 
+from msdpn_models.blocks.fused import unfused
 from msdpn_models.blocks.upproj import reference_unpool
 
 
@@ -61,13 +62,15 @@ def executed_macs(
     model: nn.Module, input_size: tuple[int, int] = (228, 304), input_method: str | None = None
 ) -> int:
     """MACs the model's forward pass actually executes at batch 1 (zeros of un-pooled maps
-    skipped), counted like :func:`profile_model`."""
+    skipped), counted like :func:`profile_model`. It runs the layers unfused
+    (:func:`~msdpn_models.blocks.unfused`), as torch's counter sees them: fusing BN, ReLU and
+    adds into the convolutions changes none of their MACs."""
     method = input_method or getattr(model, "input_method", "proj-d")
     param = next(model.parameters(), None)
     device = param.device if param is not None else torch.device("cpu")
     h, w = input_size
     rgb = torch.rand(1, 3, h, w, device=device)
     depth = None if method == "rgb" else torch.rand(1, 1, h, w, device=device)
-    with torch.no_grad(), FlopCounterMode(display=False) as counter:
+    with torch.no_grad(), unfused(), FlopCounterMode(display=False) as counter:
         model(rgb, depth)
     return counter.get_total_flops() // 2

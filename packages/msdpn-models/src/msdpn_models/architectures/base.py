@@ -23,7 +23,8 @@ class DepthModel(nn.Module, abc.ABC):
     For ``"ref-d"`` the network's output is a residual added to the ref-d input (Eq. 5).
 
     Subclasses implement :meth:`_forward`. Keywords a model does not use are ignored, so a
-    caller can pass the same extras (e.g. ``sparse=``) to every model.
+    caller can pass the same extras (e.g. ``sparse=``) to every model. The network runs on a
+    channels-last copy of its input: oneDNN's convolutions read and write that layout directly.
     """
 
     #: subclasses that add the reference themselves (before a refinement step) set this
@@ -52,7 +53,7 @@ class DepthModel(nn.Module, abc.ABC):
         *,
         return_logits: bool = False,
         **extra: torch.Tensor,
-    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+    ) -> torch.Tensor | list[torch.Tensor] | tuple[torch.Tensor | list[torch.Tensor], torch.Tensor]:
         """Predict depth.
 
         Args:
@@ -61,17 +62,20 @@ class DepthModel(nn.Module, abc.ABC):
                 those input methods, ignored for ``"rgb"``.
             return_logits: also return the bin logits (B, K, H, W) of a model with a bin head
                 (for Liao et al.'s classification loss).
-            **extra: model-specific inputs, e.g. ``sparse`` (B, 1, H, W) metres for cheng-cspn.
+            **extra: model-specific inputs, e.g. ``sparse`` (B, 1, H, W) metres for cheng-cspn,
+                or flags such as msdpn's ``return_stages``.
 
         Returns:
-            (B, 1, H, W) depth in metres, or ``(depth, logits)`` with ``return_logits``.
+            (B, 1, H, W) depth in metres, or ``(depth, logits)`` with ``return_logits``; a
+            model whose :meth:`_forward` returns a list of depths (msdpn's ``return_stages``)
+            returns that list in place of ``depth``, the ref-d rule applied to each.
         """
         x = self._input(rgb, depth)
         reference = depth if self.input_method == "ref-d" else None
         out = self._forward(x, reference=reference, **extra)
         out, logits = out if isinstance(out, tuple) else (out, None)
         if reference is not None and not self.adds_reference:
-            out = out + reference
+            out = [o + reference for o in out] if isinstance(out, list) else out + reference
         if return_logits:
             if logits is None:
                 raise ValueError(f"{type(self).__name__} has no bin head, so no logits to return")
@@ -114,17 +118,23 @@ class DepthModel(nn.Module, abc.ABC):
         if rgb.dim() != 4 or rgb.shape[1] != 3:
             raise ValueError(f"rgb must be (B, 3, H, W), got {tuple(rgb.shape)}")
         x = (rgb - self.rgb_mean) / self.rgb_std
-        if self.input_method == "rgb":
-            return x
-        if depth is None:
-            raise ValueError(f"input_method {self.input_method!r} needs a depth image (B, 1, H, W)")
-        b, _, h, w = rgb.shape
-        if tuple(depth.shape) != (b, 1, h, w):
-            raise ValueError(f"depth must be {(b, 1, h, w)} to match rgb, got {tuple(depth.shape)}")
-        return torch.cat((x, depth.to(x.dtype)), dim=1)
+        if self.input_method != "rgb":
+            if depth is None:
+                raise ValueError(
+                    f"input_method {self.input_method!r} needs a depth image (B, 1, H, W)"
+                )
+            b, _, h, w = rgb.shape
+            if tuple(depth.shape) != (b, 1, h, w):
+                raise ValueError(
+                    f"depth must be {(b, 1, h, w)} to match rgb, got {tuple(depth.shape)}"
+                )
+            x = torch.cat((x, depth.to(x.dtype)), dim=1)
+        return x.contiguous(memory_format=torch.channels_last)
 
     @abc.abstractmethod
     def _forward(
         self, x: torch.Tensor, reference: torch.Tensor | None, **extra: torch.Tensor
-    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
-        """The network on ``x`` (B, in_channels, H, W): (B, 1, H, W), optionally with logits."""
+    ) -> torch.Tensor | list[torch.Tensor] | tuple[torch.Tensor | list[torch.Tensor], torch.Tensor]:
+        """The network on ``x`` (B, in_channels, H, W): (B, 1, H, W), or a list of such
+        (e.g. every stage's), optionally with logits (B, K, H, W); ``reference`` (B, 1, H, W)
+        metres is ref-d (else None)."""

@@ -9,14 +9,18 @@ import torch.nn.functional as F
 from torch import nn
 
 from msdpn_models.architectures.base import DepthModel
-from msdpn_models.blocks import BinHead, ResNetEncoder, default_bins
+from msdpn_models.blocks import BinHead, ResNetEncoder, conv_bn, default_bins
 
 
 class _UpConv(nn.Sequential):
+    """x2 bilinear upsampling, then 3x3 conv-BN-ReLU: (B, cin, h, w) -> (B, cout, 2h, 2w)."""
+
     def __init__(self, cin: int, cout: int) -> None:
-        super().__init__(
-            nn.Conv2d(cin, cout, 3, 1, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)
-        )
+        super().__init__(nn.Conv2d(cin, cout, 3, 1, 1, bias=False), nn.BatchNorm2d(cout))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=False)
+        return conv_bn(x, self[0], self[1], relu=True)
 
 
 class Liao(DepthModel):
@@ -54,5 +58,5 @@ class Liao(DepthModel):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.encoder(x)[4]
         for block in self.decoder:
-            h = block(F.interpolate(h, scale_factor=2.0, mode="bilinear", align_corners=False))
+            h = block(h)
         return self.head(h, (x.shape[2], x.shape[3]))

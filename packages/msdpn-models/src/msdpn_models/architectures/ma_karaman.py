@@ -7,7 +7,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from msdpn_models.architectures.base import DepthModel
-from msdpn_models.blocks import ResNetEncoder, UpProj
+from msdpn_models.blocks import ResNetEncoder, UpProj, conv_bn
 
 
 class MaKaraman(DepthModel):
@@ -34,5 +34,6 @@ class MaKaraman(DepthModel):
     def _forward(
         self, x: torch.Tensor, reference: torch.Tensor | None, **extra: torch.Tensor
     ) -> torch.Tensor:
-        h = self.head(self.decoder(self.bridge(self.encoder(x)[4])))
+        h = self.decoder(conv_bn(self.encoder(x)[4], *self.bridge))
+        h = conv_bn(h, self.head)
         return F.interpolate(h, size=tuple(x.shape[2:]), mode="bilinear", align_corners=True)

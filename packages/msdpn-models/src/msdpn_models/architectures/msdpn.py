@@ -6,7 +6,7 @@ import torch
 from torch import nn
 
 from msdpn_models.architectures.base import DepthModel
-from msdpn_models.blocks import CSFA, BinHead, ResNetUNet, default_bins, unpool_conv
+from msdpn_models.blocks import CSFA, BinHead, ResNetUNet, default_bins, unpool_conv_bn
 
 
 class MSDPN(DepthModel):
@@ -16,8 +16,11 @@ class MSDPN(DepthModel):
     stage n > 1 is another, with its own stem, on stage n-1's 1-channel prediction (the raw head
     output, i.e. the residual for ref-d). Between stages, CSFA (Eq. 3) adds stage n-1's encoder
     and decoder features at the inputs of stage n's conv2_x..conv5_x. Each stage ends in an
-    un-pool to full resolution and a 3x3 conv 64 -> 1 (no bias); only the last stage's output
-    is returned.
+    un-pool to full resolution and a 3x3 conv 64 -> 1 (no bias); the last stage's output is the
+    prediction. ``model(rgb, depth, return_stages=True)`` returns every stage's prediction
+    instead, a list of N (B, 1, H, W) depths in metres, last stage last (for ref-d each is ref-d
+    plus that stage's residual; with ``head="bins"`` the last is the bin read-out), for
+    per-stage supervision.
 
     Args:
         input_method: ``"rgb"``, ``"proj-d"`` or ``"ref-d"``.
@@ -56,16 +59,31 @@ class MSDPN(DepthModel):
         self.heads = nn.ModuleList(heads)
 
     def _forward(
-        self, x: torch.Tensor, reference: torch.Tensor | None, **extra: torch.Tensor
-    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        self,
+        x: torch.Tensor,
+        reference: torch.Tensor | None,
+        return_stages: bool = False,
+        **extra: torch.Tensor,
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor] | list[torch.Tensor]:
+        """The stages on ``x`` (B, in_channels, H, W).
+
+        Returns the last stage's (B, 1, H, W) output (with the bin head: and its logits
+        (B, K, H, W)); with ``return_stages``, the list of every stage's output, last stage
+        last, to which :class:`DepthModel` adds ref-d one by one.
+        """
         size = (x.shape[2], x.shape[3])
         inject = None
+        outputs = []
         for n, stage in enumerate(self.stages):
             enc, dec = stage(x, inject)
             if n + 1 < len(self.stages):
                 inject = self.csfa[n](enc[:4], dec)
-                x = unpool_conv(dec[0], self.heads[n].weight, size)
+                x = unpool_conv_bn(dec[0], self.heads[n], size=size)
+                outputs.append(x)
         last = self.heads[-1]
         if isinstance(last, BinHead):
-            return last.readout(unpool_conv(dec[0], last.conv.weight, size))
-        return unpool_conv(dec[0], last.weight, size)
+            value, logits = last.readout(unpool_conv_bn(dec[0], last.conv, size=size))
+        else:
+            value, logits = unpool_conv_bn(dec[0], last, size=size), None
+        out = [*outputs, value] if return_stages else value
+        return out if logits is None else (out, logits)

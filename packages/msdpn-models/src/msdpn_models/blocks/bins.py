@@ -8,6 +8,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from msdpn_models.blocks.fused import conv_bn
+
 #: residual bins for ref-d: evenly spaced, metres
 RESIDUAL_RANGE = (-10.0, 10.0)
 #: depth bins without a reference (proj-d, rgb): evenly spaced in log depth, metres
@@ -65,13 +67,16 @@ class BinHead(nn.Module):
     def forward(
         self, x: torch.Tensor, size: tuple[int, int] | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        logits = self.conv(x)
+        logits = conv_bn(x, self.conv)
         if size is not None and tuple(logits.shape[2:]) != tuple(size):
             logits = F.interpolate(logits, size=size, mode="bilinear", align_corners=False)
         return self.readout(logits)
 
     def readout(self, logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(value (B, 1, H, W) metres, logits) from logits (B, K, H, W)."""
-        prob = logits.softmax(dim=1)
-        value = (prob * self.centres.view(1, -1, 1, 1)).sum(dim=1, keepdim=True)
-        return value, logits
+        # sum(softmax * centres) as sum(e * centres) / sum(e) with e = exp(logits - max): the
+        # probabilities are never normalised in a (B, K, H, W) pass of their own, and
+        # onnxruntime's Softmax over channels (it transposes) took 6x as long as these reductions
+        e = (logits - logits.amax(dim=1, keepdim=True)).exp()
+        weighted = (e * self.centres.view(1, -1, 1, 1)).sum(dim=1, keepdim=True)
+        return weighted / e.sum(dim=1, keepdim=True), logits

@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from msdpn_models.blocks.fused import conv_bn
+
 #: the CSFA variants of Table II
 CSFA_MODES: tuple[str, ...] = ("none", "connection", "conv")
 
@@ -48,4 +50,6 @@ class CSFA(nn.Module):
             return None
         if self.mode == "connection":
             return [e + d for e, d in zip(enc, dec, strict=True)]
-        return [p(e) + q(d) for p, q, e, d in zip(self.phi, self.psi, enc, dec, strict=True)]
+        pairs = zip(self.phi, self.psi, enc, dec, strict=True)
+        # psi's convolution adds phi's output as it writes its own (one pass where fused)
+        return [conv_bn(d, q, residual=conv_bn(e, p)) for p, q, e, d in pairs]

@@ -49,21 +49,29 @@ def normalize_affinity(
     return torch.cat((w[:, :4], centre, w[:, 4:]), dim=1)
 
 
-def _neighbourhood(x: torch.Tensor) -> torch.Tensor:
-    """(B, 1, H, W) -> (B, 9, H, W): the 3x3 neighbours of every pixel, row-major, zero padded.
+def _shifted(x: torch.Tensor) -> list[torch.Tensor]:
+    """(B, 1, H, W) -> nine (B, 1, H, W) views: the 3x3 neighbours of every pixel, row-major,
+    zero padded.
 
     Shifted slices with constant bounds (no shape arithmetic), so traced and ONNX-exported
     models keep working at other input sizes.
     """
     p = F.pad(x, (1, 1, 1, 1))
-    return torch.cat(
-        [
-            p[:, :, dy : (dy - 2) or None, dx : (dx - 2) or None]
-            for dy in range(3)
-            for dx in range(3)
-        ],
-        dim=1,
-    )
+    return [
+        p[:, :, dy : (dy - 2) or None, dx : (dx - 2) or None] for dy in range(3) for dx in range(3)
+    ]
+
+
+def _propagate(depth: torch.Tensor, weights: list[torch.Tensor]) -> torch.Tensor:
+    """One step, sum_j weights[j] * (depth's neighbour j): (B, 1, H, W) metres.
+
+    Nine multiply-adds of one-channel maps, with nothing (B, 9, H, W) written per step: CSPN's
+    24 steps at full resolution cost more than the network that feeds them otherwise.
+    """
+    out = None
+    for w, neighbour in zip(weights, _shifted(depth), strict=True):
+        out = w * neighbour if out is None else torch.addcmul(out, w, neighbour)
+    return out
 
 
 class CSPN(nn.Module):
@@ -102,12 +110,13 @@ class CSPN(nn.Module):
         Returns:
             (B, 1, H, W) propagated depth, metres.
         """
-        inside = _neighbourhood(torch.ones_like(depth))
-        inside = torch.cat((inside[:, :4], inside[:, 5:]), dim=1)  # (B, 8, H, W), 0 off the image
+        around = _shifted(torch.ones_like(depth))
+        inside = torch.cat(around[:4] + around[5:], dim=1)  # (B, 8, H, W), 0 off the image
         weights = normalize_affinity(affinity * inside, self.norm)
+        planes = [w.contiguous() for w in weights.split(1, dim=1)]  # nine (B, 1, H, W)
         valid = None if sparse is None else sparse > 0
         for _ in range(self.steps):
-            depth = (weights * _neighbourhood(depth)).sum(dim=1, keepdim=True)
+            depth = _propagate(depth, planes)
             if valid is not None:
                 depth = torch.where(valid, sparse, depth)
         return depth

@@ -13,6 +13,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from msdpn_models.blocks.fused import conv_bn
+
 #: name -> (block type, blocks per stage)
 _LAYOUTS: dict[str, tuple[str, tuple[int, int, int, int]]] = {
     "resnet18": ("basic", (2, 2, 2, 2)),
@@ -30,16 +32,14 @@ class BasicBlock(nn.Module):
         super().__init__()
         self.conv1 = nn.Conv2d(inplanes, planes, 3, stride, 1, bias=False)
         self.bn1 = nn.BatchNorm2d(planes)
-        self.relu = nn.ReLU(inplace=True)
         self.conv2 = nn.Conv2d(planes, planes, 3, 1, 1, bias=False)
         self.bn2 = nn.BatchNorm2d(planes)
         self.downsample = _downsample(inplanes, planes * self.expansion, stride)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        identity = x if self.downsample is None else self.downsample(x)
-        out = self.relu(self.bn1(self.conv1(x)))
-        out = self.bn2(self.conv2(out))
-        return self.relu(out + identity)
+        identity = x if self.downsample is None else conv_bn(x, *self.downsample)
+        out = conv_bn(x, self.conv1, self.bn1, relu=True)
+        return conv_bn(out, self.conv2, self.bn2, relu=True, residual=identity)
 
 
 class Bottleneck(nn.Module):
@@ -55,15 +55,13 @@ class Bottleneck(nn.Module):
         self.bn2 = nn.BatchNorm2d(planes)
         self.conv3 = nn.Conv2d(planes, planes * self.expansion, 1, bias=False)
         self.bn3 = nn.BatchNorm2d(planes * self.expansion)
-        self.relu = nn.ReLU(inplace=True)
         self.downsample = _downsample(inplanes, planes * self.expansion, stride)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        identity = x if self.downsample is None else self.downsample(x)
-        out = self.relu(self.bn1(self.conv1(x)))
-        out = self.relu(self.bn2(self.conv2(out)))
-        out = self.bn3(self.conv3(out))
-        return self.relu(out + identity)
+        identity = x if self.downsample is None else conv_bn(x, *self.downsample)
+        out = conv_bn(x, self.conv1, self.bn1, relu=True)
+        out = conv_bn(out, self.conv2, self.bn2, relu=True)
+        return conv_bn(out, self.conv3, self.bn3, relu=True, residual=identity)
 
 
 def _downsample(inplanes: int, outplanes: int, stride: int) -> nn.Sequential | None:
@@ -101,7 +99,6 @@ class ResNetEncoder(nn.Module):
         self.in_channels = in_channels
         self.conv1 = nn.Conv2d(in_channels, 64, 7, 2, 3, bias=False)
         self.bn1 = nn.BatchNorm2d(64)
-        self.relu = nn.ReLU(inplace=True)
         self.maxpool = nn.MaxPool2d(3, 2, 1)
         inplanes = 64
         layers = []
@@ -126,7 +123,7 @@ class ResNetEncoder(nn.Module):
                 ``inject[k]`` is added to feature ``k`` (stem, layer1, layer2, layer3) before it
                 enters the next block. The returned feature ``k`` includes the addition.
         """
-        feats = [self.relu(self.bn1(self.conv1(x)))]
+        feats = [conv_bn(x, self.conv1, self.bn1, relu=True)]
         layers = (self.layer1, self.layer2, self.layer3, self.layer4)
         for k, layer in enumerate(layers):
             if inject is not None and inject[k] is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from msdpn_models.blocks.fused import conv_bn
 from msdpn_models.blocks.resnet import ResNetEncoder
 from msdpn_models.blocks.upproj import UpProj, UpProjCat
 
@@ -50,7 +51,7 @@ class ResNetUNet(nn.Module):
         """
         enc = self.encoder(x, inject)
         size = [(f.shape[2], f.shape[3]) for f in enc]
-        d1 = self.up1(self.bridge(enc[4]), size[3])
+        d1 = self.up1(conv_bn(enc[4], *self.bridge), size[3])
         d2 = self.up2(d1, enc[2])
         d3 = self.up3(d2, enc[1])
         d4 = self.up4(d3, enc[0])

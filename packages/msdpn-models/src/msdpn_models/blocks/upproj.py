@@ -1,10 +1,11 @@
 """Laina et al.'s up-projection (UpProj) and Cheng et al.'s skip-concatenating variant (UpProj_Cat).
 
 Both start with a convolution of a 2x un-pooled map, three quarters of which are zeros.
-:func:`unpool_conv` computes that convolution without multiplying the zeros: the result is
-the same (up to float summation order), in about a quarter of the multiply-accumulates. Inside
-:func:`reference_unpool` it runs as written (un-pool, then a dense convolution), which is the
-computation the papers' FLOPs count; :func:`msdpn_models.profile.profile_model` counts that.
+:func:`unpool_conv` computes that convolution without multiplying the zeros, as a stride-2
+transposed convolution: the same function (up to float summation order) in a quarter of the
+multiply-accumulates. Inside :func:`reference_unpool` it runs as written (un-pool, then a dense
+convolution), which is the computation the papers' FLOPs count;
+:func:`msdpn_models.profile.profile_model` counts that.
 """
 
 from __future__ import annotations
@@ -17,15 +18,19 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from msdpn_models.blocks.fused import conv_bn, frozen, frozen_unpool_conv, unfused
+
 _REFERENCE = contextvars.ContextVar("msdpn_reference_unpool", default=False)
 
 
 @contextlib.contextmanager
 def reference_unpool() -> Iterator[None]:
-    """Within this block, :func:`unpool_conv` un-pools and runs the dense convolution."""
+    """Within this block, :func:`unpool_conv` un-pools and runs the dense convolution, and every
+    layer runs as written (:func:`~msdpn_models.blocks.fused.unfused`)."""
     token = _REFERENCE.set(True)
     try:
-        yield
+        with unfused():
+            yield
     finally:
         _REFERENCE.reset(token)
 
@@ -49,6 +54,52 @@ def unpool(x: torch.Tensor, size: tuple[int, int] | None = None) -> torch.Tensor
     return out
 
 
+def unpool_conv(
+    x: torch.Tensor, weight: torch.Tensor, size: tuple[int, int] | None = None
+) -> torch.Tensor:
+    """``conv2d(unpool(x, size), weight, padding=k // 2)`` for an odd k x k ``weight`` (no bias).
+
+    Un-pooled row 2i holds x's row i and odd rows are zeros, so output row o of the 'same'
+    convolution (padding p = k // 2) is the sum over i of x[i] * weight[2i - o + p]: a stride-2
+    transposed convolution of ``x`` itself, whose kernel is ``weight`` flipped (and in/out
+    swapped). oneDNN runs it without touching the zeros, k*k*cin*cout MACs per input pixel.
+    In an ONNX export the same MACs are four small convolutions instead (see
+    :func:`_phase_convolutions`).
+
+    Args:
+        x: (B, cin, h, w).
+        weight: (cout, cin, k, k), k odd.
+        size: optional (H, W) to crop to (top-left), as :func:`unpool`, with H in {2h - 1, 2h}
+            and W in {2w - 1, 2w}: cropping only an all-zero last row or column keeps the
+            fast path exact.
+
+    Returns:
+        (B, cout, 2h, 2w), or (B, cout, H, W) with ``size``.
+    """
+    k = weight.shape[-1]
+    _check_crop(x, size)
+    if _REFERENCE.get():
+        return F.conv2d(unpool(x, size), weight, padding=k // 2)
+    if torch.onnx.is_in_onnx_export():
+        out = _phase_convolutions(x, weight)
+    else:
+        # the kernel (cin, cout, k, k), channels-last (cin, k, k, cout) in memory, as a 2D
+        # transpose, which is also autograd's way back: a 4D permuting copy is 2.5x slower
+        cout, cin = weight.shape[:2]
+        kernel = weight.flip(2, 3).reshape(cout, -1).t().contiguous()
+        kernel = kernel.view(cin, k, k, cout).permute(0, 3, 1, 2)
+        out = F.conv_transpose2d(x, kernel, stride=2, padding=k // 2, output_padding=1)
+    if size is not None:
+        out = out[:, :, : size[0], : size[1]]
+    return out
+
+
+def _check_crop(x: torch.Tensor, size: tuple[int, int] | None) -> None:
+    h, w = x.shape[2], x.shape[3]
+    if size is not None and not (2 * h - 1 <= size[0] <= 2 * h and 2 * w - 1 <= size[1] <= 2 * w):
+        raise ValueError(f"unpool_conv: cannot crop {(2 * h, 2 * w)} to {tuple(size)}")
+
+
 def _phase_taps(k: int, phase: int) -> tuple[int, int, int]:
     """For output rows 2i + phase of a k-tap 'same' convolution of an un-pooled signal: the
     first kernel tap that meets a non-zero input, and the lowest and highest input offsets."""
@@ -58,91 +109,45 @@ def _phase_taps(k: int, phase: int) -> tuple[int, int, int]:
     return first, (phase + first - pad) // 2, (phase + last - pad) // 2
 
 
-def phase_kernels(weight: torch.Tensor) -> list[torch.Tensor]:
-    """The four sub-kernels of :func:`unpool_conv` for output phases (0,0), (0,1), (1,0), (1,1)."""
-    k = weight.shape[-1]
-    return [
-        weight[:, :, _phase_taps(k, a)[0] :: 2, _phase_taps(k, b)[0] :: 2].contiguous()
-        for a in (0, 1)
-        for b in (0, 1)
-    ]
+def _phase_convolutions(x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """:func:`unpool_conv` (uncropped, (B, cout, 2h, 2w)) as four convolutions of ``x``.
 
-
-class PhaseKernelCache:
-    """Keeps :func:`phase_kernels` of a module's weights while they do not change.
-
-    Used only where no gradient is recorded and nothing is traced (inference): slicing and
-    concatenating big 5x5 weights on every call costs more than some of the convolutions.
-    """
-
-    def __init__(self) -> None:
-        self._key: tuple | None = None
-        self._kernels: list[torch.Tensor] = []
-
-    def get(self, *weights: torch.Tensor) -> list[torch.Tensor] | None:
-        """The kernels of ``torch.cat(weights)``, or None when they must be rebuilt per call."""
-        if torch.jit.is_tracing() or (
-            torch.is_grad_enabled() and any(w.requires_grad for w in weights)
-        ):
-            return None
-        key = (
-            torch.is_inference_mode_enabled(),
-            *((w.data_ptr(), w._version, w.shape) for w in weights),
-        )
-        if key != self._key:
-            self._kernels = phase_kernels(torch.cat(weights))
-            self._key = key
-        return self._kernels
-
-
-def unpool_conv(
-    x: torch.Tensor,
-    weight: torch.Tensor,
-    size: tuple[int, int] | None = None,
-    kernels: list[torch.Tensor] | None = None,
-) -> torch.Tensor:
-    """``conv2d(unpool(x, size), weight, padding=k // 2)`` for an odd k x k ``weight`` (no bias).
-
-    Output pixel (2i + a, 2j + b) only meets the un-pooled map's non-zeros through the kernel
-    taps of one parity, so the result is four small convolutions of ``x`` itself (for k = 5:
-    3x3, 3x2, 2x3 and 2x2 kernels), interleaved with ``pixel_shuffle``.
-
-    Args:
-        x: (B, cin, h, w).
-        weight: (cout, cin, k, k), k in {3, 5}.
-        size: optional (H, W) to crop to (top-left), as :func:`unpool`, with H in {2h - 1, 2h}
-            and W in {2w - 1, 2w}: cropping only an all-zero last row or column keeps the
-            fast path exact.
-
-        kernels: ``phase_kernels(weight)`` if already at hand; ``weight`` then only gives k
-            (and is what the reference path would use, so pass kernels only outside
-            :func:`reference_unpool`).
-
-    Returns:
-        (B, cout, 2h, 2w), or (B, cout, H, W) with ``size``.
+    Output pixel (2i + a, 2j + b) meets the un-pooled map's non-zeros only through the kernel
+    taps of one parity per axis (for k = 5: 3x3, 3x2, 2x3 and 2x2 sub-kernels), so each output
+    phase is a small convolution of ``x``; ``pixel_shuffle`` interleaves them. onnxruntime runs
+    these about twice as fast as a ConvTranspose, which it computes through col2im.
     """
     k = weight.shape[-1]
-    h, w = x.shape[2], x.shape[3]
-    if size is not None and not (2 * h - 1 <= size[0] <= 2 * h and 2 * w - 1 <= size[1] <= 2 * w):
-        raise ValueError(f"unpool_conv: cannot crop {(2 * h, 2 * w)} to {tuple(size)}")
-    if _REFERENCE.get():
-        return F.conv2d(unpool(x, size), weight, padding=k // 2)
-    if kernels is None:
-        kernels = phase_kernels(weight)
-    padded = F.pad(x, (1, 1, 1, 1))
     phases = []
     for a in (0, 1):
-        _, y0, y1 = _phase_taps(k, a)
+        ta, y0, y1 = _phase_taps(k, a)
         for b in (0, 1):
-            _, x0, x1 = _phase_taps(k, b)
-            # input rows i + y0 .. i + y1 for every output row i; bounds relative to the ends
-            window = padded[:, :, 1 + y0 : (y1 - 1) or None, 1 + x0 : (x1 - 1) or None]
-            phases.append(F.conv2d(window, kernels[2 * a + b]))
-    out = torch.stack(phases, dim=2).flatten(1, 2)  # channel c * 4 + 2a + b
-    out = F.pixel_shuffle(out, 2)
-    if size is not None:
-        out = out[:, :, : size[0], : size[1]]
-    return out
+            tb, x0, x1 = _phase_taps(k, b)
+            # input rows i + y0 .. i + y1 for output row i (y0 <= 0 <= y1): a zero pad that
+            # onnxruntime folds into the convolution's own padding
+            window = F.pad(x, (-x0, x1, -y0, y1))
+            phases.append(F.conv2d(window, weight[:, :, ta::2, tb::2]))
+    return F.pixel_shuffle(torch.stack(phases, dim=2).flatten(1, 2), 2)  # channel c * 4 + 2a + b
+
+
+def unpool_conv_bn(
+    x: torch.Tensor,
+    conv: nn.Conv2d,
+    bn: nn.BatchNorm2d | None = None,
+    size: tuple[int, int] | None = None,
+    *,
+    relu: bool = False,
+) -> torch.Tensor:
+    """``relu(bn(conv(unpool(x, size))))`` with ``conv`` a 'same' k x k convolution without bias
+    (see :func:`unpool_conv`); the BN and the ReLU optional, one oneDNN call where
+    :func:`~msdpn_models.blocks.fused.frozen` allows. ``x`` (B, cin, h, w) -> (B, cout, H, W)."""
+    if frozen(x, bn):
+        _check_crop(x, size)
+        return frozen_unpool_conv(x, conv, bn, size or (2 * x.shape[2], 2 * x.shape[3]), relu)
+    out = unpool_conv(x, conv.weight, size)
+    if bn is not None:
+        out = bn(out)
+    return F.relu(out, inplace=True) if relu else out
 
 
 def _conv_bn(cin: int, cout: int, k: int) -> nn.Sequential:
@@ -153,7 +158,6 @@ class UpProj(nn.Module):
     """Un-pool, then [5x5 conv-BN-ReLU, 3x3 conv-BN] + [5x5 conv-BN] shortcut, added, ReLU.
 
     ``forward(x (B, cin, h, w), size=None) -> (B, cout, 2h, 2w)`` (or ``size``, see :func:`unpool`).
-    The two 5x5 convolutions of the un-pooled map run as one :func:`unpool_conv`.
     """
 
     def __init__(self, cin: int, cout: int) -> None:
@@ -161,13 +165,11 @@ class UpProj(nn.Module):
         self.conv1 = _conv_bn(cin, cout, 5)
         self.conv2 = _conv_bn(cout, cout, 3)
         self.shortcut = _conv_bn(cin, cout, 5)
-        self.relu = nn.ReLU(inplace=True)
-        self._kernels = PhaseKernelCache()
 
     def forward(self, x: torch.Tensor, size: tuple[int, int] | None = None) -> torch.Tensor:
-        main, short = _unpooled_pair(x, self.conv1, self.shortcut, size, self._kernels)
-        out = self.conv2(self.relu(main))
-        return self.relu(out + short)
+        main = unpool_conv_bn(x, *self.conv1, size, relu=True)
+        short = unpool_conv_bn(x, *self.shortcut, size)
+        return conv_bn(main, *self.conv2, relu=True, residual=short)
 
 
 class UpProjCat(nn.Module):
@@ -186,27 +188,10 @@ class UpProjCat(nn.Module):
         self.fuse = _conv_bn(2 * cout, cout, 3)
         self.conv2 = _conv_bn(cout, cout, 3)
         self.shortcut = _conv_bn(cin, cout, 5)
-        self.relu = nn.ReLU(inplace=True)
-        self._kernels = PhaseKernelCache()
 
     def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
         size = (skip.shape[2], skip.shape[3])
-        main, short = _unpooled_pair(x, self.conv1, self.shortcut, size, self._kernels)
-        out = torch.cat((self.relu(main), skip), dim=1)
-        out = self.conv2(self.relu(self.fuse(out)))
-        return self.relu(out + short)
-
-
-def _unpooled_pair(
-    x: torch.Tensor,
-    first: nn.Sequential,
-    second: nn.Sequential,
-    size: tuple[int, int] | None,
-    cache: PhaseKernelCache,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """BN(conv(unpool(x))) for two conv-BN pairs that share the un-pooled input, in one pass."""
-    cout = first[0].out_channels
-    w1, w2 = first[0].weight, second[0].weight
-    kernels = None if _REFERENCE.get() else cache.get(w1, w2)
-    both = unpool_conv(x, torch.cat((w1, w2)) if kernels is None else w1, size, kernels)
-    return first[1](both[:, :cout]), second[1](both[:, cout:])
+        main = unpool_conv_bn(x, *self.conv1, size, relu=True)
+        short = unpool_conv_bn(x, *self.shortcut, size)
+        out = conv_bn(torch.cat((main, skip), dim=1), *self.fuse, relu=True)
+        return conv_bn(out, *self.conv2, relu=True, residual=short)
