@@ -57,3 +57,30 @@ def test_liao_loss_uses_the_bin_head_and_l1_the_reference() -> None:
     assert liao.item() > l1.item() > 0  # L_r + L_c > L_r
     liao.backward()
     assert all(p.grad is not None for p in model.parameters() if p.requires_grad)
+
+
+@pytest.mark.parametrize("kind", ["l1", "liao"])
+def test_every_stage_supervised_adds_each_stages_l1(kind: str) -> None:
+    from msdpn_bench.config import build_config
+    from msdpn_bench.models import make_loss, model_inputs
+    from msdpn_models.losses import residual_l1
+
+    torch.manual_seed(0)
+    batch = {"rgb": torch.rand(2, 3, 32, 32), "depth": torch.full((2, 1, 32, 32), 2.0),
+             "proj_d": torch.zeros(2, 1, 32, 32), "gt": torch.full((2, 1, 32, 32), 2.5),
+             "mask": torch.ones(2, 1, 32, 32, dtype=torch.bool)}
+    head = ["model_args.msdpn.head=bins"] if kind == "liao" else []
+    sets = [f"loss.kind={kind}", "model_args.msdpn.stages=3", *head]
+    model = create("msdpn", "ref-d", build_config("quick", overrides=sets).builder_args)
+    args, kwargs, targets = model_inputs(batch, "ref-d", torch.device("cpu"), sparse=accepts_sparse(model))
+    last = make_loss(build_config("quick", overrides=sets))(model, args, kwargs, targets)
+    every = make_loss(build_config("quick", overrides=[*sets, "loss.stages=all"]))(model, args, kwargs, targets)
+    stages = model(*args, return_stages=True)
+    extra = sum(residual_l1(s, targets["gt"], args[1]) for s in stages[:-1])
+    assert torch.allclose(every, last + extra, rtol=1e-5) and extra.item() > 0
+    every.backward()
+    # a one-stage model has only its output: "all" is "last"
+    one = create("example-unet", "ref-d")
+    cfg = build_config("quick", overrides=["loss.stages=all", "model=example-unet"])
+    assert torch.equal(make_loss(cfg)(one, args, {}, targets),
+                       make_loss(cfg.replace(loss=build_config("quick").loss))(one, args, {}, targets))
