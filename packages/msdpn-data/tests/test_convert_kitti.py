@@ -23,9 +23,7 @@ from msdpn_data.store import open_store
 from msdpn_data.testing import kitti_nclt as fx
 from msdpn_data.testing import sweeps
 
-COMMITTED = Path(__file__).parent / "data" / "kitti-raw-2011_09_26"
-SHARED = sweeps.shared_data_dir(Path(__file__))
-SAMPLE = SHARED / sweeps.KITTI_SAMPLE if SHARED is not None else None
+COMMITTED, SAMPLE = sweeps.real_samples(__file__)
 
 W, H = fx.KITTI_SIZE
 

@@ -24,14 +24,6 @@ def run(*args: str):
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
-def one_line_error(result, *needles: str) -> None:
-    assert result.exit_code == 1, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
-    for n in needles:
-        assert n in lines[0], lines[0]
-
-
 @pytest.fixture(scope="module")
 def stores(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """One conversion of everything, and a part per sequence (01 in zarr)."""
@@ -84,7 +76,7 @@ def test_merges_of_merges_and_the_order_of_the_parts(stores: dict[str, Path], tm
     assert list(open_store(backwards).sequences) == ["11", "00", "01"]
 
 
-def test_incompatible_stores_are_refused_naming_both(stores: dict[str, Path], tmp_path: Path) -> None:
+def test_incompatible_stores_are_refused_naming_both(stores: dict[str, Path], tmp_path: Path, one_line_error) -> None:
     out = tmp_path / "out.h5"
     one_line_error(run("merge", stores["00"], stores["once"], "--out", out),
                    f"{stores['once']}: sequence 00 is also in {stores['00']}")
@@ -107,7 +99,7 @@ def test_incompatible_stores_are_refused_naming_both(stores: dict[str, Path], tm
     assert not out.exists() and not (tmp_path / "out.h5.partial").exists()
 
 
-def test_a_failed_merge_leaves_nothing_behind(stores: dict[str, Path], tmp_path: Path) -> None:
+def test_a_failed_merge_leaves_nothing_behind(stores: dict[str, Path], tmp_path: Path, one_line_error) -> None:
     damaged = tmp_path / "damaged.h5"
     shutil.copy(stores["11"], damaged)
     with h5py.File(damaged, "r+") as f:

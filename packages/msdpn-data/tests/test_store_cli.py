@@ -21,14 +21,6 @@ def run(*args: str):
     return CliRunner().invoke(main, [*args])
 
 
-def one_line_error(result, *needles: str) -> None:
-    assert result.exit_code == 1, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
-    for n in needles:
-        assert n in lines[0], lines[0]
-
-
 @pytest.fixture
 def h5(tmp_path: Path) -> Path:
     return make_store(tmp_path / "s.h5", frames=6, sequences=2)
@@ -102,7 +94,7 @@ def test_info_reports_counts_geometry_and_scan_rows(h5: Path) -> None:
     assert f"min v {info['scan_rows']['paper']['min_v_mean']:.1f} ±" in text.stdout
 
 
-def test_bad_stores_give_one_line_errors(tmp_path: Path, h5: Path) -> None:
+def test_bad_stores_give_one_line_errors(tmp_path: Path, h5: Path, one_line_error) -> None:
     one_line_error(run("info", str(tmp_path / "missing.h5")), "missing.h5: no such store")
 
     truncated = tmp_path / "truncated.h5"

@@ -9,7 +9,6 @@ runs; the five shared frames run where the shared data is found.
 from __future__ import annotations
 
 import functools
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,9 +25,7 @@ from msdpn_data.converters.velodyne import (
 from msdpn_data.files import SourceFormatError
 from msdpn_data.testing import sweeps
 
-COMMITTED = Path(__file__).parent / "data" / "kitti-raw-2011_09_26"
-SHARED = sweeps.shared_data_dir(Path(__file__))
-SAMPLE = SHARED / sweeps.KITTI_SAMPLE if SHARED is not None else None
+COMMITTED, SAMPLE = sweeps.real_samples(__file__)
 needs_sample = pytest.mark.skipif(
     SAMPLE is None or not SAMPLE.is_dir(),
     reason="shared real KITTI sample not found: set MSDPN_SHARED_DATA or put it at "

@@ -159,6 +159,15 @@ def shared_data_dir(start: Path) -> Path | None:
     return cand if cand is not None and cand.is_dir() else None
 
 
+def real_samples(test_file: str | Path) -> tuple[Path, Path | None]:
+    """The real KITTI frames a test file beside ``tests/data`` can use: the one committed to the
+    repository (``tests/data/kitti-raw-2011_09_26``, always there) and the shared folder's
+    five-frame sample (``None`` where the shared data folder is absent)."""
+    committed = Path(test_file).parent / "data" / "kitti-raw-2011_09_26"
+    shared = shared_data_dir(Path(test_file))
+    return committed, shared / KITTI_SAMPLE if shared is not None else None
+
+
 def read_velodyne_gz(path: Path) -> np.ndarray:
     """A gzipped KITTI ``.bin`` -> ``(N, 4)`` float32 (x, y, z metres, reflectance)."""
     return np.frombuffer(gzip.decompress(Path(path).read_bytes()), dtype="<f4").reshape(-1, 4)
