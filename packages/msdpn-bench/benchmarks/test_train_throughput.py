@@ -42,7 +42,7 @@ _TRAINERS: dict = {}
 def _batches(trainer: Trainer) -> Iterator[dict]:
     while True:
         trainer.sampler.set_epoch(trainer.epoch)
-        yield from trainer._loader()
+        yield from trainer.loader()
         trainer.epoch += 1
 
 

@@ -73,7 +73,8 @@ def _outputs(out: Path, panels: int) -> np.ndarray:
     depth = np.load(out / "depth_m.npy")
     assert depth.dtype == np.float32 and depth.shape == (48, 64) and np.isfinite(depth).all()
     png = cv2.imread(str(out / "depth_mm.png"), cv2.IMREAD_UNCHANGED)
-    assert png.dtype == np.uint16 and np.array_equal(png, np.rint(depth * 1000).astype(np.uint16))
+    # millimetres rounded from the float64 product: float32's can land on the other side of a .5
+    assert png.dtype == np.uint16 and np.array_equal(png, np.rint(depth.astype(np.float64) * 1000).astype(np.uint16))
     preview = cv2.imread(str(out / "preview.png"))
     assert preview.shape == (TITLE_HEIGHT + 48, panels * 64 + (panels - 1) * GAP, 3)
     meta = json.loads((out / "prediction.json").read_text())

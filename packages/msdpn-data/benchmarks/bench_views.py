@@ -11,13 +11,20 @@ worker calls) and, for comparison, one ``view[i]`` at a time.
 The frames are 640x480 (the paper's KAIST camera before its resize to 304x228), with a
 115k-point Velodyne-like cloud and a 1081-beam 270 deg 2D scan of a box-shaped room.
 
-Measure: ``pytest packages/msdpn-data/benchmarks/bench_views.py --benchmark-enable``
+Measure: ``pytest packages/msdpn-data/benchmarks/bench_views.py --benchmark-enable -s``
 (add ``--benchmark-timer=time.process_time`` on a shared machine to count CPU time only).
+``test_targets`` runs twice: alone, and loaded, with this process on one core and a training
+step (torch convolutions, forward, backward, Adam, one thread) busy on another, as in a 2-core
+machine whose other core trains.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import os
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -245,39 +252,75 @@ def test_raw_kitti_style_throughput(benchmark: Any, bench_data: BenchData, singl
 
 #: The targets (issue 4), per core: at least 500 samples/s from a store, and 10x the raw path.
 TARGET_SAMPLES_PER_S, TARGET_RATIO = 500.0, 10.0
+#: The load of the "loaded" runs: a training step on one thread, round after round, until killed.
+TRAINING_LOAD = """
+import torch
+torch.set_num_threads(1)
+net = torch.nn.Sequential(*[torch.nn.Conv2d(64, 64, 3, padding=1) for _ in range(4)])
+x, optimizer = torch.rand(4, 64, 114, 152), torch.optim.Adam(net.parameters())
+print("ready", flush=True)
+while True:
+    optimizer.zero_grad()
+    net(x).abs().mean().backward()
+    optimizer.step()
+"""
+
+
+@contextlib.contextmanager
+def other_core_training() -> Iterator[None]:
+    """This process on one core, :data:`TRAINING_LOAD` busy on another, for the block; on a
+    one-core machine, the two share it."""
+    before = os.sched_getaffinity(0)
+    cores = sorted(before)
+    os.sched_setaffinity(0, {cores[-1]})
+    load = subprocess.Popen([sys.executable, "-c", TRAINING_LOAD], stdout=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: os.sched_setaffinity(0, {cores[0]}))
+    try:
+        assert load.stdout is not None and load.stdout.readline().strip() == "ready"
+        yield
+    finally:
+        load.kill()
+        load.wait()
+        os.sched_setaffinity(0, before)
 #: Rounds of the target check: each runs the raw path and both stores in turn, each path
 #: ``WARMUP + TIMED`` epochs back to back (a loader worker's steady state) and times the last.
 TARGET_ROUNDS, WARMUP, TIMED = 5, 2, 3
 
 
-def test_targets(request: pytest.FixtureRequest, bench_data: BenchData, single_thread: None) -> None:
-    """Both stores against the targets. The three paths take turns, round after round (CPU
-    time), so that a slow spell of this shared machine slows all three alike; within its turn
-    each path runs a few epochs back to back, as a loader worker does, and only the warm ones
-    are timed. The minimum epoch of each path is compared (the estimate least disturbed by
-    other processes; the medians are printed beside it). Without ``--benchmark-enable`` (the
-    test suite) one timed epoch of each path runs and only the timing is left unchecked: speed
+@pytest.mark.parametrize("load", ["alone", "loaded"])
+def test_targets(request: pytest.FixtureRequest, bench_data: BenchData, single_thread: None, load: str) -> None:
+    """Both stores against the targets, alone and with a training busy on the other core. The
+    three paths take turns, round after round (CPU time), so that a slow spell of this shared
+    machine slows all three alike; within its turn each path runs a few epochs back to back, as
+    a loader worker does, and only the warm ones are timed. The minimum epoch of each path is
+    compared (the estimate least disturbed by other processes); the median and the slowest
+    epoch are printed beside it, the spread. Without ``--benchmark-enable`` (the test suite)
+    one timed epoch of each path runs, alone, and only the timing is left unchecked: speed
     targets live in benchmark runs, not in the unit tests."""
     options = request.config.getoption
     measuring = options("benchmark_enable") or not options("benchmark_disable")
+    if load == "loaded" and not measuring:
+        pytest.skip("the loaded run is a measurement: --benchmark-enable")
     rounds, warmup, timed = (TARGET_ROUNDS, WARMUP, TIMED) if measuring else (1, 0, 1)
     views = {name: view_of(getattr(bench_data, name)) for name in ("h5", "zarr")}
     epochs = {"raw": raw_epoch(bench_data)} | {
         name: (lambda v=v: v.__getitems__(list(range(FRAMES)))) for name, v in views.items()
     }
     times: dict[str, list[float]] = {name: [] for name in epochs}
-    for _ in range(rounds):
-        for name, epoch in epochs.items():
-            for k in range(warmup + timed):
-                start = time.process_time()
-                assert len(epoch()) == FRAMES, name
-                if k >= warmup:
-                    times[name].append(time.process_time() - start)
+    with other_core_training() if load == "loaded" else contextlib.nullcontext():
+        for _ in range(rounds):
+            for name, epoch in epochs.items():
+                for k in range(warmup + timed):
+                    start = time.process_time()
+                    assert len(epoch()) == FRAMES, name
+                    if k >= warmup:
+                        times[name].append(time.process_time() - start)
     raw_min, raw_median = min(times["raw"]), float(np.median(times["raw"]))
     for name in views:
-        best, median = min(times[name]), float(np.median(times[name]))
-        print(f"{name}: {FRAMES / best:.0f} samples/s, {raw_min / best:.1f}x the raw path "
-              f"(medians: {FRAMES / median:.0f} samples/s, {raw_median / median:.1f}x)")
+        best, median, worst = min(times[name]), float(np.median(times[name])), max(times[name])
+        print(f"{load}, {name}: {FRAMES / best:.0f} samples/s, {raw_min / best:.1f}x the raw path "
+              f"(medians: {FRAMES / median:.0f} samples/s, {raw_median / median:.1f}x; "
+              f"slowest epoch {FRAMES / worst:.0f} samples/s)")
         if measuring:
             assert FRAMES / best >= TARGET_SAMPLES_PER_S, name
             assert raw_min / best >= TARGET_RATIO, name

@@ -34,3 +34,35 @@ def test_a_loader_process_reuses_freed_memory_and_runs_opencv_on_one_thread() ->
     assert threads == 1
     # By default every 16 MiB batch is faulted in afresh (4096 pages); kept, it is reused.
     assert default > 20 * 2000 and kept < default // 20
+
+
+FORKED = """
+import multiprocessing, sys, cv2, numpy as np
+from msdpn_data.loading import prepare_loader_process
+
+cv2.setNumThreads(2)
+image = np.random.default_rng(0).random((1500, 1500), dtype=np.float32)
+for _ in range(5):  # starts OpenCV's thread pool in this, the parent, process
+    cv2.resize(image, (700, 700), interpolation=cv2.INTER_AREA)
+
+def worker():
+    prepare_loader_process(0)
+    cv2.resize(image, (700, 700), interpolation=cv2.INTER_AREA)
+    sys.exit(0 if cv2.getNumThreads() == 1 else 3)
+
+child = multiprocessing.get_context("fork").Process(target=worker)
+child.start()
+child.join(30)
+if child.is_alive():
+    child.kill()
+    print("hung")
+else:
+    print(child.exitcode)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork and OpenCV's pthreads pool")
+def test_a_worker_forked_after_opencv_ran_in_threads_does_not_hang() -> None:
+    # DataLoader workers are forked; with setNumThreads(1) this child hung for ever
+    out = subprocess.run([sys.executable, "-c", FORKED], capture_output=True, text=True, check=True, timeout=120)
+    assert out.stdout.strip() == "0"

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from msdpn_core.calibration import read_rig
+from msdpn_data.augment import jitter_colour
 from msdpn_data.render import DropoutConfig, FrameRenderer, ViewError, centre_crop
 from msdpn_data.store import open_store
 from msdpn_data.testing.stores import make_store, rig, wall_scan
@@ -41,6 +42,25 @@ def test_a_renderer_on_arrays_equals_the_view_on_the_store(store: Path, method: 
             if isinstance(value, torch.Tensor):
                 assert torch.equal(got[key], value), (i, key)
         assert renderer.sample_geometry(frame.index, 2).camera == view.sample_geometry(frame.index, frame.sequence).camera
+    s.close()
+
+
+def test_rgb_is_the_images_levels_and_jitter_rounds_back_to_them(store: Path) -> None:
+    # uint8 0-255; jittered colour is round(255 x the float jitter of the levels / 255)
+    s = open_store(store)
+    frame, info = s[0], s.sequences[s[0].sequence]
+    jitter = AugmentConfig(scale=(1.0, 1.0), rotation_deg=0.0, flip_probability=0.0)
+    plain, jittered = (FrameRenderer(info.camera, info.laser_to_camera, info.gravity, augment=a, **SETTINGS)
+                       for a in (None, jitter))
+    levels = plain.render(frame.rgb, frame.depth, frame.scan, index=frame.index)["rgb"]
+    got = jittered.render(frame.rgb, frame.depth, frame.scan, index=frame.index)["rgb"]
+    assert levels.dtype == got.dtype == torch.uint8 and got.shape == (3, 24, 32)
+    aug = jittered.augmentation(frame.index)
+    assert aug.jitters_colour and not aug.moves_geometry
+    f = levels.numpy().transpose(1, 2, 0).astype(np.float32) * np.float32(1 / 255)
+    want = np.rint(jitter_colour(f, aug) * np.float32(255)).astype(np.uint8).transpose(2, 0, 1)
+    np.testing.assert_array_equal(got.numpy(), want)
+    assert not torch.equal(got, levels)
     s.close()
 
 

@@ -141,8 +141,8 @@ def test_sample_contract(h5: Path, method: str) -> None:
     view = DepthView(h5, split="train", input_method=method, size=(48, 64))
     assert len(view) == 10
     s = view[3]
-    assert s["rgb"].shape == (3, 48, 64) and s["rgb"].dtype == torch.float32
-    assert 0 <= s["rgb"].min() and s["rgb"].max() <= 1
+    assert s["rgb"].shape == (3, 48, 64) and s["rgb"].dtype == torch.uint8  # 0-255: the image's levels
+    assert s["rgb"].is_contiguous()
     for name in ("depth", "proj_d", "gt"):
         assert s[name].shape == (1, 48, 64) and s[name].dtype == torch.float32
     assert s["mask"].dtype == torch.bool and torch.equal(s["mask"], s["gt"] > 0)
@@ -269,7 +269,7 @@ def test_flip_mirrors_every_output(h5: Path) -> None:
         assert flipped.augmentation(int(flipped.frame_indices[i])).flip
         torch.testing.assert_close(b["proj_d"], a["proj_d"].flip(-1), rtol=1e-5, atol=0)
         assert torch.equal(b["gt"], a["gt"].flip(-1))  # factor 2.5: no rounding ties
-        torch.testing.assert_close(b["rgb"], a["rgb"].flip(-1), rtol=0, atol=1.5 / 255)
+        assert (b["rgb"].int() - a["rgb"].flip(-1).int()).abs().max() <= 1  # one grey level
         close = torch.isclose(b["ref_d"], a["ref_d"].flip(-1), rtol=1e-4, atol=0)
         assert close.float().mean() > 0.995  # strip edges may round either way
         assert (a["ref_d"] > 0).float().mean() > 0.3
@@ -324,7 +324,7 @@ def test_colour_jitter_changes_only_the_image(h5: Path) -> None:
     plain = aug_view(h5)
     jitter = aug_view(h5, brightness=0.4, contrast=0.4, saturation=0.4)
     a, b = plain[4], jitter[4]
-    assert not torch.allclose(a["rgb"], b["rgb"])
+    assert not torch.equal(a["rgb"], b["rgb"])
     for name in ("proj_d", "ref_d", "gt", "mask"):
         assert torch.equal(a[name], b[name])
 

@@ -160,8 +160,13 @@ class RunConfig:
     # checkpoint, {arch: path}, or null (from scratch); the paper is silent (docs/reproducing.md)
     weights: str | dict[str, str] | None = "imagenet"
     device: str = "auto"  # "auto" (cuda when present), "cpu", "cuda", "cuda:1"
-    amp: Literal["auto", "off", "fp16", "bf16"] = "auto"  # "auto": fp16 + GradScaler on CUDA
-    channels_last: bool | Literal["auto"] = "auto"  # "auto": on CUDA
+    # mixed precision: "auto" is bf16 on a GPU that has it, else fp16 + GradScaler on CUDA, off on
+    # CPU; "bf16" autocasts on CPU too; "fp16" needs CUDA
+    amp: Literal["auto", "off", "fp16", "bf16"] = "auto"
+    # "auto": on CUDA only; on CPU channels-last weights make the transposed convolutions' weight
+    # copies about 3x slower
+    channels_last: bool | Literal["auto"] = "auto"
+    compile: bool = later(False)  # torch.compile the network (its first steps compile it)
     deterministic: bool = True
     eval: EvalConfig = EvalConfig()
     compare: CompareConfig = CompareConfig()

@@ -24,28 +24,35 @@ STEP_EFFICIENCY = 0.4
 
 
 @functools.cache
-def matmul_rate(device: str = "cpu") -> float:
-    """Multiply-accumulates per second of a 1024^3 fp32 matmul on ``device`` (best of 3)."""
+def matmul_rate(device: str = "cpu", dtype: torch.dtype = torch.float32) -> float:
+    """Multiply-accumulates per second of a square ``dtype`` matmul on ``device`` (best of 3):
+    1024^3 on a CPU; 8192^3, ten back to back, on a GPU, where a smaller one is bound by the
+    kernel's launch rather than by the tensor cores."""
     dev = torch.device(device)
-    n = 1024
-    a, b = torch.rand(n, n, device=dev), torch.rand(n, n, device=dev)
+    n, repeat = (8192, 10) if dev.type == "cuda" else (1024, 1)
+    a, b = torch.rand(n, n, device=dev, dtype=dtype), torch.rand(n, n, device=dev, dtype=dtype)
     best = float("inf")
     for _ in range(4):  # the first warms up
         if dev.type == "cuda":
             torch.cuda.synchronize(dev)
         start = time.perf_counter()
-        torch.mm(a, b)
+        for _ in range(repeat):
+            torch.mm(a, b)
         if dev.type == "cuda":
             torch.cuda.synchronize(dev)
         best = min(best, time.perf_counter() - start)
-    return n**3 / best
+    return repeat * n**3 / best
 
 
 def run_seconds(cfg: RunConfig, train_frames: int, eval_frames: int, evaluations: int = 1) -> float:
     """Seconds to train ``cfg`` on ``train_frames`` frames and evaluate it ``evaluations`` times
-    on ``eval_frames``, on the device the run would use."""
-    device = str(pick_device(cfg.device))
+    on ``eval_frames``, on the device the run would use, at the matmul rate of the precision its
+    steps autocast to (:func:`~msdpn_bench.train.amp_mode`)."""
+    from msdpn_bench.train import amp_mode
+
+    device = pick_device(cfg.device)
     macs = profile(cfg.model, cfg.size, cfg.input_method, cfg.builder_args).macs
     steps = cfg.optim.epochs * (train_frames // cfg.optim.batch_size)
     work = 3 * macs * cfg.optim.batch_size * steps + macs * eval_frames * evaluations
-    return work / (matmul_rate(device) * STEP_EFFICIENCY)
+    dtype = amp_mode(cfg.amp, device)[0] or torch.float32
+    return work / (matmul_rate(str(device), dtype) * STEP_EFFICIENCY)

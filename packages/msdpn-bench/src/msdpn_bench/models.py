@@ -131,10 +131,14 @@ def accepts_sparse(model: nn.Module) -> bool:
 
 def model_inputs(batch: dict[str, Any], input_method: str, device: torch.device,
                  channels_last: bool = False, sparse: bool = True) -> tuple[tuple, dict, dict]:
-    """(positional args, keyword args, targets) for ``model(rgb, depth, sparse=proj_d)``.
+    """(positional args, keyword args, targets) for ``model(rgb, depth, sparse=proj_d)``, on ``device``.
 
-    ``rgb`` models get no depth; ``sparse`` (the projected hits CSPN re-imposes) is passed when
-    the model takes it (:func:`accepts_sparse`). Targets: ``gt`` and ``mask`` ``(B, 1, H, W)``.
+    ``batch["rgb"]`` is the views' ``(B, 3, H, W)`` uint8 (or float already in ``[0, 1]``): it is
+    copied as it is, a quarter of float32's bytes, and made float32 in ``[0, 1]`` on the device.
+    ``depth``, ``proj_d`` and the targets ``gt`` and ``mask`` are ``(B, 1, H, W)`` (float32
+    metres; ``mask`` bool). Copies do not block (they overlap the step when the loader pins its
+    batches). ``rgb`` models get no depth; ``sparse`` (the projected hits CSPN re-imposes) is
+    passed when the model takes it (:func:`accepts_sparse`).
     """
     fmt = torch.channels_last if channels_last else torch.contiguous_format
 
@@ -142,6 +146,8 @@ def model_inputs(batch: dict[str, Any], input_method: str, device: torch.device,
         return batch[key].to(device, non_blocking=True).contiguous(memory_format=fmt)
 
     rgb = move("rgb")
+    if not rgb.is_floating_point():
+        rgb = rgb.mul(1 / 255)  # float32, the memory format kept: what the views gave before
     depth = None if input_method == "rgb" else move("depth")
     kwargs = {"sparse": move("proj_d")} if sparse else {}
     targets = {"gt": move("gt"), "mask": move("mask")}

@@ -139,7 +139,7 @@ class Sample:
     """One rendered frame and the camera it is rendered in.
 
     Attributes:
-        sample: the view's dict of tensors (``rgb`` ``(3, H, W)``, ``depth``, ``proj_d``, ``gt``...).
+        sample: the view's dict of tensors (``rgb`` ``(3, H, W)`` uint8, ``depth``, ``proj_d``, ``gt``...).
         camera: the sample's intrinsics (after crop and resize).
         has_gt: whether ``gt`` holds ground truth (store frames, ``--gt``).
         name: what the frame is, for messages and ``prediction.json``.
@@ -206,7 +206,7 @@ def depth_to_png16(depth: np.ndarray) -> np.ndarray:
 def preview(sample: Sample, depth: np.ndarray) -> np.ndarray:
     """RGB | laser scan over the image | prediction | ground truth (if any), one colour range."""
     s = sample.sample
-    rgb = (s["rgb"].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
+    rgb = np.ascontiguousarray(s["rgb"].numpy().transpose(1, 2, 0))  # (H, W, 3) uint8
     gt = s["gt"][0].numpy() if sample.has_gt else None
     lo, hi = depth_range(gt, depth)
     panels = [rgb, scan_overlay(rgb, s["proj_d"][0].numpy(), lo, hi), colourise_depth(depth, lo, hi)]

@@ -7,12 +7,13 @@ weights and computes nothing; the counts come from torch's FlopCounterMode
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import msdpn_models
 import torch
-from msdpn_models.profile import profile_model
+from msdpn_models.profile import executed_macs, profile_model
 
 from msdpn_bench.models import card, create
 from msdpn_bench.report.tables import format_count
@@ -48,16 +49,32 @@ def profile(name: str, input_size: tuple[int, int] = (228, 304), input_method: s
             args: dict[str, Any] | None = None) -> ModelProfile:
     """Profile one registered model at ``input_size`` ``(H, W)`` pixels, batch 1."""
     method = input_method or default_input_method(name)
+    model, counts = _count(profile_model, name, input_size, method, args)
+    return ModelProfile(name, method, int(counts.params), int(counts.macs), tuple(input_size),
+                        backbone_of(model) or card(name).backbone)
+
+
+def executed(name: str, input_size: tuple[int, int] = (228, 304), input_method: str | None = None,
+             args: dict[str, Any] | None = None) -> int:
+    """The MACs one forward pass of a registered model executes at batch 1, the zeros of
+    un-pooled maps skipped (:func:`msdpn_models.profile.executed_macs`): the work a device's
+    speed is compared with (``msdpn-bench profile --speed``), where :func:`profile` counts the
+    paper's way."""
+    method = input_method or default_input_method(name)
+    return int(_count(executed_macs, name, input_size, method, args)[1])
+
+
+def _count(counter: Callable[..., Any], name: str, input_size: tuple[int, int], method: str,
+           args: dict[str, Any] | None) -> tuple[torch.nn.Module, Any]:
+    """``(model, counter(model, input_size, method))``, the model built on the ``meta`` device."""
     with torch.device("meta"):
         model = create(name, method, args)
     try:
-        counts = profile_model(model, input_size, method)
+        return model, counter(model, input_size, method)
     except (RuntimeError, NotImplementedError):
         # a plugin whose forward cannot run on meta tensors: count on the CPU instead
         model = create(name, method, args)
-        counts = profile_model(model, input_size, method)
-    return ModelProfile(name, method, int(counts.params), int(counts.macs), tuple(input_size),
-                        backbone_of(model) or card(name).backbone)
+        return model, counter(model, input_size, method)
 
 
 def backbone_of(model: torch.nn.Module) -> str:

@@ -11,6 +11,13 @@ with the same weights, bit for bit, as an uninterrupted one.
 Under ``torchrun`` each process trains on its slice of every global batch (DDP; gradients are
 averaged, BatchNorm is synchronised on CUDA). ``optim.micro_batches`` splits each process's
 share further into chunks whose gradients accumulate before the step.
+
+Built for a GPU: the loader's workers persist across epochs and prefetch, batches arrive in
+pinned memory and are copied without blocking (RGB as uint8, a quarter of float's bytes,
+normalised on the device: :func:`~msdpn_bench.models.model_inputs`); autocast in bf16 where the
+GPU has it (:func:`amp_mode`), channels-last tensors on CUDA, ``torch.compile`` on request;
+and a step never waits for the device: losses add up on it and are read every
+:data:`PROGRESS_EVERY` steps for the progress bar and once at the end of each epoch.
 """
 
 from __future__ import annotations
@@ -56,6 +63,10 @@ from msdpn_bench.models import (
 )
 
 LAST = "last.safetensors"
+#: Steps between reads of the loss for the progress bar (a read waits for the device).
+PROGRESS_EVERY = 20
+#: Batches each loader worker prepares ahead of the step.
+PREFETCH_FACTOR = 4
 
 
 @dataclass(frozen=True)
@@ -100,13 +111,19 @@ def train_subset(dataset: Dataset, max_frames: int | None, seed: int) -> Dataset
     return Subset(dataset, keep.tolist())
 
 
-def _amp(cfg: RunConfig, device: torch.device) -> tuple[torch.dtype | None, bool]:
-    """(autocast dtype or None, whether to scale gradients)."""
-    mode = cfg.amp
-    if device.type != "cuda" or mode == "off":
+def amp_mode(mode: str, device: torch.device) -> tuple[torch.dtype | None, bool]:
+    """``(autocast dtype or None, whether to scale gradients)`` for ``RunConfig.amp`` on ``device``.
+
+    ``"auto"``: bf16 on a CUDA device with native bf16 (Ampere and later), fp16 with a GradScaler
+    on an older one, off on any other device; ``"bf16"``: bf16 autocast on any device (CPU
+    included); ``"fp16"``: fp16 with a GradScaler, CUDA only; ``"off"``: fp32.
+    """
+    if mode == "off" or (mode == "auto" and device.type != "cuda"):
         return None, False
-    if mode == "bf16":
+    if mode == "bf16" or (mode == "auto" and torch.cuda.is_bf16_supported(including_emulation=False)):
         return torch.bfloat16, False
+    if device.type != "cuda":
+        raise MsdpnError(f"amp={mode!r} needs a CUDA device (its GradScaler); use amp=bf16 or amp=off on {device}")
     return torch.float16, True
 
 
@@ -131,9 +148,9 @@ class Trainer:
         self.ctx: DistContext = setup(cfg.device)
         self.dataset = open_dataset(dataset, data_root=data_root)
         self.seed = cfg.seed
-        if cfg.deterministic:
-            torch.backends.cudnn.benchmark = False
-            torch.backends.cudnn.deterministic = True
+        # deterministic: cuDNN's reproducible algorithms; otherwise it times each and keeps the fastest
+        torch.backends.cudnn.benchmark = not cfg.deterministic
+        torch.backends.cudnn.deterministic = cfg.deterministic
         seed_everything(self.seed + self.ctx.rank)
 
         device = self.ctx.device
@@ -169,9 +186,11 @@ class Trainer:
             model.to(memory_format=torch.channels_last)
         self.model = model
         self.sparse = accepts_sparse(model)
-        self.optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, betas=o.betas, weight_decay=o.weight_decay)
+        # foreach: one kernel per tensor list instead of one per parameter (about 3% of a CPU step)
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, betas=o.betas, weight_decay=o.weight_decay,
+                                          foreach=True)
         self.scheduler = torch.optim.lr_scheduler.ExponentialLR(self.optimizer, gamma=o.lr_decay)
-        self.amp_dtype, scale = _amp(cfg, device)
+        self.amp_dtype, scale = amp_mode(cfg.amp, device)
         self.scaler = torch.amp.GradScaler("cuda", enabled=scale)
         self.loss_fn = make_loss(cfg)
         self.epoch, self.step = 0, 0
@@ -190,6 +209,9 @@ class Trainer:
                 model = nn.SyncBatchNorm.convert_sync_batchnorm(model)
                 self.model = model
             self.net = DistributedDataParallel(model, device_ids=[device] if device.type == "cuda" else None)
+        if cfg.compile:  # the network only: checkpoints keep the plain module's names
+            self.net = torch.compile(self.net, dynamic=False)  # every batch has the same shape
+        self._train_loader: DataLoader | None = None
         self._tb = self._tensorboard()
 
     # -- state -----------------------------------------------------------------------------
@@ -240,37 +262,51 @@ class Trainer:
 
     # -- training --------------------------------------------------------------------------
 
-    def _loader(self) -> DataLoader:
-        # more workers than cores only adds contention
-        workers = min(self.cfg.data.num_workers, len(os.sched_getaffinity(0)))
-        if workers == 0:  # this process loads the samples itself
-            keep_freed_memory()
-        return DataLoader(self.train_set, batch_sampler=self.sampler, num_workers=workers,
-                          worker_init_fn=worker_init, generator=self.loader_generator,
-                          pin_memory=self.ctx.device.type == "cuda",
-                          persistent_workers=False)
+    def loader(self) -> DataLoader:
+        """The training DataLoader, built once: its workers persist from epoch to epoch (the view's
+        epoch reaches them through shared memory) and keep :data:`PREFETCH_FACTOR` batches each
+        ready; on CUDA the batches come in pinned memory, for copies that do not block."""
+        if self._train_loader is None:
+            # more workers than cores only adds contention
+            workers = min(self.cfg.data.num_workers, len(os.sched_getaffinity(0)))
+            if workers == 0:  # this process loads the samples itself
+                keep_freed_memory()
+            ahead = {"persistent_workers": True, "prefetch_factor": PREFETCH_FACTOR} if workers else {}
+            self._train_loader = DataLoader(self.train_set, batch_sampler=self.sampler, num_workers=workers,
+                                            worker_init_fn=worker_init, generator=self.loader_generator,
+                                            pin_memory=self.ctx.device.type == "cuda", **ahead)
+        return self._train_loader
 
     def _chunks(self, batch: dict[str, Any]) -> Iterator[dict[str, Any]]:
         size = batch["rgb"].shape[0] // self.cfg.optim.micro_batches
         for start in range(0, batch["rgb"].shape[0], size):
             yield {key: v[start:start + size] for key, v in batch.items() if isinstance(v, torch.Tensor)}
 
-    def train_step(self, batch: dict[str, Any]) -> float:
-        """One optimizer step on one (local) batch; returns the mean loss of its chunks."""
+    def autocast(self) -> contextlib.AbstractContextManager:
+        """The run's autocast (:func:`amp_mode`) on its device; does nothing in fp32."""
+        return torch.autocast(self.ctx.device.type, dtype=self.amp_dtype or torch.float32,
+                              enabled=self.amp_dtype is not None)
+
+    def train_step(self, batch: dict[str, Any]) -> torch.Tensor:
+        """One optimizer step on one (local) batch.
+
+        Returns:
+            The mean loss of its chunks: a detached 0-dim float32 tensor on the device, not read
+            here, so that the step does not wait for the device.
+        """
         self.optimizer.zero_grad(set_to_none=True)
         chunks = list(self._chunks(batch))
-        total = 0.0
+        total = torch.zeros((), device=self.ctx.device)
         for i, chunk in enumerate(chunks):
             sync = i == len(chunks) - 1 or not isinstance(self.net, DistributedDataParallel)
             ctx = contextlib.nullcontext() if sync else self.net.no_sync()
             with ctx:
                 args, kwargs, target = model_inputs(chunk, self.cfg.input_method, self.ctx.device,
                                                     self.channels_last, self.sparse)
-                with torch.autocast(self.ctx.device.type, dtype=self.amp_dtype or torch.float32,
-                                    enabled=self.amp_dtype is not None):
+                with self.autocast():
                     loss = self.loss_fn(self.net, args, kwargs, target) / len(chunks)
                 self.scaler.scale(loss).backward()
-            total += float(loss.detach())
+            total += loss.detach()
         self.scaler.step(self.optimizer)
         self.scaler.update()
         self.step += 1
@@ -281,23 +317,28 @@ class Trainer:
         epochs = self.cfg.optim.epochs
         last = epochs if stop_after is None else min(epochs, self.epoch + stop_after)
         seen, seconds = 0, 0.0
+        show = self.progress and self.ctx.is_main
         self.net.train()
         while self.epoch < last:
             self.sampler.set_epoch(self.epoch)
             if hasattr(self.view, "set_epoch"):
                 self.view.set_epoch(self.epoch)
             start = time.perf_counter()
-            losses = []
-            bar = tqdm(self._loader(), total=len(self.sampler), disable=not (self.progress and self.ctx.is_main),
+            total, steps, shown = torch.zeros((), device=self.ctx.device), 0, 0.0
+            bar = tqdm(self.loader(), total=len(self.sampler), disable=not show,
                        desc=f"epoch {self.epoch + 1}/{epochs}", unit="batch", leave=False, dynamic_ncols=True)
             for batch in bar:
-                losses.append(self.train_step(batch))
-                rate = len(losses) * self.cfg.optim.batch_size / (time.perf_counter() - start)
-                bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}", samples_s=f"{rate:.1f}")
+                total += self.train_step(batch)
+                steps += 1
+                if show and steps % PROGRESS_EVERY == 0:
+                    now = float(total)  # waits for the device: only every PROGRESS_EVERY steps
+                    rate = steps * self.cfg.optim.batch_size / (time.perf_counter() - start)
+                    bar.set_postfix(loss=f"{(now - shown) / PROGRESS_EVERY:.4f}", samples_s=f"{rate:.1f}")
+                    shown = now
             bar.close()
-            loss = _mean_over_processes(float(np.mean(losses)), self.ctx)
+            loss = _mean_over_processes(float(total) / steps, self.ctx)
             elapsed = time.perf_counter() - start
-            samples = len(losses) * self.cfg.optim.batch_size
+            samples = steps * self.cfg.optim.batch_size
             seen, seconds = seen + samples, seconds + elapsed
             lr = self.optimizer.param_groups[0]["lr"]
             self.scheduler.step()
@@ -310,6 +351,11 @@ class Trainer:
         if self._tb is not None:
             self._tb.close()
         return TrainResult(self.out / LAST, self.epoch, seconds, seen / seconds if seconds else 0.0)
+
+    def close(self) -> None:
+        """End the loader's workers and leave the process group :func:`setup` joined, if any."""
+        self._train_loader = None  # its workers end with it
+        self.ctx.close()
 
     def _log(self, record: dict[str, Any]) -> None:
         with open(self.out / "metrics.jsonl", "a") as fh:
@@ -349,5 +395,5 @@ def train(cfg: RunConfig, dataset: DatasetHandle | str | Path, out: str | Path, 
     try:
         return trainer.run(stop_after)
     finally:
-        trainer.ctx.close()
+        trainer.close()
 

@@ -4,7 +4,10 @@
 Two settings pay for themselves in such a process:
 
 - OpenCV on one thread: the workers are the parallelism, and OpenCV's own pool would compete
-  with them for the same cores.
+  with them for the same cores. ``setNumThreads(0)`` (run in the calling thread), not ``1``:
+  in a worker forked from a process whose OpenCV pool has started (any earlier resize or
+  blur on a multi-core machine), OpenCV's pthreads backend hangs for ever in
+  ``setNumThreads(1)``, and the training with it; ``0`` does not touch the pool.
 - glibc's malloc keeps freed memory for reuse. A batch of 16 samples at 228x304 is about 30 MB
   of fresh arrays; by default glibc hands that back to the kernel when the batch is freed, so
   every batch page-faults it in again. On the development VM a fault costs 2.4 us, about 280 per
@@ -31,7 +34,7 @@ def prepare_loader_process(worker_id: int | None = None) -> None:
     Args:
         worker_id: the DataLoader worker's number (unused; the argument ``worker_init_fn`` gets).
     """
-    cv2.setNumThreads(1)
+    cv2.setNumThreads(0)  # not 1: see the module docstring
     keep_freed_memory()
 
 

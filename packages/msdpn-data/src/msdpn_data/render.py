@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import cv2
 import numpy as np
 import torch
 from msdpn_core.camera import PinholeCamera
@@ -213,11 +214,11 @@ class FrameRenderer:
         where: named in error messages (a store's or rig file's path).
         name: the sequence (or frame) the rig belongs to, named in error messages.
 
-    A sample is a dict: ``rgb`` ``(3, H, W)`` float32 in ``[0, 1]``; ``depth`` ``(1, H, W)``
-    float32 metres, the method's input (zeros for ``rgb``), the same tensor as ``proj_d`` or
-    ``ref_d``; ``proj_d`` ``(1, H, W)`` metres; ``ref_d`` ``(1, H, W)`` metres (``ref-d``
-    only); ``gt`` ``(1, H, W)`` float32 metres, 0 = no ground truth; ``mask`` ``(1, H, W)``
-    bool, ``gt > 0``; ``meta``: what the caller passed.
+    A sample is a dict: ``rgb`` ``(3, H, W)`` uint8, 0-255 (the models take it divided by 255,
+    in ``[0, 1]``); ``depth`` ``(1, H, W)`` float32 metres, the method's input (zeros for
+    ``rgb``), the same tensor as ``proj_d`` or ``ref_d``; ``proj_d`` ``(1, H, W)`` metres;
+    ``ref_d`` ``(1, H, W)`` metres (``ref-d`` only); ``gt`` ``(1, H, W)`` float32 metres, 0 = no
+    ground truth; ``mask`` ``(1, H, W)`` bool, ``gt > 0``; ``meta``: what the caller passed.
     """
 
     def __init__(
@@ -385,15 +386,19 @@ class FrameRenderer:
 
 
 def _rgb_tensor(rgb: np.ndarray, aug: Augmentation) -> torch.Tensor:
-    """``(H, W, 3)`` uint8 -> ``(3, H, W)`` float32 in ``[0, 1]``, colour-jittered if drawn."""
+    """``(H, W, 3)`` uint8 -> ``(3, H, W)`` uint8, colour-jittered if drawn.
+
+    The sample keeps the bytes, a quarter of float32's to collate, pin and copy to the device,
+    where the consumer makes them float (msdpn-bench's ``model_inputs``). Jitter works in float32
+    ``[0, 1]`` and is rounded back to the nearest of the 256 levels.
+    """
     if aug.jitters_colour:
         f = rgb.astype(np.float32)
         f *= np.float32(1 / 255)
-        f = jitter_colour(f, aug).transpose(2, 0, 1)
-    else:  # transposing the bytes, not the floats, moves a quarter of the data
-        f = rgb.transpose(2, 0, 1).astype(np.float32, order="C")
-        f *= np.float32(1 / 255)
-    return torch.from_numpy(np.ascontiguousarray(f))
+        # x 255, rounded half to even, as uint8, in one pass (f is in [0, 1]: the absolute
+        # value changes nothing): 3x faster than numpy's three
+        rgb = cv2.convertScaleAbs(jitter_colour(f, aug), alpha=255.0)
+    return torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1)))
 
 
 def _depth_tensor(depth: np.ndarray) -> torch.Tensor:

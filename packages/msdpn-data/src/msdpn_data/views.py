@@ -55,8 +55,9 @@ class DepthView(Dataset):
         include_flagged: keep the frames the store flags (too few valid beams); by default they
             are left out, with a warning that counts them.
 
-    ``view[i]`` is a dict: ``rgb`` ``(3, H, W)`` float32 in ``[0, 1]``; ``depth`` ``(1, H, W)``
-    float32 metres, the method's input (zeros for ``rgb``); ``proj_d`` ``(1, H, W)`` metres;
+    ``view[i]`` is a dict: ``rgb`` ``(3, H, W)`` uint8, 0-255 (a model takes it divided by 255,
+    in ``[0, 1]``, converted after the copy to its device); ``depth`` ``(1, H, W)`` float32
+    metres, the method's input (zeros for ``rgb``); ``proj_d`` ``(1, H, W)`` metres;
     ``ref_d`` ``(1, H, W)`` metres (``ref-d`` only); ``gt`` ``(1, H, W)`` float32 metres, 0 = no
     ground truth; ``mask`` ``(1, H, W)`` bool, ``gt > 0``; ``meta``: ``index`` (the frame's
     index in the store), ``sequence``, ``key``, ``split``, ``timestamp`` (seconds). ``depth``

@@ -1,10 +1,12 @@
-"""``msdpn-bench profile``: params and MACs of registered models (Table III's columns)."""
+"""``msdpn-bench profile``: params and MACs of registered models (Table III's columns); with
+``--speed``, their samples/s on a device (:mod:`msdpn_bench.speed`)."""
 
 from __future__ import annotations
 
 import json
 
 import click
+from msdpn_core.errors import MsdpnError
 
 from msdpn_bench.cli import options as opt
 
@@ -17,9 +19,39 @@ from msdpn_bench.cli import options as opt
 @click.option("--arg", "args", multiple=True, metavar="KEY=VALUE",
               help="A builder argument for every model profiled, e.g. stages=4.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON records instead of a table.")
+@click.option("--speed", is_flag=True,
+              help="Measure samples/s instead: forward, training step, the step fed by the loader, "
+                   "against the device's matmul rate.")
+@click.option("--device", default=None, help="With --speed: auto (default), cpu, cuda, cuda:1...")
+@click.option("--batch", type=click.IntRange(min=1), default=None,
+              help="With --speed: samples per step (default: 20, the paper's).")
+@click.option("--iters", type=click.IntRange(min=1), default=None,
+              help="With --speed: timed iterations of each figure, after 2 warm-up ones (default: 3).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="With --speed: a training setting, e.g. amp=bf16, compile=true, data.num_workers=8.")
 def command(models: list[str] | None, input_size: tuple[int, int], input_method: str | None,
-            args: tuple[str, ...], as_json: bool) -> None:
-    """Params and MACs (the paper's "FLOPs") of registered models; needs no data."""
+            args: tuple[str, ...], as_json: bool, speed: bool, device: str | None, batch: int | None,
+            iters: int | None, overrides: tuple[str, ...]) -> None:
+    """Params and MACs (the paper's "FLOPs") of registered models; needs no data.
+
+    With --speed, samples/s of each model on a device, with the training loop's settings, on a
+    small store written to a temporary folder: a few iterations each, --iters for steadier figures.
+    """
+    if speed:
+        from msdpn_bench.speed import measure_many, speed_table
+
+        rows = []
+        for row in measure_many(models, input_size=input_size, input_method=input_method,
+                                args=opt.model_args(args), device=device or "auto", batch=batch or 20,
+                                overrides=overrides, iters=iters or 3):
+            rows.append(row)
+            opt.echo_err(f"{row.model}: {row.train_samples_per_s:.1f} training samples/s")  # stdout: the result
+        click.echo(json.dumps([r.as_json() for r in rows], indent=2) if as_json else speed_table(rows), nl=as_json)
+        return
+    given = [name for name, value in (("--device", device), ("--batch", batch), ("--iters", iters),
+                                      ("--set", overrides)) if value]
+    if given:
+        raise MsdpnError(f"{', '.join(given)}: only with --speed")
     from msdpn_bench.profile import profile_many, profile_table
 
     rows = profile_many(models, input_size, input_method, opt.model_args(args))

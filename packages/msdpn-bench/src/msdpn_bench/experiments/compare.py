@@ -94,7 +94,7 @@ def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: in
     rows = []
     for k, i in enumerate(picks):
         sample = first[int(i)]
-        rgb = (sample["rgb"].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
+        rgb = np.ascontiguousarray(sample["rgb"].numpy().transpose(1, 2, 0))  # (H, W, 3) uint8
         gt = sample["gt"][0].numpy()
         lo, hi = depth_range(gt, predictions[0][k])
         rows.append([scan_overlay(rgb, sample["proj_d"][0].numpy(), lo, hi), colourise_depth(gt, lo, hi),
