@@ -95,3 +95,21 @@ def test_init_from_refuses_another_model_or_input_method(tiny: list[str], tiny_s
     # same architecture: starts from those weights and trains on
     tuned = train(cfg, tiny_store, tmp_path / "c", init_from=first, progress=False)
     assert load_checkpoint(tuned.checkpoint).meta["epoch"] == 1
+
+
+def test_progress_bars_only_on_a_terminal_and_one_line_per_epoch_always(tiny: list[str], tiny_store: Path,
+                                                                        tmp_path: Path) -> None:
+    from click.testing import CliRunner
+    from msdpn_bench.cli import main
+
+    def run(out: str, *flag: str) -> str:
+        args = _cli(tiny, tiny_store, tmp_path / out, "--set", "optim.epochs=1")[3:]
+        args.remove("--no-progress")
+        res = CliRunner().invoke(main, [*args, *flag])  # stderr is not a terminal here
+        assert res.exit_code == 0, res.output
+        return res.stderr
+
+    logged = run("log")
+    assert "epoch 1: loss" in logged and "batch/s" not in logged and "\r" not in logged
+    bars = run("bars", "--progress")
+    assert "batch/s" in bars and "epoch 1: loss" in bars

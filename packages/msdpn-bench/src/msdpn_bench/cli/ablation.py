@@ -19,7 +19,7 @@ from msdpn_bench.cli import options as opt
               help="Only these rows, e.g. liao-ref-d or 1,2-conv (default all).")
 def command(dataset: str, table: str, preset: str, config_file: Path | None, overrides: tuple[str, ...],
             input_methods: list[str] | None, rows: list[str] | None, out: Path | None, cache: Path | None,
-            no_progress: bool, data_root: Path | None, dry_run: bool, as_json: bool) -> None:
+            progress: bool, data_root: Path | None, dry_run: bool, as_json: bool) -> None:
     """Train (or reuse) and evaluate the msdpn variants of the paper's Table I or II."""
 
     from msdpn_bench.experiments import ablation as a
@@ -32,6 +32,6 @@ def command(dataset: str, table: str, preset: str, config_file: Path | None, ove
         opt.echo_plan(a.dry_run(cfg, handle, table, out, input_methods=input_methods, rows=rows, cache=cache), as_json)
         return
     result = a.ablation(cfg, handle, table, out, input_methods=input_methods, rows=rows, cache=cache,
-                        progress=not no_progress, echo=opt.echo_err)
+                        progress=progress, echo=opt.echo_err)
     click.echo(result.to_json() if as_json else result.to_markdown(), nl=False)
     opt.echo_err(f"wrote {', '.join(str(out / name) for name in a.outputs(table))}")

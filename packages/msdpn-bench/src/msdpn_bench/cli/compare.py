@@ -16,7 +16,7 @@ from msdpn_bench.cli import options as opt
 @click.option("--input-methods", multiple=True, callback=opt.names, help="Input methods, comma-separated or repeated.")
 def command(dataset: str, preset: str, config_file: Path | None, overrides: tuple[str, ...],
             models: list[str] | None, input_methods: list[str] | None, out: Path | None,
-            cache: Path | None, no_progress: bool, data_root: Path | None, dry_run: bool, as_json: bool) -> None:
+            cache: Path | None, progress: bool, data_root: Path | None, dry_run: bool, as_json: bool) -> None:
     """Train (or reuse) every model x input method, evaluate, write the paper's Table III."""
     from msdpn_core.inputs import INPUT_METHODS
 
@@ -35,6 +35,6 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
         opt.echo_plan(c.dry_run(cfg, handle, out, models=models, input_methods=input_methods, cache=cache), as_json)
         return
     table = c.compare(cfg, handle, out, models=models, input_methods=input_methods, cache=cache,
-                      progress=not no_progress, echo=opt.echo_err, prepare_s=prepare_s)
+                      progress=progress, echo=opt.echo_err, prepare_s=prepare_s)
     click.echo(table.to_json() if as_json else table.to_markdown(), nl=False)
     opt.echo_err(f"wrote {', '.join(str(out / name) for name in c.OUTPUTS)}")

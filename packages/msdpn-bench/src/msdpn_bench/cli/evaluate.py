@@ -21,9 +21,10 @@ from msdpn_bench.cli import options as opt
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Draw RMSE and delta1 per sequence as a PNG (default on NCLT, whose sequences are its "
                    "dates, like the paper's Fig. 6: <checkpoint folder>/<split>-per-date.png).")
+@opt.progress_option
 @opt.data_root_option
-def command(dataset: str, checkpoint: Path, split: str | None, per_image: bool,
-            batch_size: int | None, as_json: bool, device: str, plot: Path | None, data_root: Path | None) -> None:
+def command(dataset: str, checkpoint: Path, split: str | None, per_image: bool, batch_size: int | None,
+            as_json: bool, device: str, plot: Path | None, progress: bool, data_root: Path | None) -> None:
     """RMSE, REL and delta1-3 of a checkpoint, overall and per sequence; units stated."""
 
     from msdpn_bench.evaluate import evaluate
@@ -32,7 +33,7 @@ def command(dataset: str, checkpoint: Path, split: str | None, per_image: bool,
 
     handle = opt.dataset(dataset, data_root)
     result = evaluate(checkpoint, handle, split=split, mode="images" if per_image else "pixels",
-                      batch_size=batch_size, device=device, progress=not as_json)
+                      batch_size=batch_size, device=device, progress=progress)
     click.echo(result.to_json() if as_json else result.to_text(), nl=False)
     if plot is None and protocol_for(handle.name) is NCLT:
         plot = checkpoint.parent / f"{result.split}-per-date.png"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -17,6 +18,15 @@ if TYPE_CHECKING:
     from msdpn_data.datasets import DatasetHandle
 
 Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
+
+def _progress(_ctx: click.Context, _param: click.Parameter, value: bool | None) -> bool:
+    # unset: bars only on a terminal; in a log file the stages' one-line messages remain
+    return sys.stderr.isatty() if value is None else value
+
+
+#: ``--progress/--no-progress``: progress bars, by default only when stderr is a terminal.
+progress_option = click.option("--progress/--no-progress", default=None, callback=_progress,
+                               help="Progress bars (default: only on a terminal; one line per stage either way).")
 
 #: ``--input-method``'s choices.
 INPUT_METHOD = click.Choice(INPUT_METHODS)
@@ -72,10 +82,10 @@ def config_options(f: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def results_options(default_out: str) -> Decorator:
-    """``--out DIR``, ``--cache DIR`` and ``--no-progress``: where an experiment writes, where
-    its runs are cached; ``default_out`` is shown in ``--out``'s help."""
+    """``--out DIR``, ``--cache DIR`` and ``--progress/--no-progress``: where an experiment
+    writes, where its runs are cached, and its bars; ``default_out`` is shown in ``--out``'s help."""
     def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
-        f = click.option("--no-progress", is_flag=True, help="No progress bars.")(f)
+        f = progress_option(f)
         f = click.option("--cache", type=click.Path(file_okay=False, path_type=Path), default=None,
                          help="Folder of trained runs to reuse (default: <out>/runs).")(f)
         return click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,

@@ -15,7 +15,7 @@ from msdpn_bench.cli import options as opt
 @opt.experiment_options("results/<dataset>-<preset>-reproduce")
 @click.option("--retrain", is_flag=True, help="The scan study trains one model per point (see sweep-dropout).")
 def command(dataset: str, preset: str, config_file: Path | None, overrides: tuple[str, ...], out: Path | None,
-            cache: Path | None, no_progress: bool, data_root: Path | None, dry_run: bool, as_json: bool,
+            cache: Path | None, progress: bool, data_root: Path | None, dry_run: bool, as_json: bool,
             retrain: bool) -> None:
     """Tables I-III (IV on KITTI), the scan study and, on NCLT, Fig. 6: one report, report.md,
     with our numbers beside the paper's and each of its claims checked."""
@@ -27,7 +27,7 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
     if dry_run:
         opt.echo_plan(r.dry_run(cfg, handle, out, cache=cache, retrain=retrain), as_json)
         return
-    done = r.reproduce(cfg, handle, out, cache=cache, retrain=retrain, progress=not no_progress, echo=opt.echo_err)
+    done = r.reproduce(cfg, handle, out, cache=cache, retrain=retrain, progress=progress, echo=opt.echo_err)
     if as_json:
         click.echo(json.dumps({"report": str(done.report), "claims": [dataclasses.asdict(c) for c in done.claims]},
                               indent=2))

@@ -28,7 +28,7 @@ from msdpn_bench.cli import options as opt
               help="dropout mode: first keep every k-th beam, this many degrees apart.")
 @click.option("--device", default="auto", show_default=True, help="Where the runs are evaluated.")
 def command(dataset: str, preset: str, config_file: Path | None, overrides: tuple[str, ...],
-            out: Path | None, cache: Path | None, no_progress: bool, data_root: Path | None,
+            out: Path | None, cache: Path | None, progress: bool, data_root: Path | None,
             dry_run: bool, as_json: bool, model: str | None, mode: str, keep_ratios: str, resolutions: str,
             retrain: bool, input_methods: list[str] | None, decimate_deg: float | None, device: str) -> None:
     """RMSE and delta1 against the scan's density, proj-d vs ref-d, bridged and not (Fig. 5)."""
@@ -48,7 +48,7 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
     if dry_run:
         opt.echo_plan(s.dry_run(cfg, handle, out, **options), as_json)
         return
-    points = s.sweep_dropout(cfg, handle, out, **options, device=device, progress=not no_progress, echo=opt.echo_err)
+    points = s.sweep_dropout(cfg, handle, out, **options, device=device, progress=progress, echo=opt.echo_err)
     if as_json:
         click.echo(json.dumps({"points": [p.as_row() for p in points]}, indent=2))
         return

@@ -25,12 +25,12 @@ from msdpn_bench.cli import options as opt
                    "--set weights=null for none).")
 @click.option("--seed", type=int, default=None, help="Seed (default: the preset's, 0).")
 @click.option("--device", default=None, help="auto, cpu, cuda or cuda:N.")
-@click.option("--no-progress", is_flag=True, help="No progress bar (epoch lines only).")
+@opt.progress_option
 @opt.data_root_option
 def command(dataset: str, model: str | None, input_method: str | None, preset: str,
             config_file: Path | None, overrides: tuple[str, ...], out: Path | None,
             init_from: Path | None, resume: bool, weights: str | None, seed: int | None,
-            device: str | None, no_progress: bool, data_root: Path | None) -> None:
+            device: str | None, progress: bool, data_root: Path | None) -> None:
     """Train one model with one input method; writes checkpoints and a JSONL log into --out."""
 
     from msdpn_bench.config import ConfigError
@@ -45,5 +45,5 @@ def command(dataset: str, model: str | None, input_method: str | None, preset: s
         raise ConfigError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
     if resume and init_from is not None:
         raise ConfigError("--resume continues a run, --init-from starts a new one: pass only one")
-    result = train(cfg, handle, out, resume=resume, init_from=init_from, progress=not no_progress)
+    result = train(cfg, handle, out, resume=resume, init_from=init_from, progress=progress)
     click.echo(f"{result.epochs} epochs done, {result.samples_per_s:.1f} samples/s; checkpoint {result.checkpoint}")
