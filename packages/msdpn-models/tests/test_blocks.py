@@ -290,6 +290,15 @@ def test_unpool_conv_equals_conv_of_the_unpooled_map(k, hw, size) -> None:
         assert torch.equal(unpool_conv(x, weight, size), want)
 
 
+@pytest.mark.parametrize("fmt", [torch.contiguous_format, torch.channels_last])
+def test_unpool_conv_of_an_odd_size_is_dense_in_memory(fmt) -> None:
+    # a cropped view's strides sent BatchNorm and ReLU down torch's slow strided paths
+    x = torch.randn(2, 8, 4, 5).contiguous(memory_format=fmt)
+    out = unpool_conv(x, torch.randn(6, 8, 5, 5), (7, 9))
+    assert tuple(out.shape) == (2, 6, 7, 9)
+    assert out.is_contiguous() or out.is_contiguous(memory_format=torch.channels_last)
+
+
 def test_unpool_conv_refuses_crops_that_drop_values() -> None:
     with pytest.raises(ValueError, match="cannot crop"):
         unpool_conv(torch.rand(1, 1, 4, 4), torch.rand(1, 1, 5, 5), (6, 8))

@@ -82,16 +82,20 @@ def unpool_conv(
         return F.conv2d(unpool(x, size), weight, padding=k // 2)
     if torch.onnx.is_in_onnx_export():
         out = _phase_convolutions(x, weight)
-    else:
-        # the kernel (cin, cout, k, k), channels-last (cin, k, k, cout) in memory, as a 2D
-        # transpose, which is also autograd's way back: a 4D permuting copy is 2.5x slower
-        cout, cin = weight.shape[:2]
-        kernel = weight.flip(2, 3).reshape(cout, -1).t().contiguous()
-        kernel = kernel.view(cin, k, k, cout).permute(0, 3, 1, 2)
+        return out if size is None else out[:, :, : size[0], : size[1]]
+    # the kernel (cin, cout, k, k), channels-last (cin, k, k, cout) in memory, as a 2D
+    # transpose, which is also autograd's way back: a 4D permuting copy is 2.5x slower
+    cout, cin = weight.shape[:2]
+    kernel = weight.flip(2, 3).reshape(cout, -1).t().contiguous()
+    kernel = kernel.view(cin, k, k, cout).permute(0, 3, 1, 2)
+    if size is None or torch.jit.is_tracing():  # a trace would freeze output_padding at one size
         out = F.conv_transpose2d(x, kernel, stride=2, padding=k // 2, output_padding=1)
-    if size is not None:
-        out = out[:, :, : size[0], : size[1]]
-    return out
+        return out if size is None else out[:, :, : size[0], : size[1]]
+    # output_padding 0 or 1 per axis ends the map at the size asked for; a cropped view would
+    # keep the larger map's strides, on which BatchNorm and ReLU take torch's slow strided
+    # paths (BN's backward about 20x slower on a CPU)
+    pad = (size[0] - 2 * x.shape[2] + 1, size[1] - 2 * x.shape[3] + 1)
+    return F.conv_transpose2d(x, kernel, stride=2, padding=k // 2, output_padding=pad)
 
 
 def _check_crop(x: torch.Tensor, size: tuple[int, int] | None) -> None:
