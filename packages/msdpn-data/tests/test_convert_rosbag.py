@@ -22,6 +22,7 @@ from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
 from msdpn_data.testing import compare as cm
 from msdpn_data.testing import resume as rc
+from msdpn_data.testing.real import shared_data_dir
 
 
 def convert(*args: str) -> tuple[int, str]:
@@ -322,3 +323,38 @@ def test_workers_write_the_same_store(tmp_path: Path) -> None:
         spec = fr.BagSpec(scene=fr.Scene(frames=4, drop_scans_near=(k,)), fmt=fmt)
         bags.append(str(fr.write_bag(tmp_path / f"{k}-{fr.bag_name(fmt)}", spec)))
     cm.workers_agree(["convert", "rosbag", *bags, "--preset", "kaist"], tmp_path / "r.h5")
+
+
+REAL_EXCERPT = Path(__file__).parent / "data" / fr.HOKUYO_EXCERPT
+_SHARED = shared_data_dir(Path(__file__))
+REAL_BAGS = [pytest.param(REAL_EXCERPT, id="committed-excerpt"),
+             pytest.param(_SHARED / fr.REAL_HOKUYO if _SHARED else None, id="shared-243-scans",
+                          marks=pytest.mark.skipif(_SHARED is None, reason="no shared real data folder"))]
+
+
+@pytest.mark.parametrize("real", REAL_BAGS)
+def test_a_real_hokuyos_scans_convert_as_recorded(tmp_path: Path, real: Path) -> None:
+    # a real recording's scans, byte for byte, each paired with an image 3 ms after it
+    scene = fr.Scene()
+    scans = fr.bag_around_real_scans(tmp_path / "real.bag", real, scene)
+    first = scans[0]
+    rig_path = tmp_path / "rig.yaml"
+    cam = PinholeCamera(fx=40.0, fy=41.0, cx=31.5, cy=24.0, width=scene.width, height=scene.height)
+    laser = LaserSpec(first.angle_min, first.angle_increment, len(first.ranges), first.range_min, first.range_max)
+    write_rig(rig_path, Rig(cam, RigidTransform.from_matrix(fr.laser_to_optical()), laser))
+    out = tmp_path / "real.h5"
+    code, text = convert(str(tmp_path / "real.bag"), "--out", str(out), "--rig", str(rig_path),
+                         "--scan-topic", "right_scan")  # the recorder's topic has no leading slash
+    assert code == 0, text
+    ranges = np.stack([np.asarray(s.ranges, np.float32) for s in scans])
+    assert (ranges == 0).any() and np.isinf(ranges).any()  # both of the recording's no-return values
+    valid = (np.isfinite(ranges) & (ranges >= first.range_min) & (ranges < first.range_max)).sum(1)
+    assert f"frames written: {len(scans)}" in text and "frames skipped: 0" in text
+    assert f"valid beams per scan {valid.min()} / {np.median(valid):g} / {valid.max()}" in text
+    store = open_store(out)
+    for i, frame in enumerate(store):  # stored as recorded: no-returns kept, read as invalid
+        np.testing.assert_array_equal(frame.scan.ranges, ranges[i])
+        assert int(frame.scan.valid.sum()) == valid[i]
+        stamp = scans[i].header.stamp
+        assert frame.timestamp == pytest.approx(stamp.sec + stamp.nanosec * 1e-9 + 0.003, abs=1e-6)
+    store.close()

@@ -62,7 +62,7 @@ class _Files(http.server.BaseHTTPRequestHandler):
         self.wfile.write(data)
 
     def log_message(self, *args: object) -> None:
-        pass
+        """Quiet: no request lines in the test output."""
 
 
 @pytest.fixture(scope="module")

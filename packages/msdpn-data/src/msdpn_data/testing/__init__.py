@@ -4,7 +4,9 @@
 - :mod:`~msdpn_data.testing.kitti_nclt`: KITTI and NCLT sources in their exact on-disk formats;
 - :mod:`~msdpn_data.testing.sweeps`: HDL-64E sweeps that behave like real ones, and the real
   KITTI frames of the shared data folder laid out as the converter expects;
-- :mod:`~msdpn_data.testing.bags`: real ROS bags written with rosbags' own writers;
+- :mod:`~msdpn_data.testing.bags`: real ROS bags written with rosbags' own writers, and bags
+  around a real Hokuyo's scans;
+- :mod:`~msdpn_data.testing.real`: where the shared real recordings are;
 - :mod:`~msdpn_data.testing.resume`: the SIGKILL-and-resume check of every converter;
 - :mod:`~msdpn_data.testing.compare`: stores compared file by file, or array by array.
 

@@ -258,3 +258,65 @@ def _image(t, hdr, px: np.ndarray, encoding: str):  # noqa: ANN001, ANN202
 
 def bag_name(fmt: str) -> str:
     return "robot.bag" if fmt == "ros1" else f"robot_{fmt}"
+
+
+#: The real Hokuyo recording of the shared data folder (leg_tracker, BSD-3-Clause), and the
+#: excerpt of it committed beside the tests.
+REAL_HOKUYO = "rosbag-real-hokuyo/positive_2.bag"
+HOKUYO_EXCERPT = "hokuyo-leg_tracker/right_scan-first-24.bag"
+
+
+def excerpt_scans(src: Path, dest: Path, count: int) -> Path:
+    """Copy the first ``count`` LaserScan messages of the ROS 1 bag ``src`` into ``dest``, byte
+    for byte: topic, message definition, serialised messages and record times as they were."""
+    from rosbags.rosbag1 import Reader, Writer
+
+    with Reader(src) as reader, Writer(dest) as writer:
+        conns = {}
+        for conn, t, raw in reader.messages():
+            if conn.msgtype != "sensor_msgs/msg/LaserScan":
+                continue
+            if conn.id not in conns:
+                conns[conn.id] = _copy_connection(writer, conn)
+            writer.write(conns[conn.id], t, raw)
+            count -= 1
+            if count == 0:
+                break
+    return dest
+
+
+def bag_around_real_scans(path: Path, real: Path, scene: Scene, offset: float = 0.003) -> list:
+    """A ROS 1 bag holding every LaserScan of the real ROS 1 bag ``real`` byte for byte (its
+    topic, frame, header stamps and record times), and for each scan a ``scene``-sized colour
+    image stamped ``offset`` seconds after the scan's header stamp and recorded as far after its
+    record time: no depth, CameraInfo or tf (a rig file gives the geometry). Returns the real
+    scans, deserialised, in order."""
+    from rosbags.rosbag1 import Reader, Writer
+
+    ts = _typestore("ros1")
+    t = ts.types
+    scans = []
+    with Reader(real) as reader, Writer(path) as writer:
+        image_conn, conns = None, {}
+        for conn, rec, raw in reader.messages():
+            if conn.msgtype != "sensor_msgs/msg/LaserScan":
+                continue
+            if conn.id not in conns:
+                conns[conn.id] = _copy_connection(writer, conn)
+                image_conn = writer.add_connection(COLOR_TOPIC, "sensor_msgs/msg/Image", typestore=ts)
+            scan = ts.deserialize_ros1(raw, conn.msgtype)
+            writer.write(conns[conn.id], rec, raw)
+            ns = scan.header.stamp.sec * 1_000_000_000 + scan.header.stamp.nanosec + int(offset * 1e9)
+            hdr = t["std_msgs/msg/Header"](seq=0, frame_id="camera_color_optical_frame",
+                                           stamp=t["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000,
+                                                                                  nanosec=ns % 1_000_000_000))
+            image = _image(t, hdr, scene.rgb(len(scans)), "rgb8")
+            writer.write(image_conn, rec + int(offset * 1e9), ts.serialize_ros1(image, "sensor_msgs/msg/Image"))
+            scans.append(scan)
+    return scans
+
+
+def _copy_connection(writer, conn):  # noqa: ANN001, ANN202
+    """A ROS 1 connection as the recorder wrote it: definition, md5sum, caller id, latching."""
+    return writer.add_connection(conn.topic, conn.msgtype, msgdef=conn.msgdef.data, md5sum=conn.digest,
+                                 callerid=conn.ext.callerid, latching=conn.ext.latching)

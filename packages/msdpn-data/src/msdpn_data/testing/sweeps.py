@@ -25,12 +25,13 @@ house fronts on both sides with an alley between two of them, parked cars, a van
 from __future__ import annotations
 
 import gzip
-import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from msdpn_data.testing.real import shared_data_dir
 
 #: Azimuth step of one laser, degrees (the real sweeps' median: 0.179 at 10 Hz).
 AZIMUTH_STEP_DEG = 0.18
@@ -146,17 +147,6 @@ def hdl64_sweep(frame: int = 0, *, lasers: Lasers | None = None, blur_deg: float
 KITTI_SAMPLE = Path("kitti-raw-2011_09_26-sample") / "2011_09_26"
 #: The drive folder the raw-layout converter expects (the sample's drive number was lost).
 KITTI_DRIVE = "2011_09_26_drive_0001_sync"
-
-
-def shared_data_dir(start: Path) -> Path | None:
-    """The shared real-data folder: ``$MSDPN_SHARED_DATA``, else ``<repository root>/../shared/data``
-    (the repository root: the nearest folder above ``start`` holding ``.git``); ``None`` if absent."""
-    env = os.environ.get("MSDPN_SHARED_DATA")
-    if env:
-        return Path(env) if Path(env).is_dir() else None
-    root = next((p for p in Path(start).resolve().parents if (p / ".git").exists()), None)
-    cand = root.parent / "shared" / "data" if root is not None else None
-    return cand if cand is not None and cand.is_dir() else None
 
 
 def real_samples(test_file: str | Path) -> tuple[Path, Path | None]:
