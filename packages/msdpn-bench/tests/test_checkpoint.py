@@ -10,6 +10,7 @@ import pytest
 import torch
 from msdpn_bench.checkpoint import (
     CheckpointError,
+    checkpoint_meta,
     load_checkpoint,
     restore_rng,
     rng_state,
@@ -41,6 +42,7 @@ def test_round_trip_is_bit_exact(tmp_path: Path) -> None:
     expected = (torch.rand(3), np.random.rand(3), random.random(), torch.rand(3, generator=gen))
     ckpt = load_checkpoint(path)
     assert ckpt.model == "m" and ckpt.meta["epoch"] == 2
+    assert checkpoint_meta(path) == ckpt.meta  # from the header alone
     for k, v in net.state_dict().items():
         assert torch.equal(ckpt.model_state[k], v)
     net2, opt2 = _trained()
@@ -64,8 +66,9 @@ def test_refuses_foreign_files_and_other_models(tmp_path: Path) -> None:
         load_checkpoint(path).check_matches(path, "msdpn", "proj-d")
     plain = tmp_path / "plain.safetensors"
     save_file({"w": torch.zeros(1)}, str(plain))
-    with pytest.raises(CheckpointError, match="not an msdpn checkpoint"):
-        load_checkpoint(plain)
+    for read in (load_checkpoint, checkpoint_meta):
+        with pytest.raises(CheckpointError, match="not an msdpn checkpoint"):
+            read(plain)
     pickle = tmp_path / "model.pth"
     torch.save({"w": torch.zeros(1)}, pickle)
     with pytest.raises(CheckpointError, match="not a safetensors checkpoint"):

@@ -92,3 +92,16 @@ def test_result_independent_of_batching_and_per_sequence() -> None:
 def test_no_valid_pixel_gives_nan() -> None:
     m = MetricAccumulator().result()
     assert math.isnan(m.rmse) and m.pixels == 0
+
+
+def test_evaluation_runs_without_autograd(tiny_store) -> None:  # noqa: ANN001
+    # with autograd on, every batch built a graph and the fused inference path never ran
+    from msdpn_bench.evaluate import evaluate_model
+    from msdpn_data.views import DepthView
+    from msdpn_models import create_model
+
+    model, modes = create_model("example-unet", input_method="ref-d"), []
+    model.register_forward_hook(lambda *_: modes.append(torch.is_grad_enabled()))
+    view = DepthView(tiny_store, split="test", input_method="ref-d", size=(48, 64))
+    acc = evaluate_model(model, view, "ref-d", units="m", batch_size=4)
+    assert modes == [False, False] and math.isfinite(acc.result().rmse)

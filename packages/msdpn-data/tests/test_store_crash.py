@@ -31,15 +31,12 @@ def hit(name):
     if name == point and counts[name] == n:
         os.kill(os.getpid(), signal.SIGKILL)
 
-commit = staging._commit
-def hooked_commit(tmp, final):
+def hooked_rename(tmp, final):  # staging._rename, killable on either side of the rename
     hit("commit-before")
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
     os.replace(tmp, final)
     hit("commit-after")
     staging.fsync_dir(final.parent)
-staging._commit = hooked_commit
+staging._rename = hooked_rename
 
 write_sequence = assemble._write_sequence
 def hooked_write_sequence(*args, **kwargs):

@@ -380,6 +380,10 @@ def test_fusion_only_where_nothing_else_notices() -> None:
         assert not frozen(x.double(), bn) and not frozen(x.to("meta"), bn)
         with reference_unpool():
             assert not frozen(x, bn)
+        with torch.autocast("cpu", dtype=torch.bfloat16):  # fp32 primitives would drop the bf16
+            assert not frozen(x, bn)
+            conv = nn.Conv2d(4, 4, 3, 1, 1, bias=False)
+            assert conv_bn(x, conv, bn).dtype == torch.bfloat16
 
 
 def test_frozen_weights_follow_weight_and_statistics_updates() -> None:

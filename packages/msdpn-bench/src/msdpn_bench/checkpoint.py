@@ -169,23 +169,7 @@ def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path)
 
 def load_checkpoint(path: str | Path) -> Checkpoint:
     """Read a checkpoint written by :func:`save_checkpoint` (no pickle, no code execution)."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint file")
-    try:
-        with safe_open(str(path), framework="pt") as fh:
-            header = fh.metadata() or {}
-            tensors = {k: fh.get_tensor(k) for k in fh.keys()}
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise CheckpointError(f"{path}: not a safetensors checkpoint ({exc})") from None
-    try:
-        meta = json.loads(header["msdpn"])
-    except (KeyError, json.JSONDecodeError):
-        raise CheckpointError(f"{path}: a safetensors file, but not an msdpn checkpoint "
-                              "(no 'msdpn' metadata)") from None
-    if meta.get("format") != FORMAT or int(meta.get("version", 0)) > VERSION:
-        raise CheckpointError(f"{path}: unsupported checkpoint format {meta.get('format')!r} "
-                              f"version {meta.get('version')!r}")
+    meta, tensors = _read(Path(path), with_tensors=True)
     ckpt = Checkpoint(meta, {})
     for key, value in tensors.items():
         section, _, rest = key.partition("/")
@@ -197,3 +181,29 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         elif section == "rng":
             ckpt.rng_tensors[rest] = value
     return ckpt
+
+
+def checkpoint_meta(path: str | Path) -> dict[str, Any]:
+    """The metadata of a checkpoint written by :func:`save_checkpoint`, from its header alone
+    (no tensor is read): whether a run is ``complete``, its model, its configuration."""
+    return _read(Path(path), with_tensors=False)[0]
+
+
+def _read(path: Path, with_tensors: bool) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        with safe_open(str(path), framework="pt") as fh:
+            header = fh.metadata() or {}
+            tensors = {k: fh.get_tensor(k) for k in fh.keys()} if with_tensors else {}
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise CheckpointError(f"{path}: not a safetensors checkpoint ({exc})") from None
+    try:
+        meta = json.loads(header["msdpn"])
+    except (KeyError, json.JSONDecodeError):
+        raise CheckpointError(f"{path}: a safetensors file, but not an msdpn checkpoint "
+                              "(no 'msdpn' metadata)") from None
+    if meta.get("format") != FORMAT or int(meta.get("version", 0)) > VERSION:
+        raise CheckpointError(f"{path}: unsupported checkpoint format {meta.get('format')!r} "
+                              f"version {meta.get('version')!r}")
+    return meta, tensors

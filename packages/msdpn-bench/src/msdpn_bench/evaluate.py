@@ -91,7 +91,6 @@ def run_config(ckpt: Checkpoint) -> RunConfig:
     return RunConfig.from_json(json.dumps(ckpt.meta["config"]), ckpt.meta.get("preset", "paper"))
 
 
-@torch.inference_mode()
 def depth_range_of(ckpt: Checkpoint, fallback: tuple[float, float] | None = None) -> tuple[float, float] | None:
     """The valid depth range (metres) of the dataset ``ckpt`` was trained on, which inference
     clamps predictions to (:func:`~msdpn_bench.models.clamp_depth`); ``fallback`` for a
@@ -100,6 +99,7 @@ def depth_range_of(ckpt: Checkpoint, fallback: tuple[float, float] | None = None
     return (float(saved[0]), float(saved[1])) if saved else fallback
 
 
+@torch.inference_mode()
 def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, units: str,
                    depth_range: tuple[float, float] | None = None, batch_size: int = 8,
                    device: torch.device | str = "cpu", num_workers: int = 0,

@@ -147,12 +147,15 @@ def load_imagenet_encoders(
     encoders = [m for m in model.modules() if isinstance(m, ResNetEncoder)]
     if not encoders:
         raise PretrainedWeightsError("this model has no ResNet encoder to load ImageNet weights into")
+    cached: dict[str, Path] = {}  # arch -> hub file, hashed once for all the stages' encoders
     for encoder in encoders:
         source = weights.get(encoder.arch) if isinstance(weights, Mapping) else weights
         if source is None:
             raise PretrainedWeightsError(f"no checkpoint for {encoder.arch} (given: {', '.join(weights)})")
         if source == "imagenet":
-            source = imagenet_checkpoint(encoder.arch, progress=progress)
+            if encoder.arch not in cached:
+                cached[encoder.arch] = imagenet_checkpoint(encoder.arch, progress=progress)
+            source = cached[encoder.arch]
         elif not Path(source).is_file():
             raise PretrainedWeightsError(f"{source}: no such ImageNet checkpoint file")
         try:

@@ -21,7 +21,7 @@ from typing import Any
 from msdpn_data.datasets import DatasetHandle
 from msdpn_data.views import DropoutConfig
 
-from msdpn_bench.checkpoint import load_checkpoint
+from msdpn_bench.checkpoint import checkpoint_meta
 from msdpn_bench.config import RunConfig
 from msdpn_bench.evaluate import EvalResult, evaluate
 from msdpn_bench.models import check_input_method
@@ -53,7 +53,7 @@ class Run:
 
     def is_complete(self) -> bool:
         """True when the folder holds a finished run's checkpoint."""
-        return self.checkpoint.is_file() and bool(load_checkpoint(self.checkpoint).meta.get("complete"))
+        return self.checkpoint.is_file() and bool(checkpoint_meta(self.checkpoint).get("complete"))
 
 
 @dataclass(frozen=True)

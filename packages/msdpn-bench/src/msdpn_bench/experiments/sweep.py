@@ -39,9 +39,9 @@ from msdpn_core.dropout import decimate_scan
 from msdpn_core.errors import GeometryError, MsdpnError
 from msdpn_core.inputs import INPUT_METHODS, LASER_INPUT_METHODS
 from msdpn_data.datasets import DatasetHandle
-from msdpn_data.views import DropoutConfig
 
 from msdpn_bench.config import RunConfig
+from msdpn_bench.data import dropout_config
 from msdpn_bench.experiments.core import Echo, Experiment, Run
 from msdpn_bench.metrics import DepthMetrics
 
@@ -112,12 +112,6 @@ class Degradation:
                                    dropout_mode="random" if self.decimate_deg is None else "decimate",
                                    decimate_deg=self.decimate_deg)
         return base.replace(data=data)
-
-    def dropout(self, seed: int, bridge: bool) -> DropoutConfig:
-        """The views' dropout of this degradation."""
-        increment = None if self.decimate_deg is None else math.radians(self.decimate_deg)
-        return DropoutConfig(mode="random" if increment is None else "decimate", keep_ratio=self.keep_ratio,
-                             target_increment=increment, seed=seed, bridge=bridge)
 
 
 def parse_values(text: str, option: str, low: float, high: float, closed_low: bool = True) -> list[float]:
@@ -249,7 +243,7 @@ def sweep_dropout(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, m
     results: list[SweepPoint] = []
     for e in evaluations:
         bridge = base.data.dropout_bridge if e.bridge is None else e.bridge
-        m = exp.evaluate(e.run, dropout=e.point.dropout(e.run.config.seed, bridge)).overall
+        m = exp.evaluate(e.run, dropout=dropout_config(e.point.config(e.run.config, bridge))).overall
         results.append(SweepPoint(e.input_method, e.point.keep_ratio, e.point.decimate_deg, e.bridge, m,
                                   str(e.run.checkpoint)))
         echo(f"{results[-1].curve} {_point_label(e.point, mode)}: RMSE {m.rmse:.4g} {m.units}, d1 {m.delta1:.2f}%")

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 from msdpn_core.camera import PinholeCamera
-from msdpn_core.scan import LaserScan
+from msdpn_core.scan import LaserScan, valid_ranges
 from msdpn_core.transform import RigidTransform
 
 from msdpn_data.store.errors import StoreError
@@ -147,8 +147,10 @@ def scan_from_arrays(ranges: np.ndarray, beams: int, params: np.ndarray) -> Lase
 def valid_beams(ranges: np.ndarray, beams: np.ndarray, params: np.ndarray) -> np.ndarray:
     """``(k,)`` int64 valid beams of ``k`` stored scans (``LaserScan.valid`` of each):
     ``ranges`` ``(k, B)``, ``beams`` ``(k,)``, ``params`` ``(k, 4)``."""
-    return np.array([int(np.count_nonzero(scan_from_arrays(r, int(b), p).valid))
-                     for r, b, p in zip(ranges, beams, params, strict=True)], dtype=np.int64)
+    ranges, beams, params = np.asarray(ranges), np.asarray(beams), np.asarray(params)
+    stored = np.arange(ranges.shape[1]) < beams[:, None]  # the rest of a row is padding
+    valid = valid_ranges(ranges, params[:, 2:3], params[:, 3:4]) & stored
+    return valid.sum(axis=1, dtype=np.int64)
 
 
 def frame_flags(valid: np.ndarray, min_valid_beams: int) -> np.ndarray:

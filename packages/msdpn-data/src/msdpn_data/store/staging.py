@@ -41,9 +41,13 @@ def fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
-def _commit(tmp: Path, final: Path) -> None:
-    with open(tmp, "rb+") as fh:
+def _fsync(path: Path) -> None:
+    with open(path, "rb+") as fh:
         os.fsync(fh.fileno())
+
+
+def _rename(tmp: Path, final: Path) -> None:
+    """Rename a written and fsynced ``tmp`` to ``final`` and make the rename durable."""
     os.replace(tmp, final)
     fsync_dir(final.parent)
 
@@ -51,7 +55,8 @@ def _commit(tmp: Path, final: Path) -> None:
 def write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
     tmp = directory / (MANIFEST + ".tmp")
     tmp.write_text(canonical_json(manifest))
-    _commit(tmp, directory / MANIFEST)
+    _fsync(tmp)
+    _rename(tmp, directory / MANIFEST)
 
 
 def read_manifest(directory: Path) -> dict[str, Any]:
@@ -84,14 +89,14 @@ def write_batch_file(tmp: Path, sequence: str, block: FrameBlock) -> None:
             create_frame_dataset(f, name, a.shape, a.dtype)[:] = a
         for name in ("beams", "params", "timestamp", "checksum"):
             f.create_dataset(name, data=getattr(block, name))
-    with open(tmp, "rb+") as fh:  # here, so that workers wait for their own disk writes
-        os.fsync(fh.fileno())
+    _fsync(tmp)  # here, so that workers wait for their own disk writes
 
 
 def commit_batch(tmp: Path, directory: Path, number: int) -> Path:
-    """Commit the batch file ``tmp`` as ``batch-NNNNNN.h5`` (atomic); returns its path."""
+    """Commit the batch file ``tmp`` (fsynced by :func:`write_batch_file`) as
+    ``batch-NNNNNN.h5`` (atomic); returns its path."""
     final = batch_path(directory, number)
-    _commit(tmp, final)
+    _rename(tmp, final)
     return final
 
 

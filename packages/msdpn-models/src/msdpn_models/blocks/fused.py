@@ -8,7 +8,8 @@ ResNet's layer4, UpProj 512 -> 256) slow in eager PyTorch, so the folded weights
 and kept per convolution until a weight, a BN statistic or the input shape changes.
 
 This runs only where nothing can notice the difference but the speed: autograd off, BN in
-eval mode, float32 on a CPU with oneDNN, not tracing (TorchScript and ONNX exports record the
+eval mode, float32 on a CPU with oneDNN and no autocast (whose bf16 the packed fp32 primitives
+would silently drop), not tracing (TorchScript and ONNX exports record the
 plain layers), outside :func:`unfused` and :func:`~msdpn_models.blocks.reference_unpool`.
 Everywhere else :func:`conv_bn` runs the layers as written. The packed weights are a second copy
 of the model's convolution weights.
@@ -51,6 +52,7 @@ def frozen(x: torch.Tensor, *bns: nn.BatchNorm2d | None) -> bool:
         and x.dtype == torch.float32
         and torch.backends.mkldnn.is_available()
         and torch.backends.mkldnn.enabled
+        and not torch.is_autocast_enabled("cpu")
         and not torch.jit.is_tracing()
         and not any(bn is not None and bn.training for bn in bns)
     )
@@ -87,6 +89,13 @@ def conv_bn(
     return F.relu(out, inplace=True) if relu else out
 
 
+def unpool_output_padding(x: torch.Tensor, size: tuple[int, int]) -> tuple[int, int]:
+    """The ``output_padding`` (0 or 1 per axis) of a stride-2 'same' transposed convolution of
+    ``x`` (B, C, h, w) with an odd kernel that ends at ``size`` (H, W), H in {2h - 1, 2h} and W in
+    {2w - 1, 2w}: the un-pooled map cropped without a cropped view."""
+    return size[0] - 2 * x.shape[2] + 1, size[1] - 2 * x.shape[3] + 1
+
+
 def frozen_unpool_conv(
     x: torch.Tensor,
     conv: nn.Conv2d,
@@ -100,8 +109,7 @@ def frozen_unpool_conv(
     Only where :func:`frozen` allows. ``x`` (B, cin, h, w); ``size`` (H, W) with H in
     {2h - 1, 2h}, W in {2w - 1, 2w}; returns (B, cout, H, W).
     """
-    h, w = x.shape[2], x.shape[3]
-    output_padding = (size[0] - 2 * h + 1, size[1] - 2 * w + 1)
+    output_padding = unpool_output_padding(x, size)
     weight, bias = _packed(conv, bn, x, transposed=output_padding)
     pad = conv.kernel_size[0] // 2
     out = torch.ops.mkldnn._convolution_transpose_pointwise(

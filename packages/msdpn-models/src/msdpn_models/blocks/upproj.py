@@ -18,7 +18,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from msdpn_models.blocks.fused import conv_bn, frozen, frozen_unpool_conv, unfused
+from msdpn_models.blocks.fused import (
+    conv_bn,
+    frozen,
+    frozen_unpool_conv,
+    unfused,
+    unpool_output_padding,
+)
 
 _REFERENCE = contextvars.ContextVar("msdpn_reference_unpool", default=False)
 
@@ -91,10 +97,9 @@ def unpool_conv(
     if size is None or torch.jit.is_tracing():  # a trace would freeze output_padding at one size
         out = F.conv_transpose2d(x, kernel, stride=2, padding=k // 2, output_padding=1)
         return out if size is None else out[:, :, : size[0], : size[1]]
-    # output_padding 0 or 1 per axis ends the map at the size asked for; a cropped view would
-    # keep the larger map's strides, on which BatchNorm and ReLU take torch's slow strided
-    # paths (BN's backward about 20x slower on a CPU)
-    pad = (size[0] - 2 * x.shape[2] + 1, size[1] - 2 * x.shape[3] + 1)
+    # a cropped view would keep the larger map's strides, on which BatchNorm and ReLU take
+    # torch's slow strided paths (BN's backward about 20x slower on a CPU)
+    pad = unpool_output_padding(x, size)
     return F.conv_transpose2d(x, kernel, stride=2, padding=k // 2, output_padding=pad)
 
 
