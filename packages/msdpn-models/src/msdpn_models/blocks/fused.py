@@ -119,6 +119,17 @@ def frozen_unpool_conv(
     return out.relu_() if relu else out
 
 
+def folded(conv: nn.Conv2d, bn: nn.BatchNorm2d | None) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """``conv``'s weight (cout, cin, k, k) and bias (cout,) with ``bn`` (in eval mode) folded in:
+    ``bn(conv(x)) == conv2d(x, weight, bias)`` with ``conv``'s geometry."""
+    weight, bias = conv.weight, conv.bias
+    if bn is None:
+        return weight, bias
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    shift = bn.bias - bn.running_mean * scale
+    return weight * scale.view(-1, 1, 1, 1), shift if bias is None else bias * scale + shift
+
+
 def _pointwise(
     x: torch.Tensor,
     weight: torch.Tensor,
@@ -155,12 +166,8 @@ def _packed(
     entry = _PACKED.get(conv)
     if keep and entry is not None and entry[0] == stamp:
         return entry[1], entry[2]
-    weight, bias = conv.weight.detach(), conv.bias
-    if bn is not None:
-        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-        shift = bn.bias - bn.running_mean * scale
-        weight = weight * scale.view(-1, 1, 1, 1)
-        bias = shift if bias is None else bias * scale + shift
+    weight, bias = folded(conv, bn)
+    weight = weight.detach()
     if transposed is None:
         geometry = (list(conv.padding), list(conv.stride), list(conv.dilation), conv.groups)
         packed = torch.ops.mkldnn._reorder_convolution_weight(weight, *geometry, list(x.shape))

@@ -20,11 +20,13 @@ from torch import nn
 
 from msdpn_models.blocks.fused import (
     conv_bn,
+    folded,
     frozen,
     frozen_unpool_conv,
     unfused,
     unpool_output_padding,
 )
+from msdpn_models.blocks.phases import phase_unpool_conv
 
 _REFERENCE = contextvars.ContextVar("msdpn_reference_unpool", default=False)
 
@@ -70,7 +72,7 @@ def unpool_conv(
     transposed convolution of ``x`` itself, whose kernel is ``weight`` flipped (and in/out
     swapped). oneDNN runs it without touching the zeros, k*k*cin*cout MACs per input pixel.
     In an ONNX export the same MACs are four small convolutions instead (see
-    :func:`_phase_convolutions`).
+    :mod:`~msdpn_models.blocks.phases`).
 
     Args:
         x: (B, cin, h, w).
@@ -87,8 +89,7 @@ def unpool_conv(
     if _REFERENCE.get():
         return F.conv2d(unpool(x, size), weight, padding=k // 2)
     if torch.onnx.is_in_onnx_export():
-        out = _phase_convolutions(x, weight)
-        return out if size is None else out[:, :, : size[0], : size[1]]
+        return phase_unpool_conv(x, weight, size=size)
     # the kernel (cin, cout, k, k), channels-last (cin, k, k, cout) in memory, as a 2D
     # transpose, which is also autograd's way back: a 4D permuting copy is 2.5x slower
     cout, cin = weight.shape[:2]
@@ -109,36 +110,6 @@ def _check_crop(x: torch.Tensor, size: tuple[int, int] | None) -> None:
         raise ValueError(f"unpool_conv: cannot crop {(2 * h, 2 * w)} to {tuple(size)}")
 
 
-def _phase_taps(k: int, phase: int) -> tuple[int, int, int]:
-    """For output rows 2i + phase of a k-tap 'same' convolution of an un-pooled signal: the
-    first kernel tap that meets a non-zero input, and the lowest and highest input offsets."""
-    pad = k // 2
-    first = next(t for t in range(k) if (phase + t - pad) % 2 == 0)
-    last = first + 2 * ((k - 1 - first) // 2)
-    return first, (phase + first - pad) // 2, (phase + last - pad) // 2
-
-
-def _phase_convolutions(x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """:func:`unpool_conv` (uncropped, (B, cout, 2h, 2w)) as four convolutions of ``x``.
-
-    Output pixel (2i + a, 2j + b) meets the un-pooled map's non-zeros only through the kernel
-    taps of one parity per axis (for k = 5: 3x3, 3x2, 2x3 and 2x2 sub-kernels), so each output
-    phase is a small convolution of ``x``; ``pixel_shuffle`` interleaves them. onnxruntime runs
-    these about twice as fast as a ConvTranspose, which it computes through col2im.
-    """
-    k = weight.shape[-1]
-    phases = []
-    for a in (0, 1):
-        ta, y0, y1 = _phase_taps(k, a)
-        for b in (0, 1):
-            tb, x0, x1 = _phase_taps(k, b)
-            # input rows i + y0 .. i + y1 for output row i (y0 <= 0 <= y1): a zero pad that
-            # onnxruntime folds into the convolution's own padding
-            window = F.pad(x, (-x0, x1, -y0, y1))
-            phases.append(F.conv2d(window, weight[:, :, ta::2, tb::2]))
-    return F.pixel_shuffle(torch.stack(phases, dim=2).flatten(1, 2), 2)  # channel c * 4 + 2a + b
-
-
 def unpool_conv_bn(
     x: torch.Tensor,
     conv: nn.Conv2d,
@@ -153,6 +124,11 @@ def unpool_conv_bn(
     if frozen(x, bn):
         _check_crop(x, size)
         return frozen_unpool_conv(x, conv, bn, size or (2 * x.shape[2], 2 * x.shape[3]), relu)
+    if torch.onnx.is_in_onnx_export() and not _REFERENCE.get() and not (bn is not None and bn.training):
+        _check_crop(x, size)
+        # the BN folded and the ReLU applied per phase, where onnxruntime fuses both into the
+        # phase convolutions: after the shuffle they would be passes over the full-size map
+        return phase_unpool_conv(x, *folded(conv, bn), size, relu=relu)
     out = unpool_conv(x, conv.weight, size)
     if bn is not None:
         out = bn(out)
