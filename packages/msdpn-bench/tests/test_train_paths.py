@@ -1,5 +1,6 @@
 """The training loop's GPU paths, each run on the CPU: bf16 autocast, channels-last, torch.compile,
-the uint8 RGB normalised after the copy, the loader built once, no host sync in a step.
+the uint8 RGB normalised after the copy, the loader built once, no host sync in a step, the heap
+kept for the next step.
 
 Each path's losses of the first steps agree with the fp32 eager path's, from the same
 initialisation on the same batches: within 3% for bf16 (8 bits of mantissa in the activations)
@@ -10,6 +11,10 @@ compiles in seconds where MSDPN's frozen-convolution checks break its graph at e
 
 from __future__ import annotations
 
+import json
+import platform
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -118,3 +123,25 @@ def test_the_loader_is_built_once_with_persistent_prefetching_workers(tiny: list
         assert sorted(sum(first, [])) == sorted(sum(second, []))
     finally:
         trainer.close()
+
+
+KEPT_HEAP = """
+import json, sys, torch
+from msdpn_bench.config import build_config
+from msdpn_bench.train import Trainer
+from msdpn_data.testing.heap import heap_mib
+
+tiny, store, out = json.loads(sys.argv[1])
+Trainer(build_config("quick", overrides=[*tiny, "data.num_workers=1"]), store, out, progress=False,
+        echo=False).close()
+buffer = torch.ones(10 << 20)  # 40 MB, a training step's activation at batch 4
+print(heap_mib()[0])
+"""
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc")
+def test_the_training_process_keeps_freed_memory(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:
+    # with workers loading the samples too: the step's own buffers are reused, not re-faulted
+    args = json.dumps([tiny, str(tiny_store), str(tmp_path / "run")])
+    out = subprocess.run([sys.executable, "-c", KEPT_HEAP, args], capture_output=True, text=True, check=True)
+    assert int(out.stdout.split()[-1]) < 40  # MiB in mmap'd blocks: the 40 MB buffer is not one

@@ -2,7 +2,9 @@
 
 228x304, batch 4, the model's default input method, a batch already in memory (no data path:
 ``packages/msdpn-bench/benchmarks`` times that), ``torch.optim.Adam`` with its defaults as
-msdpn-bench trains. ``extra_info``:
+msdpn-bench trains. As msdpn-bench's trainer does, the process keeps freed memory for the next
+step (:func:`msdpn_data.loading.keep_freed_memory`; glibc's defaults, about 1.06-1.08x slower, are
+measured against it by ``packages/msdpn-bench/benchmarks/test_step_heap.py``). ``extra_info``:
 
 - ``ratio``: the step's GFLOP/s over a 2048^3 fp32 matmul's, timed before every round of the same
   benchmark (``conftest.py``). A step counts 3x the forward's executed MACs (the forward, the
@@ -23,6 +25,7 @@ import math
 
 import pytest
 import torch
+from msdpn_data.loading import keep_freed_memory
 from msdpn_models.architectures import BUILTIN_MODELS
 from msdpn_models.losses import masked_l1
 from msdpn_models.profile import executed_macs
@@ -35,6 +38,7 @@ BUILDERS = {name: builder for name, builder, _ in BUILTIN_MODELS}
 @pytest.mark.parametrize("name", list(BUILDERS))
 def test_train_step(benchmark, matmul_peak, name: str) -> None:  # type: ignore[no-untyped-def]
     size, batch = (SIZE, BATCH) if benchmark.enabled else (SMOKE_SIZE, SMOKE_BATCH)
+    keep_freed_memory()
     gen = torch.Generator().manual_seed(0)
     model = BUILDERS[name]().train()
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-4)

@@ -116,8 +116,7 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
     device = torch.device(device)
     model.to(device).eval()
     acc = MetricAccumulator(units)
-    if num_workers == 0:  # this process loads the samples itself
-        keep_freed_memory()
+    keep_freed_memory()  # the forward's buffers are reused, not faulted in again (msdpn_data.loading)
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=num_workers,
                         worker_init_fn=prepare_loader_process, pin_memory=device.type == "cuda")
     sparse = accepts_sparse(model)

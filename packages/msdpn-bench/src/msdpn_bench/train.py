@@ -154,6 +154,7 @@ class Trainer:
         seed_everything(self.seed + self.ctx.rank)
 
         device = self.ctx.device
+        keep_freed_memory()  # the step's buffers are reused, not faulted in again (msdpn_data.loading)
         model = build_model(cfg)  # first: a bad model name fails before any data is read
         split = cfg.data.train_split
         view = bench_data.view(cfg, self.dataset, split, train=True)
@@ -269,8 +270,6 @@ class Trainer:
         if self._train_loader is None:
             # more workers than cores only adds contention
             workers = min(self.cfg.data.num_workers, len(os.sched_getaffinity(0)))
-            if workers == 0:  # this process loads the samples itself
-                keep_freed_memory()
             ahead = {"persistent_workers": True, "prefetch_factor": PREFETCH_FACTOR} if workers else {}
             self._train_loader = DataLoader(self.train_set, batch_sampler=self.sampler, num_workers=workers,
                                             worker_init_fn=worker_init, generator=self.loader_generator,

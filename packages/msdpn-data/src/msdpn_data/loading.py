@@ -13,6 +13,14 @@ Two settings pay for themselves in such a process:
   every batch page-faults it in again. On the development VM a fault costs 2.4 us, about 280 per
   sample: a quarter of the view's time (``benchmarks/bench_views.py``). The thresholds raised
   here are glibc's documented ``mallopt`` knobs; elsewhere (macOS, musl) nothing changes.
+
+The training and evaluating process calls :func:`keep_freed_memory` too, whatever loads its
+samples. A training step frees and reallocates the same activation and gradient buffers, tens of
+MB each. Under glibc's defaults, every buffer above its 32 MiB mmap threshold, and every freed
+heap top above its trim threshold, went back to the kernel. A 2-stage MSDPN step at 228x304,
+batch 4, then faulted 120,000-160,000 pages per step; kept, 1,500-3,700. The step ran 1.06x as
+fast, at 0.62 of the matmul rate instead of 0.58-0.59
+(``packages/msdpn-bench/benchmarks/test_step_heap.py``), for 4% more peak memory.
 """
 
 from __future__ import annotations
@@ -22,10 +30,11 @@ import ctypes.util
 
 import cv2
 
-#: mallopt parameters (malloc.h) and the values set: allocations up to 32 MiB (glibc's largest
-#: allowed threshold) come from the heap, and up to 256 MiB of free heap is kept.
+#: mallopt parameters (malloc.h) and the values set. Allocations below the first threshold
+#: glibc accepts come from the heap: mallopt(3) documents 32 MiB as the limit, glibc 2.36 accepts
+#: 1 GiB, which also covers a training step's 35 MB maps. Up to 2 GiB of free heap is kept.
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-_MMAP_THRESHOLD, _TRIM_THRESHOLD = 32 << 20, 256 << 20
+_MMAP_THRESHOLDS, _TRIM_THRESHOLD = (1 << 30, 32 << 20), (1 << 31) - 1
 
 
 def prepare_loader_process(worker_id: int | None = None) -> None:
@@ -50,4 +59,7 @@ def keep_freed_memory() -> bool:
     except (OSError, AttributeError, TypeError):
         return False
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
-    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD))
+    # the mmap threshold first: setting either one turns glibc's dynamic thresholds off
+    if not any(mallopt(_M_MMAP_THRESHOLD, size) for size in _MMAP_THRESHOLDS):
+        return False
+    return bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD))
