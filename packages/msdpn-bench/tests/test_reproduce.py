@@ -4,6 +4,7 @@ from the numbers the experiments wrote; and the claim checks on rows with known 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -88,6 +89,35 @@ def test_reproduce_quick_on_a_tiny_store(tiny_store: Path, tmp_path: Path) -> No
     n_checked = sum(x["verdict"] != c.NOT_RUN for x in done["claims"])
     n_agree = sum(x["verdict"] == c.AGREES for x in done["claims"])
     assert f"{n_agree} of {n_checked} claims checked agree with the paper." in report
-    # a second reproduce reuses every run
+    # every evaluation is kept in its run's folder, once per run and scan dropout
+    kept = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/evaluations/*.json")}
+    assert {p.parent.parent for p in kept} == set((out / "runs").iterdir())
+    # a second reproduce reuses every run and every evaluation
     again = runner.invoke(main, args)
     assert again.exit_code == 0 and "training into" not in again.stderr
+    assert {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/evaluations/*.json")} == kept
+
+
+def test_an_experiment_evaluates_a_checkpoint_once(tiny_store: Path, tmp_path: Path) -> None:
+    from msdpn_bench.config import build_config
+    from msdpn_bench.experiments.core import Experiment
+    from msdpn_data.datasets import open_dataset
+    from msdpn_data.views import DropoutConfig
+
+    exp = Experiment(open_dataset(tiny_store), tmp_path, progress=False, echo=lambda _: None, device="cpu")
+    run = exp.plan(build_config("quick", overrides=list(TINY)))
+    exp.train(run, "tiny")
+    first = exp.evaluate(run)
+    [kept] = (run.folder / "evaluations").iterdir()
+    assert json.loads(kept.read_text()) == json.loads(first.to_json())
+    record = json.loads(kept.read_text())
+    record["overall"]["rmse"] = -1.0  # what a second evaluation could not give
+    kept.write_text(json.dumps(record))
+    assert exp.evaluate(run).overall.rmse == -1.0  # read back, not evaluated again
+    assert exp.evaluate(run, dropout=DropoutConfig(keep_ratio=0.5)).overall.rmse > 0  # another key
+    kept.write_text("{half a record")
+    assert exp.evaluate(run).overall == first.overall  # unreadable: evaluated again
+    stamp = run.checkpoint.stat().st_mtime_ns
+    os.utime(run.checkpoint, ns=(stamp + 10**9, stamp + 10**9))  # e.g. the run resumed and saved
+    assert exp.evaluate(run).overall == first.overall
+    assert len(list((run.folder / "evaluations").iterdir())) == 3

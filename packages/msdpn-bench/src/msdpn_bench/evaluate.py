@@ -61,6 +61,15 @@ class EvalResult:
             **self.info,
         }
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EvalResult:
+        """The result :meth:`as_dict` wrote."""
+        fields = ("dataset", "split", "rmse_units", "model", "input_method", "checkpoint", "overall", "by_sequence")
+        return cls(DepthMetrics.from_dict(d["overall"]),
+                   {k: DepthMetrics.from_dict(v) for k, v in d["by_sequence"].items()},
+                   d["dataset"], d["split"], d["rmse_units"], d["model"], d["input_method"], d["checkpoint"],
+                   {k: v for k, v in d.items() if k not in fields})
+
     def to_json(self) -> str:
         """:meth:`as_dict` as indented JSON."""
         return json.dumps(self.as_dict(), indent=2) + "\n"

@@ -16,7 +16,7 @@ A prediction ``<= 0`` is never within a delta threshold (its ratio is undefined)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -66,6 +66,12 @@ class DepthMetrics:
             "rmse_units": self.units, "delta_units": "%",
             "pixels": self.pixels, "images": self.images, "mode": self.mode,
         }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DepthMetrics:
+        """The metrics :meth:`as_dict` wrote."""
+        return cls(d["rmse"], d["rel"], d["delta1"], d["delta2"], d["delta3"], d["pixels"], d["images"],
+                   d["rmse_units"], d["mode"])
 
 
 def check_units(units: str) -> str:

@@ -5,13 +5,18 @@ trains into ``<cache>/<model>-<input method>-<key>``, where ``key`` hashes the r
 settings and the store's identity (:meth:`RunConfig.key`,
 :attr:`msdpn_data.datasets.DatasetHandle.identity`): a folder whose checkpoint is complete is
 reused as it is, a partial one is resumed, so every command that shares a cache (``compare``,
-``ablation``, ``sweep-dropout``) trains a given run once. The experiment modules beside this one
+``ablation``, ``sweep-dropout``) trains a given run once, and evaluates it once per scan dropout
+(:meth:`Experiment.evaluate` keeps each result in the run's folder). The experiment modules beside this one
 only say which runs make which table or figure.
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import hashlib
 import json
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -21,8 +26,10 @@ from typing import Any
 from msdpn_data.datasets import DatasetHandle
 from msdpn_data.views import DropoutConfig
 
+from msdpn_bench import __version__
 from msdpn_bench.checkpoint import checkpoint_meta
 from msdpn_bench.config import RunConfig
+from msdpn_bench.distributed import pick_device
 from msdpn_bench.evaluate import EvalResult, evaluate
 from msdpn_bench.models import check_input_method
 from msdpn_bench.profile import ModelProfile, profile
@@ -117,8 +124,28 @@ class Experiment:
         return False
 
     def evaluate(self, run: Run, *, dropout: DropoutConfig | None = None) -> EvalResult:
-        """``run``'s checkpoint on its evaluation split (with another scan dropout, if given)."""
-        return evaluate(run.checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress)
+        """``run``'s checkpoint on its evaluation split (with another scan dropout, if given).
+
+        The result is kept in ``<run>/evaluations/<key>.json``. The key hashes the checkpoint
+        file (its size and modification time), the store's identity, the dropout, the device
+        type and msdpn-bench's version. So the experiments that share a run, and a rerun after an
+        interruption, evaluate it once; a retrained or resumed run is evaluated afresh."""
+        path = run.folder / "evaluations" / f"{self._evaluation_key(run, dropout)}.json"
+        with contextlib.suppress(FileNotFoundError, ValueError, KeyError, TypeError):
+            return EvalResult.from_dict(json.loads(path.read_text()))  # unreadable: evaluate again
+        result = evaluate(run.checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress)
+        path.parent.mkdir(exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(result.to_json())
+        os.replace(tmp, path)  # a killed write leaves no half a file to be read back
+        return result
+
+    def _evaluation_key(self, run: Run, dropout: DropoutConfig | None) -> str:
+        stat = run.checkpoint.stat()
+        what = {"checkpoint": [stat.st_size, stat.st_mtime_ns], "dataset": self.dataset.identity,
+                "dropout": None if dropout is None else dataclasses.asdict(dropout),
+                "device": pick_device(self.device).type, "version": __version__}
+        return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
 
     def plan_entry(self, run: Run, name: str, evaluations: int = 1) -> dict[str, Any]:
         """What ``--dry-run`` shows of a run: the model, its arguments, input method, loss, epochs,
