@@ -7,6 +7,8 @@ the tf tree composed by hand with 4x4 matrices.
 
 from __future__ import annotations
 
+import pickle
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +19,7 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.projection import projected_depth
 from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main
+from msdpn_data.converters import rosbag
 from msdpn_data.converters.rosbag import tf_chain
 from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
@@ -323,6 +326,27 @@ def test_workers_write_the_same_store(tmp_path: Path) -> None:
         spec = fr.BagSpec(scene=fr.Scene(frames=4, drop_scans_near=(k,)), fmt=fmt)
         bags.append(str(fr.write_bag(tmp_path / f"{k}-{fr.bag_name(fmt)}", spec)))
     cm.workers_agree(["convert", "rosbag", *bags, "--preset", "kaist"], tmp_path / "r.h5")
+
+
+def test_a_worker_opens_the_bag_without_indexing_it_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the index pass deserializes every image: a worker gets its result, pickled, instead
+    spec = fr.BagSpec(scene=fr.Scene(frames=4, drop_scans_near=(1,)), fmt="mcap")
+    path = fr.write_bag(tmp_path / fr.bag_name("mcap"), spec)
+    with ExitStack() as stack:
+        [job], _ = rosbag.rosbag_jobs([path], rosbag.RosbagOptions().with_preset("kaist"), stack)
+        want = [(f.key, f.skip_reason, None if f.load is None else f.load()) for f in job.frames]
+    reopen = pickle.loads(pickle.dumps(job.reopen))
+    monkeypatch.setattr(rosbag, "index_bag", lambda *a: pytest.fail("indexed the bag again"))
+    with ExitStack() as stack:
+        again = reopen(stack)
+        got = [(f.key, f.skip_reason, None if f.load is None else f.load()) for f in again.frames]
+    assert [w[:2] for w in want] == [g[:2] for g in got] and any(w[1] for w in want)
+    for w, g in zip(want, got, strict=True):
+        if w[2] is not None:
+            for name in ("rgb", "depth"):
+                np.testing.assert_array_equal(getattr(w[2], name), getattr(g[2], name))
+            np.testing.assert_array_equal(w[2].scan.ranges, g[2].scan.ranges)
+    assert (again.camera, again.provenance) == (job.camera, job.provenance)
 
 
 REAL_EXCERPT = Path(__file__).parent / "data" / fr.HOKUYO_EXCERPT

@@ -432,8 +432,34 @@ def _offsets_note(name: str, q: np.ndarray, ref: np.ndarray, pick: np.ndarray, w
     return f"{name}: image-to-{what} offset median {np.median(dt):.2f} ms, max {dt.max():.2f} ms"
 
 
-def bag_job(path: Path, opts: RosbagOptions, stack: ExitStack, name: str) -> tuple[SequenceJob, list[str]]:
-    """One sequence job for the bag at ``path``; its reader is closed by ``stack``."""
+@dataclass(frozen=True)
+class BagPlan:
+    """What indexing a bag decided, all a conversion worker needs to open its job again
+    without a second pass over the bag (the index pass deserializes every image): picklable.
+
+    Attributes:
+        path, name: the bag and its sequence name; opts: the options with the topics resolved.
+        geometry: the camera and the laser-to-camera transform.
+        times: each image's timestamp, ns; ``scan_i``, ``depth_i``: the scan and depth message
+            matched to each image (-1: none within the tolerance; ``depth_i`` None without depth).
+        beams: the beams of each scan message.
+        provenance: what the store records of the conversion.
+    """
+
+    path: Path
+    name: str
+    opts: RosbagOptions
+    geometry: BagGeometry
+    times: list[int]
+    scan_i: np.ndarray
+    depth_i: np.ndarray | None
+    beams: list[int]
+    provenance: dict[str, Any]
+
+
+def plan_bag(path: Path, opts: RosbagOptions, name: str) -> tuple[BagPlan, list[str]]:
+    """Index the bag at ``path``, check it and match every image with a scan (and a depth
+    image); returns the plan and notes for the user."""
     idx, opts = index_bag(path, opts)
     image, scan = idx.streams["image"], idx.streams["scan"]
     for s in idx.streams.values():
@@ -448,51 +474,52 @@ def bag_job(path: Path, opts: RosbagOptions, stack: ExitStack, name: str) -> tup
     scan_i = match_nearest(t_img * 1e-9, t_scan * 1e-9, opts.tolerance)
     notes.append(_offsets_note(name, t_img * 1e-9, t_scan * 1e-9, scan_i, "scan"))
     depth = idx.streams.get("depth")
+    depth_i = None
     if depth is not None:
         depth_i = match_nearest(t_img * 1e-9, depth.array() * 1e-9, opts.depth_tol)
         notes.append(_offsets_note(name, t_img * 1e-9, depth.array() * 1e-9, depth_i, "depth"))
     else:
-        depth_i = np.zeros(t_img.size, dtype=np.int64)
         notes.append(f"{name}: no depth topic: the frames have no ground truth (0 everywhere)")
+    prov = {"dataset": "rosbag", "sources": [str(path)], "image_topic": image.topic,
+            "depth_topic": depth.topic if depth else None, "scan_topic": scan.topic,
+            "camera_info_topic": opts.camera_info_topic, "clock": opts.clock, **geo.provenance}
+    return BagPlan(path, name, opts, geo, t_img.tolist(), scan_i, depth_i, list(scan.beams), prov), notes
+
+
+def open_bag_job(plan: BagPlan, stack: ExitStack) -> SequenceJob:
+    """The sequence job of a planned bag; its reader is closed by ``stack``."""
+    opts, geo, scan_i, depth_i = plan.opts, plan.geometry, plan.scan_i, plan.depth_i
+    image_topic, scan_topic, depth_topic = opts.image_topic, opts.scan_topic, opts.depth_topic
     last_use: dict[tuple[str, int], int] = {}
     frames: list[FrameJob] = []
     seen: set[int] = set()
-    topics = [image.topic, scan.topic] + ([depth.topic] if depth else [])
-    stream = BagStream(path, topics, last_use)
+    topics = [image_topic, scan_topic] + ([depth_topic] if depth_i is not None else [])
+    stream = BagStream(plan.path, topics, last_use)
     stack.callback(stream.close)
-    for i, t in enumerate(t_img.tolist()):
+    for i, t in enumerate(plan.times):
         key = f"{t:019d}"
         reason = None
         if t in seen:
             key, reason = f"{key}-{i}", "duplicate image timestamp"
         elif scan_i[i] < 0:
             reason = f"no scan within {opts.tolerance * 1e3:g} ms"
-        elif depth is not None and depth_i[i] < 0:
+        elif depth_i is not None and depth_i[i] < 0:
             reason = f"no depth image within {opts.depth_tol * 1e3:g} ms"
-        elif scan.beams[scan_i[i]] == 0:
+        elif plan.beams[scan_i[i]] == 0:
             reason = "scan message has no beams"
         seen.add(t)
         if reason is not None:
             frames.append(FrameJob(key, t * 1e-9, skip_reason=reason))
             continue
-        wanted = [(image.topic, i), (scan.topic, int(scan_i[i]))]
-        if depth is not None:
-            wanted.append((depth.topic, int(depth_i[i])))
+        wanted = [(image_topic, i), (scan_topic, int(scan_i[i]))]
+        if depth_i is not None:
+            wanted.append((depth_topic, int(depth_i[i])))
         for w in wanted:
             last_use[w] = max(last_use.get(w, -1), i)
-        frames.append(FrameJob(key, t * 1e-9, _loader(stream, i, wanted, geo.camera, opts, path)))
-    prov = {"dataset": "rosbag", "sources": [str(path)], "image_topic": image.topic,
-            "depth_topic": depth.topic if depth else None, "scan_topic": scan.topic,
-            "camera_info_topic": opts.camera_info_topic, "clock": opts.clock, **geo.provenance}
-    job = SequenceJob(name=name, split=opts.split, camera=geo.camera, laser_to_camera=geo.laser_to_camera,
-                      frames=frames, gravity=geo.gravity, provenance=prov,
-                      reopen=functools.partial(_reopen, path, opts, name))
-    return job, notes
-
-
-def _reopen(path: Path, opts: RosbagOptions, name: str, stack: ExitStack) -> SequenceJob:
-    """The job of the bag at ``path`` alone, built again (in a conversion worker)."""
-    return bag_job(path, opts, stack, name)[0]
+        frames.append(FrameJob(key, t * 1e-9, _loader(stream, i, wanted, geo.camera, opts, plan.path)))
+    return SequenceJob(name=plan.name, split=opts.split, camera=geo.camera, laser_to_camera=geo.laser_to_camera,
+                       frames=frames, gravity=geo.gravity, provenance=plan.provenance,
+                       reopen=functools.partial(open_bag_job, plan))
 
 
 def _loader(stream: BagStream, i: int, wanted: list[tuple[str, int]], camera: PinholeCamera,
@@ -535,7 +562,8 @@ def rosbag_jobs(bags: list[Path], opts: RosbagOptions, stack: ExitStack) -> tupl
         raise RosbagError(dup, "two bags give the same sequence name; rename one")
     jobs, notes = [], []
     for path, name in zip(paths, names, strict=True):
-        job, n = bag_job(path, opts, stack, name)
+        plan, n = plan_bag(path, opts, name)
+        job = open_bag_job(plan, stack)
         jobs.append(job)
         notes += n
     return jobs, notes
