@@ -18,8 +18,8 @@ The training and evaluating process calls :func:`keep_freed_memory` too, whateve
 samples. A training step frees and reallocates the same activation and gradient buffers, tens of
 MB each. Under glibc's defaults, every buffer above its 32 MiB mmap threshold, and every freed
 heap top above its trim threshold, went back to the kernel. A 2-stage MSDPN step at 228x304,
-batch 4, then faulted 120,000-160,000 pages per step; kept, 1,500-3,700. The step ran 1.06x as
-fast, at 0.62 of the matmul rate instead of 0.58-0.59
+batch 4, then faulted 135,000-163,000 pages per step; kept, 1,500-3,700. The step ran 1.06-1.08x
+as fast, at 0.62 of the matmul rate instead of 0.56-0.59
 (``packages/msdpn-bench/benchmarks/test_step_heap.py``), for 4% more peak memory.
 """
 
