@@ -382,3 +382,8 @@ def test_a_real_hokuyos_scans_convert_as_recorded(tmp_path: Path, real: Path) ->
         stamp = scans[i].header.stamp
         assert frame.timestamp == pytest.approx(stamp.sec + stamp.nanosec * 1e-9 + 0.003, abs=1e-6)
     store.close()
+    # two conversion workers, each opening its bag from the main process's plan, write the same
+    # store as one process (the second bag: the same scans, images 5 ms after them)
+    fr.bag_around_real_scans(tmp_path / "later.bag", real, scene, offset=0.005)
+    cm.workers_agree(["convert", "rosbag", str(tmp_path / "real.bag"), str(tmp_path / "later.bag"),
+                      "--rig", str(rig_path), "--scan-topic", "right_scan"], tmp_path / "workers.h5")
