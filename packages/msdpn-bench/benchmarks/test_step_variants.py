@@ -24,6 +24,7 @@ import pytest
 import torch
 from msdpn_bench.config import build_config
 from msdpn_bench.train import Trainer
+from msdpn_data.catalog import open_dataset
 from msdpn_data.testing.stores import make_store
 
 SIZE = tuple(int(v) for v in os.environ.get("MSDPN_BENCH_SIZE", "228x304").split("x"))
@@ -52,7 +53,7 @@ def test_step_variants(request: pytest.FixtureRequest, tmp_path: Path) -> None:
         cfg = build_config("paper", overrides=[f"model={model}", f"data.size=[{size[0]}, {size[1]}]",
                                                f"optim.batch_size={batch}", "weights=null",
                                                "data.num_workers=0", *sets])
-        trainers[name] = Trainer(cfg, store, tmp_path / name, progress=False, echo=False)
+        trainers[name] = Trainer(cfg, open_dataset(store), tmp_path / name, progress=False, echo=False)
         batches[name] = next(iter(trainers[name].loader()))
     times: dict[str, list[float]] = {name: [] for name in VARIANTS}
     for r in range(warmup + rounds):

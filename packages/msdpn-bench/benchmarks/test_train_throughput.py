@@ -22,6 +22,7 @@ import msdpn_models
 import pytest
 from msdpn_bench.config import build_config
 from msdpn_bench.train import Trainer
+from msdpn_data.catalog import open_dataset
 from msdpn_data.testing.stores import make_store
 
 SIZE = tuple(int(v) for v in os.environ.get("MSDPN_BENCH_SIZE", "228x304").split("x"))
@@ -57,7 +58,7 @@ def test_train_step(benchmark, stores: dict, tmp_path: Path, name: str, part: st
     key = (name, size)
     if key not in _TRAINERS:  # one model per name for both parts: building one costs seconds
         _TRAINERS.clear()
-        trainer = Trainer(cfg, stores[size], tmp_path / "run", progress=False)
+        trainer = Trainer(cfg, open_dataset(stores[size]), tmp_path / "run", progress=False)
         trainer.net.train()
         batches = _batches(trainer)
         first = next(batches)

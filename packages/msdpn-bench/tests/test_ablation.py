@@ -12,7 +12,9 @@ import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.config import build_config
-from msdpn_bench.experiments.ablation import AblationError, csfa_variants, loss_variants, variants
+from msdpn_bench.experiments.ablation import AblationError, variants
+from msdpn_bench.experiments.csfa import csfa_variants
+from msdpn_bench.experiments.loss import loss_variants
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

@@ -87,30 +87,20 @@ def test_set_replaces_a_whole_value_and_files_merge(tmp_path: Path) -> None:
     assert build_config("quick", overrides=["loss=liao"]).loss.kind == "liao"
 
 
-#: Cache keys of earlier releases, for the dataset identity below: runs they trained are reused.
-EARLIER_KEYS = {
-    ("paper", "msdpn", "rgb"): "af52b71aaa2fd98d", ("paper", "msdpn", "ref-d"): "6c721ca28b36fc05",
-    ("paper", "liao", "proj-d"): "fcc730847d4d0437", ("paper", "ma-karaman", "ref-d"): "b1a53eca1a7259fe",
-    ("paper", "cheng-cspn", "proj-d"): "e6e30622a3ee88a7", ("quick", "msdpn", "rgb"): "c0a7c4b4ad0d165c",
-    ("quick", "msdpn", "proj-d"): "8de577cca4c63be9", ("quick", "msdpn", "ref-d"): "e7476321f3ae4926",
-    ("quick", "liao", "ref-d"): "f678433b16f37d6a", ("quick", "cheng-cspn", "rgb"): "98317841af8840fd",
-}
-
-
-def test_cache_keys_are_those_of_earlier_releases() -> None:
-    ident = {"dataset": "synthetic", "frames": 10, "splits": ["train", "test"], "content": "abc"}
-    for (preset, model, method), key in EARLIER_KEYS.items():
-        # earlier releases trained every model with L_r, and the paper preset from scratch;
-        # Liao et al. now train with their own loss, the paper preset from ImageNet
-        earlier = ["loss.kind=l1"] + (["weights=null"] if preset == "paper" else [])
-        cfg = build_config(preset, overrides=earlier)
-        assert cfg.for_run(model, method).key(ident) == key, (preset, model, method)
-    liao_loss = build_config("quick", overrides=["loss=liao", "model_args.msdpn.head=bins", "model_args.msdpn.stages=2"])
-    assert liao_loss.for_run("msdpn", "ref-d").key(ident) == "6e8bca3b02020864"
-    other = build_config("paper", overrides=["data.keep_ratio=0.5", "weights=/x/y.pth", "optim.epochs=2"])
+def test_the_loss_is_resolved_for_each_run_and_hashed() -> None:
+    # "auto" is each model's own loss, resolved when a run's configuration is built
+    base = build_config("quick")
+    assert base.loss.kind == "auto"
     assert build_config("quick").for_run("liao", "ref-d").loss_kind == "liao"
-    assert other.for_run("msdpn", "proj-d").key(ident) == "d64fcde7e8bf4d8f"
-    # a checkpoint of an earlier release stored the loss as a string
-    old = json.loads(build_config("quick").to_json())
-    old["loss"] = "l1"
-    assert RunConfig.from_json(json.dumps(old), "quick").key(ident) == build_config("quick").key(ident)
+    assert base.for_run("msdpn", "ref-d").loss_kind == "l1"
+    ident = {"dataset": "synthetic", "frames": 10}
+    # the key hashes the resolved loss: an explicit L_r and "auto" are one run of msdpn
+    explicit = build_config("quick", overrides=["loss.kind=l1"]).for_run("msdpn", "ref-d")
+    assert explicit.key(ident) == base.for_run("msdpn", "ref-d").key(ident)
+    assert base.for_run("liao", "ref-d").key(ident) != build_config(
+        "quick", overrides=["loss.kind=l1"]).for_run("liao", "ref-d").key(ident)
+    # an unresolved configuration has no key
+    with pytest.raises(ConfigError, match="not resolved"):
+        base.key(ident)
+    # a checkpoint's configuration carries the resolved loss: no registry needed to read it back
+    assert json.loads(base.for_run("liao", "ref-d").to_json())["loss"]["kind"] == "liao"

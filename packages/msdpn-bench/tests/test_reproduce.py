@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main
+from msdpn_bench.experiments.compare import compare_claims
+from msdpn_bench.experiments.csfa import csfa_claims
 from msdpn_bench.metrics import DepthMetrics
 from msdpn_bench.report import claims as c
 from msdpn_bench.report.tables import ComparisonTable, ResultRow
@@ -32,20 +34,20 @@ def _row(method: str, rmse: float, **info: object) -> ResultRow:
 def test_claims_follow_the_numbers() -> None:
     csfa = ComparisonTable([_row("ref-d", rmse, row=name) for name, rmse in
                             (("1", 512), ("2-none", 516), ("2-connection", 506), ("2-conv", 491), ("4-conv", 495))])
-    verdicts = {x.text: x.verdict for x in c.csfa_claims(csfa)}
+    verdicts = {x.text: x.verdict for x in csfa_claims(csfa)}
     assert verdicts == {"2 stages (with CSFA) beat 1": c.AGREES,
                         "stacking 2 stages without CSFA is no better than 1": c.AGREES,
                         "CSFA's connection helps": c.AGREES, "CSFA's 1x1 convolutions help further": c.AGREES,
                         "4 stages beat 2": c.DISAGREES}
     # the quick preset's reversal: one stage ahead of two
     reversed_ = ComparisonTable([_row("ref-d", 917, row="1"), _row("ref-d", 1042, row="2-conv")])
-    (two_beat_one, *rest) = c.csfa_claims(reversed_)
+    (two_beat_one, *rest) = csfa_claims(reversed_)
     assert two_beat_one.verdict == c.DISAGREES and "1042" in two_beat_one.evidence and "917" in two_beat_one.evidence
     assert {x.verdict for x in rest} == {c.NOT_RUN}
     table = ComparisonTable([_row(m, rmse, model=name) for m, name, rmse in
                              (("rgb", "msdpn", 1500), ("proj-d", "msdpn", 750), ("ref-d", "msdpn", 917),
                               ("proj-d", "liao", 800))])
-    verdicts = {x.text: x.verdict for x in c.compare_claims(table)}
+    verdicts = {x.text: x.verdict for x in compare_claims(table)}
     assert verdicts["MSDPN beats liao with proj-d"] == c.AGREES
     assert verdicts["the laser (ref-d) beats RGB alone"] == c.AGREES
     assert verdicts["ref-d beats proj-d (MSDPN)"] == c.DISAGREES
@@ -100,11 +102,11 @@ def test_reproduce_quick_on_a_tiny_store(tiny_store: Path, tmp_path: Path) -> No
 
 def test_an_experiment_evaluates_a_checkpoint_once(tiny_store: Path, tmp_path: Path) -> None:
     from msdpn_bench.config import build_config
-    from msdpn_bench.experiments.core import Experiment
-    from msdpn_data.datasets import open_dataset
+    from msdpn_bench.experiments.core import Runner
+    from msdpn_data.catalog import open_dataset
     from msdpn_data.views import DropoutConfig
 
-    exp = Experiment(open_dataset(tiny_store), tmp_path, progress=False, echo=lambda _: None, device="cpu")
+    exp = Runner(open_dataset(tiny_store), tmp_path, progress=False, echo=lambda _: None, device="cpu")
     run = exp.plan(build_config("quick", overrides=list(TINY)))
     exp.train(run, "tiny")
     first = exp.evaluate(run)

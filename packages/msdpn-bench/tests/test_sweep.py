@@ -15,6 +15,7 @@ from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.evaluate import evaluate
 from msdpn_bench.experiments.sweep import SweepError, parse_keep_ratios
+from msdpn_data.catalog import open_dataset
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -50,7 +51,7 @@ def test_sweep_dropout_end_to_end(tiny: list[str], tiny_store: Path, tmp_path: P
     assert all(r["rmse_units"] == "m" and math.isfinite(float(r["rmse"])) and r["decimate_deg"] == "" for r in rows)
     # at keep ratio 1 the sweep is exactly what evaluate reports for the same checkpoint
     for r in (rows[0], rows[3]):
-        m = evaluate(r["checkpoint"], tiny_store, progress=False).overall
+        m = evaluate(r["checkpoint"], open_dataset(tiny_store), progress=False).overall
         assert float(r["rmse"]) == m.rmse and float(r["delta1"]) == m.delta1
     # dropping beams changes what the ref-d model sees, so its error changes; so does bridging
     ref = [float(r["rmse"]) for r in rows if r["input_method"] == "ref-d"]

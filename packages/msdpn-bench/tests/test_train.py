@@ -15,6 +15,7 @@ import torch
 from msdpn_bench.checkpoint import CheckpointError, load_checkpoint
 from msdpn_bench.config import build_config
 from msdpn_bench.train import LAST, train
+from msdpn_data.catalog import open_dataset
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -88,12 +89,12 @@ def test_ddp_on_two_gloo_processes_equals_one_process(tiny: list[str], tiny_stor
 
 def test_init_from_refuses_another_model_or_input_method(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:
     cfg = build_config("quick", overrides=tiny + ["optim.epochs=1", "input_method=proj-d"])
-    first = train(cfg, tiny_store, tmp_path / "a", progress=False).checkpoint
+    first = train(cfg, open_dataset(tiny_store), tmp_path / "a", progress=False).checkpoint
     other = build_config("quick", overrides=tiny + ["optim.epochs=1", "input_method=ref-d"])
     with pytest.raises(CheckpointError, match="made for model 'example-unet' with input method 'proj-d'"):
-        train(other, tiny_store, tmp_path / "b", init_from=first, progress=False)
+        train(other, open_dataset(tiny_store), tmp_path / "b", init_from=first, progress=False)
     # same architecture: starts from those weights and trains on
-    tuned = train(cfg, tiny_store, tmp_path / "c", init_from=first, progress=False)
+    tuned = train(cfg, open_dataset(tiny_store), tmp_path / "c", init_from=first, progress=False)
     assert load_checkpoint(tuned.checkpoint).meta["epoch"] == 1
 
 

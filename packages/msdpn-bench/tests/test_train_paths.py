@@ -23,6 +23,7 @@ from msdpn_bench.config import build_config
 from msdpn_bench.models import model_inputs
 from msdpn_bench.train import PREFETCH_FACTOR, Trainer, amp_mode
 from msdpn_core.errors import MsdpnError
+from msdpn_data.catalog import open_dataset
 
 #: The paper's network, one stage, at the tiny store's 48x64: small enough for the CPU.
 NET = ("model=msdpn", "model_args.msdpn.stages=1")
@@ -32,7 +33,7 @@ BF16_RTOL, FP32_RTOL = 3e-2, 1e-4
 def first_losses(tiny: list[str], store: Path, out: Path, *sets: str, steps: int = 2) -> list[float]:
     """The losses of the run's first ``steps`` steps (one epoch of the tiny store is 2)."""
     cfg = build_config("quick", overrides=[*tiny, *sets])
-    trainer = Trainer(cfg, store, out, progress=False, echo=False)
+    trainer = Trainer(cfg, open_dataset(store), out, progress=False, echo=False)
     try:
         batches = iter(trainer.loader())
         losses = [trainer.train_step(next(batches)) for _ in range(steps)]
@@ -91,11 +92,11 @@ def test_compile_on_cpu(tiny: list[str], tiny_store: Path, tmp_path: Path, eager
     assert first_losses(tiny, tiny_store, tmp_path, "compile=true") == pytest.approx(eager_unet, rel=FP32_RTOL)
 
 
-def test_compile_leaves_the_cache_key_of_earlier_runs() -> None:
+def test_compile_is_part_of_the_cache_key() -> None:
+    # a compiled network sums in another order: its run is another run
     ident = {"dataset": "synthetic"}
-    cfg = build_config("quick")
-    assert not cfg.compile and "compile" not in cfg.training_identity()
-    assert build_config("quick", overrides=["compile=true"]).key(ident) != cfg.key(ident)
+    cfg = build_config("quick").resolved()
+    assert build_config("quick", overrides=["compile=true"]).resolved().key(ident) != cfg.key(ident)
 
 
 def test_uint8_rgb_becomes_float_on_the_device() -> None:
@@ -112,7 +113,7 @@ def test_uint8_rgb_becomes_float_on_the_device() -> None:
 def test_the_loader_is_built_once_with_persistent_prefetching_workers(tiny: list[str], tiny_store: Path,
                                                                       tmp_path: Path) -> None:
     cfg = build_config("quick", overrides=[*tiny, "data.num_workers=1"])
-    trainer = Trainer(cfg, tiny_store, tmp_path, progress=False, echo=False)
+    trainer = Trainer(cfg, open_dataset(tiny_store), tmp_path, progress=False, echo=False)
     try:
         loader = trainer.loader()
         assert trainer.loader() is loader and loader.num_workers == 1
@@ -129,10 +130,11 @@ KEPT_HEAP = """
 import json, sys, torch
 from msdpn_bench.config import build_config
 from msdpn_bench.train import Trainer
+from msdpn_data.catalog import open_dataset
 from msdpn_data.testing.heap import heap_mib
 
 tiny, store, out = json.loads(sys.argv[1])
-Trainer(build_config("quick", overrides=[*tiny, "data.num_workers=1"]), store, out, progress=False,
+Trainer(build_config("quick", overrides=[*tiny, "data.num_workers=1"]), open_dataset(store), out, progress=False,
         echo=False).close()
 buffer = torch.ones(10 << 20)  # 40 MB, a training step's activation at batch 4
 print(heap_mib()[0])

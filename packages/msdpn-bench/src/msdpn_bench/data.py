@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from msdpn_data.datasets import DatasetHandle
+from msdpn_data.handle import DatasetHandle
 from msdpn_data.views import AugmentConfig, DepthView, DropoutConfig
 
 from msdpn_bench.config import RunConfig
@@ -23,7 +23,7 @@ def view(cfg: RunConfig, dataset: DatasetHandle, split: str, *, train: bool,
          dropout: DropoutConfig | None = None) -> DepthView:
     """The view of ``split`` the run trains (``train=True``: augmented) or evaluates on."""
     return DepthView(
-        dataset.path, split=split, input_method=cfg.input_method, size=cfg.size, crop=cfg.data.crop,
+        dataset, split=split, input_method=cfg.input_method, size=cfg.size, crop=cfg.data.crop,
         dropout=dropout or dropout_config(cfg), augment=AugmentConfig() if (train and cfg.data.augment) else None,
         seed=cfg.seed, include_flagged=cfg.data.include_flagged,
     )

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from msdpn_data.datasets import DatasetHandle, open_dataset
+from msdpn_data.handle import DatasetHandle
 from msdpn_data.loading import keep_freed_memory, prepare_loader_process
 from msdpn_data.views import DropoutConfig
 from torch import nn
@@ -100,12 +100,12 @@ def run_config(ckpt: Checkpoint) -> RunConfig:
     return RunConfig.from_json(json.dumps(ckpt.meta["config"]), ckpt.meta.get("preset", "paper"))
 
 
-def depth_range_of(ckpt: Checkpoint, fallback: tuple[float, float] | None = None) -> tuple[float, float] | None:
+def depth_range_of(ckpt: Checkpoint) -> tuple[float, float] | None:
     """The valid depth range (metres) of the dataset ``ckpt`` was trained on, which inference
-    clamps predictions to (:func:`~msdpn_bench.models.clamp_depth`); ``fallback`` for a
-    checkpoint of an earlier release, which does not record it."""
+    clamps predictions to (:func:`~msdpn_bench.models.clamp_depth`); ``None`` for a checkpoint
+    that does not record one (not written by ``msdpn-bench train``): clamped at 0 only."""
     saved = ckpt.meta.get("depth_range")
-    return (float(saved[0]), float(saved[1])) if saved else fallback
+    return (float(saved[0]), float(saved[1])) if saved else None
 
 
 @torch.inference_mode()
@@ -136,28 +136,27 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
     return acc
 
 
-def evaluate(checkpoint: str | Path, dataset: DatasetHandle | str | Path, *, split: str | None = None,
-             mode: Mode | None = None, batch_size: int | None = None,
-             data_root: str | Path | None = None, device: str = "auto",
+def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | None = None,
+             mode: Mode | None = None, batch_size: int | None = None, device: str = "auto",
              dropout: DropoutConfig | None = None, progress: bool = True) -> EvalResult:
     """Evaluate ``checkpoint`` on ``split`` (default: the run's ``data.eval_split``).
 
     Args:
         checkpoint: a ``.safetensors`` checkpoint from ``msdpn-bench train``.
-        dataset: a dataset handle, a store path or a dataset name.
+        dataset: the dataset (:func:`msdpn_data.catalog.open_dataset`).
         mode: ``"pixels"`` (pooled, the paper) or ``"images"``; default: the run's ``eval.mode``.
         dropout: evaluate with another scan dropout than the run's (the dropout study).
     """
     ckpt = load_checkpoint(checkpoint)
     cfg = run_config(ckpt)
-    data = open_dataset(dataset, data_root=data_root)
+    data = dataset
     split = split or cfg.data.eval_split
     dropout = dropout or bench_data.dropout_config(cfg)
     view = bench_data.view(cfg, data, split, train=False, dropout=dropout)
     model = model_from_checkpoint(ckpt, checkpoint)
     dev = pick_device(device)
     acc = evaluate_model(model, view, ckpt.input_method, units=data.depth_units,
-                         depth_range=depth_range_of(ckpt, data.depth_range),
+                         depth_range=depth_range_of(ckpt),
                          batch_size=batch_size or cfg.eval.batch_size, device=dev, progress=progress)
     mode = mode or cfg.eval.mode
     return EvalResult(acc.result(mode), acc.by_sequence(mode), data.name, split,

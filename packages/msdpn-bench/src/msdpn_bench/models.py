@@ -147,7 +147,7 @@ def model_inputs(batch: dict[str, Any], input_method: str, device: torch.device,
 
     rgb = move("rgb")
     if not rgb.is_floating_point():
-        rgb = rgb.mul(1 / 255)  # float32, the memory format kept: what the views gave before
+        rgb = rgb.mul(1 / 255)  # float32 in [0, 1], the memory format kept (the models normalise it)
     depth = None if input_method == "rgb" else move("depth")
     kwargs = {"sparse": move("proj_d")} if sparse else {}
     targets = {"gt": move("gt"), "mask": move("mask")}
@@ -166,7 +166,8 @@ def clamp_depth(pred: torch.Tensor, depth_range: tuple[float, float] | None) -> 
 
 
 def make_loss(cfg: RunConfig) -> LossFn:
-    """The input method's loss, ``loss_for(input_method, kind=cfg.loss_kind)``, around a forward.
+    """The input method's loss, ``loss_for(input_method, kind=cfg.loss_kind)``, around a forward
+    (an ``"auto"`` loss resolved for the configured model).
 
     ``"l1"`` is Eq. 4 (rgb, proj-d) or Eq. 5 against the ref-d input; ``"liao"`` adds the bin
     classification term and needs a model with a bin head (``return_logits``, ``bin_centres``).
@@ -174,6 +175,7 @@ def make_loss(cfg: RunConfig) -> LossFn:
     takes ``return_stages``) adds its own L1 term (Eq. 4 or 5); a one-stage model has only its
     output to supervise.
     """
+    cfg = cfg.resolved()
     method, kind = cfg.input_method, cfg.loss_kind
     try:
         criterion = loss_for(method, kind=kind)

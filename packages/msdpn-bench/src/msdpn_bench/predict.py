@@ -29,8 +29,8 @@ from msdpn_core.calibration import Rig, read_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.errors import MsdpnError, one_line
 from msdpn_data.colour import colourise_depth, depth_range
-from msdpn_data.datasets import DatasetHandle
 from msdpn_data.files import read_color_image, read_depth_png, read_scan_file
+from msdpn_data.handle import DatasetHandle
 from msdpn_data.render import DropoutConfig, FrameRenderer
 from torch import nn
 
@@ -153,13 +153,10 @@ class Sample:
 
 def sample_from_store(predictor: Predictor, dataset: DatasetHandle, frame: int) -> Sample:
     """Frame ``frame`` (a store index, as ``msdpn-data info`` counts) of a store."""
-    store = dataset.open()
-    try:
-        _check_frame(store, dataset.path, frame)
-        item = store[frame]
-        info = store.sequences[item.sequence]
-    finally:
-        store.close()
+    store = dataset.store
+    _check_frame(store, dataset.path, frame)
+    item = store[frame]
+    info = store.sequences[item.sequence]
     renderer = predictor.renderer(info, dataset.path, item.sequence)
     meta = {"index": int(item.index), "sequence": item.sequence, "key": item.key, "split": item.split,
             "timestamp": float(item.timestamp)}
@@ -254,12 +251,8 @@ def native_size(dataset: DatasetHandle | None, frame: int | None, rig: Path | No
     if dataset is None:
         cam = read_rig(rig).camera  # type: ignore[arg-type]
         return cam.height, cam.width
-    store = dataset.open()
-    try:
-        _check_frame(store, dataset.path, frame)  # type: ignore[arg-type]
-        cam = store[int(frame)].camera  # type: ignore[arg-type]
-    finally:
-        store.close()
+    _check_frame(dataset.store, dataset.path, frame)  # type: ignore[arg-type]
+    cam = dataset.store[int(frame)].camera  # type: ignore[arg-type]
     return cam.height, cam.width
 
 

@@ -3,12 +3,16 @@
 A store's ``dataset`` name selects a :class:`Protocol`; its settings sit between the preset and
 the user's config file and ``--set`` overrides (:func:`msdpn_bench.config.build_config`), so
 ``--preset paper`` on a KITTI store trains and evaluates as the paper's Table IV does, with no
-``--set``. docs/reproducing.md gives every protocol's settings and the reasons for them.
+``--set``. Which experiments apply on which protocol, each experiment says itself
+(:mod:`msdpn_bench.experiments`). docs/reproducing.md gives every protocol's settings and the
+reasons for them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -18,20 +22,18 @@ class Protocol:
     Attributes:
         name: ``"indoor"``, ``"kitti"`` or ``"nclt"``.
         what: the datasets and the paper's tables and figures it stands for.
-        paper: ``--set`` items the ``paper`` preset takes on such a dataset.
-        quick: ``--set`` items the ``quick`` preset takes (the same geometry, smaller).
-        experiments: what ``msdpn-bench reproduce`` runs: ``"compare"`` (Table III or IV),
-            ``"loss"`` and ``"csfa"`` (Tables I and II), ``"dropout"`` (Fig. 5), ``"dates"`` (Fig. 6).
+        paper: the settings the ``paper`` preset takes on such a dataset (dotted keys, typed
+            values: :data:`msdpn_bench.config.Settings`).
+        quick: the settings the ``quick`` preset takes (the same geometry, smaller).
     """
 
     name: str
     what: str
-    paper: tuple[str, ...] = ()
-    quick: tuple[str, ...] = ()
-    experiments: tuple[str, ...] = ("compare",)
+    paper: Mapping[str, Any] = field(default_factory=dict)
+    quick: Mapping[str, Any] = field(default_factory=dict)
 
-    def overrides(self, preset: str) -> tuple[str, ...]:
-        """The ``--set`` items of this protocol for ``preset``."""
+    def settings(self, preset: str) -> Mapping[str, Any]:
+        """This protocol's settings for ``preset``."""
         return self.paper if preset == "paper" else self.quick
 
 
@@ -39,17 +41,17 @@ class Protocol:
 #: 228x304. Cheng et al.'s indoor network is their ResNet-50 NYU one (its card says why).
 INDOOR = Protocol(
     "indoor", "KAIST RGBD-scan and other indoor data: Tables I, II, III and Fig. 5",
-    paper=("model_args.cheng-cspn.backbone=resnet50",),
-    experiments=("compare", "loss", "csfa", "dropout"),
+    paper={"model_args.cheng-cspn.backbone": "resnet50"},
 )
 
 #: KITTI (Table IV): sparse-to-dense's crop of the lower 228x912 pixels, RGB and RGB + scan
 #: rows, Cheng et al.'s KITTI network (ResNet-18). The quick preset keeps the crop at 1/4 size.
 KITTI = Protocol(
     "kitti", "KITTI odometry or raw, 2D scans sliced from the Velodyne: Table IV",
-    paper=("data.crop=kitti", "data.size=[228, 912]", "compare.models=[liao, ma-karaman, cheng-cspn, msdpn]",
-           "compare.input_methods=[rgb, proj-d]", "model_args.cheng-cspn.backbone=resnet18"),
-    quick=("data.crop=kitti", "data.size=[57, 228]"),
+    paper={"data.crop": "kitti", "data.size": (228, 912),
+           "compare.models": ("liao", "ma-karaman", "cheng-cspn", "msdpn"),
+           "compare.input_methods": ("rgb", "proj-d"), "model_args.cheng-cspn.backbone": "resnet18"},
+    quick={"data.crop": "kitti", "data.size": (57, 228)},
 )
 
 #: NCLT (Fig. 6): the upright Ladybug3 images are portrait, so the sample is 304x228 (H x W)
@@ -57,10 +59,9 @@ KITTI = Protocol(
 #: evaluated per test date.
 NCLT = Protocol(
     "nclt", "NCLT, proj-d against ref-d on unseen dates: Fig. 6",
-    paper=("data.crop=centre", "data.size=[304, 228]", "compare.models=[msdpn]",
-           "compare.input_methods=[proj-d, ref-d]"),
-    quick=("data.crop=centre", "data.size=[96, 72]", "compare.input_methods=[proj-d, ref-d]"),
-    experiments=("compare", "dates"),
+    paper={"data.crop": "centre", "data.size": (304, 228), "compare.models": ("msdpn",),
+           "compare.input_methods": ("proj-d", "ref-d")},
+    quick={"data.crop": "centre", "data.size": (96, 72), "compare.input_methods": ("proj-d", "ref-d")},
 )
 
 PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (INDOOR, KITTI, NCLT)}

@@ -23,7 +23,6 @@ synchronised around them (a step itself never waits for the device).
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from collections.abc import Callable, Iterator
@@ -116,6 +115,7 @@ def measure_speed(name: str, *, input_size: tuple[int, int] = (228, 304), input_
         warmup: untimed calls of each figure before the timed ones.
         iters: timed calls of each figure; the loader's epoch is ``iters`` batches.
     """
+    from msdpn_data.handle import DatasetHandle
     from msdpn_data.testing.stores import make_store
 
     from msdpn_bench.config import build_config
@@ -124,12 +124,13 @@ def measure_speed(name: str, *, input_size: tuple[int, int] = (228, 304), input_
 
     method = input_method or default_input_method(name)
     h, w = input_size
-    settings = [f"model={name}", f"input_method={method}", f"data.size=[{h}, {w}]", f"optim.batch_size={batch}",
-                "weights=null", f"device={device}", f"model_args.{name}={json.dumps(args or {})}", *overrides]
-    cfg = build_config("paper", overrides=settings)  # first: a bad setting fails before any work
+    # first: a bad setting fails before any work; the --set items may change any of these
+    cfg = build_config("paper", overrides=overrides, start={
+        "model": name, "input_method": method, "data.size": (h, w), "optim.batch_size": batch,
+        "weights": None, "device": device, f"model_args.{name}": args or {}})
     with tempfile.TemporaryDirectory(prefix="msdpn-speed-") as tmp:
         store = make_store(Path(tmp) / "speed.h5", frames=batch * iters, size=input_size, splits=("train",))
-        trainer = Trainer(cfg, store, Path(tmp) / "run", progress=False, echo=False)
+        trainer = Trainer(cfg, DatasetHandle(store), Path(tmp) / "run", progress=False, echo=False)
         try:
             dev = trainer.ctx.device
             batch_on_device = {key: v.to(dev) for key, v in _one_batch(trainer.train_set, batch).items()

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import torch
 from msdpn_core.errors import MsdpnError
-from msdpn_data.datasets import DatasetHandle, open_dataset
+from msdpn_data.handle import DatasetHandle
 from msdpn_data.loading import keep_freed_memory, prepare_loader_process
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
@@ -131,22 +131,21 @@ class Trainer:
     """One training run; :meth:`run` trains the remaining epochs.
 
     Args:
-        cfg: the run's configuration.
-        dataset: a dataset handle, a store path or a dataset name (resolved under ``data_root``).
+        cfg: the run's configuration (an ``"auto"`` loss is resolved here, for its model).
+        dataset: the dataset (:func:`msdpn_data.catalog.open_dataset`).
         out: the run folder.
         resume: continue from ``out/last.safetensors`` when it exists.
         init_from: a checkpoint of the same model and input method to start from (fine-tuning).
-        data_root: where named datasets live (default: ``$MSDPN_DATA_ROOT``).
         progress: show a tqdm progress bar (main process only).
         echo: print one line per epoch to stderr (main process only).
     """
 
-    def __init__(self, cfg: RunConfig, dataset: DatasetHandle | str | Path, out: str | Path, *, resume: bool = False,
-                 init_from: str | Path | None = None, data_root: str | Path | None = None,
-                 progress: bool = True, echo: bool = True) -> None:
+    def __init__(self, cfg: RunConfig, dataset: DatasetHandle, out: str | Path, *, resume: bool = False,
+                 init_from: str | Path | None = None, progress: bool = True, echo: bool = True) -> None:
+        cfg = cfg.resolved()
         self.cfg, self.out, self.progress, self.echo = cfg, Path(out), progress, echo
         self.ctx: DistContext = setup(cfg.device)
-        self.dataset = open_dataset(dataset, data_root=data_root)
+        self.dataset = dataset
         self.seed = cfg.seed
         # deterministic: cuDNN's reproducible algorithms; otherwise it times each and keeps the fastest
         torch.backends.cudnn.benchmark = not cfg.deterministic
@@ -385,12 +384,11 @@ def _truncate_log(path: Path, epochs: int) -> None:
     path.write_text("".join(line + "\n" for line in keep))
 
 
-def train(cfg: RunConfig, dataset: DatasetHandle | str | Path, out: str | Path, *, resume: bool = False,
-          init_from: str | Path | None = None, data_root: str | Path | None = None,
-          progress: bool = True, stop_after: int | None = None) -> TrainResult:
+def train(cfg: RunConfig, dataset: DatasetHandle, out: str | Path, *, resume: bool = False,
+          init_from: str | Path | None = None, progress: bool = True,
+          stop_after: int | None = None) -> TrainResult:
     """Train ``cfg`` on ``dataset`` into the run folder ``out``; see :class:`Trainer`."""
-    trainer = Trainer(cfg, dataset, out, resume=resume, init_from=init_from, data_root=data_root,
-                      progress=progress)
+    trainer = Trainer(cfg, dataset, out, resume=resume, init_from=init_from, progress=progress)
     try:
         return trainer.run(stop_after)
     finally:

@@ -22,6 +22,7 @@ from msdpn_core.inputs import InputMethod
 from torch.utils.data import Dataset
 
 from msdpn_data.augment import Augmentation, AugmentConfig, SampleGeometry
+from msdpn_data.handle import DatasetHandle
 from msdpn_data.render import (
     KITTI_CROP,
     DropoutConfig,
@@ -30,7 +31,7 @@ from msdpn_data.render import (
     check_render_options,
     kitti_crop,
 )
-from msdpn_data.store import Store, open_store
+from msdpn_data.store import Store
 
 __all__ = ["KITTI_CROP", "AugmentConfig", "DepthView", "DropoutConfig", "ViewError", "kitti_crop"]
 
@@ -39,7 +40,9 @@ class DepthView(Dataset):
     """The frames of one split of a store, rendered for one input method.
 
     Args:
-        path_or_store: a store path (HDF5 file or zarr directory) or an opened ``Store``.
+        path_or_store: a :class:`~msdpn_data.handle.DatasetHandle` (whose store the view
+            reads, as every other user of the handle does), an opened ``Store``, or a store path
+            (HDF5 file or zarr directory), made a handle at once.
         split: the split to serve, e.g. ``"train"`` or ``"test"``.
         input_method: ``"rgb"``, ``"proj-d"`` or ``"ref-d"``; decides ``sample["depth"]``.
         size: output ``(H, W)`` pixels after the crop; ``None`` keeps the crop's (or image's)
@@ -67,7 +70,7 @@ class DepthView(Dataset):
 
     def __init__(
         self,
-        path_or_store: str | os.PathLike[str] | Any,
+        path_or_store: DatasetHandle | Store | str | os.PathLike[str],
         split: str = "train",
         input_method: InputMethod = "ref-d",
         size: tuple[int, int] | None = (228, 304),
@@ -78,13 +81,16 @@ class DepthView(Dataset):
         ref_max_gap: float = 0.3,
         include_flagged: bool = False,
     ) -> None:
-        opened = isinstance(path_or_store, (str, os.PathLike))
-        where = Path(path_or_store) if opened else Path(getattr(path_or_store, "path", "<store>"))
+        self._own: DatasetHandle | None = None  # the handle made from a path, which the view closes
+        if isinstance(path_or_store, str | os.PathLike):
+            path_or_store = self._own = DatasetHandle(path_or_store)
+        where = Path(getattr(path_or_store, "path", "<store>"))
         # before the store is opened: a bad option fails at once, whatever the store
         self.size = check_render_options(where, input_method, size, dropout, augment, seed)
-        if not opened and not isinstance(path_or_store, Store):
-            raise ViewError(f"{where}: a view needs a store path or an opened Store, got {type(path_or_store).__name__}")
-        store = open_store(where) if opened else path_or_store
+        if not isinstance(path_or_store, DatasetHandle | Store):
+            raise ViewError(f"{where}: a view needs a store path or an opened Store (or a dataset handle), "
+                            f"got {type(path_or_store).__name__}")
+        store = path_or_store.store if isinstance(path_or_store, DatasetHandle) else path_or_store
         self.path = Path(store.path)
         self.split = split
         self.input_method = input_method
@@ -107,6 +113,12 @@ class DepthView(Dataset):
         self._epoch = torch.zeros((), dtype=torch.int64).share_memory_()
         # The Store opens its file lazily in each process: every DataLoader worker gets its own.
         self._store = store
+
+    def close(self) -> None:
+        """Close the store's file if the view opened it from a path; a handle or store given to
+        the view stays open for whoever owns it."""
+        if self._own is not None:
+            self._own.close()
 
     # ------------------------------------------------------------------ Dataset protocol
 

@@ -23,13 +23,14 @@ def command(dataset: str, table: str, preset: str, config_file: Path | None, ove
     """Train (or reuse) and evaluate the msdpn variants of the paper's Table I or II."""
 
     from msdpn_bench.experiments import ablation as a
+    from msdpn_bench.experiments import registry
 
-    a.variants(table, input_methods, rows)  # bad rows fail before any data is prepared
+    experiment = a.ablation_for(table, input_methods, rows)  # bad rows fail before any data is prepared
     handle = opt.dataset(dataset, data_root)
     cfg = opt.run_config(preset, config_file, overrides, handle)
-    out = out or opt.default_out(dataset, preset)
+    out = out or opt.default_out(handle, preset)
     if dry_run:
-        opt.echo_plan(a.dry_run(cfg, handle, table, out, input_methods=input_methods, rows=rows, cache=cache), as_json)
+        opt.echo_plan(registry.dry_run(experiment, registry.context(cfg, handle, out, cache=cache)), as_json)
         return
     result = a.ablation(cfg, handle, table, out, input_methods=input_methods, rows=rows, cache=cache,
                         progress=progress, echo=opt.echo_err)

@@ -22,6 +22,7 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
 
     from msdpn_bench.config import ConfigError
     from msdpn_bench.experiments import compare as c
+    from msdpn_bench.experiments import registry
 
     for method in input_methods or []:
         if method not in INPUT_METHODS:
@@ -30,9 +31,10 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
     handle = opt.dataset(dataset, data_root)
     prepare_s = time.perf_counter() - start
     cfg = opt.run_config(preset, config_file, overrides, handle)
-    out = out or opt.default_out(dataset, preset)
+    out = out or opt.default_out(handle, preset)
     if dry_run:
-        opt.echo_plan(c.dry_run(cfg, handle, out, models=models, input_methods=input_methods, cache=cache), as_json)
+        ctx = registry.context(cfg, handle, out, cache=cache)
+        opt.echo_plan(registry.dry_run(c.Comparison(models, input_methods), ctx), as_json)
         return
     table = c.compare(cfg, handle, out, models=models, input_methods=input_methods, cache=cache,
                       progress=progress, echo=opt.echo_err, prepare_s=prepare_s)

@@ -15,7 +15,7 @@ from msdpn_bench.config import RunConfig, build_config, parse_override
 from msdpn_bench.protocols import protocol_for
 
 if TYPE_CHECKING:
-    from msdpn_data.datasets import DatasetHandle
+    from msdpn_data.handle import DatasetHandle
 
 Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
 
@@ -121,14 +121,14 @@ def echo_plan(entries: list[dict[str, Any]], as_json: bool) -> None:
 def run_config(preset: str, config_file: Path | None, overrides: tuple[str, ...], dataset: DatasetHandle,
                **flags: Any) -> RunConfig:
     """The preset, the dataset's protocol, the file, the ``--set`` overrides, then the command's
-    own flags (those given)."""
-    extra = [f"{key}={json.dumps(value)}" for key, value in flags.items() if value is not None]
-    return build_config(preset, config_file, list(overrides) + extra, protocol=protocol_for(dataset.name))
+    own flags (those given: top-level settings, e.g. ``input_method="proj-d"``)."""
+    settings = {key: value for key, value in flags.items() if value is not None}
+    return build_config(preset, config_file, overrides, protocol=protocol_for(dataset.name), settings=settings)
 
 
-def default_out(dataset: str, preset: str, suffix: str = "") -> Path:
+def default_out(dataset: DatasetHandle, preset: str, suffix: str = "") -> Path:
     """``results/<dataset>-<preset><suffix>``: where an experiment writes without ``--out``."""
-    return Path("results") / f"{Path(dataset).stem}-{preset}{suffix}"
+    return Path("results") / f"{dataset.label}-{preset}{suffix}"
 
 
 def echo_err(line: str) -> None:
@@ -138,6 +138,6 @@ def echo_err(line: str) -> None:
 
 def dataset(name: str, data_root: Path | None) -> DatasetHandle:
     """The dataset's handle; generating a synthetic one first says so on stderr."""
-    from msdpn_data.datasets import open_dataset
+    from msdpn_data.catalog import open_dataset
 
     return open_dataset(name, data_root=data_root, echo=echo_err)

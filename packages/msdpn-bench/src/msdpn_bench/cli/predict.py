@@ -51,7 +51,7 @@ def command(checkpoint: Path | None, model: str | None, weights: Path | None, in
         predictor = p.predictor_from_weights(model, weights, input_method, render_size, opt.model_args(args),
                                              default_size=p.native_size(dataset, frame, rig))
     if dataset is not None:
-        if predictor.depth_range is None:  # bare weights, or a checkpoint of an earlier release
+        if predictor.depth_range is None:  # bare weights record none: the store's range
             predictor.depth_range = dataset.depth_range
         sample = p.sample_from_store(predictor, dataset, frame)
     else:

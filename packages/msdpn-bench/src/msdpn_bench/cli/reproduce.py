@@ -23,7 +23,7 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
 
     handle = opt.dataset(dataset, data_root)
     cfg = opt.run_config(preset, config_file, overrides, handle)
-    out = out or opt.default_out(dataset, preset, "-reproduce")
+    out = out or opt.default_out(handle, preset, "-reproduce")
     if dry_run:
         opt.echo_plan(r.dry_run(cfg, handle, out, cache=cache, retrain=retrain), as_json)
         return

@@ -34,21 +34,21 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
     """RMSE and delta1 against the scan's density, proj-d vs ref-d, bridged and not (Fig. 5)."""
     from msdpn_core.inputs import LASER_INPUT_METHODS
 
+    from msdpn_bench.experiments import registry
     from msdpn_bench.experiments import sweep as s
 
     values = s.parse_keep_ratios(keep_ratios) if mode == "dropout" else s.parse_resolutions(resolutions)
     methods = input_methods or LASER_INPUT_METHODS
-    s.check_options(methods, decimate_deg)  # before any data is prepared
-    s.degradations(mode, values, decimate_deg)
+    experiment = s.Sweep(mode, values, methods, model, decimate_deg)  # bad options fail before any data is prepared
     handle = opt.dataset(dataset, data_root)
     cfg = opt.run_config(preset, config_file, overrides, handle)
-    out = out or opt.default_out(dataset, preset, f"-{mode}")
-    options = {"mode": mode, "values": values, "input_methods": methods, "model": model,
-               "decimate_deg": decimate_deg, "retrain": retrain, "cache": cache}
+    out = out or opt.default_out(handle, preset, f"-{mode}")
+    ctx = registry.context(cfg, handle, out, cache=cache, retrain=retrain, progress=progress, echo=opt.echo_err,
+                           device=device)
     if dry_run:
-        opt.echo_plan(s.dry_run(cfg, handle, out, **options), as_json)
+        opt.echo_plan(registry.dry_run(experiment, ctx), as_json)
         return
-    points = s.sweep_dropout(cfg, handle, out, **options, device=device, progress=progress, echo=opt.echo_err)
+    points = registry.run(experiment, ctx).value
     if as_json:
         click.echo(json.dumps({"points": [p.as_row() for p in points]}, indent=2))
         return

@@ -40,7 +40,7 @@ def command(dataset: str, model: str | None, input_method: str | None, preset: s
     cfg = opt.run_config(preset, config_file, overrides, handle, model=model, input_method=input_method,
                      seed=seed, device=device, weights=weights)
     if out is None:
-        out = Path("runs") / Path(dataset).stem / f"{cfg.model}-{cfg.input_method}"
+        out = Path("runs") / handle.label / f"{cfg.model}-{cfg.input_method}"
     if (out / LAST).is_file() and not resume:
         raise ConfigError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
     if resume and init_from is not None:

@@ -1,5 +1,5 @@
-"""The paper's experiments, each a description of which runs make which table or figure.
-
-:mod:`~msdpn_bench.experiments.core` runs them (plan, train or reuse, evaluate, profile);
-``compare`` makes Table III, ``ablation`` Tables I and II, ``sweep`` the dropout study.
+"""The paper's experiments: one module per table or figure, each registered in
+:mod:`~msdpn_bench.experiments.registry` with the runs it needs, the files it writes and the
+claims it checks; :mod:`~msdpn_bench.experiments.core` trains, reuses and evaluates the runs, and
+:mod:`~msdpn_bench.experiments.reproduce` runs every experiment of a dataset's protocol.
 """

@@ -1,4 +1,5 @@
-"""The paper's ablation studies: Table I (loss x input method) and Table II (stages x CSFA).
+"""The paper's ablation studies: rows of msdpn variants (Table I: :mod:`~msdpn_bench.experiments.loss`,
+Table II: :mod:`~msdpn_bench.experiments.csfa`).
 
 Every row is one msdpn training run, a variant of the base configuration (preset, file,
 ``--set`` overrides): the variant's builder arguments are laid over ``model_args.msdpn`` and it
@@ -10,18 +11,23 @@ trained once. Tables go to ``<out>/ablation-<table>.{md,csv,tex,json}``.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from msdpn_core.errors import MsdpnError
 from msdpn_core.inputs import LASER_INPUT_METHODS
-from msdpn_data.datasets import DatasetHandle
+from msdpn_data.handle import DatasetHandle
 
 from msdpn_bench.config import RunConfig
-from msdpn_bench.experiments.core import Echo, Experiment, Measured
+from msdpn_bench.experiments import registry
+from msdpn_bench.experiments.core import Echo, Measured, Plan
+from msdpn_bench.experiments.registry import Context, Outcome
 from msdpn_bench.models import card
+from msdpn_bench.paper import PaperRow
+from msdpn_bench.report.beside import beside_the_paper
+from msdpn_bench.report.claims import Claim
 from msdpn_bench.report.tables import (
     LOSS_LABELS,
     AblationTable,
@@ -31,7 +37,6 @@ from msdpn_bench.report.tables import (
 )
 
 MODEL = "msdpn"
-TABLES = ("loss", "csfa")
 
 
 class AblationError(MsdpnError, ValueError):
@@ -82,53 +87,97 @@ class Variant:
         return {"row": self.name, "loss": self.loss, "stages": self.stages, "csfa": self.csfa}
 
 
-def loss_variants(input_methods: Sequence[str] = LASER_INPUT_METHODS) -> list[Variant]:
-    """Table I: L_r + L_c (a bin head, Liao's loss) and L_r alone, x input method; N = 2.
+@dataclass(frozen=True, kw_only=True)
+class Ablation(registry.Experiment):
+    """A table of msdpn variants, written as ``ablation-<name>.*``.
 
-    The L_r rows have the same arguments as Table II's 2xRes-18 conv row, so they share one
-    cached run.
+    Attributes:
+        name, label, order: as every experiment's (:class:`~msdpn_bench.experiments.registry.Experiment`).
+        varies: what the caption says the table varies (``{input_method}``: the rows' input).
+        variants_for: the rows, in the paper's order, for the chosen input methods (``None``: the
+            table's own).
+        claims_of: the paper's claims, checked on the written table (``None`` when it was not run).
+        paper: the paper's numbers, by ``paper_key`` of a row of ours.
+        input_methods: the chosen input methods (``--input-methods``).
+        rows: only the variants of these names (``--rows``).
     """
-    rows = []
-    for loss, head in (("liao", "bins"), ("l1", "regression")):
-        for method in input_methods:
-            rows.append(Variant(f"{loss}-{method}", method, {"stages": 2, "csfa": "conv", "head": head}, loss))
-    return rows
+
+    name: str
+    label: str
+    order: int
+    varies: str
+    variants_for: Callable[[Sequence[str] | None], list[Variant]]
+    claims_of: Callable[[AblationTable | None], list[Claim]]
+    paper: Mapping[Any, PaperRow]
+    paper_key: Callable[[ResultRow], Any] = lambda row: row.info["row"]
+    input_methods: Sequence[str] | None = None
+    rows: Sequence[str] | None = None
+    protocols: tuple[str, ...] = ("indoor",)
+
+    def __post_init__(self) -> None:
+        for method in self.input_methods or ():
+            if method not in LASER_INPUT_METHODS:
+                raise AblationError(f"input method {method!r}: the ablations compare proj-d and ref-d")
+        self.chosen()  # unknown rows fail before any data is read
+
+    def choose(self, input_methods: Sequence[str] | None = None, rows: Sequence[str] | None = None) -> Ablation:
+        """This table with other input methods and only some rows."""
+        return dataclasses.replace(self, input_methods=input_methods, rows=rows)
+
+    def chosen(self) -> list[Variant]:
+        """The variants of the chosen input methods, only those named in ``rows`` if given."""
+        found = self.variants_for(self.input_methods)
+        if self.rows:
+            names = [v.name for v in found]
+            unknown = [r for r in self.rows if r not in names]
+            if unknown:
+                raise AblationError(f"--table {self.name}: unknown row(s) {', '.join(unknown)}; "
+                                    f"rows: {', '.join(names)}")
+            found = [v for v in found if v.name in self.rows]
+        return found
+
+    @property
+    def stem(self) -> str:
+        return f"ablation-{self.name}"
+
+    def plan(self, ctx: Context) -> Plan:
+        return Plan.each_once([(v.name, ctx.runner.plan(v.config(ctx.base))) for v in self.chosen()])
+
+    def write(self, ctx: Context, measured: Sequence[Measured]) -> Outcome:
+        chosen = self.chosen()
+        h, w = ctx.base.size
+        caption = (f"Ablation, {self.varies.format(input_method=chosen[0].input_method)}: {ctx.dataset.name} "
+                   f"({measured[0].result.split} split), preset {ctx.base.preset}, input {h}x{w}; RMSE in "
+                   f"{measured[0].result.units}, deltas in %, FLOPs = multiply-accumulates at {h}x{w}")
+        table = AblationTable(self.name, [_row(v, m) for v, m in zip(chosen, measured, strict=True)], caption)
+        write_table(table, ctx.runner.out, self.stem)
+        ctx.runner.write_log(f"{self.stem}-runs.json",
+                             [m.log(**v.info()) for v, m in zip(chosen, measured, strict=True)])
+        return Outcome(table, table_files(self.stem))
+
+    def claims(self, ctx: Context, outcome: Outcome) -> list[Claim]:
+        return self.claims_of(outcome.value)
+
+    def section(self, ctx: Context, outcome: Outcome) -> str:
+        return "\n".join([f"## {self.title(ctx.protocol)}", "", outcome.value.to_markdown(),
+                          beside_the_paper(outcome.value, self.paper, self.paper_key, ctx.dataset.depth_units, "mm")])
 
 
-def csfa_variants(input_method: str = "ref-d") -> list[Variant]:
-    """Table II: 1xRes-18; 2xRes-18 without CSFA, with the connection, with connection + conv;
-    4xRes-18 with connection + conv. L_r, regression head."""
-    shapes = ((1, "conv"), (2, "none"), (2, "connection"), (2, "conv"), (4, "conv"))
-    return [Variant(f"{n}-{c}" if n > 1 else "1", input_method,
-                    {"stages": n, "head": "regression"} | ({"csfa": c} if n > 1 else {}))
-            for n, c in shapes]
+def ablation_for(table: str, input_methods: Sequence[str] | None = None,
+                 rows: Sequence[str] | None = None) -> Ablation:
+    """The registered ablation called ``table`` (``"loss"``: Table I, ``"csfa"``: Table II), with
+    these input methods and rows."""
+    found = [e for e in registry.experiments() if isinstance(e, Ablation)]
+    for ablation in found:
+        if ablation.name == table:
+            return ablation.choose(input_methods, rows)
+    raise AblationError(f"unknown ablation table {table!r}; use one of {', '.join(a.name for a in found)}")
 
 
 def variants(table: str, input_methods: Sequence[str] | None = None,
              rows: Sequence[str] | None = None) -> list[Variant]:
-    """The rows of ``table`` (``"loss"`` or ``"csfa"``), optionally only those named in ``rows``.
-
-    ``input_methods``: Table I's input methods (default proj-d, ref-d); Table II's one method
-    (default ref-d, the input of the paper's final model).
-    """
-    for method in input_methods or ():
-        if method not in LASER_INPUT_METHODS:
-            raise AblationError(f"input method {method!r}: the ablations compare proj-d and ref-d")
-    if table == "loss":
-        found = loss_variants(tuple(input_methods or LASER_INPUT_METHODS))
-    elif table == "csfa":
-        if input_methods and len(input_methods) != 1:
-            raise AblationError("--table csfa takes one input method (the paper's: ref-d)")
-        found = csfa_variants(input_methods[0] if input_methods else "ref-d")
-    else:
-        raise AblationError(f"unknown ablation table {table!r}; use one of {', '.join(TABLES)}")
-    if rows:
-        names = [v.name for v in found]
-        unknown = [r for r in rows if r not in names]
-        if unknown:
-            raise AblationError(f"--table {table}: unknown row(s) {', '.join(unknown)}; rows: {', '.join(names)}")
-        found = [v for v in found if v.name in rows]
-    return found
+    """The rows of ``table`` (``"loss"`` or ``"csfa"``), optionally only those named in ``rows``."""
+    return ablation_for(table, input_methods, rows).chosen()
 
 
 def outputs(table: str) -> tuple[str, ...]:
@@ -143,33 +192,17 @@ def ablation(base: RunConfig, dataset: DatasetHandle, table: str, out: str | Pat
 
     Args:
         base: the configuration (preset + file + overrides) every row starts from.
-        dataset: the dataset (:func:`msdpn_data.datasets.open_dataset`).
+        dataset: the dataset (:func:`msdpn_data.catalog.open_dataset`).
         table: ``"loss"`` (Table I) or ``"csfa"`` (Table II).
         out: the folder for the table files.
-        input_methods: see :func:`variants`.
+        input_methods: Table I's input methods (default proj-d, ref-d); Table II's one method
+            (default ref-d, the input of the paper's final model).
         rows: only these rows (see :func:`variants`).
         cache: where runs live (default ``<out>/runs``); share it with ``compare`` to reuse.
     """
-    chosen = variants(table, input_methods, rows)
-    exp = Experiment(dataset, out, cache=cache, progress=progress, echo=echo)
-    measured = exp.measure([exp.plan(v.config(base)) for v in chosen], [v.name for v in chosen])
-    h, w = base.size
-    what = "loss x input method (N=2)" if table == "loss" else f"stages x CSFA ({chosen[0].input_method})"
-    caption = (f"Ablation, {what}: {dataset.name} ({measured[0].result.split} split), preset {base.preset}, "
-               f"input {h}x{w}; RMSE in {measured[0].result.units}, deltas in %, "
-               f"FLOPs = multiply-accumulates at {h}x{w}")
-    result = AblationTable(table, [_row(v, m) for v, m in zip(chosen, measured, strict=True)], caption)
-    write_table(result, exp.out, f"ablation-{table}")
-    exp.write_log(f"ablation-{table}-runs.json", [m.log(**v.info()) for v, m in zip(chosen, measured, strict=True)])
-    return result
-
-
-def dry_run(base: RunConfig, dataset: DatasetHandle, table: str, out: str | Path, *,
-            input_methods: Sequence[str] | None = None, rows: Sequence[str] | None = None,
-            cache: str | Path | None = None) -> list[dict]:
-    """The plan of :func:`ablation`, one entry per row's run; nothing runs."""
-    exp = Experiment(dataset, out, cache=cache)
-    return [exp.plan_entry(exp.plan(v.config(base)), v.name) for v in variants(table, input_methods, rows)]
+    experiment = ablation_for(table, input_methods, rows)
+    ctx = registry.context(base, dataset, out, cache=cache, progress=progress, echo=echo)
+    return registry.run(experiment, ctx).value
 
 
 def _row(variant: Variant, m: Measured) -> ResultRow:

@@ -1,13 +1,15 @@
-"""The loop every table and figure shares: a plan of runs, train or reuse, evaluate, profile.
+"""The loop every table and figure shares: a plan of runs and evaluations, then train or reuse,
+evaluate, profile.
 
-An :class:`Experiment` is one dataset, one output folder and one run cache. Each :class:`Run`
-trains into ``<cache>/<model>-<input method>-<key>``, where ``key`` hashes the run's training
-settings and the store's identity (:meth:`RunConfig.key`,
-:attr:`msdpn_data.datasets.DatasetHandle.identity`): a folder whose checkpoint is complete is
+A :class:`Runner` is one dataset, one output folder and one run cache. Each :class:`Run` trains
+into ``<cache>/<model>-<input method>-<key>``, where ``key`` hashes the run's training settings
+and the store's identity (:meth:`RunConfig.key`,
+:attr:`msdpn_data.handle.DatasetHandle.identity`): a folder whose checkpoint is complete is
 reused as it is, a partial one is resumed, so every command that shares a cache (``compare``,
-``ablation``, ``sweep-dropout``) trains a given run once, and evaluates it once per scan dropout
-(:meth:`Experiment.evaluate` keeps each result in the run's folder). The experiment modules beside this one
-only say which runs make which table or figure.
+``ablation``, ``sweep-dropout``, ``reproduce``) trains a given run once, and evaluates it once
+per scan dropout (:meth:`Runner.evaluate` keeps each result in the run's folder). An experiment
+(:mod:`msdpn_bench.experiments.registry`) only says which runs and evaluations make its table
+or figure: a :class:`Plan`, which :meth:`Runner.measure` carries out.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from msdpn_data.datasets import DatasetHandle
+from msdpn_data.handle import DatasetHandle
 from msdpn_data.views import DropoutConfig
 
 from msdpn_bench import __version__
@@ -40,7 +42,7 @@ Echo = Callable[[str], None]
 
 @dataclass(frozen=True)
 class Run:
-    """One training run of an experiment and the folder it lives in."""
+    """One training run and the folder it lives in."""
 
     config: RunConfig
     folder: Path
@@ -64,17 +66,50 @@ class Run:
 
 
 @dataclass(frozen=True)
+class Evaluation:
+    """One measurement a table or figure needs: ``run`` evaluated on its evaluation split, with
+    the run's own scan dropout or ``dropout``; ``name`` is what its progress line says, and
+    ``about`` whatever the experiment wants to know of it when it writes (a sweep's point)."""
+
+    name: str
+    run: Run
+    dropout: DropoutConfig | None = None
+    about: Any = None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What an experiment needs: the runs, each with the name its progress line and the
+    ``--dry-run`` plan show, and the evaluations of those runs, in the order they are wanted."""
+
+    runs: list[tuple[str, Run]]
+    evaluations: list[Evaluation]
+
+    @classmethod
+    def each_once(cls, named: Sequence[tuple[str, Run]]) -> Plan:
+        """Every run evaluated once, as it was trained: a table's rows."""
+        return cls(list(named), [Evaluation(name, run) for name, run in named])
+
+    def __add__(self, other: Plan) -> Plan:
+        return Plan(self.runs + other.runs, self.evaluations + other.evaluations)
+
+
+@dataclass(frozen=True)
 class Measured:
-    """A run after :meth:`Experiment.measure`: its evaluation, its size, and what it took.
+    """An evaluation after :meth:`Runner.measure`: its result, its run's size, what it took.
 
     Attributes:
         timing: ``train_s`` and ``evaluate_s`` (seconds) and ``cached`` (reused as it was).
     """
 
-    run: Run
+    evaluation: Evaluation
     result: EvalResult
     profile: ModelProfile
     timing: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def run(self) -> Run:
+        return self.evaluation.run
 
     def log(self, **extra: Any) -> dict[str, Any]:
         """The run's entry in the experiment's ``*runs.json``."""
@@ -83,11 +118,11 @@ class Measured:
                 **self.timing, **extra, "metrics": self.result.overall.as_dict()}
 
 
-class Experiment:
-    """One experiment on one dataset.
+class Runner:
+    """Runs on one dataset, into one run cache, for one output folder.
 
     Args:
-        dataset: the resolved dataset every run trains and is evaluated on.
+        dataset: the dataset every run trains and is evaluated on.
         out: the folder for the experiment's files (created when the first is written).
         cache: where runs live (default ``<out>/runs``); share it between experiments to reuse.
         progress: progress bars while training and evaluating.
@@ -105,14 +140,11 @@ class Experiment:
         self._started, self._cpu_started = time.perf_counter(), time.process_time()
 
     def plan(self, cfg: RunConfig) -> Run:
-        """The run of ``cfg``; refuses a model that is not registered or does not take the
-        configured input method."""
+        """The run of ``cfg`` (its loss resolved for its model); refuses a model that is not
+        registered or does not take the configured input method."""
+        cfg = cfg.resolved()
         check_input_method(cfg.model, cfg.input_method)
         return Run(cfg, self.cache / f"{cfg.model}-{cfg.input_method}-{cfg.key(self.dataset.identity)}")
-
-    def plan_grid(self, base: RunConfig, models: Sequence[str], input_methods: Sequence[str]) -> list[Run]:
-        """Every model x input method, each model's rows together."""
-        return [self.plan(base.for_run(m, method)) for m in models for method in input_methods]
 
     def train(self, run: Run, what: str) -> bool:
         """Make sure ``run`` is trained: reuse it, resume it or train it. True when reused."""
@@ -147,9 +179,38 @@ class Experiment:
                 "device": pick_device(self.device).type, "version": __version__}
         return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
 
+    def measure(self, plan: Plan) -> list[Measured]:
+        """Train or reuse each run of ``plan`` in turn and evaluate it as the plan asks, one line
+        each to ``echo``; the results in the order of ``plan.evaluations``."""
+        results: dict[int, Measured] = {}
+        for i, (name, run) in enumerate(plan.runs, 1):
+            what = f"[{i}/{len(plan.runs)}] {name}"
+            t0 = time.perf_counter()
+            cached = self.train(run, what)
+            train_s = round(time.perf_counter() - t0, 2)
+            cfg = run.config
+            size = profile(run.model, cfg.size, run.input_method, cfg.builder_args)
+            for k, e in enumerate(plan.evaluations):
+                if e.run.folder != run.folder or k in results:
+                    continue
+                t1 = time.perf_counter()
+                result = self.evaluate(run, dropout=e.dropout)
+                timing = {"train_s": train_s, "evaluate_s": round(time.perf_counter() - t1, 2), "cached": cached}
+                results[k] = Measured(e, result, size, timing)
+                m = result.overall
+                label = what if e.name == name else e.name
+                self.echo(f"{label}: RMSE {m.rmse:.4g} {m.units}, REL {m.rel:.4f}, d1 {m.delta1:.2f}%")
+        return [results[k] for k in range(len(plan.evaluations))]
+
+    def plan_entries(self, plan: Plan) -> list[dict[str, Any]]:
+        """What ``--dry-run`` shows of a plan: one entry per run (:meth:`plan_entry`)."""
+        counts = {run.folder: sum(e.run.folder == run.folder for e in plan.evaluations) for _, run in plan.runs}
+        return [self.plan_entry(run, name, counts[run.folder]) for name, run in plan.runs]
+
     def plan_entry(self, run: Run, name: str, evaluations: int = 1) -> dict[str, Any]:
         """What ``--dry-run`` shows of a run: the model, its arguments, input method, loss, epochs,
-        training frames, whether it is cached, and how long it would take here."""
+        training frames, how often it is evaluated, whether it is cached, and how long it would
+        take here."""
         from msdpn_bench.estimate import run_seconds
 
         cfg = run.config
@@ -163,30 +224,8 @@ class Experiment:
         return {"run": name, "model": run.model, "model_args": cfg.builder_args, "input_method": run.input_method,
                 "loss": cfg.loss_kind, "loss_stages": cfg.loss.stages, "epochs": cfg.optim.epochs,
                 "batch_size": cfg.optim.batch_size, "frames": frames, "size": list(cfg.size),
-                "weights": cfg.weights, "cached": cached, "estimated_s": round(seconds, 1),
-                "folder": str(run.folder)}
-
-    def measure(self, runs: Sequence[Run], names: Sequence[str]) -> list[Measured]:
-        """Train or reuse, evaluate and profile every run in turn, one line each to ``echo``.
-
-        Args:
-            names: what each run is called in the progress lines, e.g. ``"msdpn ref-d"``.
-        """
-        measured = []
-        for i, (run, name) in enumerate(zip(runs, names, strict=True), 1):
-            what = f"[{i}/{len(runs)}] {name}"
-            t0 = time.perf_counter()
-            cached = self.train(run, what)
-            t1 = time.perf_counter()
-            result = self.evaluate(run)
-            timing = {"train_s": round(t1 - t0, 2), "evaluate_s": round(time.perf_counter() - t1, 2),
-                      "cached": cached}
-            cfg = run.config
-            measured.append(Measured(run, result, profile(run.model, cfg.size, run.input_method, cfg.builder_args),
-                                     timing))
-            m = result.overall
-            self.echo(f"{what}: RMSE {m.rmse:.4g} {m.units}, REL {m.rel:.4f}, d1 {m.delta1:.2f}%")
-        return measured
+                "weights": cfg.weights, "cached": cached, "evaluations": evaluations,
+                "estimated_s": round(seconds, 1), "folder": str(run.folder)}
 
     def path(self, name: str) -> Path:
         """``<out>/<name>``, the output folder created if needed."""
@@ -195,7 +234,7 @@ class Experiment:
 
     def write_log(self, name: str, runs: Sequence[dict[str, Any]], **extra: Any) -> Path:
         """``<out>/<name>``: the dataset, the runs (folders, timings, metrics) and the wall and
-        CPU time since the experiment began."""
+        CPU time since the runner began."""
         path = self.path(name)
         path.write_text(json.dumps(
             {"dataset": self.dataset.identity, "store": str(self.dataset.path), **extra,

@@ -20,30 +20,31 @@ ref-d under random dropout has two readings (``DropoutConfig.bridge``): the rema
 joined across the dropped ones (bridged, as a sparser sensor's scan would be joined) or a dropped
 beam breaks the polyline like a no-return. Both are computed and drawn, so that neither is hidden
 behind a default. Writes ``<mode>.csv``, ``<mode>.json``, ``<mode>_rmse.png`` and
-``<mode>_delta1.png``.
+``<mode>_delta1.png``. The paper's study, as ``reproduce`` runs it, is
+:mod:`~msdpn_bench.experiments.scan_study`.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 from msdpn_core.dropout import decimate_scan
 from msdpn_core.errors import GeometryError, MsdpnError
 from msdpn_core.inputs import INPUT_METHODS, LASER_INPUT_METHODS
-from msdpn_data.datasets import DatasetHandle
+from msdpn_data.handle import DatasetHandle
 
 from msdpn_bench.config import RunConfig
 from msdpn_bench.data import dropout_config
-from msdpn_bench.experiments.core import Echo, Experiment, Run
-from msdpn_bench.metrics import DepthMetrics
+from msdpn_bench.experiments import registry
+from msdpn_bench.experiments.core import Echo, Evaluation, Measured, Plan, Run
+from msdpn_bench.experiments.registry import Context, Outcome
+from msdpn_bench.report.plots import plot_sweep
+from msdpn_bench.report.points import SweepPoint, curve_name, write_points
 
 Mode = Literal["dropout", "resolution"]
 MODES: tuple[str, ...] = ("dropout", "resolution")
@@ -59,43 +60,6 @@ class SweepError(MsdpnError, ValueError):
 def outputs(mode: str) -> tuple[str, ...]:
     """The files :func:`sweep_dropout` writes in ``mode``."""
     return (f"{mode}.csv", f"{mode}.json", f"{mode}_rmse.png", f"{mode}_delta1.png")
-
-
-@dataclass(frozen=True)
-class SweepPoint:
-    """One input method (and ref-d reading) at one degradation of the scan.
-
-    Attributes:
-        input_method: ``"proj-d"`` or ``"ref-d"`` (or ``"rgb"``).
-        keep_ratio: share of the (decimated) scan's valid beams kept, in ``[0, 1]``.
-        decimate_deg: degrees between beams after decimation, or ``None``.
-        bridge: for ref-d under random dropout, whether the kept beams are joined across the
-            dropped ones; ``None`` where it makes no difference.
-        metrics: the evaluation at that point (units inside).
-        checkpoint: the run evaluated.
-    """
-
-    input_method: str
-    keep_ratio: float
-    decimate_deg: float | None
-    bridge: bool | None
-    metrics: DepthMetrics
-    checkpoint: str
-
-    @property
-    def curve(self) -> str:
-        """The line the point belongs to: ``"proj-d"``, ``"ref-d (bridged)"``, ..."""
-        if self.bridge is None:
-            return self.input_method
-        return f"{self.input_method} ({'bridged' if self.bridge else 'not bridged'})"
-
-    def as_row(self) -> dict[str, Any]:
-        """The point as one flat record: its settings, every metric, the checkpoint."""
-        m = self.metrics
-        return {"input_method": self.input_method, "keep_ratio": self.keep_ratio,
-                "decimate_deg": self.decimate_deg, "bridge": self.bridge, "rmse": m.rmse,
-                "rmse_units": m.units, "rel": m.rel, "delta1": m.delta1, "delta2": m.delta2,
-                "delta3": m.delta3, "pixels": m.pixels, "images": m.images, "checkpoint": self.checkpoint}
 
 
 @dataclass(frozen=True)
@@ -162,7 +126,7 @@ def check_options(input_methods: Sequence[str], decimate_deg: float | None) -> N
         raise SweepError(f"--decimate-deg: expected a positive angle in degrees, got {decimate_deg}")
 
 
-def readings(input_method: str, point: Degradation, base: RunConfig) -> list[bool | None]:
+def readings(input_method: str, point: Degradation) -> list[bool | None]:
     """The ref-d readings a point has: bridged and not, where random dropout removes beams;
     elsewhere one (``None``: the base configuration's, which then makes no difference)."""
     if input_method == "ref-d" and point.keep_ratio < 1.0:
@@ -171,46 +135,74 @@ def readings(input_method: str, point: Degradation, base: RunConfig) -> list[boo
 
 
 @dataclass(frozen=True)
-class Evaluation:
-    """One point of the plan: which run is evaluated on which scans."""
+class Point:
+    """What the sweep knows of one evaluation of its plan: an input method at a point, in a
+    ref-d reading."""
 
-    run: Run
     input_method: str
-    point: Degradation
+    degradation: Degradation
     bridge: bool | None
 
 
-def plan(exp: Experiment, base: RunConfig, points: Sequence[Degradation], input_methods: Sequence[str], *,
-         model: str | None = None, retrain: bool = False) -> list[Evaluation]:
-    """Every evaluation of the study, with the run each needs (runs shared where they can be)."""
-    name = model or base.model
-    evaluations = []
-    for method in input_methods:
-        trained_once = exp.plan(base.for_run(name, method))
-        for point in points:
-            for bridge in readings(method, point, base):
-                run = trained_once
-                if retrain:
+class Sweep(registry.Experiment):
+    """RMSE and delta_1 at every point of the scan's thinning (see the module docstring);
+    the arguments are :func:`sweep_dropout`'s."""
+
+    protocols = ("indoor",)
+
+    def __init__(self, mode: Mode = "dropout", values: Sequence[float] = DEFAULT_KEEP_RATIOS,
+                 input_methods: Sequence[str] = LASER_INPUT_METHODS, model: str | None = None,
+                 decimate_deg: float | None = None) -> None:
+        check_options(input_methods, decimate_deg)
+        self.mode, self.input_methods, self.model, self.decimate_deg = mode, input_methods, model, decimate_deg
+        self.points = degradations(mode, values, decimate_deg)
+
+    def points_for(self, ctx: Context) -> list[Degradation]:
+        """The points this sweep evaluates on the context's dataset."""
+        return self.points
+
+    def check(self, dataset: DatasetHandle, points: Sequence[Degradation]) -> None:
+        """Refuse, before any training, a decimation finer than some sequence's laser."""
+        option = "--resolutions" if self.mode == "resolution" else "--decimate-deg"
+        for deg in {p.decimate_deg for p in points if p.decimate_deg is not None}:
+            check_decimation(dataset, math.radians(deg), option)
+
+    def plan(self, ctx: Context) -> Plan:
+        points = self.points_for(ctx)
+        self.check(ctx.dataset, points)
+        base, runner = ctx.base, ctx.runner
+        name = self.model or base.model
+        runs: dict[Path, tuple[str, Run]] = {}
+        evaluations = []
+        for method in self.input_methods:
+            trained_once = runner.plan(base.for_run(name, method))
+            for point in points:
+                for bridge in readings(method, point):
                     kept = base.data.dropout_bridge if bridge is None else bridge
-                    run = exp.plan(point.config(base.for_run(name, method), kept))
-                evaluations.append(Evaluation(run, method, point, bridge))
-    return evaluations
+                    run = runner.plan(point.config(trained_once.config, kept)) if ctx.retrain else trained_once
+                    runs.setdefault(run.folder, (_describe(run, base), run))
+                    dropout = dropout_config(point.config(run.config, kept))
+                    label = f"{curve_name(method, bridge)} {_point_label(point, self.mode)}"
+                    evaluations.append(Evaluation(label, run, dropout, Point(method, point, bridge)))
+        return Plan(list(runs.values()), evaluations)
 
-
-def dry_run(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, mode: Mode = "dropout",
-            values: Sequence[float] = DEFAULT_KEEP_RATIOS, input_methods: Sequence[str] = LASER_INPUT_METHODS,
-            model: str | None = None, decimate_deg: float | None = None, retrain: bool = False,
-            cache: str | Path | None = None) -> list[dict]:
-    """The plan of :func:`sweep_dropout`, one entry per run (with how many points it is
-    evaluated at); nothing runs."""
-    check_options(input_methods, decimate_deg)
-    exp = Experiment(dataset, out, cache=cache)
-    evaluations = plan(exp, base, degradations(mode, values, decimate_deg), input_methods, model=model,
-                       retrain=retrain)
-    runs = {e.run.folder: e.run for e in evaluations}
-    counts = {folder: sum(e.run.folder == folder for e in evaluations) for folder in runs}
-    return [{**exp.plan_entry(run, _describe(run, base), counts[folder]), "evaluations": counts[folder]}
-            for folder, run in runs.items()]
+    def write(self, ctx: Context, measured: Sequence[Measured]) -> Outcome:
+        points = []
+        for m in measured:
+            p: Point = m.evaluation.about
+            points.append(SweepPoint(p.input_method, p.degradation.keep_ratio, p.degradation.decimate_deg,
+                                     p.bridge, m.result.overall, str(m.run.checkpoint)))
+        runner, name = ctx.runner, self.model or ctx.base.model
+        csv_path, json_path, rmse_png, delta_png = (runner.path(f) for f in outputs(self.mode))
+        write_points(points, csv_path, json_path, dataset=ctx.dataset.identity, model=name,
+                     split=ctx.base.data.eval_split, mode=self.mode,
+                     protocol="retrain" if ctx.retrain else "evaluate-only", rmse_units=ctx.dataset.depth_units,
+                     delta_units="%", decimate_deg=self.decimate_deg)
+        protocol = "one model per point" if ctx.retrain else "trained on full scans"
+        decimated = f", decimated to {self.decimate_deg:g} deg" if self.decimate_deg else ""
+        plot_sweep(points, rmse_png, delta_png, mode=self.mode,
+                   title=f"{ctx.dataset.name}, {name}, {protocol}{decimated}")
+        return Outcome(points, outputs(self.mode))
 
 
 def sweep_dropout(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, mode: Mode = "dropout",
@@ -222,43 +214,20 @@ def sweep_dropout(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, m
 
     Args:
         base: the configuration; ``model`` overrides its ``model``.
-        dataset: the dataset (:func:`msdpn_data.datasets.open_dataset`).
+        dataset: the dataset (:func:`msdpn_data.catalog.open_dataset`).
         out: the output folder; runs go to ``cache`` (default ``<out>/runs``).
         mode: ``"dropout"`` (``values`` are keep ratios) or ``"resolution"`` (degrees).
+        values: the points of the sweep.
+        input_methods: the curves' input methods.
+        model: the model (default: the configuration's).
         decimate_deg: in dropout mode, keep every k-th beam first, this many degrees apart.
         retrain: one model per point instead of one per input method.
         device: where the runs are evaluated (``"auto"``: CUDA when present).
     """
-    from msdpn_bench.report.plots import plot_sweep
-
-    check_options(input_methods, decimate_deg)
-    points = degradations(mode, values, decimate_deg)
-    for deg in {p.decimate_deg for p in points if p.decimate_deg is not None}:
-        check_decimation(dataset, math.radians(deg), "--resolutions" if mode == "resolution" else "--decimate-deg")
-    exp = Experiment(dataset, out, cache=cache, progress=progress, echo=echo, device=device)
-    evaluations = plan(exp, base, points, input_methods, model=model, retrain=retrain)
-    runs = list({e.run.folder: e.run for e in evaluations}.values())
-    for i, run in enumerate(runs, 1):
-        exp.train(run, f"[{i}/{len(runs)}] {_describe(run, base)}")
-    results: list[SweepPoint] = []
-    for e in evaluations:
-        bridge = base.data.dropout_bridge if e.bridge is None else e.bridge
-        m = exp.evaluate(e.run, dropout=dropout_config(e.point.config(e.run.config, bridge))).overall
-        results.append(SweepPoint(e.input_method, e.point.keep_ratio, e.point.decimate_deg, e.bridge, m,
-                                  str(e.run.checkpoint)))
-        echo(f"{results[-1].curve} {_point_label(e.point, mode)}: RMSE {m.rmse:.4g} {m.units}, d1 {m.delta1:.2f}%")
-    csv_path, json_path, rmse_png, delta_png = (exp.path(name) for name in outputs(mode))
-    csv_path.write_text(to_csv(results))
-    name = model or base.model
-    json_path.write_text(json.dumps(
-        {"dataset": dataset.identity, "model": name, "split": base.data.eval_split, "mode": mode,
-         "protocol": "retrain" if retrain else "evaluate-only", "rmse_units": dataset.depth_units,
-         "delta_units": "%", "decimate_deg": decimate_deg, "points": [p.as_row() for p in results]},
-        indent=2) + "\n")
-    protocol = "one model per point" if retrain else "trained on full scans"
-    title = f"{dataset.name}, {name}, {protocol}" + (f", decimated to {decimate_deg:g} deg" if decimate_deg else "")
-    plot_sweep(results, rmse_png, delta_png, mode=mode, title=title)
-    return results
+    sweep = Sweep(mode, values, input_methods, model, decimate_deg)
+    ctx = registry.context(base, dataset, out, cache=cache, retrain=retrain, progress=progress, echo=echo,
+                           device=device)
+    return registry.run(sweep, ctx).value
 
 
 def _describe(run: Run, base: RunConfig) -> str:
@@ -278,27 +247,11 @@ def _point_label(point: Degradation, mode: str) -> str:
 
 def check_decimation(dataset: DatasetHandle, increment: float, option: str) -> None:
     """Refuse, before any training, a decimation finer than some sequence's laser."""
-    store = dataset.open()
-    try:
-        for sequence in store.sequences:
-            first = store.indices(sequence=sequence)
-            if first.size:
-                try:
-                    decimate_scan(store.read(int(first[0]), ("scan",))["scan"], increment)
-                except GeometryError as exc:
-                    raise SweepError(f"{dataset.path} (sequence {sequence}): {option}: {exc}") from None
-    finally:
-        store.close()
-
-
-def to_csv(points: Sequence[SweepPoint]) -> str:
-    """One line per point; raw numbers, units in their own column."""
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    rows = [p.as_row() for p in points]
-    if rows:
-        writer.writerow(list(rows[0]))
-    for row in rows:
-        writer.writerow(["" if v is None else (repr(v) if isinstance(v, float) else v) for v in row.values()])
-    return buf.getvalue()
-
+    store = dataset.store
+    for sequence in store.sequences:
+        first = store.indices(sequence=sequence)
+        if first.size:
+            try:
+                decimate_scan(store.read(int(first[0]), ("scan",))["scan"], increment)
+            except GeometryError as exc:
+                raise SweepError(f"{dataset.path} (sequence {sequence}): {option}: {exc}") from None

@@ -20,7 +20,7 @@ from msdpn_data.colour import colourise_depth
 
 if TYPE_CHECKING:
     from msdpn_bench.evaluate import EvalResult
-    from msdpn_bench.experiments.sweep import SweepPoint
+    from msdpn_bench.report.points import SweepPoint
 
 #: Height of the title strip above the panels of :func:`side_by_side`, pixels.
 TITLE_HEIGHT = 20

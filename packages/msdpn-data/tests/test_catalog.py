@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 from msdpn_core.errors import MsdpnError
-from msdpn_data.datasets import (
+from msdpn_data.catalog import (
     REAL_DATASETS,
     SYNTHETIC_PRESETS,
     DatasetNotFoundError,

@@ -1,4 +1,4 @@
-"""Dataset names: what ``--dataset NAME`` means everywhere a dataset is accepted.
+"""The dataset catalogue: what ``--dataset NAME`` means everywhere a dataset is accepted.
 
 - an existing path is a store, used as it is;
 - ``synthetic`` (and the other names in :data:`SYNTHETIC_PRESETS`) is generated on first use
@@ -9,25 +9,21 @@
   argument, else ``$MSDPN_DATA_ROOT``, else ``~/msdpn-data``; they are converted once by the
   user with ``msdpn-data convert``.
 
-:func:`open_dataset` resolves a name or path once into a :class:`DatasetHandle` that carries the
-store's path, name, depth units and content identity to everything that needs them.
+:func:`open_dataset` resolves a name or path once into a
+:class:`~msdpn_data.handle.DatasetHandle`, the one way a dataset travels past the command line.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from functools import cached_property
 from pathlib import Path
-from typing import Any
 
-import numpy as np
 from msdpn_core.errors import MsdpnError
 
+from msdpn_data.handle import DatasetHandle
 from msdpn_data.store import Store, StoreError, open_store
 from msdpn_data.synthetic.generate import GENERATOR_VERSION, SynthConfig, write_synthetic
 
@@ -112,15 +108,24 @@ def resolve_dataset(name_or_path: str | Path, *, data_root: str | Path | None = 
         DatasetNotFoundError: a real dataset that has not been converted (says how to).
         UnknownDatasetError: neither a path nor a known name (lists the names).
     """
+    return _locate(name_or_path, data_root, progress, workers, echo, synth_overrides)[0]
+
+
+def _locate(name_or_path: str | Path, data_root: str | Path | None, progress: bool | None, workers: int,
+            echo: Callable[[str], None] | None,
+            synth_overrides: dict[str, object]) -> tuple[Path, Store | None, str]:
+    """``(store path, the store if it was opened to check it, label)`` of
+    :func:`resolve_dataset`; the label is the catalogue name, or the file name of a path."""
     path = Path(name_or_path).expanduser()
     if path.exists():
-        return path
+        return path, None, path.stem
     name = str(name_or_path)
     key = name.lower()
     if key in SYNTHETIC_PRESETS:
         config = synthetic_config(key, **synth_overrides)
         store = synthetic_store_path(config)
-        if not _complete(store):
+        opened = _opened_if_complete(store)
+        if opened is None:
             store.parent.mkdir(parents=True, exist_ok=True)
             total = config.frames + config.test_frames
             if echo:
@@ -129,107 +134,46 @@ def resolve_dataset(name_or_path: str | Path, *, data_root: str | Path | None = 
             summary = write_synthetic(config, store, progress=progress, workers=workers)
             if echo:
                 echo(f"{key}: {summary['written']} frames generated in {time.perf_counter() - start:.0f} s")
-        return store
+        return store, opened, key
     if synth_overrides:
         raise UnknownDatasetError(f"synthetic options ({', '.join(sorted(synth_overrides))}) "
                                   f"apply only to synthetic datasets, not {name!r}")
     if key in REAL_DATASETS:
         store = data_root_dir(data_root) / f"{key}.h5"
         if store.exists():
-            return store
+            return store, None, key
         command = REAL_DATASETS[key][1].format(path=store)
         raise DatasetNotFoundError(f"{store}: the {key} store does not exist; create it with: {command}")
     choices = "; ".join(f"{n} ({d})" for n, d in known_datasets().items())
     raise UnknownDatasetError(f"{name}: neither an existing store nor a known dataset; known: {choices}")
 
 
-def _complete(store: Path) -> bool:
-    """Whether ``store`` is a complete store (an unfinished one resumes when written again)."""
+def _opened_if_complete(store: Path) -> Store | None:
+    """``store``, opened, when it is complete; ``None`` when it is missing or unfinished (an
+    unfinished one resumes when written again)."""
     if not store.exists():
-        return False
+        return None
     try:
-        open_store(store).close()
+        return open_store(store)
     except StoreError:
-        return False
-    return True
-
-
-@dataclass(frozen=True)
-class DatasetHandle:
-    """A resolved dataset: its store and the facts about it that runs and reports need.
-
-    Attributes:
-        path: the store.
-        name: the store's ``dataset`` attribute, e.g. ``"synthetic"`` or ``"kitti-raw"``.
-        depth_units: the unit metrics are reported in, ``"mm"`` or ``"m"``.
-        depth_range: ``(low, high)`` metres, the valid ground-truth range.
-    """
-
-    path: Path
-    name: str
-    depth_units: str
-    depth_range: tuple[float, float]
-
-    @classmethod
-    def of_store(cls, path: str | Path) -> DatasetHandle:
-        """The handle of the store at ``path`` (read once)."""
-        store = open_store(path)
-        try:
-            attrs = store.attrs
-            return cls(Path(path), str(attrs["dataset"]), str(attrs["depth_units"]),
-                       tuple(float(x) for x in attrs["depth_range"]))  # type: ignore[arg-type]
-        finally:
-            store.close()
-
-    def open(self) -> Store:
-        """The store, opened (close it when done)."""
-        return open_store(self.path)
-
-    @cached_property
-    def split_sizes(self) -> dict[str, int]:
-        """Frames per split, e.g. ``{"test": 100, "train": 600}``."""
-        store = self.open()
-        try:
-            return {name: int((store.table.split == name).sum()) for name in store.split_names}
-        finally:
-            store.close()
-
-    @cached_property
-    def identity(self) -> dict[str, Any]:
-        """What makes the store's content unique: name, frames, splits and a hash of every
-        frame's checksum, so a cache keyed on it survives a move but not a change of the data.
-        A store that flags frames (too few valid beams) adds its threshold and flags, which decide
-        the frames a view serves; an older store's identity is what it always was."""
-        store = self.open()
-        try:
-            digest = hashlib.sha256()
-            for name in sorted(store.sequences):
-                digest.update(name.encode())
-                digest.update(store.checksums(name).tobytes())
-            identity = {"dataset": store.attrs["dataset"], "frames": len(store),
-                        "splits": list(store.split_names), "content": digest.hexdigest()[:16]}
-            threshold = store.attrs.get("min_valid_beams")
-            if threshold is not None:
-                flags = hashlib.sha256(np.ascontiguousarray(store.table.flags).tobytes()).hexdigest()[:16]
-                identity |= {"min_valid_beams": int(threshold), "flags": flags}
-            return identity
-        finally:
-            store.close()
+        return None
 
 
 def open_dataset(dataset: str | Path | DatasetHandle, *, data_root: str | Path | None = None,
                  workers: int | None = None, progress: bool | None = None,
                  echo: Callable[[str], None] | None = None) -> DatasetHandle:
-    """Resolve a dataset name or store path (:func:`resolve_dataset`) into a handle; a handle is
-    returned as it is.
+    """Resolve a dataset name or store path (:func:`resolve_dataset`) into a handle, its store
+    opened (once) so that a missing, foreign or incomplete one fails here; a handle is returned
+    as it is.
 
     Args:
         workers: rendering processes if a synthetic dataset must be generated first (default:
             every core this process may use; the frames do not depend on it).
-        progress, echo: as :func:`resolve_dataset`'s.
+        progress: as :func:`resolve_dataset`'s.
+        echo: as :func:`resolve_dataset`'s.
     """
     if isinstance(dataset, DatasetHandle):
         return dataset
     workers = workers or max(1, len(os.sched_getaffinity(0)))
-    return DatasetHandle.of_store(resolve_dataset(dataset, data_root=data_root, workers=workers, progress=progress,
-                                                  echo=echo))
+    path, store, label = _locate(dataset, data_root, progress, workers, echo, {})
+    return DatasetHandle(path, label=label, store=store or open_store(path))
