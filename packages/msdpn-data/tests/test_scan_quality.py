@@ -1,6 +1,6 @@
 """Scan quality through the CLI: a frame whose 2D scan has too few valid beams is kept, flagged in
 the store, named in the summary and in ``info`` (text and JSON), and left out of training views
-unless asked; stores written before flags existed still read."""
+unless asked."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 from msdpn_core.projection import project_scan
 from msdpn_data.cli import main
-from msdpn_data.store import StoreError, copy_store, merge_stores, open_store
+from msdpn_data.store import open_store
 from msdpn_data.store.schema import FEW_VALID_BEAMS
 from msdpn_data.testing import kitti_nclt as fx
 from msdpn_data.views import DepthView, ViewError
@@ -124,23 +124,3 @@ def test_verify_recomputes_the_flags(converted: tuple[Path, str], tmp_path: Path
     result = run("verify", str(bad))
     assert result.exit_code == 1
     assert "frame 4 (11/000000): flags 1, but its scan has 1400 valid beams (flagged below 100)" in result.stderr
-
-
-def test_older_stores_without_flags_still_read(converted: tuple[Path, str], tmp_path: Path) -> None:
-    old = tmp_path / "old.h5"
-    shutil.copy(converted[0], old)
-    with h5py.File(old, "r+") as f:  # as msdpn-data wrote stores before it flagged frames
-        del f.attrs["min_valid_beams"]
-        for name in ("00", "11"):
-            del f[f"sequences/{name}/flags"]
-    store = open_store(old)
-    assert store.attrs["min_valid_beams"] is None and not store.table.flags.any()
-    assert run("verify", str(old)).exit_code == 0
-    info = json.loads(run("info", "--json", str(old)).stdout)
-    assert info["flagged"] == [] and info["min_valid_beams"] is None
-    assert "flagged   not recorded" in run("info", str(old)).stdout
-    assert len(DepthView(old, split="train", input_method="proj-d", size=(48, 160))) == 4
-    copied = copy_store(old, tmp_path / "old.zarr")  # stays a store without flags
-    assert open_store(copied).attrs["min_valid_beams"] is None
-    with pytest.raises(StoreError, match=r"old\.h5: cannot merge with .*k\.h5: min_valid_beams not recorded here, 100 there"):
-        merge_stores([converted[0], old], tmp_path / "m.h5", command="merge")

@@ -62,7 +62,7 @@ class SequencePlan:
 def write_store(path: Path, backend: str, root_attrs: dict[str, Any], plans: list[SequencePlan]) -> None:
     """Write a complete store at ``path`` (which must not exist) in one go (:class:`StoreAssembler`)."""
     out = StoreAssembler(path, backend, depth_dtype=root_attrs["depth_encoding"]["dtype"],
-                         min_valid_beams=root_attrs.get(schema.MIN_VALID_BEAMS))
+                         min_valid_beams=root_attrs[schema.MIN_VALID_BEAMS])
     try:
         for plan in plans:
             out.add(plan)
@@ -80,10 +80,10 @@ class StoreAssembler:
     Args:
         depth_dtype: the store's depth encoding dtype.
         min_valid_beams: each sequence gets its ``flags``, computed here from the scans (so a
-            copy or a merge computes the same flags); ``None`` (an older store, copied): none.
+            copy or a merge computes the same flags).
     """
 
-    def __init__(self, path: Path, backend: str, *, depth_dtype: str, min_valid_beams: int | None) -> None:
+    def __init__(self, path: Path, backend: str, *, depth_dtype: str, min_valid_beams: int) -> None:
         self._out = backends.create_writer(path, backend)
         self._depth_dtype = depth_dtype
         self._min_valid_beams = min_valid_beams
@@ -172,7 +172,7 @@ def _split(block: FrameBlock, k: int) -> tuple[FrameBlock, list[FrameBlock]]:
 
 
 def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: str,
-                    min_valid_beams: int | None) -> None:
+                    min_valid_beams: int) -> None:
     """Write one sequence but its split codes."""
     g = f"sequences/{plan.name}"
     n, h, w, b = plan.num_frames, plan.height, plan.width, max(1, plan.beams_max)
@@ -196,8 +196,7 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
         depth[s] = block.depth
         ranges[s] = block.ranges
         beams[s], params[s], stamps[s], checksum[s] = block.beams, block.params, block.timestamp, block.checksum
-        if min_valid_beams is not None:
-            valid[s] = schema.valid_beams(block.ranges, block.beams, block.params)
+        valid[s] = schema.valid_beams(block.ranges, block.beams, block.params)
         keys.extend(block.key)
         i += k
     if i != n:
@@ -208,10 +207,8 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
     meta = {
         "scan_beams": beams, "scan_params": params, "timestamp": stamps,
         "key_offsets": offsets, "key_utf8": np.frombuffer(b"".join(encoded), np.uint8),
-        "checksum": checksum,
+        "checksum": checksum, schema.FLAGS: schema.frame_flags(valid, min_valid_beams),
     }
-    if min_valid_beams is not None:
-        meta[schema.FLAGS] = schema.frame_flags(valid, min_valid_beams)
     for name, value in meta.items():
         arr = out.create_array(f"{g}/{name}", value.shape, value.dtype.name, per_frame=False)
         arr[...] = value

@@ -130,10 +130,8 @@ def quality_text(q: dict[str, Any]) -> str:
             f"max), in the image {100 * s['min']:.0f}% / {100 * s['median']:.0f}% / {100 * s['max']:.0f}% of them")
 
 
-def flagged_text(names: list[str], min_valid_beams: int | None) -> str:
+def flagged_text(names: list[str], min_valid_beams: int) -> str:
     """What the store flags: ``names`` (the first :data:`FLAGGED_SHOWN`) and why."""
-    if min_valid_beams is None:
-        return "not recorded (a store written before msdpn-data flagged frames)"
     if not names:
         return f"none (a frame with fewer than {min_valid_beams} valid beams would be)" if min_valid_beams else "off"
     shown = ", ".join(names[:FLAGGED_SHOWN])

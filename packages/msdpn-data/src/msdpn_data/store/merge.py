@@ -59,7 +59,7 @@ def merge_stores(parts: Sequence[str | Path], out: str | Path, *, command: str,
 def merged_root(paths: Sequence[Path], stores: Sequence[Store], command: str) -> dict[str, Any]:
     """The root attributes of the merge of ``stores`` (read from ``paths``), but ``complete``."""
     first = stores[0].attrs_all
-    root = {k: first[k] for k in ("format", "depth_encoding", *SHARED) if k in first}
+    root = {k: first[k] for k in ("format", "depth_encoding", *SHARED)}
     skipped: Counter[str] = Counter()
     by_sequence: dict[str, Any] = {}
     for store in stores:
@@ -106,13 +106,8 @@ def _root(path: Path) -> dict[str, Any]:
 
 def _check_compatible(path: Path, root: dict[str, Any], other: Path, other_root: dict[str, Any]) -> None:
     for key in SHARED:
-        here, there = root.get(key), other_root.get(key)
-        if schema.canonical_json(here) != schema.canonical_json(there):
+        here, there = schema.canonical_json(root.get(key)), schema.canonical_json(other_root.get(key))
+        if here != there:
             hint = ("; convert both with the same --min-valid-beams" if key == schema.MIN_VALID_BEAMS
                     else "")
-            raise StoreError(f"{path}: cannot merge with {other}: {key} {_shown(here)} here, "
-                             f"{_shown(there)} there{hint}")
-
-
-def _shown(value: Any) -> str:
-    return "not recorded" if value is None else schema.canonical_json(value)
+            raise StoreError(f"{path}: cannot merge with {other}: {key} {here} here, {there} there{hint}")

@@ -65,7 +65,7 @@ class FrameTable:
     key: np.ndarray  # object array of keys
     sequence_index: np.ndarray  # int32: position in Store.sequences
     local_index: np.ndarray  # int64: position within the sequence
-    flags: np.ndarray  # uint8 flag bits (schema.FEW_VALID_BEAMS); 0 in stores without flags
+    flags: np.ndarray  # uint8 flag bits (schema.FEW_VALID_BEAMS)
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,9 +108,7 @@ class Store:
         self.attrs: dict[str, Any] = {
             "dataset": root["dataset"], "depth_units": root["depth_units"],
             "depth_range": tuple(root["depth_range"]), "schema_version": version,
-            "depth_encoding": root["depth_encoding"],
-            # None: an older store, written before frames were flagged
-            "min_valid_beams": root.get(schema.MIN_VALID_BEAMS),
+            "depth_encoding": root["depth_encoding"], "min_valid_beams": root[schema.MIN_VALID_BEAMS],
         }
         self.split_names: list[str] = list(root["splits"])
         self.sequences: dict[str, schema.SequenceInfo] = {}
@@ -123,8 +121,6 @@ class Store:
                 attrs = h.attrs(group)
                 info = schema.SequenceInfo.from_attrs(name, attrs)
                 arrays = {a: h.read(f"{group}/{a}") for a in schema.META_ARRAYS}
-                if h.has(f"{group}/{schema.FLAGS}"):
-                    arrays[schema.FLAGS] = h.read(f"{group}/{schema.FLAGS}")
             except (KeyError, TypeError, ValueError, OSError) as exc:
                 raise StoreError(f"{where}: missing or unreadable ({one_line(exc, with_type=True)})") from None
             n = info.num_frames
@@ -137,7 +133,7 @@ class Store:
             local.append(np.arange(n, dtype=np.int64))
             stamps.append(arrays["timestamp"])
             codes.append(arrays["split"])
-            flags.append(arrays.get(schema.FLAGS, np.zeros(n, np.uint8)))
+            flags.append(arrays[schema.FLAGS])
         names = np.array(list(self.sequences), dtype=object)
         splits = np.array(self.split_names, dtype=object)
         sidx = np.concatenate(seq_idx) if seq_idx else np.zeros(0, np.int32)
@@ -161,7 +157,7 @@ class Store:
         expect = {"scan_beams": (n,), "scan_params": (n, 4), "timestamp": (n,), "split": (n,),
                   "key_offsets": (n + 1,), "checksum": (n, 4), schema.FLAGS: (n,)}
         for a, shape in expect.items():
-            if a in arrays and arrays[a].shape != shape:
+            if arrays[a].shape != shape:
                 raise StoreError(f"{where}: {a} has shape {arrays[a].shape}, expected {shape}")
         for a, shape in (("rgb", (n, H, W, 3)), ("depth", (n, H, W))):
             if not h.has(f"{group}/{a}") or h.shape(f"{group}/{a}") != shape:

@@ -23,22 +23,21 @@ SCHEMA_VERSION = 1
 
 #: Per-frame arrays of a sequence group, chunked one frame per chunk.
 FRAME_ARRAYS = ("rgb", "depth", "scan_ranges")
+#: Root attribute: the valid-beam count below which a frame's scan is flagged (0 flags none).
+MIN_VALID_BEAMS = "min_valid_beams"
+#: Per-frame ``(n,)`` uint8 array of flag bits, computed from the scans and ``MIN_VALID_BEAMS``.
+FLAGS = "flags"
+#: Flag bit: the scan has fewer than ``min_valid_beams`` valid beams.
+FEW_VALID_BEAMS = 1
 #: Per-frame metadata arrays of a sequence group, one chunk each (read whole at open).
-META_ARRAYS = ("scan_beams", "scan_params", "timestamp", "split", "key_offsets", "key_utf8", "checksum")
+META_ARRAYS = ("scan_beams", "scan_params", "timestamp", "split", "key_offsets", "key_utf8", "checksum", FLAGS)
 #: Columns of ``checksum``: CRC-32 of each part of a frame.
 CHECKSUM_PARTS = ("rgb", "depth", "scan", "meta")
 #: Root attributes every store has.
 ROOT_ATTRS = (
     "format", "schema_version", "dataset", "depth_units", "depth_range", "depth_encoding",
-    "command", "options", "sequences", "splits", "summary", "writer", "complete",
+    "command", "options", MIN_VALID_BEAMS, "sequences", "splits", "summary", "writer", "complete",
 )
-#: Root attribute of the stores that flag frames (older stores have neither it nor ``flags``):
-#: the valid-beam count below which a frame's scan is flagged.
-MIN_VALID_BEAMS = "min_valid_beams"
-#: Per-frame ``(n,)`` uint8 array of flag bits, one chunk, written with ``MIN_VALID_BEAMS``.
-FLAGS = "flags"
-#: Flag bit: the scan has fewer than ``min_valid_beams`` valid beams.
-FEW_VALID_BEAMS = 1
 SEQUENCE_ATTRS = ("camera", "laser_to_camera", "gravity", "provenance", "num_frames")
 
 #: Largest depth uint16 millimetres can hold; deeper ranges use uint32 millimetres.

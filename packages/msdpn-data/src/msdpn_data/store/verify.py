@@ -65,10 +65,6 @@ def _check_sequence(store: Store, name: str) -> list[str]:
         p.append(f"sequence {name}: duplicate frame keys")
     stored = store.checksums(name)
     threshold = store.attrs["min_valid_beams"]
-    if threshold is not None and not h.has(f"{group}/{schema.FLAGS}"):
-        p.append(f"sequence {name}: no {schema.FLAGS} array, though the store flags frames "
-                 f"below {threshold} valid beams")
-        threshold = None
     for j, i in enumerate(idx):
         where = f"frame {i} ({name}/{keys[j]})"
         if not 1 <= beams[j] <= width:
@@ -85,10 +81,9 @@ def _check_sequence(store: Store, name: str) -> list[str]:
         bad = [part for part, a, b in zip(schema.CHECKSUM_PARTS, stored[j], got, strict=True) if a != b]
         if bad:
             p.append(f"{where}: checksum mismatch in {', '.join(bad)}")
-        if threshold is not None:  # flags follow from the scan: recompute them
-            valid = schema.valid_beams(ranges[None], beams[j:j + 1], params[j:j + 1])
-            flag = int(store.table.flags[i])
-            if flag != schema.frame_flags(valid, threshold)[0]:
-                p.append(f"{where}: flags {flag}, but its scan has {valid[0]} valid beams "
-                         f"(flagged below {threshold})")
+        valid = schema.valid_beams(ranges[None], beams[j:j + 1], params[j:j + 1])  # flags follow from the scan
+        flag = int(store.table.flags[i])
+        if flag != schema.frame_flags(valid, threshold)[0]:
+            p.append(f"{where}: flags {flag}, but its scan has {valid[0]} valid beams "
+                     f"(flagged below {threshold})")
     return p

@@ -35,8 +35,6 @@ from msdpn_data.store.stager import SequenceStager, StagedBatch
 #: Settings a resumed run must repeat exactly.
 _RESUME_KEYS = ("format", "schema_version", "backend", "dataset", "depth_units", "depth_range", "options",
                 schema.MIN_VALID_BEAMS)
-#: Settings that stores and unfinished conversions of earlier releases lack: any value resumes them.
-_ADDED_LATER = (schema.MIN_VALID_BEAMS,)
 #: The ``writer`` root attribute of the stores this version writes.
 WRITER = "msdpn-data 0.1.0"
 
@@ -147,8 +145,7 @@ class StoreWriter:
         except StoreError as exc:
             raise StoreError(f"{path} exists and is not a complete msdpn store ({exc}); "
                              f"move or delete it") from None
-        previous = {k: store.attrs_all.get(k) for k in _RESUME_KEYS if k in store.attrs_all}
-        previous["backend"] = store.backend
+        previous = {k: store.attrs_all[k] for k in _RESUME_KEYS if k != "backend"} | {"backend": store.backend}
         _check_same(path, previous, settings, "the complete store")
         partial = staging.partial_dir(path)
         if partial.exists():  # killed after the final rename, before the clean-up
@@ -365,7 +362,7 @@ class StoreWriter:
             tmp = self._assembling_path()
             _remove(tmp)  # left by a killed run
             self._assembler = StoreAssembler(tmp, s["backend"], depth_dtype=s["depth_encoding"]["dtype"],
-                                             min_valid_beams=s.get(schema.MIN_VALID_BEAMS))
+                                             min_valid_beams=s[schema.MIN_VALID_BEAMS])
         return self._assembler
 
     def _assembling_path(self) -> Path:
@@ -379,7 +376,7 @@ class StoreWriter:
         self._done.update(q["name"] for q in s["sequences"])
         self._assemble_ready()
         root = {k: s[k] for k in ("format", "schema_version", "dataset", "depth_units", "depth_range",
-                                  "depth_encoding", "command", "options") + _ADDED_LATER if k in s}
+                                  "depth_encoding", "command", "options", schema.MIN_VALID_BEAMS)}
         summary: dict[str, Any] = {"frames": sum(len(b.key) for b in self._batches),
                                    "skipped": dict(sorted(self._skipped.items()))}
         if self._skipped_by_sequence:
@@ -438,8 +435,7 @@ def _settings(path: Path, backend: str, dataset: Any, depth_units: Any, depth_ra
 
 
 def _check_same(path: Path, previous: dict[str, Any], settings: dict[str, Any], what: str) -> None:
-    diff = [k for k in _RESUME_KEYS if (k in previous or k not in _ADDED_LATER)
-            and schema.canonical_json(previous.get(k)) != schema.canonical_json(settings[k])]
+    diff = [k for k in _RESUME_KEYS if schema.canonical_json(previous.get(k)) != schema.canonical_json(settings[k])]
     if diff:
         detail = "; ".join(f"{k}: {schema.canonical_json(previous.get(k))} there, "
                            f"{schema.canonical_json(settings[k])} now" for k in diff)

@@ -41,7 +41,7 @@ def content(path: Path) -> dict[str, object]:
     read through its backend: the same for the same store in either backend."""
     from msdpn_data.store import open_store
     from msdpn_data.store.backends import open_reader
-    from msdpn_data.store.schema import FLAGS, FRAME_ARRAYS, META_ARRAYS
+    from msdpn_data.store.schema import FRAME_ARRAYS, META_ARRAYS
 
     with open_store(path) as store:
         h = open_reader(path, store.backend)
@@ -50,9 +50,8 @@ def content(path: Path) -> dict[str, object]:
             for name in store.sequences:
                 g = f"sequences/{name}"
                 out[g] = h.attrs(g)
-                for a in (*FRAME_ARRAYS, *META_ARRAYS, FLAGS):
-                    if h.has(f"{g}/{a}"):
-                        out[f"{g}/{a}"] = h.read(f"{g}/{a}")
+                for a in (*FRAME_ARRAYS, *META_ARRAYS):
+                    out[f"{g}/{a}"] = h.read(f"{g}/{a}")
         finally:
             h.close()
     return out
