@@ -55,7 +55,7 @@ def test_each_chunk_keeps_the_smaller_of_shuffled_and_plain(tmp_path: Path, back
     """Sparse depth (a projected LiDAR) is stored unshuffled, dense depth shuffled; both read
     back exactly through msdpn and (zarr) through zarr itself."""
     from msdpn_data.store import StoreWriter
-    from msdpn_data.store.backends import compress_frame
+    from msdpn_data.store.codec import compress_frame
     from msdpn_data.testing.stores import rig, wall_scan
 
     rng = np.random.default_rng(0)

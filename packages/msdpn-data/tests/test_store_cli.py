@@ -13,7 +13,8 @@ import zarr
 from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import StoreError, StoreWriter, open_store
-from msdpn_data.store.backends import compress_frame, read_frame
+from msdpn_data.store.codec import compress_frame
+from msdpn_data.store.hdf5 import read_frame
 from msdpn_data.testing.stores import make_store, rig
 
 

@@ -19,7 +19,7 @@ from msdpn_data.testing.compare import tree_bytes
 # MSDPN_TEST_KILL="<point>:<n>" makes it SIGKILL itself at the n-th occurrence of <point>.
 WRITER = r'''
 import json, os, shutil, signal, sys, time
-from msdpn_data.store import StoreWriter, assemble, staging, writer as writer_mod
+from msdpn_data.store import StoreWriter, assemble, sidecar, writer as writer_mod
 from msdpn_data.testing.stores import frame_content, rig
 
 point, _, n = os.environ.get("MSDPN_TEST_KILL", "").partition(":")
@@ -31,12 +31,12 @@ def hit(name):
     if name == point and counts[name] == n:
         os.kill(os.getpid(), signal.SIGKILL)
 
-def hooked_rename(tmp, final):  # staging._rename, killable on either side of the rename
+def hooked_rename(tmp, final):  # sidecar._rename, killable on either side of the rename
     hit("commit-before")
     os.replace(tmp, final)
     hit("commit-after")
-    staging.fsync_dir(final.parent)
-staging._rename = hooked_rename
+    sidecar.fsync_dir(final.parent)
+sidecar._rename = hooked_rename
 
 write_sequence = assemble._write_sequence
 def hooked_write_sequence(*args, **kwargs):

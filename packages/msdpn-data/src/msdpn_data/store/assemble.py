@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from msdpn_data.store import backends, schema
+from msdpn_data.store.codec import EncodedFrames
 from msdpn_data.store.errors import StoreError
 
 
@@ -32,8 +33,8 @@ class FrameBlock:
         checksum: ``(k, 4)`` uint32 (see ``schema.frame_checksum``).
     """
 
-    rgb: np.ndarray | backends.EncodedFrames
-    depth: np.ndarray | backends.EncodedFrames
+    rgb: np.ndarray | EncodedFrames
+    depth: np.ndarray | EncodedFrames
     ranges: np.ndarray
     beams: np.ndarray
     params: np.ndarray
@@ -156,8 +157,8 @@ def _concat(blocks: list[FrameBlock]) -> FrameBlock:
 
 
 def _join(parts: list[Any]) -> Any:
-    if isinstance(parts[0], backends.EncodedFrames):  # a plan gives one kind or the other
-        return backends.EncodedFrames([c for p in parts for c in p.chunks])
+    if isinstance(parts[0], EncodedFrames):  # a plan gives one kind or the other
+        return EncodedFrames([c for p in parts for c in p.chunks])
     return np.concatenate(parts)
 
 

@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from msdpn_data.store import staging
+from msdpn_data.store import sidecar
 from msdpn_data.store.assemble import FrameBlock, SequencePlan, write_store
-from msdpn_data.store.backends import backend_for
+from msdpn_data.store.backends import BACKENDS, backend_for
 from msdpn_data.store.errors import StoreError
 from msdpn_data.store.reader import Store, open_store
 
@@ -35,8 +35,8 @@ def check_new_store(dst: Path) -> None:
     """Refuse to write a new store over an existing one, or over an unfinished conversion."""
     if dst.exists():
         raise StoreError(f"{dst}: already exists; write the new store elsewhere or delete it")
-    partial = staging.partial_dir(dst)
-    if (partial / staging.MANIFEST).exists():
+    partial = sidecar.partial_dir(dst)
+    if (partial / sidecar.MANIFEST).exists():
         raise StoreError(f"{dst}: {partial} holds an unfinished conversion into it; "
                          f"finish or delete it first")
 
@@ -46,18 +46,18 @@ def write_new_store(dst: Path, backend: str, root_attrs: dict[str, Any], plans: 
     :func:`check_new_store`), atomically: the store is written inside ``dst.partial/`` and renamed
     into place, and a failure leaves nothing behind."""
     check_new_store(dst)
-    partial = staging.partial_dir(dst)
+    partial = sidecar.partial_dir(dst)
     if partial.exists():  # left by a copy or merge that was killed
         shutil.rmtree(partial)
     partial.mkdir(parents=True)
-    tmp = partial / ("new.zarr" if backend == "zarr" else "new.h5")
+    tmp = partial / ("new" + BACKENDS[backend].suffix)
     try:
         write_store(tmp, backend, root_attrs, plans)
     except BaseException:
         shutil.rmtree(partial)
         raise
     tmp.replace(dst)
-    staging.fsync_dir(dst.parent)
+    sidecar.fsync_dir(dst.parent)
     shutil.rmtree(partial)
 
 

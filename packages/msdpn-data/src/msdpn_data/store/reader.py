@@ -19,7 +19,7 @@ from msdpn_core.errors import one_line
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.store import backends, schema, staging
+from msdpn_data.store import backends, schema, sidecar
 from msdpn_data.store.errors import StoreError, StoreIncompleteError
 
 #: Fields :meth:`Store.read` can return.
@@ -310,9 +310,9 @@ def open_store(path: str | Path, *, backend: str | None = None) -> Store:
     """
     path = Path(path)
     if not path.exists():
-        partial = staging.partial_dir(path)
-        if (partial / staging.MANIFEST).exists():
-            command = staging.read_manifest(partial).get("command", "the converter's command")
+        partial = sidecar.partial_dir(path)
+        if (partial / sidecar.MANIFEST).exists():
+            command = sidecar.read_manifest(partial).get("command", "the converter's command")
             raise StoreIncompleteError(
                 f"{path}: incomplete store: its conversion never finished (work so far is in "
                 f"{partial}); resume it with: {command}"

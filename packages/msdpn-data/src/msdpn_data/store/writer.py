@@ -1,19 +1,18 @@
 """The one writer every converter uses: append-only, resumable, safe against ``kill -9``.
 
 Frames are buffered and committed in batches to the sidecar ``PATH.partial/`` (see
-:mod:`msdpn_data.store.staging`); nothing is written at ``PATH`` until the ``with`` block ends
+:mod:`msdpn_data.store.sidecar`); nothing is written at ``PATH`` until the ``with`` block ends
 without an exception. Then the store is assembled under a temporary name inside the sidecar and
 renamed to ``PATH`` in one step, so ``PATH`` is either absent or a complete store. A re-run of the
 same command finds the committed batches, answers ``has_frame`` from them and carries on.
 
-Frames are checked, encoded and written into batch files by :class:`~msdpn_data.store.stager.
+Frames are checked, encoded and written into batch files by :class:`~msdpn_data.store.batching.
 SequenceStager` s: the writer's own, one per sequence, or those it hands to worker processes
 (:meth:`StoreWriter.stager`), whose batches it commits (:meth:`StoreWriter.commit`).
 """
 
 from __future__ import annotations
 
-import fcntl
 import os
 import shutil
 from collections import Counter
@@ -26,11 +25,11 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.store import schema, staging
+from msdpn_data.store import schema, sidecar
 from msdpn_data.store.assemble import SequencePlan, StoreAssembler
-from msdpn_data.store.backends import backend_for
+from msdpn_data.store.backends import BACKENDS, backend_for
+from msdpn_data.store.batching import SequenceStager, StagedBatch
 from msdpn_data.store.errors import StoreError, StoreIncompleteError
-from msdpn_data.store.stager import SequenceStager, StagedBatch
 
 #: Settings a resumed run must repeat exactly.
 _RESUME_KEYS = ("format", "schema_version", "backend", "dataset", "depth_units", "depth_range", "options",
@@ -45,13 +44,13 @@ class StoreWriter:
     def __init__(self, path: Path, settings: dict[str, Any], *, batch_frames: int,
                  complete: Any = None) -> None:
         self.path = path
-        self.partial = staging.partial_dir(path)
+        self.partial = sidecar.partial_dir(path)
         self._settings = settings
         self._batch_frames = batch_frames
         self._complete = complete  # the finished Store when PATH was already complete
         self._sequences: dict[str, dict[str, Any]] = {s["name"]: s for s in settings["sequences"]}
         self._keys: dict[str, set[str]] = {name: set() for name in self._sequences}
-        self._batches: list[staging.BatchIndex] = []
+        self._batches: list[sidecar.BatchIndex] = []
         self._stagers: dict[str, SequenceStager] = {}  # add_frame's own, one per sequence
         self._buffer_sequence: str | None = None  # the sequence add_frame last buffered
         self._written = 0
@@ -66,7 +65,7 @@ class StoreWriter:
             for name in complete.sequences:
                 self._keys[name] = set(complete.keys_of(name))
         else:
-            self._batches = staging.list_batches(self.partial)
+            self._batches = sidecar.list_batches(self.partial)
             for b in self._batches:
                 if b.sequence not in self._keys:
                     raise StoreError(f"{b.path}: batch of sequence {b.sequence!r}, which the manifest "
@@ -115,18 +114,18 @@ class StoreWriter:
         if isinstance(min_valid_beams, bool) or not isinstance(min_valid_beams, int) or min_valid_beams < 0:
             raise StoreError(f"{path}: min_valid_beams must be an integer >= 0, got {min_valid_beams!r}")
         settings[schema.MIN_VALID_BEAMS] = min_valid_beams
-        partial = staging.partial_dir(path)
+        partial = sidecar.partial_dir(path)
         if path.exists():
             return cls._open_complete(path, settings, batch_frames)
         partial.mkdir(parents=True, exist_ok=True)
-        lock = _lock(path, partial)
+        lock = sidecar.lock(path)
         try:
-            if (partial / staging.MANIFEST).exists():
-                previous = staging.read_manifest(partial)
+            if (partial / sidecar.MANIFEST).exists():
+                previous = sidecar.read_manifest(partial)
                 _check_same(path, previous, settings, "the unfinished conversion in " + str(partial))
                 settings = settings | previous  # keep its sequences and the command that started it
-            staging.remove_stray_tmp(partial)
-            staging.write_manifest(partial, settings)
+            sidecar.remove_stray_tmp(partial)
+            sidecar.write_manifest(partial, settings)
             writer = cls(path, settings, batch_frames=batch_frames)
         except BaseException:
             os.close(lock)
@@ -147,7 +146,7 @@ class StoreWriter:
                              f"move or delete it") from None
         previous = {k: store.attrs_all[k] for k in _RESUME_KEYS if k != "backend"} | {"backend": store.backend}
         _check_same(path, previous, settings, "the complete store")
-        partial = staging.partial_dir(path)
+        partial = sidecar.partial_dir(path)
         if partial.exists():  # killed after the final rename, before the clean-up
             shutil.rmtree(partial)
         done = settings | {"sequences": [
@@ -213,7 +212,7 @@ class StoreWriter:
         self._sequences[name] = entry
         self._keys.setdefault(name, set())
         self._settings = self._settings | {"sequences": [*self._settings["sequences"], entry]}
-        staging.write_manifest(self.partial, self._settings)
+        sidecar.write_manifest(self.partial, self._settings)
 
     def has_frame(self, sequence: str, key: str) -> bool:
         """Whether the frame ``key`` of ``sequence`` is already written (committed or buffered)."""
@@ -287,8 +286,8 @@ class StoreWriter:
 
     def _commit(self, staged: StagedBatch) -> None:
         number = self._batches[-1].number + 1 if self._batches else 0
-        path = staging.commit_batch(staged.path, self.partial, number)
-        self._batches.append(staging.BatchIndex(path, number, staged.sequence, staged.key,
+        path = sidecar.commit_batch(staged.path, self.partial, number)
+        self._batches.append(sidecar.BatchIndex(path, number, staged.sequence, staged.key,
                                                 staged.split, staged.beams_max))
 
     def sequence_done(self, sequence: str) -> None:
@@ -366,7 +365,7 @@ class StoreWriter:
         return self._assembler
 
     def _assembling_path(self) -> Path:
-        return self.partial / ("assembling" + (".zarr" if self._settings["backend"] == "zarr" else ".h5"))
+        return self.partial / ("assembling" + BACKENDS[self._settings["backend"]].suffix)
 
     def _assemble(self) -> None:
         s = self._settings
@@ -390,7 +389,7 @@ class StoreWriter:
         self._assembler = None
         tmp = self._assembling_path()
         tmp.replace(self.path)
-        staging.fsync_dir(self.path.parent)
+        sidecar.fsync_dir(self.path.parent)
         shutil.rmtree(self.partial)
 
     def _plan(self, seq: dict[str, Any]) -> SequencePlan:
@@ -399,7 +398,7 @@ class StoreWriter:
 
         def blocks():  # noqa: ANN202 - a generator of FrameBlock
             for b in batches:
-                yield staging.read_batch(b)
+                yield sidecar.read_batch(b)
 
         return SequencePlan(
             name=seq["name"], attrs={k: v for k, v in seq.items() if k != "name"},
@@ -453,18 +452,6 @@ def _sequence_json(camera: PinholeCamera, laser_to_camera: RigidTransform, gravi
         "gravity": [float(g) for g in gravity],
         "provenance": provenance,
     }
-
-
-def _lock(path: Path, partial: Path) -> int:
-    """Hold an exclusive lock on ``partial/lock`` (the kernel drops it if the process dies)."""
-    fd = os.open(partial / "lock", os.O_CREAT | os.O_RDWR, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise StoreError(f"{path}: another process is writing this store right now "
-                         f"(it holds {partial / 'lock'})") from None
-    return fd
 
 
 def _remove(path: Path) -> None:

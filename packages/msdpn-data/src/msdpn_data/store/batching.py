@@ -3,10 +3,11 @@ a store that any process can do.
 
 A :class:`SequenceStager` (from :meth:`StoreWriter.stager`) checks each frame, encodes it as the
 store does, and writes every full buffer as a batch file under a temporary ``*.tmp`` name in
-``PATH.partial/``. The writer, in the process holding the store's lock, then commits the
-returned :class:`StagedBatch` es, in order (:meth:`StoreWriter.commit`): committing is a rename,
-so a kill before it leaves a stray ``.tmp`` that the next run deletes. Stagers are picklable,
-so conversion workers stage their sequences in parallel while one writer commits.
+the sidecar ``PATH.partial/`` (:mod:`~msdpn_data.store.sidecar`). The writer, in the process
+holding the store's lock, then commits the returned :class:`StagedBatch` es, in order
+(:meth:`StoreWriter.commit`): committing is a rename, so a kill before it leaves a stray ``.tmp``
+that the next run deletes. Stagers are picklable, so conversion workers stage their sequences in
+parallel while one writer commits.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from typing import Any
 import numpy as np
 from msdpn_core.scan import LaserScan
 
-from msdpn_data.store import schema, staging
+from msdpn_data.store import schema, sidecar
+from msdpn_data.store.assemble import FrameBlock
 from msdpn_data.store.errors import StoreError
 
 #: A batch is written once it holds this many bytes of images, whatever ``batch_frames`` says.
@@ -114,8 +116,27 @@ class SequenceStager:
         """Write the buffered frames as one batch file (fsynced); ``None`` if there are none."""
         if not self._buffer:
             return None
-        block = staging.stack_block(self._buffer)
-        path = staging.partial_dir(self.store) / f"staged-{os.getpid()}-{next(_names)}.h5.tmp"
-        staging.write_batch_file(path, self.sequence, block)
+        block = stack_block(self._buffer)
+        path = sidecar.partial_dir(self.store) / f"staged-{os.getpid()}-{next(_names)}.h5.tmp"
+        sidecar.write_batch_file(path, self.sequence, block)
         self._buffer, self._bytes = [], 0
         return StagedBatch(path, self.sequence, block.key, block.split, int(block.beams.max()))
+
+
+def stack_block(frames: list[dict[str, Any]]) -> FrameBlock:
+    """Stack buffered frames (dicts with the FrameBlock fields, one frame each) into a block."""
+    beams = max(len(f["ranges"]) for f in frames)
+    ranges = np.full((len(frames), beams), np.nan, np.float32)
+    for i, f in enumerate(frames):
+        ranges[i, : len(f["ranges"])] = f["ranges"]
+    return FrameBlock(
+        rgb=np.stack([f["rgb"] for f in frames]),
+        depth=np.stack([f["depth"] for f in frames]),
+        ranges=ranges,
+        beams=np.array([len(f["ranges"]) for f in frames], np.int32),
+        params=np.stack([f["params"] for f in frames]),
+        timestamp=np.array([f["timestamp"] for f in frames], np.float64),
+        split=[f["split"] for f in frames],
+        key=[f["key"] for f in frames],
+        checksum=np.stack([f["checksum"] for f in frames]),
+    )

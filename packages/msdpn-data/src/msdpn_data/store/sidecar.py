@@ -5,11 +5,13 @@ Every file in it appears atomically: written under a ``.tmp`` name, fsynced, the
 ``manifest.json`` (the run's settings and sequences) and whole ``batch-NNNNNN.h5`` files, each a
 committed run of frames of one sequence (frame arrays coded as in the store), plus perhaps stray
 ``.tmp`` files that are discarded: batches written but not yet committed, by the writer or by
-the workers of a parallel conversion (:mod:`msdpn_data.store.stager`).
+the workers of a parallel conversion (:mod:`msdpn_data.store.batching`). The writer holds
+``lock`` while it writes, so that a second one is refused.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 from dataclasses import dataclass
@@ -17,11 +19,10 @@ from pathlib import Path
 from typing import Any
 
 import h5py
-import numpy as np
 
 from msdpn_data.store.assemble import FrameBlock
-from msdpn_data.store.backends import create_frame_dataset, read_encoded, read_frames
 from msdpn_data.store.errors import StoreError
+from msdpn_data.store.hdf5 import create_frame_dataset, read_encoded, read_frames
 from msdpn_data.store.schema import canonical_json
 
 MANIFEST = "manifest.json"
@@ -31,6 +32,20 @@ BATCH_GLOB = "batch-*.h5"
 def partial_dir(path: Path) -> Path:
     """The sidecar directory of the store at ``path``."""
     return path.with_name(path.name + ".partial")
+
+
+def lock(path: Path) -> int:
+    """Hold an exclusive lock on ``PATH.partial/lock`` for the store at ``path``; returns the
+    descriptor to close. The kernel drops the lock when the process dies, even by ``kill -9``."""
+    partial = partial_dir(path)
+    fd = os.open(partial / "lock", os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise StoreError(f"{path}: another process is writing this store right now "
+                         f"(it holds {partial / 'lock'})") from None
+    return fd
 
 
 def fsync_dir(directory: Path) -> None:
@@ -138,22 +153,3 @@ def read_batch(index: BatchIndex) -> FrameBlock:
             params=f["params"][()], timestamp=f["timestamp"][()], split=index.split,
             key=index.key, checksum=f["checksum"][()],
         )
-
-
-def stack_block(frames: list[dict[str, Any]]) -> FrameBlock:
-    """Stack buffered frames (dicts with the FrameBlock fields, one frame each) into a block."""
-    beams = max(len(f["ranges"]) for f in frames)
-    ranges = np.full((len(frames), beams), np.nan, np.float32)
-    for i, f in enumerate(frames):
-        ranges[i, : len(f["ranges"])] = f["ranges"]
-    return FrameBlock(
-        rgb=np.stack([f["rgb"] for f in frames]),
-        depth=np.stack([f["depth"] for f in frames]),
-        ranges=ranges,
-        beams=np.array([len(f["ranges"]) for f in frames], np.int32),
-        params=np.stack([f["params"] for f in frames]),
-        timestamp=np.array([f["timestamp"] for f in frames], np.float64),
-        split=[f["split"] for f in frames],
-        key=[f["key"] for f in frames],
-        checksum=np.stack([f["checksum"] for f in frames]),
-    )

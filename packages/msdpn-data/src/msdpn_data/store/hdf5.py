@@ -1,0 +1,231 @@
+"""The HDF5 backend: a store in one file, through h5py.
+
+Attributes are JSON values, each kept as a JSON text attribute. Frame arrays are chunked one
+frame per chunk with the registered Blosc filter (id 32001, readable elsewhere with hdf5plugin),
+written and read as raw chunks (``write_direct_chunk``, ``os.preadv``) in the store's codec
+(:mod:`~msdpn_data.store.codec`) because h5py's own LZF decodes at about 150 MB/s here, too slow
+for the loader. Metadata arrays are contiguous and uncompressed. The batch files of a conversion
+in progress are HDF5 files of the same frame datasets (:mod:`~msdpn_data.store.sidecar`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+from msdpn_core.errors import one_line
+
+from msdpn_data.store.codec import (
+    CLEVEL,
+    LZ4_CODE,
+    SHUFFLE,
+    EncodedFrames,
+    chunk_buffer,
+    decompress_frame,
+    frame_chunks,
+)
+from msdpn_data.store.errors import StoreError
+
+#: HDF5's registered filter id of Blosc. Its parameters: filter revision 2, Blosc format 2,
+#: then typesize, chunk bytes, level, shuffle and compressor code (:mod:`~msdpn_data.store.codec`).
+BLOSC_FILTER = 32001
+
+
+class Hdf5Writer:
+    """Writes a new HDF5 store file; ``close`` flushes and fsyncs it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.f = h5py.File(path, "w", track_order=False)
+
+    def set_attrs(self, group: str, attrs: dict[str, Any]) -> None:
+        node = self.f.require_group(group) if group else self.f
+        for k, v in sorted(attrs.items()):  # sorted: the file's bytes must not depend on dict order
+            node.attrs[k] = json.dumps(v, sort_keys=True, separators=(",", ":"))
+
+    def create_array(self, name: str, shape: tuple[int, ...], dtype: str, *,
+                     per_frame: bool) -> h5py.Dataset | _DirectChunks:
+        if not per_frame:
+            return self.f.create_dataset(name, shape=shape, dtype=dtype, track_times=False)
+        return create_frame_dataset(self.f, name, shape, dtype)
+
+    def sync(self) -> None:
+        """Make what is written so far durable (the writes' own cost is then spread out)."""
+        self.f.flush()
+        with open(self.path, "rb") as fh:
+            os.fsync(fh.fileno())
+
+    def close(self) -> None:
+        self.f.close()
+        with open(self.path, "rb+") as fh:
+            os.fsync(fh.fileno())
+
+
+def create_frame_dataset(group: h5py.Group, name: str, shape: tuple[int, ...], dtype: Any) -> _DirectChunks:
+    """An HDF5 dataset of frames, one Blosc-filtered chunk per frame, written as raw chunks."""
+    dt = np.dtype(dtype)
+    opts = (2, 2, dt.itemsize, int(np.prod(shape[1:])) * dt.itemsize, CLEVEL, SHUFFLE, LZ4_CODE)
+    ds = group.create_dataset(
+        name, shape=shape, dtype=dt, chunks=(1, *shape[1:]), compression=BLOSC_FILTER,
+        compression_opts=opts, allow_unknown_filter=True, track_times=False,
+        maxshape=(None, *shape[1:]) if shape[0] == 0 else None,
+    )
+    return _DirectChunks(ds)
+
+
+def _is_blosc(ds: h5py.Dataset) -> bool:
+    plist = ds.id.get_create_plist()
+    return plist.get_nfilters() == 1 and plist.get_filter(0)[0] == BLOSC_FILTER
+
+
+def read_frame(ds: h5py.Dataset, i: int, blosc: bool | None = None) -> np.ndarray:
+    """Frame ``i`` of an HDF5 frame dataset; Blosc chunks are decoded here, others by HDF5."""
+    return _Hdf5Frames(ds, blosc).read(i)
+
+
+class _Hdf5Frames:
+    """One frame dataset with its layout looked up once: h5py's ``ndim`` and ``dtype`` cost
+    microseconds per access, several times per frame.
+
+    Given the file's descriptor ``fd``, chunks are read with ``os.preadv`` at addresses taken
+    from one pass over HDF5's chunk index (at the first read): HDF5's per-chunk lookup costs
+    more than reading a small chunk. Without it, ``read_direct_chunk`` does both.
+    """
+
+    def __init__(self, ds: h5py.Dataset, blosc: bool | None = None, fd: int | None = None) -> None:
+        self.ds = ds
+        self.blosc = _is_blosc(ds) if blosc is None else blosc
+        self.count, *frame_shape = ds.shape
+        self.shape = tuple(frame_shape)
+        self.dtype = ds.dtype
+        self.zeros = (0,) * len(self.shape)
+        self.fd = fd
+        self._chunks: np.ndarray | None = None  # (count, 3): address, size, filter mask
+
+    def _chunk_table(self) -> np.ndarray:
+        table = np.full((self.count, 3), -1, np.int64)  # -1: the frame has no chunk
+
+        def visit(info: Any) -> None:
+            table[info.chunk_offset[0]] = (info.byte_offset, info.size, info.filter_mask)
+
+        self.ds.id.chunk_iter(visit)
+        return table
+
+    def read(self, i: int) -> np.ndarray:
+        if not self.blosc:
+            return self.ds[i]
+        if not 0 <= i < self.count:
+            raise IndexError(f"frame {i} out of range for {self.ds.name}")
+        buffer = chunk_buffer(self.dtype, self.shape)
+        if self.fd is None:
+            mask, raw = self.ds.id.read_direct_chunk((i, *self.zeros), out=buffer)
+            chunk = buffer[: len(raw)]
+        else:
+            if self._chunks is None:
+                self._chunks = self._chunk_table()
+            address, size, mask = (int(x) for x in self._chunks[i])
+            if address < 0 or size > buffer.size:
+                raise ValueError(f"frame {i} has no chunk" if address < 0 else f"damaged chunk of {size} bytes")
+            got = os.preadv(self.fd, [memoryview(buffer)[:size]], address)
+            if got != size:
+                raise ValueError(f"truncated file: {got} of the chunk's {size} bytes")
+            chunk = buffer[:size]
+        if mask:  # the filter was skipped for this chunk: raw bytes
+            return chunk.view(self.dtype).reshape(self.shape)
+        return decompress_frame(chunk, self.dtype, self.shape)
+
+
+def read_encoded(ds: h5py.Dataset) -> EncodedFrames | np.ndarray:
+    """The whole frame dataset as its Blosc chunks, or decoded (:func:`read_frames`) if any
+    chunk is not one (another filter, a skipped one)."""
+    if not _is_blosc(ds):
+        return ds[()]
+    zeros = (0,) * (ds.ndim - 1)
+    chunks = [ds.id.read_direct_chunk((i, *zeros)) for i in range(ds.shape[0])]
+    if any(mask for mask, _ in chunks):
+        return read_frames(ds)
+    return EncodedFrames([bytes(raw) for _, raw in chunks])
+
+
+def read_frames(ds: h5py.Dataset) -> np.ndarray:
+    """The whole dataset, frame by frame."""
+    if not _is_blosc(ds):
+        return ds[()]
+    out = np.empty(ds.shape, ds.dtype)
+    frames = _Hdf5Frames(ds, True)
+    for i in range(frames.count):
+        out[i] = frames.read(i)
+    return out
+
+
+class _DirectChunks:
+    """Writes frames of a Blosc-filtered dataset as raw chunks (h5py cannot run the filter)."""
+
+    def __init__(self, ds: h5py.Dataset) -> None:
+        self.ds = ds
+        self.zeros = (0,) * (ds.ndim - 1)
+
+    def __setitem__(self, key: slice, value: np.ndarray | EncodedFrames) -> None:
+        for i, chunk in zip(range(*key.indices(self.ds.shape[0])), frame_chunks(value), strict=True):
+            self.ds.id.write_direct_chunk((i, *self.zeros), chunk)
+
+
+class Hdf5Reader:
+    """Reads an HDF5 store file (see :class:`~msdpn_data.store.backends.ReadHandle`)."""
+
+    def __init__(self, path: Path) -> None:
+        try:
+            self.f = h5py.File(path, "r")
+        except OSError as exc:
+            raise StoreError(f"{path}: cannot be read as HDF5 (truncated or not HDF5?): {one_line(exc)}") from None
+        self.path = path
+        self._frames: dict[str, _Hdf5Frames] = {}
+        # Chunk addresses count from the superblock, which a user block would move. A file
+        # object, not a bare descriptor: it is closed when the reader is collected, too.
+        self._raw = open(path, "rb", buffering=0) if self.f.id.get_create_plist().get_userblock() == 0 else None
+        self.fd = None if self._raw is None else self._raw.fileno()
+
+    def attrs(self, group: str) -> dict[str, Any]:
+        node = self.f[group] if group else self.f
+        out = {}
+        for k, v in node.attrs.items():
+            if isinstance(v, bytes):
+                v = v.decode()
+            try:
+                out[k] = json.loads(v) if isinstance(v, str) else v
+            except ValueError:
+                out[k] = v
+        return out
+
+    def groups(self, group: str) -> list[str]:
+        node = self.f.get(group)
+        return sorted(k for k, v in node.items() if isinstance(v, h5py.Group)) if node is not None else []
+
+    def has(self, name: str) -> bool:
+        return name in self.f
+
+    def shape(self, name: str) -> tuple[int, ...]:
+        return tuple(self.f[name].shape)
+
+    def dtype(self, name: str) -> np.dtype:
+        return self.f[name].dtype
+
+    def read(self, name: str) -> np.ndarray:
+        return read_frames(self.f[name])
+
+    def frame(self, name: str, i: int) -> np.ndarray:
+        frames = self._frames.get(name)
+        if frames is None:
+            frames = self._frames[name] = _Hdf5Frames(self.f[name], fd=self.fd)
+        return frames.read(i)
+
+    def close(self) -> None:
+        self._frames.clear()
+        self.f.close()
+        if self._raw is not None:
+            self._raw.close()
+            self._raw, self.fd = None, None

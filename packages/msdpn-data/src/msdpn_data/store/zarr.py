@@ -1,0 +1,170 @@
+"""The zarr backend: a store as a zarr v3 directory tree.
+
+Attributes are kept natively in ``zarr.json``. Frame arrays are chunked one frame per chunk with
+zarr's Blosc codec, and their chunk files are written and read directly in the store's codec
+(:mod:`~msdpn_data.store.codec`; every Blosc decoder reads its header), which also bypasses
+zarr's per-call overhead (about 1 ms). Metadata arrays are one compressed chunk each.
+
+``zarr`` is imported when a zarr store is opened, not with this module: the import takes about
+0.4 s, which an HDF5-only run and the command line's ``--help`` need not pay.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from msdpn_core.errors import one_line
+
+from msdpn_data.store.codec import (
+    CLEVEL,
+    CNAME,
+    EncodedFrames,
+    chunk_buffer,
+    decompress_frame,
+    frame_chunks,
+)
+from msdpn_data.store.errors import StoreError
+
+
+def _blosc() -> Any:
+    from zarr.codecs import BloscCodec
+
+    return BloscCodec(cname=CNAME.decode(), clevel=CLEVEL, shuffle="shuffle")
+
+
+class ZarrWriter:
+    """Writes a new zarr v3 directory store."""
+
+    def __init__(self, path: Path) -> None:
+        import zarr
+
+        self.path = path
+        self.root = zarr.open_group(str(path), mode="w", zarr_format=3)
+
+    def set_attrs(self, group: str, attrs: dict[str, Any]) -> None:
+        node = self.root.require_group(group) if group else self.root
+        node.attrs.update(json.loads(json.dumps(attrs, sort_keys=True)))
+
+    def create_array(self, name: str, shape: tuple[int, ...], dtype: str, *, per_frame: bool) -> Any:
+        chunks = (1, *shape[1:]) if per_frame else tuple(max(1, s) for s in shape)
+        array = self.root.create_array(
+            name, shape=shape, dtype=dtype, chunks=chunks, compressors=[_blosc()], fill_value=0,
+            config={"write_empty_chunks": True},
+        )
+        return _ZarrChunks(self.path / name, shape) if per_frame else array
+
+    def sync(self) -> None:
+        os.sync()
+
+    def close(self) -> None:
+        # kill -9 keeps the page cache; os.sync makes the many chunk files durable in one call.
+        os.sync()
+
+
+class _ZarrChunks:
+    """Writes frames of a zarr array as its chunk files, encoded by
+    :func:`~msdpn_data.store.codec.compress_frame` (the array's Blosc codec decodes them)."""
+
+    def __init__(self, directory: Path, shape: tuple[int, ...]) -> None:
+        self.directory = directory
+        self.count = shape[0]
+        self.suffix = "/0" * (len(shape) - 1)
+
+    def __setitem__(self, key: slice, value: np.ndarray | EncodedFrames) -> None:
+        for i, chunk in zip(range(*key.indices(self.count)), frame_chunks(value), strict=True):
+            path = Path(f"{self.directory}/c/{i}{self.suffix}")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(chunk)
+
+
+class ZarrReader:
+    """Reads a zarr v3 store; single frames bypass zarr's per-call overhead (about 1 ms) by
+    reading and decoding the chunk file directly when the array uses the codecs we write."""
+
+    def __init__(self, path: Path) -> None:
+        import zarr
+
+        self.path = path
+        try:
+            self.root = zarr.open_group(str(path), mode="r", zarr_format=3)
+        except Exception as exc:  # zarr raises several types for a missing or foreign tree
+            raise StoreError(f"{path}: cannot be read as a zarr v3 store: {one_line(exc)}") from None
+        self._arrays: dict[str, Any] = {}
+        self._fast: dict[str, tuple[str, np.dtype, tuple[int, ...], int] | None] = {}
+
+    def _array(self, name: str) -> Any:
+        a = self._arrays.get(name)
+        if a is None:
+            a = self._arrays[name] = self.root[name]
+        return a
+
+    def attrs(self, group: str) -> dict[str, Any]:
+        node = self.root[group] if group else self.root
+        return dict(node.attrs)
+
+    def groups(self, group: str) -> list[str]:
+        try:
+            node = self.root[group]
+        except KeyError:
+            return []
+        return sorted(node.group_keys())
+
+    def has(self, name: str) -> bool:
+        try:
+            self._array(name)
+        except KeyError:
+            return False
+        return True
+
+    def shape(self, name: str) -> tuple[int, ...]:
+        return tuple(self._array(name).shape)
+
+    def dtype(self, name: str) -> np.dtype:
+        return np.dtype(self._array(name).dtype)
+
+    def read(self, name: str) -> np.ndarray:
+        return self._array(name)[...]
+
+    def frame(self, name: str, i: int) -> np.ndarray:
+        if name not in self._fast:
+            self._fast[name] = self._fast_layout(name)
+        fast = self._fast[name]
+        if fast is None:
+            return self._array(name)[i]
+        directory, dtype, shape, count = fast
+        if not 0 <= i < count:
+            raise IndexError(f"frame {i} out of range for {name}")
+        buffer = chunk_buffer(dtype, shape)
+        try:
+            with open(f"{directory}/c/{i}{'/0' * len(shape)}", "rb", buffering=0) as chunk:
+                size = chunk.readinto(buffer)  # a longer, damaged file fails the header check
+        except FileNotFoundError:
+            return np.zeros(shape, dtype)  # zarr's meaning of a missing chunk: the fill value 0
+        return decompress_frame(buffer[:size], dtype, shape)
+
+    def _fast_layout(self, name: str) -> tuple[str, np.dtype, tuple[int, ...], int] | None:
+        """The chunk directory, dtype, frame shape and frame count when the array is exactly what
+        ZarrWriter writes (a reader's arrays do not change)."""
+        meta = json.loads((self.path / name / "zarr.json").read_text())
+        codecs = meta.get("codecs", [])
+        sep = meta.get("chunk_key_encoding", {}).get("configuration", {}).get("separator", "/")
+        chunks = meta.get("chunk_grid", {}).get("configuration", {}).get("chunk_shape")
+        ok = (
+            meta.get("chunk_key_encoding", {}).get("name") == "default" and sep == "/"
+            and len(codecs) == 2 and codecs[0].get("name") == "bytes"
+            and codecs[0].get("configuration", {}).get("endian", "little") == "little"
+            and codecs[1].get("name") == "blosc"
+            and chunks is not None and chunks[0] == 1 and list(chunks[1:]) == list(meta["shape"][1:])
+            and meta.get("fill_value") == 0
+        )
+        if not ok:
+            return None
+        dtype = np.dtype(meta["data_type"]).newbyteorder("<")
+        return str(self.path / name), dtype, tuple(chunks[1:]), int(meta["shape"][0])
+
+    def close(self) -> None:
+        self._arrays.clear()
