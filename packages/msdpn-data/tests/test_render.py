@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -106,3 +108,13 @@ def test_centre_crop_keeps_the_output_aspect() -> None:
     renderer = FrameRenderer(camera, laser_to_camera, crop="centre", size=(32, 24))
     assert renderer.camera.size == (32, 24)
     assert abs(renderer.camera.fx / renderer.camera.fy - camera.fx / camera.fy) < 1e-9  # no squash
+
+
+def test_the_renderer_loads_no_store() -> None:
+    # in a fresh interpreter: this one has long imported the store and both backends
+    loaded = subprocess.run(
+        [sys.executable, "-c", "import sys, msdpn_data.render; "
+         "print(sorted(m for m in ('h5py', 'zarr', 'msdpn_data.store') if m in sys.modules))"],
+        capture_output=True, text=True, check=True,
+    )
+    assert loaded.stdout.strip() == "[]"

@@ -17,7 +17,7 @@ from msdpn_core.calibration import LaserSpec
 from msdpn_core.errors import MsdpnError, one_line
 from msdpn_core.scan import LaserScan
 
-from msdpn_data.store.schema import decode_depth
+from msdpn_data.depth_encoding import decode_depth
 
 
 class SourceFileError(MsdpnError):

@@ -45,6 +45,7 @@ from msdpn_data.augment import (
     draw_augmentation,
     jitter_colour,
 )
+from msdpn_data.depth_encoding import decode_depth
 from msdpn_data.resample import (
     area_reduce,
     invert_affine,
@@ -53,7 +54,6 @@ from msdpn_data.resample import (
     warp_linear,
     warp_nearest,
 )
-from msdpn_data.store.schema import decode_depth
 
 DROPOUT_MODES = ("random", "decimate")
 #: sparse-to-dense's KITTI crop (rows 130-370, columns 10-1210) followed by its centre crop to

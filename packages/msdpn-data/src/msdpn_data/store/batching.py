@@ -48,7 +48,7 @@ class SequenceStager:
         store: the store's path (named in errors).
         sequence: the sequence's name.
         size: ``(H, W)`` of the sequence's camera: every frame's size.
-        depth_encoding: the store's (``schema.depth_encoding``).
+        depth_encoding: the store's (:func:`msdpn_data.depth_encoding.depth_encoding`).
         batch_frames: frames per batch.
         known: keys of the frames the store already holds (adding one again is refused).
         complete: the store is complete: adding any frame is refused.

@@ -19,6 +19,7 @@ from msdpn_core.errors import one_line
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
+from msdpn_data.depth_encoding import decode_depth
 from msdpn_data.store import backends, schema, sidecar
 from msdpn_data.store.errors import StoreError, StoreIncompleteError
 
@@ -237,7 +238,7 @@ class Store:
                     if "depth_mm" in fields:
                         out["depth_mm"] = mm
                 if f == "depth":
-                    out[f] = schema.decode_depth(mm)
+                    out[f] = decode_depth(mm)
             elif f == "scan":
                 ranges = self._frame_array(meta.group, "scan_ranges", j, i)
                 try:

@@ -1,6 +1,8 @@
 """The store schema: names, encodings and checksums shared by the writer, reader and verifier.
 
-docs/store.md is the human-readable form of this module; keep the two in step.
+docs/store.md is the human-readable form of this module; keep the two in step. The depth
+encoding's definition and decoding are one level down, in :mod:`msdpn_data.depth_encoding`, so
+that reading depth needs no store.
 """
 
 from __future__ import annotations
@@ -40,9 +42,6 @@ ROOT_ATTRS = (
 )
 SEQUENCE_ATTRS = ("camera", "laser_to_camera", "gravity", "provenance", "num_frames")
 
-#: Largest depth uint16 millimetres can hold; deeper ranges use uint32 millimetres.
-UINT16_MAX_M = 65.535
-
 
 def canonical_json(value: Any) -> str:
     """JSON with sorted keys and no spaces: equal values give equal bytes."""
@@ -55,16 +54,6 @@ def normalise_json(value: Any, what: str) -> Any:
         return json.loads(canonical_json(value))
     except (TypeError, ValueError) as exc:
         raise StoreError(f"{what} must be JSON-serialisable: {exc}") from None
-
-
-def depth_encoding(depth_range: tuple[float, float]) -> dict[str, Any]:
-    """The depth encoding for a store whose valid ground truth is ``depth_range`` metres.
-
-    Depth is stored as integer millimetres, ``round(depth_m * 1000)``, 0 = no ground truth:
-    uint16 when ``depth_range[1] <= 65.535`` m, else uint32 (up to 4294 km).
-    """
-    dtype = "uint16" if depth_range[1] <= UINT16_MAX_M else "uint32"
-    return {"dtype": dtype, "unit": "mm", "scale_m": 0.001, "none": 0}
 
 
 def encode_depth(depth: np.ndarray, encoding: dict[str, Any], where: str) -> np.ndarray:
@@ -85,11 +74,6 @@ def encode_depth(depth: np.ndarray, encoding: dict[str, Any], where: str) -> np.
             f"encoding (max {top / 1000:.3f} m); give a depth_range above 65.535 m for uint32"
         )
     return mm.astype(dtype)
-
-
-def decode_depth(mm: np.ndarray) -> np.ndarray:
-    """Integer millimetres -> ``(H, W)`` float32 metres, ``float32(mm) / 1000``; 0 stays 0."""
-    return np.divide(mm, np.float32(1000.0), dtype=np.float32)  # one pass, no temporary
 
 
 def camera_to_json(camera: PinholeCamera) -> dict[str, Any]:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 from msdpn_core.errors import one_line
 
+from msdpn_data.depth_encoding import depth_encoding
 from msdpn_data.store import schema
 from msdpn_data.store.reader import Store, open_store
 
@@ -34,9 +35,9 @@ def _check_root(store: Store) -> list[str]:
     r = a["depth_range"]
     if not (isinstance(r, list) and len(r) == 2 and all(isinstance(x, (int, float)) for x in r) and 0 <= r[0] < r[1]):
         p.append(f"depth_range {r!r} is not [min, max] metres with 0 <= min < max")
-    elif a["depth_encoding"] != schema.depth_encoding((r[0], r[1])):
+    elif a["depth_encoding"] != depth_encoding((r[0], r[1])):
         p.append(f"depth_encoding {a['depth_encoding']!r} does not match the depth range's "
-                 f"{schema.depth_encoding((r[0], r[1]))!r}")
+                 f"{depth_encoding((r[0], r[1]))!r}")
     groups = store._reader().groups("sequences")
     extra = sorted(set(groups) - set(store.sequences))
     if extra:

@@ -25,6 +25,7 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
+from msdpn_data.depth_encoding import depth_encoding
 from msdpn_data.store import schema, sidecar
 from msdpn_data.store.assemble import SequencePlan, StoreAssembler
 from msdpn_data.store.backends import BACKENDS, backend_for
@@ -428,7 +429,7 @@ def _settings(path: Path, backend: str, dataset: Any, depth_units: Any, depth_ra
     return {
         "format": schema.FORMAT, "schema_version": schema.SCHEMA_VERSION, "backend": backend,
         "dataset": dataset, "depth_units": depth_units, "depth_range": [lo, hi],
-        "depth_encoding": schema.depth_encoding((lo, hi)), "command": command,
+        "depth_encoding": depth_encoding((lo, hi)), "command": command,
         "options": schema.normalise_json(options, f"{path}: options"), "sequences": [],
     }
 
