@@ -8,70 +8,97 @@ same command finds the committed batches, answers ``has_frame`` from them and ca
 
 Frames are checked, encoded and written into batch files by :class:`~msdpn_data.store.batching.
 SequenceStager` s: the writer's own, one per sequence, or those it hands to worker processes
-(:meth:`StoreWriter.stager`), whose batches it commits (:meth:`StoreWriter.commit`).
+(:meth:`StoreWriter.stager`), whose batches it commits (:meth:`StoreWriter.commit`). What the
+store is written with is a :class:`~msdpn_data.store.settings.WriterSettings`.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-from collections import Counter
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.depth_encoding import depth_encoding
 from msdpn_data.store import schema, sidecar
 from msdpn_data.store.assemble import SequencePlan, StoreAssembler
 from msdpn_data.store.backends import BACKENDS, backend_for
 from msdpn_data.store.batching import SequenceStager, StagedBatch
 from msdpn_data.store.errors import StoreError, StoreIncompleteError
+from msdpn_data.store.settings import RESUME_KEYS, WriterSettings
+from msdpn_data.store.skips import SkipCounts
 
-#: Settings a resumed run must repeat exactly.
-_RESUME_KEYS = ("format", "schema_version", "backend", "dataset", "depth_units", "depth_range", "options",
-                schema.MIN_VALID_BEAMS)
+if TYPE_CHECKING:
+    from msdpn_data.store.reader import Store
+
 #: The ``writer`` root attribute of the stores this version writes.
 WRITER = "msdpn-data 0.1.0"
+
+
+@dataclass
+class _Sequence:
+    """A sequence of the store: its manifest entry (name, camera, laser_to_camera, gravity,
+    provenance) and the keys of its frames written so far, committed or buffered."""
+
+    entry: dict[str, Any]
+    keys: set[str] = field(default_factory=set)
+
+
+@dataclass
+class _Buffer:
+    """:meth:`StoreWriter.add_frame`'s stagers, one per sequence, and the sequence whose frames
+    they buffer: a batch holds one sequence's run of frames."""
+
+    stagers: dict[str, SequenceStager] = field(default_factory=dict)
+    sequence: str | None = None
+
+
+@dataclass
+class _Assembly:
+    """The store being assembled in the sidecar while the conversion goes on."""
+
+    done: set[str] = field(default_factory=set)  # sequences that get no more frames (sequence_done)
+    assembler: StoreAssembler | None = None  # PATH.partial/assembling.*: the sequences written so far
+    written: int = 0  # how many sequences, in the store's order, it holds
 
 
 class StoreWriter:
     """Writes one store. Create it with :meth:`StoreWriter.open` and use it as a context manager."""
 
-    def __init__(self, path: Path, settings: dict[str, Any], *, batch_frames: int,
-                 complete: Any = None) -> None:
+    def __init__(self, path: Path, settings: WriterSettings, sequences: list[dict[str, Any]], *,
+                 complete: Store | None = None) -> None:
         self.path = path
-        self.partial = sidecar.partial_dir(path)
-        self._settings = settings
-        self._batch_frames = batch_frames
+        self.settings = settings
+        self.skips = SkipCounts()
         self._complete = complete  # the finished Store when PATH was already complete
-        self._sequences: dict[str, dict[str, Any]] = {s["name"]: s for s in settings["sequences"]}
-        self._keys: dict[str, set[str]] = {name: set() for name in self._sequences}
+        self._sequences = {s["name"]: _Sequence(s) for s in sequences}  # in the store's order
         self._batches: list[sidecar.BatchIndex] = []
-        self._stagers: dict[str, SequenceStager] = {}  # add_frame's own, one per sequence
-        self._buffer_sequence: str | None = None  # the sequence add_frame last buffered
+        self._buffer = _Buffer()
+        self._assembly = _Assembly()
         self._written = 0
-        self._skipped: Counter[str] = Counter()
-        self._skipped_by_sequence: dict[str, Counter[str]] = {}
-        self._done: set[str] = set()  # sequences that get no more frames (sequence_done)
-        self._assembler: StoreAssembler | None = None  # PATH.partial/assembling.*: written so far
-        self._assembled = 0  # how many sequences, in order, it holds
         self._closed = False
         self._lock: int | None = None  # the flock'd file descriptor of PATH.partial/lock
         if complete is not None:
             for name in complete.sequences:
-                self._keys[name] = set(complete.keys_of(name))
+                self._sequences[name].keys.update(complete.keys_of(name))
         else:
             self._batches = sidecar.list_batches(self.partial)
             for b in self._batches:
-                if b.sequence not in self._keys:
+                if b.sequence not in self._sequences:
                     raise StoreError(f"{b.path}: batch of sequence {b.sequence!r}, which the manifest "
                                      f"does not list; delete {self.partial} to start over")
-                self._keys[b.sequence].update(b.key)
+                self._sequences[b.sequence].keys.update(b.key)
+
+    @property
+    def partial(self) -> Path:
+        """The sidecar directory ``PATH.partial/``."""
+        return sidecar.partial_dir(self.path)
 
     # ------------------------------------------------------------ opening
 
@@ -108,26 +135,26 @@ class StoreWriter:
         only answers ``has_frame`` (every frame is there) and adding frames is refused.
         """
         path = Path(path)
-        backend = backend_for(path, backend)
-        settings = _settings(path, backend, dataset, depth_units, depth_range, command, options)
-        if batch_frames < 1:
-            raise StoreError(f"{path}: batch_frames must be >= 1, got {batch_frames}")
-        if isinstance(min_valid_beams, bool) or not isinstance(min_valid_beams, int) or min_valid_beams < 0:
-            raise StoreError(f"{path}: min_valid_beams must be an integer >= 0, got {min_valid_beams!r}")
-        settings[schema.MIN_VALID_BEAMS] = min_valid_beams
-        partial = sidecar.partial_dir(path)
+        settings = WriterSettings.checked(
+            path, backend=backend_for(path, backend), dataset=dataset, depth_units=depth_units,
+            depth_range=depth_range, command=command, options=options, min_valid_beams=min_valid_beams,
+            batch_frames=batch_frames,
+        )
         if path.exists():
-            return cls._open_complete(path, settings, batch_frames)
+            return cls._open_complete(path, settings)
+        partial = sidecar.partial_dir(path)
         partial.mkdir(parents=True, exist_ok=True)
         lock = sidecar.lock(path)
         try:
+            sequences: list[dict[str, Any]] = []
             if (partial / sidecar.MANIFEST).exists():
                 previous = sidecar.read_manifest(partial)
-                _check_same(path, previous, settings, "the unfinished conversion in " + str(partial))
-                settings = settings | previous  # keep its sequences and the command that started it
+                settings.check_resumes(path, previous, "the unfinished conversion in " + str(partial))
+                # the store records the command that started it, and keeps its sequences' order
+                settings, sequences = replace(settings, command=previous["command"]), previous["sequences"]
             sidecar.remove_stray_tmp(partial)
-            sidecar.write_manifest(partial, settings)
-            writer = cls(path, settings, batch_frames=batch_frames)
+            writer = cls(path, settings, sequences)
+            writer._write_manifest()
         except BaseException:
             os.close(lock)
             raise
@@ -135,7 +162,7 @@ class StoreWriter:
         return writer
 
     @classmethod
-    def _open_complete(cls, path: Path, settings: dict[str, Any], batch_frames: int) -> StoreWriter:
+    def _open_complete(cls, path: Path, settings: WriterSettings) -> StoreWriter:
         from msdpn_data.store.reader import open_store
 
         try:
@@ -145,16 +172,20 @@ class StoreWriter:
         except StoreError as exc:
             raise StoreError(f"{path} exists and is not a complete msdpn store ({exc}); "
                              f"move or delete it") from None
-        previous = {k: store.attrs_all[k] for k in _RESUME_KEYS if k != "backend"} | {"backend": store.backend}
-        _check_same(path, previous, settings, "the complete store")
+        previous = {k: store.attrs_all[k] for k in RESUME_KEYS if k != "backend"} | {"backend": store.backend}
+        settings.check_resumes(path, previous, "the complete store")
         partial = sidecar.partial_dir(path)
         if partial.exists():  # killed after the final rename, before the clean-up
             shutil.rmtree(partial)
-        done = settings | {"sequences": [
+        sequences = [
             {"name": name, **_sequence_json(info.camera, info.laser_to_camera, info.gravity, info.provenance)}
             for name, info in store.sequences.items()
-        ]}
-        return cls(path, done, batch_frames=batch_frames, complete=store)
+        ]
+        return cls(path, settings, sequences, complete=store)
+
+    def _write_manifest(self) -> None:
+        sidecar.write_manifest(self.partial, self.settings.recorded()
+                               | {"sequences": [s.entry for s in self._sequences.values()]})
 
     # ------------------------------------------------------------ context manager
 
@@ -200,8 +231,9 @@ class StoreWriter:
         )}
         known = self._sequences.get(name)
         if known is not None:
-            if schema.canonical_json(known) != schema.canonical_json(entry):
-                changed = [k for k in entry if schema.canonical_json(entry[k]) != schema.canonical_json(known.get(k))]
+            if schema.canonical_json(known.entry) != schema.canonical_json(entry):
+                changed = [k for k in entry
+                           if schema.canonical_json(entry[k]) != schema.canonical_json(known.entry.get(k))]
                 raise StoreError(
                     f"{self.path}: sequence {name} was added before with another "
                     f"{', '.join(changed)}; a resumed conversion must repeat the same values"
@@ -210,14 +242,13 @@ class StoreWriter:
         if self._complete is not None:
             raise StoreError(f"{self.path} is already complete without sequence {name}; "
                              f"delete it to convert again")
-        self._sequences[name] = entry
-        self._keys.setdefault(name, set())
-        self._settings = self._settings | {"sequences": [*self._settings["sequences"], entry]}
-        sidecar.write_manifest(self.partial, self._settings)
+        self._sequences[name] = _Sequence(entry)
+        self._write_manifest()
 
     def has_frame(self, sequence: str, key: str) -> bool:
         """Whether the frame ``key`` of ``sequence`` is already written (committed or buffered)."""
-        return key in self._keys.get(sequence, ())
+        known = self._sequences.get(sequence)
+        return known is not None and key in known.keys
 
     def add_frame(
         self,
@@ -246,14 +277,14 @@ class StoreWriter:
             raise StoreError(f"{self.path}: frame {sequence}/{key}: unknown sequence {sequence!r}; "
                              f"call add_sequence first")
         self._check_not_done(sequence)
-        if self._buffer_sequence not in (None, sequence):  # a batch holds one sequence's run of frames
+        if self._buffer.sequence not in (None, sequence):
             self.flush()
-        stager = self._stagers.get(sequence)
+        stager = self._buffer.stagers.get(sequence)
         if stager is None:
-            stager = self._stagers[sequence] = self.stager(sequence)
+            stager = self._buffer.stagers[sequence] = self.stager(sequence)
         staged = stager.add_frame(key=key, rgb=rgb, depth=depth, scan=scan, timestamp=timestamp, split=split)
-        self._buffer_sequence = sequence
-        self._keys[sequence].add(key)
+        self._buffer.sequence = sequence
+        self._sequences[sequence].keys.add(key)
         self._written += 1
         if staged is not None:
             self._commit(staged)
@@ -264,24 +295,25 @@ class StoreWriter:
         self._check_open()
         if sequence not in self._sequences:
             raise StoreError(f"{self.path}: unknown sequence {sequence!r}; call add_sequence first")
-        cam = self._sequences[sequence]["camera"]
+        seq = self._sequences[sequence]
+        cam = seq.entry["camera"]
         return SequenceStager(self.path, sequence, size=(cam["height"], cam["width"]),
-                              depth_encoding=self._settings["depth_encoding"],
-                              batch_frames=self._batch_frames, known=self._keys[sequence],
+                              depth_encoding=self.settings.depth_encoding,
+                              batch_frames=self.settings.batch_frames, known=seq.keys,
                               complete=self._complete is not None)
 
     def commit(self, staged: StagedBatch) -> None:
         """Commit a batch that a :meth:`stager`'s stager wrote. The batches of a sequence must be
         committed in the order they were staged (that is the frames' order in the store)."""
         self._check_open()
-        known = self._keys.get(staged.sequence)
-        if known is None:
+        seq = self._sequences.get(staged.sequence)
+        if seq is None:
             raise StoreError(f"{self.path}: batch of unknown sequence {staged.sequence!r}")
         self._check_not_done(staged.sequence)
-        again = next((k for k in staged.key if k in known), None)
+        again = next((k for k in staged.key if k in seq.keys), None)
         if again is not None:
             raise StoreError(f"{self.path}: frame {staged.sequence}/{again}: already in the store")
-        known.update(staged.key)
+        seq.keys.update(staged.key)
         self._written += len(staged.key)
         self._commit(staged)
 
@@ -299,33 +331,31 @@ class StoreWriter:
         if sequence not in self._sequences:
             raise StoreError(f"{self.path}: unknown sequence {sequence!r}")
         if self._complete is None:
-            self._done.add(sequence)
+            self._assembly.done.add(sequence)
             self._assemble_ready()
 
     def _check_not_done(self, sequence: str) -> None:
-        if sequence in self._done:
+        if sequence in self._assembly.done:
             raise StoreError(f"{self.path}: sequence {sequence} is done (sequence_done); "
                              f"it takes no more frames")
 
     def skip(self, reason: str, sequence: str | None = None) -> None:
         """Count one source frame that was not written, under ``reason`` (and ``sequence``'s)."""
-        self._skipped[str(reason)] += 1
-        if sequence is not None:
-            self._skipped_by_sequence.setdefault(sequence, Counter())[str(reason)] += 1
+        self.skips.add(str(reason), sequence)
 
     def summary(self) -> dict[str, Any]:
         """``{"written": frames added by this run, "frames": frames in the store,
         "skipped": {reason: count}}``."""
-        total = sum(len(k) for k in self._keys.values())
-        return {"written": self._written, "frames": total, "skipped": dict(sorted(self._skipped.items()))}
+        total = sum(len(s.keys) for s in self._sequences.values())
+        return {"written": self._written, "frames": total, "skipped": dict(sorted(self.skips.total.items()))}
 
     def flush(self) -> None:
         """Commit the frames :meth:`add_frame` buffered, one batch per sequence (atomic)."""
-        for stager in self._stagers.values():
+        for stager in self._buffer.stagers.values():
             staged = stager.flush()
             if staged is not None:
                 self._commit(staged)
-        self._buffer_sequence = None
+        self._buffer.sequence = None
 
     def close(self, *, complete: bool = True) -> None:
         """Commit what is buffered; with ``complete``, assemble the store at ``PATH``."""
@@ -340,8 +370,8 @@ class StoreWriter:
             else:
                 self._complete.close()
         finally:
-            if self._assembler is not None:  # unfinished: the next run deletes it
-                self._assembler.close()
+            if self._assembly.assembler is not None:  # unfinished: the next run deletes it
+                self._assembly.assembler.close()
             if self._lock is not None:
                 os.close(self._lock)
                 self._lock = None
@@ -350,59 +380,53 @@ class StoreWriter:
 
     def _assemble_ready(self) -> None:
         """Write the done sequences that follow the ones written, in the store's order."""
-        names = [q["name"] for q in self._settings["sequences"]]
-        while self._assembled < len(names) and names[self._assembled] in self._done:
+        names, a = list(self._sequences), self._assembly
+        while a.written < len(names) and names[a.written] in a.done:
             self.flush()  # add_frame's buffer may hold its last frames
-            self._assembler_now().add(self._plan(self._sequences[names[self._assembled]]))
-            self._assembled += 1
+            self._assembler().add(self._plan(names[a.written]))
+            a.written += 1
 
-    def _assembler_now(self) -> StoreAssembler:
-        if self._assembler is None:
-            s = self._settings
+    def _assembler(self) -> StoreAssembler:
+        a = self._assembly
+        if a.assembler is None:
             tmp = self._assembling_path()
             _remove(tmp)  # left by a killed run
-            self._assembler = StoreAssembler(tmp, s["backend"], depth_dtype=s["depth_encoding"]["dtype"],
-                                             min_valid_beams=s[schema.MIN_VALID_BEAMS])
-        return self._assembler
+            a.assembler = StoreAssembler(tmp, self.settings.backend,
+                                         depth_dtype=self.settings.depth_encoding["dtype"],
+                                         min_valid_beams=self.settings.min_valid_beams)
+        return a.assembler
 
     def _assembling_path(self) -> Path:
-        return self.partial / ("assembling" + BACKENDS[self._settings["backend"]].suffix)
+        return self.partial / ("assembling" + BACKENDS[self.settings.backend].suffix)
 
     def _assemble(self) -> None:
-        s = self._settings
+        names = list(self._sequences)
         splits = sorted({x for b in self._batches for x in b.split})
         if len(splits) > 255:
             raise StoreError(f"{self.path}: {len(splits)} distinct splits; at most 255 are supported")
-        self._done.update(q["name"] for q in s["sequences"])
+        self._assembly.done.update(names)
         self._assemble_ready()
-        root = {k: s[k] for k in ("format", "schema_version", "dataset", "depth_units", "depth_range",
-                                  "depth_encoding", "command", "options", schema.MIN_VALID_BEAMS)}
-        summary: dict[str, Any] = {"frames": sum(len(b.key) for b in self._batches),
-                                   "skipped": dict(sorted(self._skipped.items()))}
-        if self._skipped_by_sequence:
-            summary["skipped_by_sequence"] = {
-                q["name"]: dict(sorted(self._skipped_by_sequence[q["name"]].items()))
-                for q in s["sequences"] if q["name"] in self._skipped_by_sequence
-            }
-        root |= {"sequences": [q["name"] for q in s["sequences"]], "splits": splits,
-                 "summary": summary, "writer": WRITER}
-        self._assembler_now().finish(root)
-        self._assembler = None
+        summary = {"frames": sum(len(b.key) for b in self._batches)} | self.skips.summary(names)
+        root = {k: v for k, v in self.settings.recorded().items() if k != "backend"}
+        root |= {"sequences": names, "splits": splits, "summary": summary, "writer": WRITER}
+        self._assembler().finish(root)
+        self._assembly.assembler = None
         tmp = self._assembling_path()
         tmp.replace(self.path)
         sidecar.fsync_dir(self.path.parent)
         shutil.rmtree(self.partial)
 
-    def _plan(self, seq: dict[str, Any]) -> SequencePlan:
-        batches = [b for b in self._batches if b.sequence == seq["name"]]
-        cam = seq["camera"]
+    def _plan(self, name: str) -> SequencePlan:
+        batches = [b for b in self._batches if b.sequence == name]
+        entry = self._sequences[name].entry
+        cam = entry["camera"]
 
         def blocks():  # noqa: ANN202 - a generator of FrameBlock
             for b in batches:
                 yield sidecar.read_batch(b)
 
         return SequencePlan(
-            name=seq["name"], attrs={k: v for k, v in seq.items() if k != "name"},
+            name=name, attrs={k: v for k, v in entry.items() if k != "name"},
             num_frames=sum(len(b.key) for b in batches), height=cam["height"], width=cam["width"],
             beams_max=max((b.beams_max for b in batches), default=0), blocks=blocks,
         )
@@ -410,39 +434,6 @@ class StoreWriter:
     def _check_open(self) -> None:
         if self._closed:
             raise StoreError(f"{self.path}: the writer is closed")
-
-
-def _settings(path: Path, backend: str, dataset: Any, depth_units: Any, depth_range: Any,
-              command: Any, options: Any) -> dict[str, Any]:
-    if not isinstance(dataset, str) or not dataset:
-        raise StoreError(f"{path}: dataset must be a non-empty string, got {dataset!r}")
-    if depth_units not in ("mm", "m"):
-        raise StoreError(f"{path}: depth_units must be 'mm' or 'm', got {depth_units!r}")
-    try:
-        lo, hi = (float(x) for x in depth_range)
-    except (TypeError, ValueError):
-        raise StoreError(f"{path}: depth_range must be (min, max) metres, got {depth_range!r}") from None
-    if not (0 <= lo < hi < float("inf")):
-        raise StoreError(f"{path}: depth_range must satisfy 0 <= min < max < inf, got {depth_range!r}")
-    if not isinstance(command, str) or not command:
-        raise StoreError(f"{path}: command must be the command line that resumes the conversion")
-    return {
-        "format": schema.FORMAT, "schema_version": schema.SCHEMA_VERSION, "backend": backend,
-        "dataset": dataset, "depth_units": depth_units, "depth_range": [lo, hi],
-        "depth_encoding": depth_encoding((lo, hi)), "command": command,
-        "options": schema.normalise_json(options, f"{path}: options"), "sequences": [],
-    }
-
-
-def _check_same(path: Path, previous: dict[str, Any], settings: dict[str, Any], what: str) -> None:
-    diff = [k for k in _RESUME_KEYS if schema.canonical_json(previous.get(k)) != schema.canonical_json(settings[k])]
-    if diff:
-        detail = "; ".join(f"{k}: {schema.canonical_json(previous.get(k))} there, "
-                           f"{schema.canonical_json(settings[k])} now" for k in diff)
-        raise StoreError(
-            f"{path}: cannot resume: {what} was written with other settings ({detail}); "
-            f"re-run with the same settings, or delete it to start over"
-        )
 
 
 def _sequence_json(camera: PinholeCamera, laser_to_camera: RigidTransform, gravity: Any,
