@@ -116,7 +116,7 @@ def measure_speed(name: str, *, input_size: tuple[int, int] = (228, 304), input_
         warmup: untimed calls of each figure before the timed ones.
         iters: timed calls of each figure; the loader's epoch is ``iters`` batches.
     """
-    from msdpn_data.testing.stores import make_store
+    from msdpn_data.scratch import make_store
 
     from msdpn_bench.config import build_config
     from msdpn_bench.estimate import matmul_rate
