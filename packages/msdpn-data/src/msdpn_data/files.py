@@ -52,6 +52,13 @@ def require_file(path: Path, what: str) -> Path:
     return Path(path)
 
 
+def require_dir(path: Path, what: str) -> Path:
+    """``path`` if it is a folder, else :class:`MissingSourceError` naming ``what``."""
+    if not Path(path).is_dir():
+        raise MissingSourceError(path, f"{what} folder not found")
+    return Path(path)
+
+
 def _check_size(path: Path, shape: tuple[int, ...], size: tuple[int, int] | None, what: str) -> None:
     if size is not None and shape[:2] != tuple(size):
         raise SourceFormatError(path, f"{what} is {shape[1]}x{shape[0]}, but the rig camera is "

@@ -1,7 +1,9 @@
 """``msdpn-data``: convert datasets into the store, inspect, verify and merge stores, synthesise data.
 
-One module per command, each defining ``command``; options that several commands share are in
-:mod:`msdpn_data.cli.options`; :mod:`msdpn_data.cli.group` turns user errors into one line.
+One module per command, each defining ``command``; options and value parsers that several
+commands share are in :mod:`msdpn_data.cli.options`, the command line a store records (to
+resume it) in :mod:`msdpn_data.cli.resume`; :mod:`msdpn_data.cli.group` turns user errors into
+one line.
 The commands import what they drive inside their bodies, so ``--help`` stays fast.
 """
 

@@ -9,12 +9,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
-from msdpn_data.cli.options import conversion_options, item_list, split_option, store_options
-from msdpn_data.converters.base import SequenceJob, parse_groups, resume_command, run_conversion
+from msdpn_data.cli.options import (
+    conversion_options,
+    item_list,
+    parse_groups,
+    split_option,
+    store_options,
+)
+from msdpn_data.cli.resume import resume_command
+
+if TYPE_CHECKING:
+    from msdpn_data.converters.jobs import SequenceJob
 
 
 @click.group("convert")
@@ -27,6 +36,7 @@ def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_fram
                depth_units: str, depth_range: tuple[float, float], options: dict[str, Any],
                jobs: Sequence[SequenceJob], notes: Sequence[str] = ()) -> None:
     """Write ``jobs`` into the store at ``out`` and print the summary."""
+    from msdpn_data.converters.executor import run_conversion
     from msdpn_data.store import StoreWriter
     from msdpn_data.store.info import store_info
 

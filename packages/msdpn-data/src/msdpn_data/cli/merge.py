@@ -20,7 +20,7 @@ def command(ctx: click.Context, parts: tuple[Path, ...], out: Path, backend: str
     OUT holds the stores' sequences in the order given, and equals one conversion of them all
     (docs/store.md says what differs: the command and options it records).
     """
-    from msdpn_data.converters.base import resume_command
+    from msdpn_data.cli.resume import resume_command
     from msdpn_data.store import merge_stores, open_store
 
     merge_stores(parts, out, command=resume_command(ctx), backend=backend)

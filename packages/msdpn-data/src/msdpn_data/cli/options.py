@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import click
 
-from msdpn_data.converters.base import MIN_VALID_BEAMS, expand_items
+#: ``--min-valid-beams``' default: frames whose scans have fewer valid beams are kept but
+#: flagged, and training views leave them out (docs/store.md says why 100).
+MIN_VALID_BEAMS = 100
 
 #: ``--progress/--no-progress``: a progress bar, by default only on a terminal.
 progress_option = click.option("--progress/--no-progress", default=None,
@@ -58,6 +60,37 @@ def split_option(fn: Callable[..., Any]) -> Callable[..., Any]:
 def item_list(value: str | None, option: str) -> tuple[str, ...]:
     """``"00-02,05"`` -> ``("00", "01", "02", "05")``; nothing -> ``()``."""
     return tuple(expand_items(value, option)) if value else ()
+
+
+def parse_groups(spec: Sequence[str], option: str) -> dict[str, str]:
+    """Parse ``NAME=ITEM,ITEM-ITEM`` specs into ``{item: NAME}``; ranges of digits expand.
+
+    ``("train=00-02,05", "test=03")`` gives ``{"00": "train", "01": "train", ..., "03": "test"}``.
+    Items keep the zero padding of the range's first bound. A pattern item (with ``*``) is kept
+    as is, to be matched with :func:`fnmatch.fnmatch`.
+    """
+    out: dict[str, str] = {}
+    for entry in spec:
+        name, sep, items = entry.partition("=")
+        if not sep or not name or not items:
+            raise click.BadParameter(f"expected NAME=ITEMS, got {entry!r}", param_hint=option)
+        for item in expand_items(items, option):
+            out[item] = name
+    return out
+
+
+def expand_items(items: str, option: str) -> list[str]:
+    """``"00-02,05"`` -> ``["00", "01", "02", "05"]``; non-numeric items are kept verbatim."""
+    out: list[str] = []
+    for part in filter(None, (p.strip() for p in items.split(","))):
+        lo, dash, hi = part.partition("-")
+        if dash and lo.isdigit() and hi.isdigit():
+            if int(hi) < int(lo):
+                raise click.BadParameter(f"empty range {part!r}", param_hint=option)
+            out += [f"{i:0{len(lo)}d}" for i in range(int(lo), int(hi) + 1)]
+        else:
+            out.append(part)
+    return out
 
 
 def width_by_height(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[int, int]:

@@ -25,13 +25,8 @@ import numpy as np
 from msdpn_core.calibration import Rig, read_rig
 from msdpn_core.errors import CalibrationError
 
-from msdpn_data.converters.base import (
-    Frame,
-    FrameJob,
-    SequenceJob,
-    match_nearest,
-    require_dir,
-)
+from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
+from msdpn_data.converters.matching import match_nearest
 from msdpn_data.files import (
     EmptyScanError,
     MissingSourceError,
@@ -39,6 +34,7 @@ from msdpn_data.files import (
     TruncatedFileError,
     read_color_image,
     read_depth_png,
+    require_dir,
     require_file,
 )
 

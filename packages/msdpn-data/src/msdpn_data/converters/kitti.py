@@ -25,12 +25,7 @@ from msdpn_core.errors import CalibrationError
 from msdpn_core.projection import depth_image, project_points
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.converters.base import (
-    Frame,
-    FrameJob,
-    SequenceJob,
-    require_dir,
-)
+from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
 from msdpn_data.converters.velodyne import (
     SliceConfig,
     estimate_ring_height,
@@ -41,6 +36,7 @@ from msdpn_data.files import (
     MissingSourceError,
     SourceFormatError,
     read_color_image,
+    require_dir,
     require_file,
 )
 

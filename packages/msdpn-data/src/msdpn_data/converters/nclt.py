@@ -30,13 +30,8 @@ from msdpn_core.projection import depth_image, project_points
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.converters.base import (
-    Frame,
-    FrameJob,
-    SequenceJob,
-    match_nearest,
-    require_dir,
-)
+from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
+from msdpn_data.converters.matching import match_nearest
 from msdpn_data.converters.velodyne import read_nclt_velodyne
 from msdpn_data.files import (
     EmptyScanError,
@@ -44,6 +39,7 @@ from msdpn_data.files import (
     SourceFormatError,
     TruncatedFileError,
     read_color_image,
+    require_dir,
     require_file,
 )
 

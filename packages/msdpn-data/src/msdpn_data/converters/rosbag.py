@@ -26,12 +26,8 @@ from msdpn_core.errors import CalibrationError, GeometryError, MsdpnError
 from msdpn_core.transform import RigidTransform
 
 from msdpn_data.converters import ros_messages as rm
-from msdpn_data.converters.base import (
-    Frame,
-    FrameJob,
-    SequenceJob,
-    match_nearest,
-)
+from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
+from msdpn_data.converters.matching import match_nearest
 from msdpn_data.files import (
     EmptyScanError,
     MissingSourceError,

@@ -3,7 +3,8 @@
 Each worker, a spawned process of a ``ProcessPoolExecutor``, takes one sequence at a time,
 builds its job again from the sources (``SequenceJob.reopen``), converts it into the
 ``SequenceStager`` the writer made for it (checking, encoding and writing the batch files
-there) and reports every frame and batch on one queue. The main process, which holds the
+there) and sends every event (:mod:`~msdpn_data.converters.events`) on one queue, then
+:class:`SequenceDone`, or a :class:`WorkerEnded` if it stopped before. The main process, which holds the
 store's lock, commits the batches as they come: a sequence's in the order they were staged, so
 the store does not depend on which worker ends first.
 
@@ -22,13 +23,19 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
 from multiprocessing import get_context, parent_process
 from queue import Empty
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from msdpn_core.errors import MsdpnError
 
-from msdpn_data.converters.base import SequenceJob, convert_sequence
+from msdpn_data.converters.events import BatchStaged, ConversionEvent, SequenceDone
+from msdpn_data.converters.jobs import SequenceJob
+from msdpn_data.converters.sequence import convert_sequence
+
+if TYPE_CHECKING:
+    from msdpn_data.store.batching import SequenceStager
 
 _channel: tuple[Any, Any] | None = None  # this worker's (event queue, stop event)
 #: Thread pools a worker's libraries start (BLAS for numpy's matrix products, OpenCV): one thread
@@ -45,11 +52,21 @@ class _Stopped(Exception):
     """Raised in a worker when the main process has asked it to stop."""
 
 
-def convert_in_workers(jobs: Sequence[SequenceJob], stagers: Sequence[Any], workers: int,
-                       handle: Callable[[SequenceJob, tuple[Any, ...]], None]) -> None:
+@dataclass(frozen=True)
+class WorkerEnded:
+    """A worker gave ``sequence`` up before its end: asked to by the main process (``error`` is
+    ``None``), or because converting it raised ``error`` (``traceback``: the worker's, as text)."""
+
+    sequence: str
+    error: BaseException | None = None
+    traceback: str = ""
+
+
+def convert_in_workers(jobs: Sequence[SequenceJob], stagers: Sequence[SequenceStager], workers: int,
+                       handle: Callable[[ConversionEvent], None]) -> None:
     """Convert ``jobs[i]`` into ``stagers[i]`` in ``workers`` processes, passing each event of
-    :func:`~msdpn_data.converters.base.convert_sequence` to ``handle(job, event)`` here, and
-    ``("done",)`` when a sequence is converted.
+    :func:`~msdpn_data.converters.sequence.convert_sequence` to ``handle(event)`` here, and
+    :class:`SequenceDone` when a sequence is converted.
 
     A worker's error stops the others (each after staging what it converted, which is still
     handled) and is raised then, with the worker's traceback as its cause.
@@ -59,31 +76,30 @@ def convert_in_workers(jobs: Sequence[SequenceJob], stagers: Sequence[Any], work
         raise ValueError(f"sequence {missing}: the job has no reopen, so a worker cannot build it")
     ctx = get_context("spawn")
     events, stop = ctx.Queue(), ctx.Event()
-    failure: tuple[BaseException, str] | None = None
+    failure: tuple[BaseException, str] | None = None  # the first error, and its traceback
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx,
                              initializer=_start_worker, initargs=(events, stop)) as pool:
         with _one_thread_each():  # the workers start in submit and read the environment
-            futures = [pool.submit(_run, i, job.reopen, stager)
-                       for i, (job, stager) in enumerate(zip(jobs, stagers, strict=True))]
+            futures = [pool.submit(_run, job.reopen, stager) for job, stager in zip(jobs, stagers, strict=True)]
         running = len(jobs)
         try:
             while running:
                 try:
-                    index, event = events.get(timeout=0.5)
+                    event = events.get(timeout=0.5)
                 except Empty:
                     dead = next((f.exception() for f in futures
                                  if f.done() and not f.cancelled() and f.exception()), None)
                     if dead is not None:  # a worker process died (BrokenProcessPool)
                         raise dead from None
                     continue
-                if event[0] in ("stopped", "error"):
+                if isinstance(event, WorkerEnded):
                     running -= 1
-                    if event[0] == "error" and failure is None:
-                        failure = event[1], event[2]
+                    if event.error is not None and failure is None:
+                        failure = event.error, event.traceback
                         running -= _stop(stop, futures)
                     continue
-                running -= event[0] == "done"
-                handle(jobs[index], event)
+                running -= isinstance(event, SequenceDone)
+                handle(event)
         except BaseException:
             _stop(stop, futures)  # leaving the pool waits for the running ones to stop
             raise
@@ -125,27 +141,28 @@ def _exit_with(parent: Any) -> None:
     os._exit(1)
 
 
-def _run(index: int, reopen: Callable[[ExitStack], SequenceJob], stager: Any) -> None:
-    """A worker's task: convert one sequence; its last event is ``done``, ``stopped`` (asked
-    to, before the end) or ``error``."""
+def _run(reopen: Callable[[ExitStack], SequenceJob], stager: SequenceStager) -> None:
+    """A worker's task: convert one sequence; its last event is :class:`SequenceDone`, or
+    :class:`WorkerEnded` (asked to stop, or an error)."""
     assert _channel is not None
     events, stop = _channel
+    name = stager.sequence
 
-    def emit(event: tuple[Any, ...]) -> None:
-        if stop.is_set() and event[0] != "batch":
+    def emit(event: ConversionEvent) -> None:
+        if stop.is_set() and not isinstance(event, BatchStaged):  # what is staged is committed
             raise _Stopped
-        events.put((index, event))
+        events.put(event)
 
     try:
         with ExitStack() as stack:
             convert_sequence(reopen(stack), stager, emit)
     except _Stopped:
-        events.put((index, ("stopped",)))
+        events.put(WorkerEnded(name))
         return
     except BaseException as exc:
-        events.put((index, ("error", _portable(exc), traceback.format_exc())))
+        events.put(WorkerEnded(name, _portable(exc), traceback.format_exc()))
         return
-    events.put((index, ("done",)))
+    events.put(SequenceDone(name))
 
 
 def _portable(exc: BaseException) -> BaseException:

@@ -12,17 +12,11 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main
-from msdpn_data.converters.base import (
-    ConversionSummary,
-    Frame,
-    FrameJob,
-    SequenceJob,
-    SkipFrame,
-    expand_items,
-    match_nearest,
-    parse_groups,
-    run_conversion,
-)
+from msdpn_data.cli.options import expand_items, parse_groups
+from msdpn_data.converters.executor import run_conversion
+from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob, SkipFrame
+from msdpn_data.converters.matching import match_nearest
+from msdpn_data.converters.summary import ConversionSummary
 from msdpn_data.store import StoreWriter, open_store
 from msdpn_data.testing import kitti_nclt as fx
 from msdpn_data.testing import resume as rc
