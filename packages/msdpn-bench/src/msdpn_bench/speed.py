@@ -8,7 +8,7 @@ Adam, the model's loss):
 - **train**: training steps (forward, loss, backward, Adam) on a batch already on the device;
 - **with loader**: the same steps fed by the training DataLoader (its workers, pinned memory,
   non-blocking copies) over a view of a small store written for the purpose in a temporary
-  folder (:func:`msdpn_data.testing.stores.make_store` at the input size, so no dataset is
+  folder (:func:`msdpn_data.scratch.make_store` at the input size, so no dataset is
   needed and the view renders without resampling, as for the synthetic dataset), one epoch
   timed from its first batch, so the loader's head start does not count;
 - **loader**: that DataLoader alone, one epoch;
@@ -116,7 +116,7 @@ def measure_speed(name: str, *, input_size: tuple[int, int] = (228, 304), input_
         iters: timed calls of each figure; the loader's epoch is ``iters`` batches.
     """
     from msdpn_data.handle import DatasetHandle
-    from msdpn_data.testing.stores import make_store
+    from msdpn_data.scratch import make_store
 
     from msdpn_bench.config import build_config
     from msdpn_bench.estimate import matmul_rate

@@ -17,7 +17,7 @@ from msdpn_core.calibration import LaserSpec
 from msdpn_core.errors import MsdpnError, one_line
 from msdpn_core.scan import LaserScan
 
-from msdpn_data.store.schema import decode_depth
+from msdpn_data.depth_encoding import decode_depth
 
 
 class SourceFileError(MsdpnError):
@@ -49,6 +49,13 @@ def require_file(path: Path, what: str) -> Path:
     """``path`` if it is a file, else :class:`MissingSourceError` naming ``what``."""
     if not Path(path).is_file():
         raise MissingSourceError(path, f"{what} not found")
+    return Path(path)
+
+
+def require_dir(path: Path, what: str) -> Path:
+    """``path`` if it is a folder, else :class:`MissingSourceError` naming ``what``."""
+    if not Path(path).is_dir():
+        raise MissingSourceError(path, f"{what} folder not found")
     return Path(path)
 
 

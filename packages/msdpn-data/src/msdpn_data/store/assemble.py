@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from msdpn_data.store import backends, schema
+from msdpn_data.store.codec import EncodedFrames
 from msdpn_data.store.errors import StoreError
 
 
@@ -32,8 +33,8 @@ class FrameBlock:
         checksum: ``(k, 4)`` uint32 (see ``schema.frame_checksum``).
     """
 
-    rgb: np.ndarray | backends.EncodedFrames
-    depth: np.ndarray | backends.EncodedFrames
+    rgb: np.ndarray | EncodedFrames
+    depth: np.ndarray | EncodedFrames
     ranges: np.ndarray
     beams: np.ndarray
     params: np.ndarray
@@ -62,7 +63,7 @@ class SequencePlan:
 def write_store(path: Path, backend: str, root_attrs: dict[str, Any], plans: list[SequencePlan]) -> None:
     """Write a complete store at ``path`` (which must not exist) in one go (:class:`StoreAssembler`)."""
     out = StoreAssembler(path, backend, depth_dtype=root_attrs["depth_encoding"]["dtype"],
-                         min_valid_beams=root_attrs.get(schema.MIN_VALID_BEAMS))
+                         min_valid_beams=root_attrs[schema.MIN_VALID_BEAMS])
     try:
         for plan in plans:
             out.add(plan)
@@ -80,10 +81,10 @@ class StoreAssembler:
     Args:
         depth_dtype: the store's depth encoding dtype.
         min_valid_beams: each sequence gets its ``flags``, computed here from the scans (so a
-            copy or a merge computes the same flags); ``None`` (an older store, copied): none.
+            copy or a merge computes the same flags).
     """
 
-    def __init__(self, path: Path, backend: str, *, depth_dtype: str, min_valid_beams: int | None) -> None:
+    def __init__(self, path: Path, backend: str, *, depth_dtype: str, min_valid_beams: int) -> None:
         self._out = backends.create_writer(path, backend)
         self._depth_dtype = depth_dtype
         self._min_valid_beams = min_valid_beams
@@ -156,8 +157,8 @@ def _concat(blocks: list[FrameBlock]) -> FrameBlock:
 
 
 def _join(parts: list[Any]) -> Any:
-    if isinstance(parts[0], backends.EncodedFrames):  # a plan gives one kind or the other
-        return backends.EncodedFrames([c for p in parts for c in p.chunks])
+    if isinstance(parts[0], EncodedFrames):  # a plan gives one kind or the other
+        return EncodedFrames([c for p in parts for c in p.chunks])
     return np.concatenate(parts)
 
 
@@ -172,7 +173,7 @@ def _split(block: FrameBlock, k: int) -> tuple[FrameBlock, list[FrameBlock]]:
 
 
 def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: str,
-                    min_valid_beams: int | None) -> None:
+                    min_valid_beams: int) -> None:
     """Write one sequence but its split codes."""
     g = f"sequences/{plan.name}"
     n, h, w, b = plan.num_frames, plan.height, plan.width, max(1, plan.beams_max)
@@ -196,8 +197,7 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
         depth[s] = block.depth
         ranges[s] = block.ranges
         beams[s], params[s], stamps[s], checksum[s] = block.beams, block.params, block.timestamp, block.checksum
-        if min_valid_beams is not None:
-            valid[s] = schema.valid_beams(block.ranges, block.beams, block.params)
+        valid[s] = schema.valid_beams(block.ranges, block.beams, block.params)
         keys.extend(block.key)
         i += k
     if i != n:
@@ -208,10 +208,8 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
     meta = {
         "scan_beams": beams, "scan_params": params, "timestamp": stamps,
         "key_offsets": offsets, "key_utf8": np.frombuffer(b"".join(encoded), np.uint8),
-        "checksum": checksum,
+        "checksum": checksum, schema.FLAGS: schema.frame_flags(valid, min_valid_beams),
     }
-    if min_valid_beams is not None:
-        meta[schema.FLAGS] = schema.frame_flags(valid, min_valid_beams)
     for name, value in meta.items():
         arr = out.create_array(f"{g}/{name}", value.shape, value.dtype.name, per_frame=False)
         arr[...] = value

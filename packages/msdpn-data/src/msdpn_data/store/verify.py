@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 from msdpn_core.errors import one_line
 
+from msdpn_data.depth_encoding import depth_encoding
 from msdpn_data.store import schema
 from msdpn_data.store.reader import Store, open_store
 
@@ -34,9 +35,9 @@ def _check_root(store: Store) -> list[str]:
     r = a["depth_range"]
     if not (isinstance(r, list) and len(r) == 2 and all(isinstance(x, (int, float)) for x in r) and 0 <= r[0] < r[1]):
         p.append(f"depth_range {r!r} is not [min, max] metres with 0 <= min < max")
-    elif a["depth_encoding"] != schema.depth_encoding((r[0], r[1])):
+    elif a["depth_encoding"] != depth_encoding((r[0], r[1])):
         p.append(f"depth_encoding {a['depth_encoding']!r} does not match the depth range's "
-                 f"{schema.depth_encoding((r[0], r[1]))!r}")
+                 f"{depth_encoding((r[0], r[1]))!r}")
     groups = store._reader().groups("sequences")
     extra = sorted(set(groups) - set(store.sequences))
     if extra:
@@ -65,10 +66,6 @@ def _check_sequence(store: Store, name: str) -> list[str]:
         p.append(f"sequence {name}: duplicate frame keys")
     stored = store.checksums(name)
     threshold = store.attrs["min_valid_beams"]
-    if threshold is not None and not h.has(f"{group}/{schema.FLAGS}"):
-        p.append(f"sequence {name}: no {schema.FLAGS} array, though the store flags frames "
-                 f"below {threshold} valid beams")
-        threshold = None
     for j, i in enumerate(idx):
         where = f"frame {i} ({name}/{keys[j]})"
         if not 1 <= beams[j] <= width:
@@ -85,10 +82,9 @@ def _check_sequence(store: Store, name: str) -> list[str]:
         bad = [part for part, a, b in zip(schema.CHECKSUM_PARTS, stored[j], got, strict=True) if a != b]
         if bad:
             p.append(f"{where}: checksum mismatch in {', '.join(bad)}")
-        if threshold is not None:  # flags follow from the scan: recompute them
-            valid = schema.valid_beams(ranges[None], beams[j:j + 1], params[j:j + 1])
-            flag = int(store.table.flags[i])
-            if flag != schema.frame_flags(valid, threshold)[0]:
-                p.append(f"{where}: flags {flag}, but its scan has {valid[0]} valid beams "
-                         f"(flagged below {threshold})")
+        valid = schema.valid_beams(ranges[None], beams[j:j + 1], params[j:j + 1])  # flags follow from the scan
+        flag = int(store.table.flags[i])
+        if flag != schema.frame_flags(valid, threshold)[0]:
+            p.append(f"{where}: flags {flag}, but its scan has {valid[0]} valid beams "
+                     f"(flagged below {threshold})")
     return p
