@@ -92,7 +92,9 @@ class Ablation(registry.Experiment):
     """A table of msdpn variants, written as ``ablation-<name>.*``.
 
     Attributes:
-        name, label, order: as every experiment's (:class:`~msdpn_bench.experiments.registry.Experiment`).
+        name: the experiment's id (``--table``).
+        label: what the paper calls it.
+        order: where ``reproduce`` runs it.
         varies: what the caption says the table varies (``{input_method}``: the rows' input).
         variants_for: the rows, in the paper's order, for the chosen input methods (``None``: the
             table's own).

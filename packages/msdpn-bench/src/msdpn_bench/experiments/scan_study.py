@@ -78,7 +78,9 @@ class ScanStudy(Sweep):
 
     Args:
         mode: ``"dropout"`` or ``"resolution"``.
-        name, label, order: as every experiment's.
+        name: the experiment's id.
+        label: what the paper calls it.
+        order: where ``reproduce`` runs it.
         claims_of: the claims, checked on the sweep's points.
         heading: the section's heading.
     """
