@@ -36,7 +36,7 @@ def test_claims_follow_the_numbers() -> None:
                             (("1", 512), ("2-none", 516), ("2-connection", 506), ("2-conv", 491), ("4-conv", 495))])
     verdicts = {x.text: x.verdict for x in csfa_claims(csfa)}
     assert verdicts == {"2 stages (with CSFA) beat 1": c.AGREES,
-                        "stacking 2 stages without CSFA is no better than 1": c.AGREES,
+                        "stacking 2 stages without CSFA is worse than 1": c.AGREES,
                         "CSFA's connection helps": c.AGREES, "CSFA's 1x1 convolutions help further": c.AGREES,
                         "4 stages beat 2": c.DISAGREES}
     # the quick preset's reversal: one stage ahead of two
@@ -61,9 +61,10 @@ def test_reproduce_quick_on_a_tiny_store(tiny_store: Path, tmp_path: Path) -> No
     plan = runner.invoke(main, [*args, "--dry-run", "--json"])
     assert plan.exit_code == 0, plan.output
     runs = json.loads(plan.stdout)["runs"]
-    # Table III's 3 runs, Table I's 4, Table II's 3 more (its "1" is Table III's msdpn ref-d, its
-    # 2-conv Table I's L_r ref-d); the scan study reuses Table III's proj-d and ref-d runs
-    assert [r["experiment"] for r in runs] == ["Table III"] * 3 + ["Table I"] * 4 + ["Table II"] * 3
+    # Table III's 3 runs of the preset and the paper's 4 baseline rows, Table I's 4, Table II's 3
+    # more (its "1" is Table III's msdpn ref-d, its 2-conv Table I's L_r ref-d); the scan study
+    # reuses Table III's proj-d and ref-d runs
+    assert [r["experiment"] for r in runs] == ["Table III"] * 7 + ["Table I"] * 4 + ["Table II"] * 3
     assert {"model", "input_method", "loss"} <= set(runs[0]) and not out.exists()
 
     res = runner.invoke(main, [*args, "--json"])

@@ -97,19 +97,25 @@ class GlobalBatchSampler(Sampler[list[int]]):
             raise MsdpnError(f"the training split has {size} samples, fewer than one batch of {batch_size}")
         self.size, self.batch_size, self.seed = size, batch_size, seed
         self.rank, self.world_size = rank, world_size
-        self.epoch = 0
+        self.epoch, self.start = 0, 0
 
-    def set_epoch(self, epoch: int) -> None:
-        """Choose the epoch whose permutation to draw."""
-        self.epoch = epoch
+    @property
+    def steps_per_epoch(self) -> int:
+        """Global batches in a whole epoch."""
+        return self.size // self.batch_size
+
+    def set_epoch(self, epoch: int, start: int = 0) -> None:
+        """Choose the epoch whose permutation to draw, and the batch of it to start at (a run
+        resumed mid-epoch continues where it stopped)."""
+        self.epoch, self.start = epoch, start
 
     def __len__(self) -> int:
-        return self.size // self.batch_size
+        return self.steps_per_epoch - self.start
 
     def __iter__(self) -> Iterator[list[int]]:
         g = torch.Generator().manual_seed(self.seed * 1_000_003 + self.epoch)
         order = torch.randperm(self.size, generator=g).tolist()
         local = self.batch_size // self.world_size
-        for b in range(len(self)):
+        for b in range(self.start, self.steps_per_epoch):
             start = b * self.batch_size + self.rank * local
             yield order[start:start + local]

@@ -161,5 +161,5 @@ def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | Non
     mode = mode or cfg.eval.mode
     return EvalResult(acc.result(mode), acc.by_sequence(mode), data.name, split,
                       data.depth_units, ckpt.model, ckpt.input_method, str(checkpoint),
-                      {"frames": len(view), "keep_ratio": dropout.keep_ratio,
+                      {"frames": len(view), "flagged_left_out": view.left_out, "keep_ratio": dropout.keep_ratio,
                        "input_size": list(cfg.size), "epochs": ckpt.meta.get("epoch")})

@@ -15,6 +15,7 @@ A prediction ``<= 0`` is never within a delta threshold (its ratio is undefined)
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -29,6 +30,8 @@ UNIT_SCALE: dict[str, float] = {"m": 1.0, "mm": 1000.0}
 DELTA_THRESHOLDS: tuple[float, float, float] = (1.25, 1.25**2, 1.25**3)
 
 Mode = Literal["pixels", "images"]
+#: The metrics a mean over seeds averages (and gives a spread of).
+SPREAD_KEYS = ("rmse", "rel", "delta1", "delta2", "delta3")
 
 # Column order of the per-image sums.
 _N, _SE, _REL, _D1, _D2, _D3 = range(6)
@@ -57,21 +60,44 @@ class DepthMetrics:
     images: int
     units: str
     mode: str
+    #: The seeds' own metrics, in seed order, when these are their mean (:meth:`mean_of`).
+    seeds: tuple[DepthMetrics, ...] = ()
 
-    def as_dict(self) -> dict[str, float | int | str]:
-        """The metrics as a JSON-ready dict, units stated (``rmse_units``, ``delta_units``)."""
-        return {
+    def as_dict(self) -> dict[str, Any]:
+        """The metrics as a JSON-ready dict, units stated (``rmse_units``, ``delta_units``); a
+        mean over seeds adds each metric's standard deviation (``std``) and the seeds' own."""
+        d: dict[str, Any] = {
             "rmse": self.rmse, "rel": self.rel,
             "delta1": self.delta1, "delta2": self.delta2, "delta3": self.delta3,
             "rmse_units": self.units, "delta_units": "%",
             "pixels": self.pixels, "images": self.images, "mode": self.mode,
         }
+        if self.seeds:
+            d["std"] = {key: self.std(key) for key in SPREAD_KEYS}
+            d["seeds"] = [m.as_dict() for m in self.seeds]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> DepthMetrics:
         """The metrics :meth:`as_dict` wrote."""
         return cls(d["rmse"], d["rel"], d["delta1"], d["delta2"], d["delta3"], d["pixels"], d["images"],
-                   d["rmse_units"], d["mode"])
+                   d["rmse_units"], d["mode"], tuple(cls.from_dict(m) for m in d.get("seeds", ())))
+
+    @classmethod
+    def mean_of(cls, per_seed: Sequence[DepthMetrics]) -> DepthMetrics:
+        """The mean of several seeds' metrics of one row (one seed: its metrics as they are)."""
+        if len(per_seed) == 1:
+            return per_seed[0]
+        first = per_seed[0]
+        means = {key: float(np.mean([getattr(m, key) for m in per_seed])) for key in SPREAD_KEYS}
+        return cls(**means, pixels=first.pixels, images=first.images, units=first.units, mode=first.mode,
+                   seeds=tuple(per_seed))
+
+    def std(self, key: str) -> float:
+        """The sample standard deviation of metric ``key`` over the seeds (0 for one seed)."""
+        if len(self.seeds) < 2:
+            return 0.0
+        return float(np.std([getattr(m, key) for m in self.seeds], ddof=1))
 
 
 def check_units(units: str) -> str:

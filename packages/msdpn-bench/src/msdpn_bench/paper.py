@@ -58,6 +58,9 @@ TABLE_IV: dict[tuple[str, str], PaperRow] = {
     ("msdpn", "proj-d"): PaperRow(3.834, 0.090, 91.5),
 }
 
+#: The rows of the paper's tables that it quotes from other papers rather than trained itself.
+QUOTED: frozenset[tuple[str, str]] = frozenset({("ma-karaman", "rgb")})
+
 #: Params and multiply-accumulates (the paper's "FLOPs") at 228x304, Table III.
 SIZES: dict[str, tuple[float, float]] = {
     "liao": (48.7e6, 39.8e9), "ma-karaman": (63.6e6, 42.8e9), "msdpn": (47.4e6, 30.0e9),

@@ -1,12 +1,14 @@
 """Training: the paper's recipe (Adam, lr decayed every epoch, the input method's loss), resumable.
 
 A run lives in one folder: ``config.json`` (the resolved configuration), ``metrics.jsonl`` (one
-line per epoch), ``last.safetensors`` (written atomically after every epoch) and, with
-TensorBoard installed, ``tensorboard/``. Re-running with ``resume=True`` continues from
-``last.safetensors`` exactly: weights, optimizer, scheduler, grad scaler and RNG states are
-restored, and each epoch's sample order depends on ``(seed, epoch)`` alone
-(:class:`~msdpn_bench.distributed.GlobalBatchSampler`), so on CPU a killed and resumed run ends
-with the same weights, bit for bit, as an uninterrupted one.
+line per epoch), ``last.safetensors`` (written atomically after every epoch, and where a run that
+stops after ``optim.steps`` stops), ``steps/step-NNNNNN.safetensors`` (the weights at the steps
+asked to be kept: a learning curve's budgets) and, with TensorBoard installed, ``tensorboard/``.
+Re-running with ``resume=True`` continues from ``last.safetensors`` exactly, mid-epoch too:
+weights, optimizer, scheduler, grad scaler and RNG states are restored, and each epoch's sample
+order depends on ``(seed, epoch)`` alone (:class:`~msdpn_bench.distributed.GlobalBatchSampler`),
+so on CPU a killed and resumed run ends with the same weights, bit for bit, as an uninterrupted
+one.
 
 Under ``torchrun`` each process trains on its slice of every global batch (DDP; gradients are
 averaged, BatchNorm is synchronised on CUDA). ``optim.micro_batches`` splits each process's
@@ -28,7 +30,7 @@ import os
 import random
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -63,6 +65,8 @@ from msdpn_bench.models import (
 )
 
 LAST = "last.safetensors"
+#: The folder of the checkpoints kept at given steps (weights only).
+KEPT = "steps"
 #: Steps between reads of the loss for the progress bar (a read waits for the device).
 PROGRESS_EVERY = 20
 #: Batches each loader worker prepares ahead of the step.
@@ -138,12 +142,16 @@ class Trainer:
         init_from: a checkpoint of the same model and input method to start from (fine-tuning).
         progress: show a tqdm progress bar (main process only).
         echo: print one line per epoch to stderr (main process only).
+        keep_at: steps at which to keep the weights (:func:`kept_checkpoint`), for evaluating a
+            run at several lengths.
     """
 
     def __init__(self, cfg: RunConfig, dataset: DatasetHandle, out: str | Path, *, resume: bool = False,
-                 init_from: str | Path | None = None, progress: bool = True, echo: bool = True) -> None:
+                 init_from: str | Path | None = None, progress: bool = True, echo: bool = True,
+                 keep_at: Sequence[int] = ()) -> None:
         cfg = cfg.resolved()
         self.cfg, self.out, self.progress, self.echo = cfg, Path(out), progress, echo
+        self.keep_at = frozenset(keep_at)
         self.ctx: DistContext = setup(cfg.device)
         self.dataset = dataset
         self.seed = cfg.seed
@@ -194,6 +202,9 @@ class Trainer:
         self.scaler = torch.amp.GradScaler("cuda", enabled=scale)
         self.loss_fn = make_loss(cfg)
         self.epoch, self.step = 0, 0
+        # a stopped epoch's loss so far (sum, steps) and the training seconds of every invocation
+        self._partial: tuple[float, int] = (0.0, 0)
+        self.train_seconds = 0.0
         if resume and (self.out / LAST).is_file():
             self._resume(self.out / LAST)
         elif self.ctx.is_main:
@@ -229,25 +240,40 @@ class Trainer:
         if ckpt.meta.get("scaler"):
             self.scaler.load_state_dict(ckpt.meta["scaler"])
         self.epoch, self.step = int(ckpt.meta["epoch"]), int(ckpt.meta["step"])
+        self._partial = (float(ckpt.meta["epoch_loss"][0]), int(ckpt.meta["epoch_loss"][1]))
+        self.train_seconds = float(ckpt.meta["train_seconds"])
         restore_rng(ckpt, self.loader_generator)
         if self.ctx.is_main:
             _truncate_log(self.out / "metrics.jsonl", self.epoch)
 
-    def save(self) -> Path:
-        """Write ``last.safetensors`` for the epochs done so far (main process only)."""
-        tensors, extra = rng_state(self.loader_generator)
-        meta = {
+    @property
+    def total_steps(self) -> int:
+        """The step the run ends at: ``optim.steps``, or ``optim.epochs`` whole epochs."""
+        return self.cfg.optim.steps or self.cfg.optim.epochs * self.sampler.steps_per_epoch
+
+    def _meta(self, seconds: float) -> dict[str, Any]:
+        return {
             "model": self.cfg.model, "model_args": self.cfg.builder_args,
             "input_method": self.cfg.input_method, "loss": self.cfg.loss_kind, "preset": self.cfg.preset,
             "config": self.cfg.to_dict(), "dataset": self.dataset.identity,
-            "epoch": self.epoch, "step": self.step,
-            "complete": self.epoch >= self.cfg.optim.epochs,
-            "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
-            "rng": extra, "world_size": self.ctx.world_size, "torch": torch.__version__,
+            "epoch": self.epoch, "step": self.step, "samples": self.step * self.cfg.optim.batch_size,
+            "train_seconds": round(seconds, 3), "complete": self.step >= self.total_steps,
+            "world_size": self.ctx.world_size, "torch": torch.__version__,
             "depth_range": list(self.dataset.depth_range),  # what inference clamps predictions to
         }
+
+    def save(self) -> Path:
+        """Write ``last.safetensors`` for the steps done so far (main process only)."""
+        tensors, extra = rng_state(self.loader_generator)
+        meta = {**self._meta(self.train_seconds), "epoch_loss": list(self._partial),
+                "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(), "rng": extra}
         return save_checkpoint(self.out / LAST, model_state=self.model.state_dict(), meta=meta,
                                optimizer_state=self.optimizer.state_dict(), rng_tensors=tensors)
+
+    def keep(self, seconds: float) -> Path:
+        """Write the weights at this step to :func:`kept_checkpoint` (main process only)."""
+        return save_checkpoint(kept_checkpoint(self.out, self.step), model_state=self.model.state_dict(),
+                               meta=self._meta(seconds))
 
     def _tensorboard(self) -> Any:
         if not self.ctx.is_main:
@@ -311,36 +337,51 @@ class Trainer:
         return total
 
     def run(self, stop_after: int | None = None) -> TrainResult:
-        """Train until ``optim.epochs`` (or ``stop_after`` more epochs), saving after each."""
-        epochs = self.cfg.optim.epochs
-        last = epochs if stop_after is None else min(epochs, self.epoch + stop_after)
+        """Train until ``optim.steps`` or ``optim.epochs`` (or ``stop_after`` more epochs),
+        saving after each epoch and where it stops, keeping the weights at ``keep_at``."""
+        per_epoch = self.sampler.steps_per_epoch
+        epochs = -(-self.total_steps // per_epoch)
+        last = self.total_steps if stop_after is None else min(self.total_steps, (self.epoch + stop_after) * per_epoch)
         seen, seconds = 0, 0.0
         show = self.progress and self.ctx.is_main
         self.net.train()
-        while self.epoch < last:
-            self.sampler.set_epoch(self.epoch)
+        while self.step < last:
+            done = self.step - self.epoch * per_epoch  # batches of this epoch before a resume
+            self.sampler.set_epoch(self.epoch, start=done)
             if hasattr(self.view, "set_epoch"):
                 self.view.set_epoch(self.epoch)
             start = time.perf_counter()
-            total, steps, shown = torch.zeros((), device=self.ctx.device), 0, 0.0
-            bar = tqdm(self.loader(), total=len(self.sampler), disable=not show,
+            total = torch.full((), self._partial[0], device=self.ctx.device)
+            steps, shown = self._partial[1], float(self._partial[0])
+            bar = tqdm(self.loader(), total=min(len(self.sampler), last - self.step), disable=not show,
                        desc=f"epoch {self.epoch + 1}/{epochs}", unit="batch", leave=False, dynamic_ncols=True)
             for batch in bar:
                 total += self.train_step(batch)
                 steps += 1
                 if show and steps % PROGRESS_EVERY == 0:
                     now = float(total)  # waits for the device: only every PROGRESS_EVERY steps
-                    rate = steps * self.cfg.optim.batch_size / (time.perf_counter() - start)
+                    rate = (steps - self._partial[1]) * self.cfg.optim.batch_size / (time.perf_counter() - start)
                     bar.set_postfix(loss=f"{(now - shown) / PROGRESS_EVERY:.4f}", samples_s=f"{rate:.1f}")
                     shown = now
+                if self.step in self.keep_at and self.ctx.is_main:
+                    self.keep(self.train_seconds + time.perf_counter() - start)
+                if self.step >= last:
+                    break
             bar.close()
-            loss = _mean_over_processes(float(total) / steps, self.ctx)
             elapsed = time.perf_counter() - start
-            samples = steps * self.cfg.optim.batch_size
-            seen, seconds = seen + samples, seconds + elapsed
+            samples = (steps - self._partial[1]) * self.cfg.optim.batch_size
+            seen, seconds, self.train_seconds = seen + samples, seconds + elapsed, self.train_seconds + elapsed
+            if steps < per_epoch:  # stopped mid-epoch: the rest of it comes when the run resumes
+                self._partial = (float(total), steps)
+                if self.ctx.is_main:
+                    self.save()
+                self.ctx.barrier()
+                break
+            loss = _mean_over_processes(float(total) / steps, self.ctx)
             lr = self.optimizer.param_groups[0]["lr"]
             self.scheduler.step()
             self.epoch += 1
+            self._partial = (0.0, 0)
             if self.ctx.is_main:
                 self._log({"epoch": self.epoch, "step": self.step, "loss": loss, "lr": lr,
                            "samples_per_s": samples / elapsed, "seconds": elapsed})
@@ -384,11 +425,16 @@ def _truncate_log(path: Path, epochs: int) -> None:
     path.write_text("".join(line + "\n" for line in keep))
 
 
+def kept_checkpoint(folder: str | Path, step: int) -> Path:
+    """The checkpoint a run in ``folder`` keeps at ``step`` (:class:`Trainer`'s ``keep_at``)."""
+    return Path(folder) / KEPT / f"step-{step:06d}.safetensors"
+
+
 def train(cfg: RunConfig, dataset: DatasetHandle, out: str | Path, *, resume: bool = False,
           init_from: str | Path | None = None, progress: bool = True,
-          stop_after: int | None = None) -> TrainResult:
+          stop_after: int | None = None, keep_at: Sequence[int] = ()) -> TrainResult:
     """Train ``cfg`` on ``dataset`` into the run folder ``out``; see :class:`Trainer`."""
-    trainer = Trainer(cfg, dataset, out, resume=resume, init_from=init_from, progress=progress)
+    trainer = Trainer(cfg, dataset, out, resume=resume, init_from=init_from, progress=progress, keep_at=keep_at)
     try:
         return trainer.run(stop_after)
     finally:

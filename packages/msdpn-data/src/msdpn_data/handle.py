@@ -66,6 +66,16 @@ class DatasetHandle:
         store = self.store
         return {name: int((store.table.split == name).sum()) for name in store.split_names}
 
+    def served(self, split: str, include_flagged: bool = False) -> tuple[int, int]:
+        """``(frames, flagged)``: how many frames of ``split`` a view serves, and how many it
+        leaves out because the store flags them (scans with too few valid beams), unless
+        ``include_flagged``."""
+        table = self.store.table
+        mine = table.split == split
+        flagged = int(np.count_nonzero(mine & (table.flags != 0)))
+        total = int(np.count_nonzero(mine))
+        return (total, 0) if include_flagged else (total - flagged, flagged)
+
     @cached_property
     def identity(self) -> dict[str, Any]:
         """What makes the store's content unique: name, frames, splits, a hash of every frame's

@@ -99,6 +99,8 @@ class DepthView(Dataset):
         self.seed = int(seed)
         self.ref_max_gap = float(ref_max_gap)
         self._indices = _split_indices(store, split, self.path, include_flagged)
+        #: Frames of the split left out because the store flags them (too few valid beams).
+        self.left_out = int(np.count_nonzero(store.table.split == split)) - int(self._indices.size)
         used = np.unique(store.table.sequence_index[self._indices])
         names = list(store.sequences)
         self._renderers = {

@@ -14,9 +14,12 @@ from msdpn_bench.cli import options as opt
 @opt.experiment_options("results/<dataset>-<preset>")
 @click.option("--models", multiple=True, callback=opt.names, help="Models, comma-separated or repeated.")
 @click.option("--input-methods", multiple=True, callback=opt.names, help="Input methods, comma-separated or repeated.")
+@opt.seeds_option
+@opt.budgets_option
 def command(dataset: str, preset: str, config_file: Path | None, overrides: tuple[str, ...],
             models: list[str] | None, input_methods: list[str] | None, out: Path | None,
-            cache: Path | None, progress: bool, data_root: Path | None, dry_run: bool, as_json: bool) -> None:
+            cache: Path | None, progress: bool, data_root: Path | None, dry_run: bool, as_json: bool,
+            seeds: int, budgets: tuple[float, ...]) -> None:
     """Train (or reuse) every model x input method, evaluate, write the paper's Table III."""
     from msdpn_core.inputs import INPUT_METHODS
 
@@ -33,10 +36,10 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
     cfg = opt.run_config(preset, config_file, overrides, handle)
     out = out or opt.default_out(handle, preset)
     if dry_run:
-        ctx = registry.context(cfg, handle, out, cache=cache)
+        ctx = registry.context(cfg, handle, out, cache=cache, seeds=seeds, budgets=budgets)
         opt.echo_plan(registry.dry_run(c.Comparison(models, input_methods), ctx), as_json)
         return
     table = c.compare(cfg, handle, out, models=models, input_methods=input_methods, cache=cache,
-                      progress=progress, echo=opt.echo_err, prepare_s=prepare_s)
+                      progress=progress, echo=opt.echo_err, prepare_s=prepare_s, seeds=seeds, budgets=budgets)
     click.echo(table.to_json() if as_json else table.to_markdown(), nl=False)
     opt.echo_err(f"wrote {', '.join(str(out / name) for name in c.OUTPUTS)}")

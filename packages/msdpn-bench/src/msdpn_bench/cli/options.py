@@ -111,6 +111,35 @@ def experiment_options(default_out: str) -> Decorator:
     return decorate
 
 
+def _budgets(_ctx: click.Context, _param: click.Parameter, value: str | None) -> tuple[float, ...]:
+    if value is None:
+        return ()
+    found = []
+    for item in (t.strip() for t in value.split(",") if t.strip()):
+        try:
+            budget = float(item)
+        except ValueError:
+            raise click.BadParameter(f"{item!r} is not a number (expected e.g. 1,4,10)") from None
+        if not budget > 0 or budget in found:
+            raise click.BadParameter(f"{item}: each budget must be a positive multiple, given once")
+        found.append(budget)
+    return tuple(found)
+
+
+#: ``--budgets 1,4,10``: learning curves (see :mod:`msdpn_bench.experiments.core`).
+budgets_option = click.option(
+    "--budgets", default=None, callback=_budgets, metavar="B1,B2,...",
+    help="Learning curves: train each row once, to the largest of these multiples of the preset's "
+         "training samples (on every training frame, then more epochs), and evaluate it at each; "
+         "writes curves.csv, curves.json and curves.png. A longer budget resumes the cached run.")
+
+#: ``--seeds N``: each row with N seeds, shown as mean ± standard deviation.
+seeds_option = click.option(
+    "--seeds", type=click.IntRange(min=1), default=1, show_default=True,
+    help="Train each row with N seeds (seed, seed+1, ...): tables show mean ± standard deviation, and "
+         "claims are judged on the paired differences.")
+
+
 def echo_plan(entries: list[dict[str, Any]], as_json: bool) -> None:
     """Print a ``--dry-run`` plan: ``{"runs": [...]}`` as JSON, or a table."""
     from msdpn_bench.experiments.core import format_plan

@@ -27,10 +27,12 @@ from msdpn_bench.cli import options as opt
 @click.option("--decimate-deg", type=float, default=None,
               help="dropout mode: first keep every k-th beam, this many degrees apart.")
 @click.option("--device", default="auto", show_default=True, help="Where the runs are evaluated.")
+@opt.budgets_option
 def command(dataset: str, preset: str, config_file: Path | None, overrides: tuple[str, ...],
             out: Path | None, cache: Path | None, progress: bool, data_root: Path | None,
             dry_run: bool, as_json: bool, model: str | None, mode: str, keep_ratios: str, resolutions: str,
-            retrain: bool, input_methods: list[str] | None, decimate_deg: float | None, device: str) -> None:
+            retrain: bool, input_methods: list[str] | None, decimate_deg: float | None, device: str,
+            budgets: tuple[float, ...]) -> None:
     """RMSE and delta1 against the scan's density, proj-d vs ref-d, bridged and not (Fig. 5)."""
     from msdpn_core.inputs import LASER_INPUT_METHODS
 
@@ -44,7 +46,7 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
     cfg = opt.run_config(preset, config_file, overrides, handle)
     out = out or opt.default_out(handle, preset, f"-{mode}")
     ctx = registry.context(cfg, handle, out, cache=cache, retrain=retrain, progress=progress, echo=opt.echo_err,
-                           device=device)
+                           device=device, budgets=budgets)
     if dry_run:
         opt.echo_plan(registry.dry_run(experiment, ctx), as_json)
         return

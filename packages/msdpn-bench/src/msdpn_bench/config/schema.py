@@ -77,11 +77,16 @@ class OptimConfig:
     batch_size: int = 20  # the global batch, over all processes
     micro_batches: int = 1  # gradient accumulation: chunks per batch and process
     epochs: int = 30
+    # stop after this many steps, mid-epoch if need be, instead of after `epochs` (a learning
+    # curve's run): such a run's cache key leaves out how far it trains, so a longer one resumes it
+    steps: int | None = None
 
     def __post_init__(self) -> None:
         for key in ("batch_size", "epochs", "micro_batches"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"optim.{key}: expected a positive integer, got {getattr(self, key)!r}")
+        if self.steps is not None and self.steps < 1:
+            raise ConfigError(f"optim.steps: expected a positive integer or null, got {self.steps!r}")
         if self.batch_size % self.micro_batches:
             raise ConfigError(f"optim.batch_size {self.batch_size} is not a multiple of "
                               f"optim.micro_batches {self.micro_batches}")
@@ -225,11 +230,18 @@ class RunConfig:
 
     def training_identity(self) -> dict[str, Any]:
         """The settings a trained model depends on: every setting but the comparison lists,
-        evaluation and the number of loader workers, and only its own model's arguments."""
+        evaluation and the number of loader workers, and only its own model's arguments. A run
+        that stops after ``optim.steps`` leaves out how far it trains (its steps and epochs): the
+        learning rate decays per epoch whatever the total, so its first steps are those of any
+        longer run, which resumes it."""
         ident = {k: v for k, v in self.to_dict().items() if k not in NOT_TRAINING}
         ident["model_args"] = self.model_args_for(self.model)
         ident["data"].pop("num_workers")
         ident["loss"]["kind"] = self.loss_kind  # refuses an unresolved "auto"
+        if self.optim.steps is not None:
+            del ident["optim"]["epochs"], ident["optim"]["steps"]
+        else:
+            del ident["optim"]["steps"]
         return ident
 
     def key(self, dataset_identity: dict[str, Any]) -> str:

@@ -22,8 +22,8 @@ from msdpn_data.handle import DatasetHandle
 
 from msdpn_bench.config import RunConfig
 from msdpn_bench.experiments import registry
-from msdpn_bench.experiments.core import Echo, Measured, Plan
-from msdpn_bench.experiments.registry import Context, Outcome
+from msdpn_bench.experiments.core import Echo, Measured, Plan, flagged_note, seeds_note
+from msdpn_bench.experiments.registry import Context
 from msdpn_bench.models import card
 from msdpn_bench.paper import PaperRow
 from msdpn_bench.report.beside import beside_the_paper
@@ -145,24 +145,27 @@ class Ablation(registry.Experiment):
     def plan(self, ctx: Context) -> Plan:
         return Plan.each_once([(v.name, ctx.runner.plan(v.config(ctx.base))) for v in self.chosen()])
 
-    def write(self, ctx: Context, measured: Sequence[Measured]) -> Outcome:
+    def value(self, ctx: Context, measured: Sequence[Measured]) -> AblationTable:
         chosen = self.chosen()
         h, w = ctx.base.size
         caption = (f"Ablation, {self.varies.format(input_method=chosen[0].input_method)}: {ctx.dataset.name} "
-                   f"({measured[0].result.split} split), preset {ctx.base.preset}, input {h}x{w}; RMSE in "
-                   f"{measured[0].result.units}, deltas in %, FLOPs = multiply-accumulates at {h}x{w}")
-        table = AblationTable(self.name, [_row(v, m) for v, m in zip(chosen, measured, strict=True)], caption)
-        write_table(table, ctx.runner.out, self.stem)
+                   f"({measured[0].result.split} split{flagged_note(measured)}), preset {ctx.base.preset}, "
+                   f"input {h}x{w}{seeds_note(measured)}; RMSE in {measured[0].result.units}, deltas in %, "
+                   f"FLOPs = multiply-accumulates at {h}x{w}")
+        return AblationTable(self.name, [_row(v, m) for v, m in zip(chosen, measured, strict=True)], caption)
+
+    def write(self, ctx: Context, measured: Sequence[Measured], value: AblationTable) -> tuple[str, ...]:
+        write_table(value, ctx.runner.out, self.stem)
         ctx.runner.write_log(f"{self.stem}-runs.json",
-                             [m.log(**v.info()) for v, m in zip(chosen, measured, strict=True)])
-        return Outcome(table, table_files(self.stem))
+                             [m.log(**v.info()) for v, m in zip(self.chosen(), measured, strict=True)])
+        return table_files(self.stem)
 
-    def claims(self, ctx: Context, outcome: Outcome) -> list[Claim]:
-        return self.claims_of(outcome.value)
+    def claims(self, ctx: Context, value: AblationTable | None) -> list[Claim]:
+        return self.claims_of(value)
 
-    def section(self, ctx: Context, outcome: Outcome) -> str:
-        return "\n".join([f"## {self.title(ctx.protocol)}", "", outcome.value.to_markdown(),
-                          beside_the_paper(outcome.value, self.paper, self.paper_key, ctx.dataset.depth_units, "mm")])
+    def section(self, ctx: Context, value: AblationTable) -> str:
+        return "\n".join([f"## {self.title(ctx.protocol)}", "", value.to_markdown(),
+                          beside_the_paper(value, self.paper, self.paper_key, ctx.dataset.depth_units, "mm")])
 
 
 def ablation_for(table: str, input_methods: Sequence[str] | None = None,
@@ -189,7 +192,8 @@ def outputs(table: str) -> tuple[str, ...]:
 
 def ablation(base: RunConfig, dataset: DatasetHandle, table: str, out: str | Path, *,
              input_methods: Sequence[str] | None = None, rows: Sequence[str] | None = None,
-             cache: str | Path | None = None, progress: bool = True, echo: Echo = print) -> AblationTable:
+             cache: str | Path | None = None, progress: bool = True, echo: Echo = print, seeds: int = 1,
+             budgets: Sequence[float] = ()) -> AblationTable:
     """Train (or reuse) every row of ``table``, evaluate each, write and return the table.
 
     Args:
@@ -201,9 +205,14 @@ def ablation(base: RunConfig, dataset: DatasetHandle, table: str, out: str | Pat
             (default ref-d, the input of the paper's final model).
         rows: only these rows (see :func:`variants`).
         cache: where runs live (default ``<out>/runs``); share it with ``compare`` to reuse.
+        progress: progress bars.
+        echo: where the one-line progress reports go.
+        seeds: seeds per row (the table shows their mean ± std).
+        budgets: training budgets (learning curves, ``curves.*``).
     """
     experiment = ablation_for(table, input_methods, rows)
-    ctx = registry.context(base, dataset, out, cache=cache, progress=progress, echo=echo)
+    ctx = registry.context(base, dataset, out, cache=cache, progress=progress, echo=echo, seeds=seeds,
+                           budgets=budgets)
     return registry.run(experiment, ctx).value
 
 

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from msdpn_core.inputs import LASER_INPUT_METHODS
 from msdpn_data.colour import colourise_depth, depth_range
 from msdpn_data.handle import DatasetHandle
 
@@ -20,13 +21,14 @@ from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.config import RunConfig
 from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint
 from msdpn_bench.experiments import registry
-from msdpn_bench.experiments.core import Echo, Measured, Plan
-from msdpn_bench.experiments.registry import Context, Outcome
+from msdpn_bench.experiments.core import Echo, Measured, Plan, flagged_note, seeds_note
+from msdpn_bench.experiments.registry import Context
 from msdpn_bench.models import describe
 from msdpn_bench.predict import Predictor, predict_depth
+from msdpn_bench.profile import profile
 from msdpn_bench.protocols import Protocol
 from msdpn_bench.report.beside import beside_the_paper
-from msdpn_bench.report.claims import AGREES, DISAGREES, Claim, beats, row_metrics
+from msdpn_bench.report.claims import AGREES, DISAGREES, NOT_RUN, Claim, beats, not_run, row_metrics
 from msdpn_bench.report.plots import comparison_grid, scan_overlay, write_rgb_png
 from msdpn_bench.report.tables import (
     LOSS_LABELS,
@@ -46,57 +48,96 @@ PAPER_TABLES = {"indoor": ("Table III", paper.TABLE_III), "kitti": ("Table IV", 
 
 
 class Comparison(registry.Experiment):
-    """Every model x input method (default: the configuration's ``compare`` lists)."""
+    """Every model x input method (default: the configuration's ``compare`` lists).
+
+    Args:
+        models: the rows' models (default: the configuration's).
+        input_methods: the rows' input methods (default: the configuration's).
+        paper_rows: add the rows of the paper's table on the protocol (``reproduce`` does: its
+            Table III has the baselines even where the preset compares msdpn alone).
+        prepare_s: seconds spent preparing the dataset (generating synthetic data), for the log.
+    """
 
     name = "compare"
     protocols = ("indoor", "kitti", "nclt")
     order = 10
+    stem = STEM
 
     def __init__(self, models: Sequence[str] | None = None, input_methods: Sequence[str] | None = None,
-                 prepare_s: float = 0.0) -> None:
-        self.models, self.input_methods, self.prepare_s = models, input_methods, prepare_s
+                 paper_rows: bool = False, prepare_s: float = 0.0) -> None:
+        self.models, self.input_methods, self.paper_rows, self.prepare_s = models, input_methods, paper_rows, prepare_s
 
     def title(self, protocol: Protocol) -> str:
         return PAPER_TABLES[protocol.name][0] if protocol.name in PAPER_TABLES else "the comparison (Fig. 6's runs)"
 
-    def plan(self, ctx: Context) -> Plan:
+    def rows(self, ctx: Context) -> list[tuple[str, str]]:
+        """``(model, input method)`` of every row."""
         base = ctx.base
-        runs = [ctx.runner.plan(base.for_run(m, method)) for m in self.models or base.compare.models
+        rows = [(m, method) for m in self.models or base.compare.models
                 for method in self.input_methods or base.compare.input_methods]
+        if self.paper_rows and ctx.protocol.name in PAPER_TABLES:
+            rows += [r for r in PAPER_TABLES[ctx.protocol.name][1] if r not in rows]
+        return rows
+
+    def plan(self, ctx: Context) -> Plan:
+        runs = [ctx.runner.plan(ctx.base.for_run(m, method), init_from=ctx.start_of(m, method))
+                for m, method in self.rows(ctx)]
         return Plan.each_once([(f"{r.model} {r.input_method}", r) for r in runs])
 
-    def write(self, ctx: Context, measured: Sequence[Measured]) -> Outcome:
-        runner, base = ctx.runner, ctx.base
+    def value(self, ctx: Context, measured: Sequence[Measured]) -> ComparisonTable:
+        base = ctx.base
         h, w = base.size
         split = measured[0].result.split if measured else base.data.eval_split
-        caption = (f"{ctx.dataset.name} ({split} split), preset {base.preset}, input {h}x{w}; "
-                   f"{losses_caption(measured)}; FLOPs = multiply-accumulates at {h}x{w}")
-        table = ComparisonTable([_row(m) for m in measured], caption)
-        write_table(table, runner.out, STEM)
+        caption = (f"{ctx.dataset.name} ({split} split{flagged_note(measured)}), preset {base.preset}, "
+                   f"input {h}x{w}{seeds_note(measured)}; {losses_caption(measured)}; "
+                   f"FLOPs = multiply-accumulates at {h}x{w}")
+        return ComparisonTable([_row(m) for m in measured], caption)
+
+    def write(self, ctx: Context, measured: Sequence[Measured], value: ComparisonTable) -> tuple[str, ...]:
+        runner = ctx.runner
+        write_table(value, runner.out, STEM)
         if measured:
             write_rgb_png(runner.path(PICTURE), qualitative(ctx.dataset, measured))
         runner.write_log("runs.json", [m.log() for m in measured], prepare_s=round(self.prepare_s, 1))
-        return Outcome(table, OUTPUTS)
+        return OUTPUTS
 
-    def claims(self, ctx: Context, outcome: Outcome) -> list[Claim]:
-        return compare_claims(outcome.value, self.title(ctx.protocol))
+    def claims(self, ctx: Context, value: ComparisonTable | None) -> list[Claim]:
+        out = []
+        for protocol, (name, _) in PAPER_TABLES.items():
+            mine = compare_claims(value if ctx.protocol.name == protocol else None, name)
+            if ctx.protocol.name != protocol:
+                why = f"{name} is the {protocol} protocol's (this is {ctx.protocol.name} data)"
+                mine = [not_run(c.source, c.text, why) if c.verdict == NOT_RUN else c for c in mine]
+            out += mine
+        return out
 
-    def section(self, ctx: Context, outcome: Outcome) -> str:
+    def section(self, ctx: Context, value: ComparisonTable) -> str:
         protocol = ctx.protocol
-        parts = [f"## {self.title(protocol)}", "", outcome.value.to_markdown()]
+        parts = [f"## {self.title(protocol)}", "", value.to_markdown()]
         if protocol.name in PAPER_TABLES:
-            parts.append(beside_the_paper(outcome.value, PAPER_TABLES[protocol.name][1],
+            parts.append(beside_the_paper(value, PAPER_TABLES[protocol.name][1],
                                           lambda r: (r.info.get("model"), r.input_method), ctx.dataset.depth_units,
-                                          "m" if protocol.name == "kitti" else "mm"))
+                                          "m" if protocol.name == "kitti" else "mm",
+                                          quoted=paper.QUOTED, differs=_differs))
         return "\n".join([*parts, f"![Qualitative comparison]({PICTURE})", ""])
 
 
-registry.register(Comparison())
+registry.register(Comparison(paper_rows=True))
+
+
+def _differs(row: ResultRow) -> str:
+    """How our row's network differs from the paper's row it stands beside."""
+    if row.info.get("model") == "msdpn":
+        stages = int(row.info.get("model_args", {}).get("stages", 2))
+        if stages != 2:
+            return f"ours: {stages} stage(s); the paper's: 2 stages, CSFA"
+    return ""
 
 
 def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models: Sequence[str] | None = None,
             input_methods: Sequence[str] | None = None, cache: str | Path | None = None,
-            progress: bool = True, echo: Echo = print, prepare_s: float = 0.0) -> ComparisonTable:
+            progress: bool = True, echo: Echo = print, prepare_s: float = 0.0, seeds: int = 1,
+            budgets: Sequence[float] = ()) -> ComparisonTable:
     """Train or reuse every combination, evaluate each, write and return the table.
 
     Args:
@@ -104,11 +145,18 @@ def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models:
             ``compare.input_methods`` are the defaults of ``models`` and ``input_methods``.
         dataset: the dataset (:func:`msdpn_data.catalog.open_dataset`).
         out: the folder for the table files.
+        models: the rows' models.
+        input_methods: the rows' input methods.
         cache: where runs live (default ``<out>/runs``); share it between comparisons to reuse.
+        progress: progress bars.
+        echo: where the one-line progress reports go.
         prepare_s: seconds spent preparing the dataset (generating synthetic data), for the log.
+        seeds: seeds per row (the table shows their mean ± std).
+        budgets: training budgets (learning curves, ``curves.*``).
     """
-    ctx = registry.context(base, dataset, out, cache=cache, progress=progress, echo=echo)
-    return registry.run(Comparison(models, input_methods, prepare_s), ctx).value
+    ctx = registry.context(base, dataset, out, cache=cache, progress=progress, echo=echo, seeds=seeds,
+                           budgets=budgets)
+    return registry.run(Comparison(models, input_methods, prepare_s=prepare_s), ctx).value
 
 
 def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: int = 3) -> np.ndarray:
@@ -151,40 +199,47 @@ def losses_caption(measured: Sequence[Measured]) -> str:
     return f"loss: {', '.join(parts)}, {LOSS_LABELS[common]} for the others"
 
 
+#: The rows whose claims each paper table makes: ``(other model, input method)`` MSDPN beats.
+RIVALS = {"Table III": [("liao", "proj-d"), ("ma-karaman", "proj-d"), ("liao", "ref-d"), ("ma-karaman", "ref-d")],
+          "Table IV": [("liao", "proj-d"), ("ma-karaman", "proj-d"), ("cheng-cspn", "proj-d"), ("ma-karaman", "rgb")]}
+
+
 def compare_claims(table: ComparisonTable | None, source: str = "Table III") -> list[Claim]:
-    """Table III / IV: MSDPN beats every other model with each input; the laser beats RGB alone;
-    ref-d beats proj-d for MSDPN; MSDPN is the smallest of the paper's models."""
+    """Every claim of Table III (or IV): MSDPN beats each other model with each input; the
+    laser beats RGB alone; on Table III, ref-d beats proj-d for MSDPN; MSDPN is the smallest of
+    the paper's models (computed from the architectures, whatever was trained)."""
     rows = table.rows if table is not None else []
+    where = " on KITTI" if source == "Table IV" else ""  # the two tables' claims, told apart
     out = []
-    methods = list(dict.fromkeys(r.input_method for r in rows))
-    for method in methods:
-        for other in dict.fromkeys(r.info.get("model") for r in rows if r.input_method == method):
-            if other in (None, "msdpn"):
-                continue
-            out.append(beats(source, f"MSDPN beats {other} with {method}",
-                             ("msdpn", row_metrics(rows, model="msdpn", input=method)),
-                             (other, row_metrics(rows, model=other, input=method))))
-    msdpn = [r for r in rows if r.info.get("model") == "msdpn"]
-    if any(r.input_method == "rgb" for r in msdpn):
-        for method in (m for m in methods if m != "rgb"):
-            out.append(beats(source, f"the laser ({method}) beats RGB alone",
-                             (method, row_metrics(rows, model="msdpn", input=method)),
-                             ("RGB", row_metrics(rows, model="msdpn", input="rgb"))))
-    if {"proj-d", "ref-d"} <= set(methods):
-        out.append(beats(source, "ref-d beats proj-d (MSDPN)",
-                         ("ref-d", row_metrics(rows, model="msdpn", input="ref-d")),
+    for other, method in RIVALS[source]:
+        quoted = " (the paper's row is quoted from Ma and Karaman)" if (other, method) in paper.QUOTED else ""
+        out.append(beats(source, f"MSDPN beats {other} with {method}{where}{quoted}",
+                         ("msdpn", row_metrics(rows, model="msdpn", input=method)),
+                         (other, row_metrics(rows, model=other, input=method))))
+    for method in ("proj-d",) if source == "Table IV" else LASER_INPUT_METHODS:
+        out.append(beats("Table IV" if source == "Table IV" else "Sec. V", f"the laser ({method}) beats RGB alone{where}",
+                         (method, row_metrics(rows, model="msdpn", input=method)),
+                         ("RGB", row_metrics(rows, model="msdpn", input="rgb"))))
+    if source == "Table III":
+        out.append(beats(source, "ref-d beats proj-d (MSDPN)", ("ref-d", row_metrics(rows, model="msdpn", input="ref-d")),
                          ("proj-d", row_metrics(rows, model="msdpn", input="proj-d"))))
-    sized = {r.info.get("model"): r for r in rows if r.params and r.info.get("model") in ("msdpn", "liao", "ma-karaman")}
-    if "msdpn" in sized and len(sized) > 1:
-        smallest = all(sized["msdpn"].params <= r.params and sized["msdpn"].macs <= r.macs for r in sized.values())
-        sizes = ", ".join(f"{m}: {r.params / 1e6:.1f}M, {r.macs / 1e9:.1f}G" for m, r in sized.items())
-        out.append(Claim(source, "MSDPN has the fewest params and FLOPs", AGREES if smallest else DISAGREES, sizes))
+        out.append(size_claim(source))
     return out
+
+
+def size_claim(source: str) -> Claim:
+    """MSDPN (2 stages, CSFA) has fewer params and FLOPs than Liao et al. and Ma and Karaman, at
+    the paper's 228x304: counted from the architectures, not from a training run."""
+    sizes = {name: profile(name, (228, 304), "proj-d") for name in ("msdpn", "liao", "ma-karaman")}
+    smallest = all(sizes["msdpn"].params <= p.params and sizes["msdpn"].macs <= p.macs for p in sizes.values())
+    evidence = ("computed from the architectures at 228x304, not from training: " +
+                ", ".join(f"{m}: {p.params / 1e6:.1f}M, {p.macs / 1e9:.1f}G" for m, p in sizes.items()))
+    return Claim(source, "MSDPN has the fewest params and FLOPs", AGREES if smallest else DISAGREES, evidence)
 
 
 def _row(m: Measured) -> ResultRow:
     cfg = m.run.config
     return ResultRow(m.run.input_method, describe(m.run.model, cfg.builder_args), m.profile.backbone,
                      m.profile.params, m.profile.macs, cfg.size, m.result.overall,
-                     {"model": m.run.model, "split": m.result.split, "loss": cfg.loss_kind,
-                      "folder": str(m.run.folder), **m.timing})
+                     {"model": m.run.model, "model_args": cfg.builder_args, "split": m.result.split,
+                      "loss": cfg.loss_kind, "folder": str(m.run.folder), **m.timing})

@@ -1,15 +1,24 @@
 """The loop every table and figure shares: a plan of runs and evaluations, then train or reuse,
-evaluate, profile.
+evaluate, profile; with several seeds per row and at several training budgets if asked.
 
-A :class:`Runner` is one dataset, one output folder and one run cache. Each :class:`Run` trains
-into ``<cache>/<model>-<input method>-<key>``, where ``key`` hashes the run's training settings
-and the store's identity (:meth:`RunConfig.key`,
-:attr:`msdpn_data.handle.DatasetHandle.identity`): a folder whose checkpoint is complete is
-reused as it is, a partial one is resumed, so every command that shares a cache (``compare``,
-``ablation``, ``sweep-dropout``, ``reproduce``) trains a given run once, and evaluates it once
-per scan dropout (:meth:`Runner.evaluate` keeps each result in the run's folder). An experiment
-(:mod:`msdpn_bench.experiments.registry`) only says which runs and evaluations make its table
-or figure: a :class:`Plan`, which :meth:`Runner.measure` carries out.
+A :class:`Runner` is one dataset, one output folder and one run cache. Each run trains into
+``<cache>/<model>-<input method>-<key>``, where ``key`` hashes the run's training settings and
+the store's identity (:meth:`RunConfig.key`, :attr:`msdpn_data.handle.DatasetHandle.identity`):
+a folder whose checkpoint is complete is reused as it is, a partial one is resumed, so every
+command that shares a cache (``compare``, ``ablation``, ``sweep-dropout``, ``reproduce``) trains a
+given run once, and evaluates it once per scan dropout (:meth:`Runner.evaluate` keeps each
+result in the run's folder). An experiment (:mod:`msdpn_bench.experiments.registry`) only says
+which runs and evaluations make its table or figure: a :class:`Plan`, which
+:meth:`Runner.measure` carries out.
+
+- **Seeds** (``seeds=N``): every row trains N times, seeds ``seed``, ``seed + 1``, ...; each seed
+  draws its own sample order, the same for every row, so rows are compared seed by seed.
+- **Budgets** (``budgets=(1, 4, 10)``): a budget multiplies the samples the configuration trains
+  on (``max_train_frames`` x ``epochs``: the quick preset's 768). Each row trains once, to the
+  largest budget, on every training frame (more frames first, then more epochs), keeping its
+  weights at each budget's step; a point of the curve is that one run seen at that many
+  samples, with that run's schedule, not a separate short run. Such a run stops after
+  ``optim.steps`` and its cache key leaves out how far it trains, so a longer budget resumes it.
 """
 
 from __future__ import annotations
@@ -18,6 +27,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -25,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from msdpn_core.errors import MsdpnError
 from msdpn_data.handle import DatasetHandle
 from msdpn_data.views import DropoutConfig
 
@@ -33,19 +44,50 @@ from msdpn_bench.checkpoint import checkpoint_meta
 from msdpn_bench.config import RunConfig
 from msdpn_bench.distributed import pick_device
 from msdpn_bench.evaluate import EvalResult, evaluate
+from msdpn_bench.metrics import DepthMetrics
 from msdpn_bench.models import check_input_method
 from msdpn_bench.profile import ModelProfile, profile
-from msdpn_bench.train import LAST, train
+from msdpn_bench.train import LAST, kept_checkpoint, train
 
 Echo = Callable[[str], None]
 
 
 @dataclass(frozen=True)
-class Run:
-    """One training run and the folder it lives in."""
+class Trial:
+    """One training run of a row: one seed, in its own folder, from scratch or ImageNet or from
+    ``init_from``."""
 
     config: RunConfig
     folder: Path
+    init_from: Path | None = None
+
+    @property
+    def checkpoint(self) -> Path:
+        """The run's ``last.safetensors``."""
+        return self.folder / LAST
+
+    def trained_steps(self) -> int:
+        """Steps its ``last.safetensors`` holds (0 when it has none)."""
+        return int(checkpoint_meta(self.checkpoint)["step"]) if self.checkpoint.is_file() else 0
+
+
+@dataclass(frozen=True)
+class Run:
+    """A row's training: one trial per seed, each evaluated after its training, or at each
+    budget's step when there are budgets.
+
+    Attributes:
+        config: the row's configuration as the experiment planned it (its first seed's).
+        trials: one per seed, in seed order.
+        budgets: the budgets (multiples of ``config``'s training samples), ascending; ``()``:
+            each trial trains ``config``'s epochs and is evaluated once.
+        budget_steps: the step each budget ends at.
+    """
+
+    config: RunConfig
+    trials: tuple[Trial, ...]
+    budgets: tuple[float, ...] = ()
+    budget_steps: tuple[int, ...] = ()
 
     @property
     def model(self) -> str:
@@ -56,13 +98,26 @@ class Run:
         return self.config.input_method
 
     @property
+    def folder(self) -> Path:
+        """The first seed's folder."""
+        return self.trials[0].folder
+
+    @property
     def checkpoint(self) -> Path:
-        """The run's ``last.safetensors``."""
-        return self.folder / LAST
+        """The first seed's checkpoint at the largest budget (its ``last.safetensors`` without
+        budgets): what a picture of the row shows."""
+        return self.checkpoint_of(self.trials[0], self.budget_steps[-1] if self.budgets else None)
+
+    def checkpoint_of(self, trial: Trial, steps: int | None) -> Path:
+        """``trial``'s weights at ``steps`` (``None``: its ``last.safetensors``)."""
+        return trial.checkpoint if steps is None else kept_checkpoint(trial.folder, steps)
 
     def is_complete(self) -> bool:
-        """True when the folder holds a finished run's checkpoint."""
-        return self.checkpoint.is_file() and bool(checkpoint_meta(self.checkpoint).get("complete"))
+        """True when every trial holds what the row is evaluated with."""
+        if self.budgets:
+            return all(kept_checkpoint(t.folder, n).is_file() for t in self.trials for n in self.budget_steps)
+        return all(t.checkpoint.is_file() and bool(checkpoint_meta(t.checkpoint).get("complete"))
+                   for t in self.trials)
 
 
 @dataclass(frozen=True)
@@ -95,27 +150,89 @@ class Plan:
 
 
 @dataclass(frozen=True)
-class Measured:
-    """An evaluation after :meth:`Runner.measure`: its result, its run's size, what it took.
+class Point:
+    """One evaluation of one seed at one budget: where on the curve, and what it measured.
 
     Attributes:
-        timing: ``train_s`` and ``evaluate_s`` (seconds) and ``cached`` (reused as it was).
+        budget: the budget (``None`` without budgets).
+        seed: the trial's seed.
+        steps, samples: how far the trial had trained (samples = steps x batch).
+        train_s: its training wall time to that step, seconds (summed over resumes).
+        result: the evaluation.
+    """
+
+    budget: float | None
+    seed: int
+    steps: int
+    samples: int
+    train_s: float
+    result: EvalResult
+
+
+@dataclass(frozen=True)
+class Measured:
+    """An evaluation after :meth:`Runner.measure`: every seed at every budget (:attr:`points`),
+    and :attr:`result`, their mean over seeds at the largest budget (or at :meth:`at`'s).
+
+    Attributes:
+        timing: ``train_s`` and ``evaluate_s`` (seconds of this invocation) and ``cached``.
     """
 
     evaluation: Evaluation
-    result: EvalResult
+    points: tuple[Point, ...]
     profile: ModelProfile
     timing: dict[str, Any] = field(default_factory=dict)
+    budget: float | None = None
 
     @property
     def run(self) -> Run:
         return self.evaluation.run
 
+    @property
+    def budgets(self) -> list[float | None]:
+        """The budgets measured, ascending (``[None]`` without budgets)."""
+        return list(dict.fromkeys(p.budget for p in self.points))
+
+    def at(self, budget: float | None) -> Measured:
+        """This measurement with :attr:`result` at ``budget``."""
+        return dataclasses.replace(self, budget=budget)
+
+    @property
+    def result(self) -> EvalResult:
+        """The mean over seeds at :attr:`budget` (default: the largest measured)."""
+        budget = self.budget if self.budget is not None else self.budgets[-1]
+        return mean_result([p.result for p in self.points if p.budget == budget])
+
     def log(self, **extra: Any) -> dict[str, Any]:
         """The run's entry in the experiment's ``*runs.json``."""
         return {"model": self.run.model, "input_method": self.run.input_method,
                 "model_args": self.run.config.builder_args, "folder": str(self.run.folder),
-                **self.timing, **extra, "metrics": self.result.overall.as_dict()}
+                "seeds": [t.config.seed for t in self.run.trials], **self.timing, **extra,
+                "metrics": self.result.overall.as_dict()}
+
+
+def flagged_note(measured: Sequence[Measured]) -> str:
+    """``"; 3 frames flagged for too few valid beams left out"`` when evaluation left some out
+    (``data.include_flagged`` keeps them)."""
+    left = max((int(m.result.info.get("flagged_left_out", 0)) for m in measured), default=0)
+    return f"; {left} frames flagged for too few valid beams left out" if left else ""
+
+
+def seeds_note(measured: Sequence[Measured]) -> str:
+    """``", mean ± std of 3 seeds"`` when the rows are means over seeds."""
+    seeds = max((len(m.run.trials) for m in measured), default=1)
+    return f", mean ± std of {seeds} seeds" if seeds > 1 else ""
+
+
+def mean_result(results: Sequence[EvalResult]) -> EvalResult:
+    """Several seeds' results of one evaluation as one: every metric their mean (with each
+    seed's own kept, :meth:`DepthMetrics.mean_of`), overall and per sequence."""
+    if len(results) == 1:
+        return results[0]
+    first = results[0]
+    by_sequence = {name: DepthMetrics.mean_of([r.by_sequence[name] for r in results]) for name in first.by_sequence}
+    return dataclasses.replace(first, overall=DepthMetrics.mean_of([r.overall for r in results]),
+                               by_sequence=by_sequence, info={**first.info, "seeds": len(results)})
 
 
 class Runner:
@@ -129,59 +246,129 @@ class Runner:
         echo: where the one-line progress reports go.
         device: where runs are evaluated (``"auto"``: CUDA when present); each run trains on
             its configuration's ``device``.
+        seeds: how many seeds each row trains with (see the module docstring).
+        budgets: the training budgets each row is evaluated at (see the module docstring).
     """
 
     def __init__(self, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
-                 progress: bool = True, echo: Echo = print, device: str = "auto") -> None:
+                 progress: bool = True, echo: Echo = print, device: str = "auto", seeds: int = 1,
+                 budgets: Sequence[float] = ()) -> None:
+        if seeds < 1:
+            raise MsdpnError(f"--seeds: expected 1 or more, got {seeds}")
+        if any(not b > 0 for b in budgets):
+            raise MsdpnError(f"--budgets: expected positive multiples of the preset's samples, got {list(budgets)}")
         self.dataset = dataset
         self.out = Path(out)
         self.cache = Path(cache) if cache is not None else self.out / "runs"
         self.progress, self.echo, self.device = progress, echo, device
+        self.seeds, self.budgets = seeds, tuple(sorted(set(budgets)))
         self._started, self._cpu_started = time.perf_counter(), time.process_time()
 
-    def plan(self, cfg: RunConfig) -> Run:
-        """The run of ``cfg`` (its loss resolved for its model); refuses a model that is not
-        registered or does not take the configured input method."""
+    def plan(self, cfg: RunConfig, *, init_from: Path | None = None) -> Run:
+        """The run of ``cfg`` (its loss resolved for its model), with this runner's seeds and
+        budgets, starting from ``init_from``'s weights if given; refuses a model that is not
+        registered or does not take the configured input method, and an evaluation split that
+        serves no frame, before anything trains."""
         cfg = cfg.resolved()
         check_input_method(cfg.model, cfg.input_method)
-        return Run(cfg, self.cache / f"{cfg.model}-{cfg.input_method}-{cfg.key(self.dataset.identity)}")
+        split = cfg.data.eval_split
+        if not self.dataset.served(split, cfg.data.include_flagged)[0]:
+            raise MsdpnError(f"{self.dataset.path}: {cfg.model} {cfg.input_method} would be evaluated on split "
+                             f"{split!r}, which serves no frame (the store's splits: {self.dataset.split_sizes}); "
+                             "set data.eval_split")
+        trained, steps = cfg, ()
+        if self.budgets:
+            unit = self.budget_samples(cfg)
+            steps = tuple(max(1, math.floor(b * unit / cfg.optim.batch_size + 0.5)) for b in self.budgets)
+            trained = cfg.replace(data=dataclasses.replace(cfg.data, max_train_frames=None),
+                                  optim=dataclasses.replace(cfg.optim, steps=steps[-1]))
+        start = None if init_from is None else _start_identity(init_from)
+        trials = []
+        for i in range(self.seeds):
+            seeded = trained.replace(seed=trained.seed + i)
+            key = seeded.key({**self.dataset.identity, **({"init_from": start} if start else {})})
+            trials.append(Trial(seeded, self.cache / f"{cfg.model}-{cfg.input_method}-{key}", init_from))
+        return Run(cfg, tuple(trials), self.budgets, steps)
+
+    def budget_samples(self, cfg: RunConfig) -> int:
+        """Budget 1 of ``cfg``: the samples it trains on, ``max_train_frames`` (at most the
+        frames the training split serves) times ``epochs``."""
+        frames = self.dataset.served(cfg.data.train_split, cfg.data.include_flagged)[0]
+        if cfg.data.max_train_frames is not None:
+            frames = min(frames, cfg.data.max_train_frames)
+        return frames * cfg.optim.epochs
 
     def train(self, run: Run, what: str) -> bool:
-        """Make sure ``run`` is trained: reuse it, resume it or train it. True when reused."""
-        if run.is_complete():
-            self.echo(f"{what}: reusing {run.folder}")
+        """Make sure every trial of ``run`` is trained: reuse, resume, extend or train it. True
+        when every trial was reused as it was."""
+        reused = True
+        for trial in run.trials:
+            label = what if len(run.trials) == 1 else f"{what}, seed {trial.config.seed}"
+            reused &= self._train(run, trial, label)
+        return reused
+
+    def _train(self, run: Run, trial: Trial, what: str) -> bool:
+        final = run.budget_steps[-1] if run.budgets else None
+        if final is not None and trial.checkpoint.is_file() and trial.trained_steps() >= final:
+            missing = [n for n in run.budget_steps if not kept_checkpoint(trial.folder, n).is_file()]
+            if missing:
+                raise MsdpnError(f"{trial.folder}: trained to step {trial.trained_steps()}, but the weights at "
+                                 f"step(s) {', '.join(map(str, missing))} were not kept; ask for budgets it "
+                                 f"kept, or use another --cache")
+        if Run(run.config, (trial,), run.budgets, run.budget_steps).is_complete():
+            self.echo(f"{what}: reusing {trial.folder}")
             return True
-        self.echo(f"{what}: training into {run.folder}")
-        train(run.config, self.dataset, run.folder, resume=True, progress=self.progress)
+        if final is not None and trial.trained_steps():
+            self.echo(f"{what}: extending {trial.folder} from step {trial.trained_steps()} to {final}")
+        else:
+            self.echo(f"{what}: training into {trial.folder}")
+        start = trial.init_from if not trial.checkpoint.is_file() else None
+        train(trial.config, self.dataset, trial.folder, resume=True, init_from=start, progress=self.progress,
+              keep_at=run.budget_steps)
         return False
 
-    def evaluate(self, run: Run, *, dropout: DropoutConfig | None = None) -> EvalResult:
-        """``run``'s checkpoint on its evaluation split (with another scan dropout, if given).
+    def evaluate(self, run: Run | Trial, *, dropout: DropoutConfig | None = None,
+                 checkpoint: Path | None = None) -> EvalResult:
+        """A checkpoint of ``run`` (default: its :attr:`~Run.checkpoint`) on its evaluation split,
+        with another scan dropout, if given.
 
         The result is kept in ``<run>/evaluations/<key>.json``. The key hashes the checkpoint
         file (its size and modification time), the store's identity, the dropout, the device
         type and msdpn-bench's version. So the experiments that share a run, and a rerun after an
         interruption, evaluate it once; a retrained or resumed run is evaluated afresh."""
-        path = run.folder / "evaluations" / f"{self._evaluation_key(run, dropout)}.json"
+        checkpoint = checkpoint or run.checkpoint
+        path = run.folder / "evaluations" / f"{self._evaluation_key(checkpoint, dropout)}.json"
         with contextlib.suppress(FileNotFoundError, ValueError, KeyError, TypeError):
             return EvalResult.from_dict(json.loads(path.read_text()))  # unreadable: evaluate again
-        result = evaluate(run.checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress)
+        result = evaluate(checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress)
         path.parent.mkdir(exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         tmp.write_text(result.to_json())
         os.replace(tmp, path)  # a killed write leaves no half a file to be read back
         return result
 
-    def _evaluation_key(self, run: Run, dropout: DropoutConfig | None) -> str:
-        stat = run.checkpoint.stat()
-        what = {"checkpoint": [stat.st_size, stat.st_mtime_ns], "dataset": self.dataset.identity,
+    def _evaluation_key(self, checkpoint: Path, dropout: DropoutConfig | None) -> str:
+        stat = checkpoint.stat()
+        what = {"checkpoint": [checkpoint.name, stat.st_size, stat.st_mtime_ns], "dataset": self.dataset.identity,
                 "dropout": None if dropout is None else dataclasses.asdict(dropout),
                 "device": pick_device(self.device).type, "version": __version__}
         return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
 
+    def _points(self, e: Evaluation) -> tuple[Point, ...]:
+        run, points = e.run, []
+        for budget, steps in zip(run.budgets or (None,), run.budget_steps or (None,), strict=True):
+            for trial in run.trials:
+                checkpoint = run.checkpoint_of(trial, steps)
+                meta = checkpoint_meta(checkpoint)
+                result = self.evaluate(trial, dropout=e.dropout, checkpoint=checkpoint)
+                points.append(Point(budget, trial.config.seed, int(meta["step"]), int(meta["samples"]),
+                                    float(meta["train_seconds"]), result))
+        return tuple(points)
+
     def measure(self, plan: Plan) -> list[Measured]:
-        """Train or reuse each run of ``plan`` in turn and evaluate it as the plan asks, one line
-        each to ``echo``; the results in the order of ``plan.evaluations``."""
+        """Train or reuse each run of ``plan`` in turn and evaluate it as the plan asks (every seed
+        at every budget), one line each to ``echo``; the results in the order of
+        ``plan.evaluations``."""
         results: dict[int, Measured] = {}
         for i, (name, run) in enumerate(plan.runs, 1):
             what = f"[{i}/{len(plan.runs)}] {name}"
@@ -194,12 +381,13 @@ class Runner:
                 if e.run.folder != run.folder or k in results:
                     continue
                 t1 = time.perf_counter()
-                result = self.evaluate(run, dropout=e.dropout)
+                points = self._points(e)
                 timing = {"train_s": train_s, "evaluate_s": round(time.perf_counter() - t1, 2), "cached": cached}
-                results[k] = Measured(e, result, size, timing)
-                m = result.overall
+                results[k] = measured = Measured(e, points, size, timing)
+                m = measured.result.overall
                 label = what if e.name == name else e.name
-                self.echo(f"{label}: RMSE {m.rmse:.4g} {m.units}, REL {m.rel:.4f}, d1 {m.delta1:.2f}%")
+                spread = f" ± {m.std('rmse'):.2g}" if m.seeds else ""
+                self.echo(f"{label}: RMSE {m.rmse:.4g}{spread} {m.units}, REL {m.rel:.4f}, d1 {m.delta1:.2f}%")
         return [results[k] for k in range(len(plan.evaluations))]
 
     def plan_entries(self, plan: Plan) -> list[dict[str, Any]]:
@@ -208,24 +396,32 @@ class Runner:
         return [self.plan_entry(run, name, counts[run.folder]) for name, run in plan.runs]
 
     def plan_entry(self, run: Run, name: str, evaluations: int = 1) -> dict[str, Any]:
-        """What ``--dry-run`` shows of a run: the model, its arguments, input method, loss, epochs,
-        training frames, how often it is evaluated, whether it is cached, and how long it would
-        take here."""
+        """What ``--dry-run`` shows of a run: the model, its arguments, input method, loss, epochs
+        (or steps, with budgets), training frames, seeds, how often it is evaluated and on which
+        split, whether it is cached, and how long it would take here. Refuses a run whose
+        evaluation split serves no frame, before anything trains."""
         from msdpn_bench.estimate import run_seconds
 
-        cfg = run.config
-        sizes = self.dataset.split_sizes
-        frames = sizes.get(cfg.data.train_split, 0)
+        cfg = run.trials[0].config
+        split = cfg.data.eval_split
+        eval_frames, flagged = self.dataset.served(split, cfg.data.include_flagged)
+        frames = self.dataset.served(cfg.data.train_split, cfg.data.include_flagged)[0]
         if cfg.data.max_train_frames is not None:
             frames = min(frames, cfg.data.max_train_frames)
         cached = run.is_complete()
-        eval_frames = sizes.get(cfg.data.eval_split, 0)
-        seconds = run_seconds(cfg, 0 if cached else frames, eval_frames, evaluations)
+        steps_per_epoch = max(1, frames // cfg.optim.batch_size)
+        epochs = (cfg.optim.steps or 0) / steps_per_epoch if cfg.optim.steps else cfg.optim.epochs
+        evals = evaluations * max(1, len(run.budgets))
+        seconds = 0.0 if cached else len(run.trials) * run_seconds(
+            dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim, epochs=max(1, round(epochs)))), frames,
+            eval_frames, evals)
         return {"run": name, "model": run.model, "model_args": cfg.builder_args, "input_method": run.input_method,
-                "loss": cfg.loss_kind, "loss_stages": cfg.loss.stages, "epochs": cfg.optim.epochs,
+                "loss": cfg.loss_kind, "loss_stages": cfg.loss.stages, "epochs": round(epochs, 2),
+                "steps": cfg.optim.steps, "budgets": list(run.budgets), "seeds": [t.config.seed for t in run.trials],
                 "batch_size": cfg.optim.batch_size, "frames": frames, "size": list(cfg.size),
-                "weights": cfg.weights, "cached": cached, "evaluations": evaluations,
-                "estimated_s": round(seconds, 1), "folder": str(run.folder)}
+                "weights": cfg.weights, "cached": cached, "evaluations": evaluations, "eval_split": split,
+                "eval_frames": eval_frames, "flagged_left_out": flagged, "estimated_s": round(seconds, 1),
+                "folder": str(run.folder)}
 
     def path(self, name: str) -> Path:
         """``<out>/<name>``, the output folder created if needed."""
@@ -242,6 +438,13 @@ class Runner:
              "cpu_s": round(time.process_time() - self._cpu_started, 1), "runs": list(runs)},
             indent=2, default=str) + "\n")
         return path
+
+
+def _start_identity(checkpoint: Path) -> dict[str, Any]:
+    """What a fine-tuned run's key records of the checkpoint it starts from: that run's own
+    dataset and configuration, and how far it had trained (its header alone)."""
+    meta = checkpoint_meta(checkpoint)
+    return {"dataset": meta.get("dataset"), "config": meta.get("config"), "step": meta.get("step")}
 
 
 def format_plan(entries: Sequence[dict[str, Any]]) -> str:

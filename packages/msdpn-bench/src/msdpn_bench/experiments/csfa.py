@@ -30,8 +30,8 @@ def csfa_claims(table: ComparisonTable | None) -> list[Claim]:
 
     return [
         beats("Table II", "2 stages (with CSFA) beat 1", ("2 stages", r("2-conv")), ("1 stage", r("1"))),
-        beats("Table II", "stacking 2 stages without CSFA is no better than 1",
-              ("1 stage", r("1")), ("2 stages, no CSFA", r("2-none")), ties_win=True),
+        beats("Table II", "stacking 2 stages without CSFA is worse than 1",
+              ("1 stage", r("1")), ("2 stages, no CSFA", r("2-none"))),
         beats("Table II", "CSFA's connection helps", ("connection", r("2-connection")), ("none", r("2-none"))),
         beats("Table II", "CSFA's 1x1 convolutions help further", ("connection + conv", r("2-conv")),
               ("connection", r("2-connection"))),

@@ -7,9 +7,11 @@ An experiment is an :class:`Experiment` registered with :func:`register`. It say
 - which runs and evaluations it needs (:meth:`Experiment.plan`, a
   :class:`~msdpn_bench.experiments.core.Plan`), which the
   :class:`~msdpn_bench.experiments.core.Runner` trains or reuses and evaluates;
-- how the measurements become its rows and files (:meth:`Experiment.write`, through
-  :mod:`msdpn_bench.report`), and its section of ``report.md`` (:meth:`Experiment.section`);
-- which of the paper's claims its numbers check (:meth:`Experiment.claims`).
+- how the measurements become its rows (:meth:`Experiment.value`) and its files
+  (:meth:`Experiment.write`, through :mod:`msdpn_bench.report`), and its section of
+  ``report.md`` (:meth:`Experiment.section`);
+- every claim of the paper its numbers check (:meth:`Experiment.claims`), judged at every
+  training budget (:func:`judged`), or not run with the reason, so that no report hides one.
 
 The built-in experiments are the modules of this package: each registers its experiment when it
 is imported, and :func:`experiments` imports them all, so a new table is one new module. The
@@ -22,8 +24,8 @@ from __future__ import annotations
 import importlib
 import pkgutil
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +35,8 @@ from msdpn_data.handle import DatasetHandle
 from msdpn_bench.config import RunConfig
 from msdpn_bench.experiments.core import Echo, Measured, Plan, Runner
 from msdpn_bench.protocols import Protocol, protocol_for
-from msdpn_bench.report.claims import Claim
+from msdpn_bench.report.claims import Claim, not_run, over_budgets
+from msdpn_bench.report.curves import CurvePoint, write_curves
 
 
 class ExperimentError(MsdpnError, ValueError):
@@ -43,30 +46,38 @@ class ExperimentError(MsdpnError, ValueError):
 @dataclass(frozen=True)
 class Context:
     """What an experiment runs in: the base configuration, the dataset, its protocol, and the
-    runner that trains, evaluates and writes.
+    runner that trains, evaluates and writes (with its seeds and budgets).
 
     Attributes:
         retrain: the scan study trains one model per point instead of evaluating one model at
             every point (:mod:`~msdpn_bench.experiments.sweep`).
+        init_from: the checkpoint each ``(model, input method)`` starts from instead of ImageNet
+            or scratch (the paper's NCLT runs start from its KITTI model).
     """
 
     base: RunConfig
     dataset: DatasetHandle
     runner: Runner
     retrain: bool = False
+    init_from: Mapping[tuple[str, str], Path] | None = None
 
     @property
     def protocol(self) -> Protocol:
         return protocol_for(self.dataset.name)
 
+    def start_of(self, model: str, input_method: str) -> Path | None:
+        """The checkpoint a run of ``model`` with ``input_method`` starts from, if any."""
+        return (self.init_from or {}).get((model, input_method))
+
 
 @dataclass(frozen=True)
 class Outcome:
     """What an experiment made: ``value`` (its table, points or results, for its claims and its
-    section) and the names of the files it wrote into the output folder."""
+    section), the names of the files it wrote into the output folder, and its measurements."""
 
     value: Any
-    files: tuple[str, ...] = field(default_factory=tuple)
+    files: tuple[str, ...] = ()
+    measured: tuple[Measured, ...] = ()
 
 
 class Experiment(ABC):
@@ -80,6 +91,8 @@ class Experiment(ABC):
     protocols: tuple[str, ...]
     #: Where ``reproduce`` runs it, lowest first.
     order: int = 100
+    #: The stem of its files (its learning curves are ``<stem>-curves.*`` in ``reproduce``).
+    stem: str = ""
 
     def title(self, protocol: Protocol) -> str:
         """What the paper calls it on ``protocol``, e.g. ``"Table II"``."""
@@ -90,19 +103,29 @@ class Experiment(ABC):
         than the resolutions it decimates to)."""
         return ctx.protocol.name in self.protocols
 
+    def why_not(self, ctx: Context) -> str:
+        """Why it does not run on this dataset (when :meth:`applies` is false)."""
+        return f"{self.title(ctx.protocol)} runs on the {'/'.join(self.protocols)} protocol, not {ctx.protocol.name}"
+
     @abstractmethod
     def plan(self, ctx: Context) -> Plan:
         """The runs and evaluations it needs."""
 
     @abstractmethod
-    def write(self, ctx: Context, measured: Sequence[Measured]) -> Outcome:
-        """Turn the measurements (in the order of the plan's evaluations) into its files."""
+    def value(self, ctx: Context, measured: Sequence[Measured]) -> Any:
+        """Its rows (or points, or results) from the measurements, in the order of the plan's
+        evaluations; no file is written."""
 
-    def claims(self, ctx: Context, outcome: Outcome) -> list[Claim]:
-        """The claims of the paper its numbers check."""
+    @abstractmethod
+    def write(self, ctx: Context, measured: Sequence[Measured], value: Any) -> tuple[str, ...]:
+        """Write its files (through :mod:`msdpn_bench.report`); returns their names."""
+
+    def claims(self, ctx: Context, value: Any) -> list[Claim]:
+        """Every claim of the paper it checks, judged on ``value`` (``None``: not run, each claim
+        then says why)."""
         return []
 
-    def section(self, ctx: Context, outcome: Outcome) -> str:
+    def section(self, ctx: Context, value: Any) -> str:
         """Its section of ``report.md`` (Markdown, starting with a ``##`` heading)."""
         return f"## {self.title(ctx.protocol)}\n"
 
@@ -150,15 +173,49 @@ def get(name: str) -> Experiment:
 
 
 def context(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
-            retrain: bool = False, progress: bool = True, echo: Echo = print, device: str = "auto") -> Context:
-    """The context of an experiment writing into ``out`` with its runs in ``cache``."""
-    runner = Runner(dataset, out, cache=cache, progress=progress, echo=echo, device=device)
-    return Context(base, dataset, runner, retrain)
+            retrain: bool = False, progress: bool = True, echo: Echo = print, device: str = "auto", seeds: int = 1,
+            budgets: Sequence[float] = (), init_from: Mapping[tuple[str, str], Path] | None = None) -> Context:
+    """The context of an experiment writing into ``out`` with its runs in ``cache``, each row
+    trained with ``seeds`` seeds and evaluated at ``budgets`` (:class:`~msdpn_bench.experiments.core.Runner`)."""
+    runner = Runner(dataset, out, cache=cache, progress=progress, echo=echo, device=device, seeds=seeds,
+                    budgets=budgets)
+    return Context(base, dataset, runner, retrain, init_from)
 
 
-def run(experiment: Experiment, ctx: Context) -> Outcome:
-    """Plan, train or reuse, evaluate, write: one experiment, start to end."""
-    return experiment.write(ctx, ctx.runner.measure(experiment.plan(ctx)))
+def run(experiment: Experiment, ctx: Context, *, curves_prefix: str = "") -> Outcome:
+    """Plan, train or reuse, evaluate, write: one experiment, start to end; with budgets, its
+    learning curves too (``<curves_prefix>curves.*``)."""
+    measured = ctx.runner.measure(experiment.plan(ctx))
+    value = experiment.value(ctx, measured)
+    files = experiment.write(ctx, measured, value)
+    if ctx.runner.budgets:
+        title = f"{ctx.dataset.name}: {experiment.title(ctx.protocol)}, RMSE by training samples"
+        files += write_curves(curve_points(measured), ctx.runner.out, curves_prefix, title)
+    return Outcome(value, files, tuple(measured))
+
+
+def judged(experiment: Experiment, ctx: Context, outcome: Outcome | None) -> list[Claim]:
+    """Every claim ``experiment`` checks: judged on ``outcome`` at every budget
+    (:func:`~msdpn_bench.report.claims.over_budgets`), or not run, saying why."""
+    if outcome is None:
+        why = experiment.why_not(ctx)
+        return [not_run(c.source, c.text, why) for c in experiment.claims(ctx, None)]
+    budgets = outcome.measured[0].budgets if outcome.measured else [None]
+    if budgets == [None]:
+        return experiment.claims(ctx, outcome.value)
+    return over_budgets({b: experiment.claims(ctx, experiment.value(ctx, [m.at(b) for m in outcome.measured]))
+                         for b in budgets})
+
+
+def curve_points(measured: Sequence[Measured]) -> list[CurvePoint]:
+    """Every evaluation at every budget, its seeds averaged: the points of the learning curves."""
+    points = []
+    for m in measured:
+        for budget in m.budgets:
+            mine = [p for p in m.points if p.budget == budget]
+            points.append(CurvePoint(m.evaluation.name, budget, mine[0].steps, mine[0].samples,
+                                     sum(p.train_s for p in mine) / len(mine), m.at(budget).result.overall))
+    return points
 
 
 def dry_run(experiment: Experiment, ctx: Context) -> list[dict[str, Any]]:

@@ -12,16 +12,21 @@ numbers beside the paper's and says, claim by claim, whether this run agrees
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from msdpn_core.errors import MsdpnError
+from msdpn_core.inputs import LASER_INPUT_METHODS
+from msdpn_data.catalog import open_dataset
 from msdpn_data.handle import DatasetHandle
 
-from msdpn_bench.config import RunConfig
+from msdpn_bench.config import RunConfig, build_config
 from msdpn_bench.experiments import registry
-from msdpn_bench.experiments.core import Echo
+from msdpn_bench.experiments.core import Echo, Runner
 from msdpn_bench.experiments.registry import Context, Experiment, Outcome
+from msdpn_bench.protocols import KITTI
 from msdpn_bench.report import claims as c
 
 REPORT = "report.md"
@@ -33,10 +38,12 @@ def applicable(ctx: Context) -> list[Experiment]:
 
 
 def dry_run(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
-            retrain: bool = False) -> list[dict[str, Any]]:
+            retrain: bool = False, seeds: int = 1, budgets: Sequence[float] = (),
+            init_from: Mapping[tuple[str, str], Path] | None = None) -> list[dict[str, Any]]:
     """The plan of :func:`reproduce`: every run of every experiment, once (a run two experiments
     share is listed under the first), each with its estimated time here; nothing runs."""
-    ctx = registry.context(base, dataset, out, cache=cache, retrain=retrain)
+    ctx = registry.context(base, dataset, out, cache=cache, retrain=retrain, seeds=seeds, budgets=budgets,
+                           init_from=init_from)
     entries: list[dict[str, Any]] = []
     seen: set[str] = set()
     for experiment in applicable(ctx):
@@ -49,14 +56,15 @@ def dry_run(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache: 
 
 @dataclass(frozen=True)
 class Reproduction:
-    """What :func:`reproduce` leaves: the report, and the claims it checked."""
+    """What :func:`reproduce` leaves: the report, and every claim of the paper it lists."""
 
     report: Path
     claims: list[c.Claim]
 
 
 def reproduce(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
-              retrain: bool = False, progress: bool = True, echo: Echo = print) -> Reproduction:
+              retrain: bool = False, progress: bool = True, echo: Echo = print, seeds: int = 1,
+              budgets: Sequence[float] = (), init_from: Mapping[tuple[str, str], Path] | None = None) -> Reproduction:
     """Run every experiment of the dataset's protocol, then write ``<out>/report.md``.
 
     Args:
@@ -65,16 +73,24 @@ def reproduce(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache
         out: the folder for every table, figure and the report.
         cache: where runs live (default ``<out>/runs``), shared by every experiment.
         retrain: the scan study trains one model per point (see :mod:`~msdpn_bench.experiments.sweep`).
+        progress: progress bars.
+        echo: where the one-line progress reports go.
+        seeds: seeds per row; claims are judged on the paired differences.
+        budgets: training budgets; claims are judged at each, and each experiment writes its
+            learning curves (``<stem>-curves.*``).
+        init_from: the checkpoint each ``(model, input method)`` starts from (the paper's NCLT
+            runs start from its KITTI model: :func:`kitti_starts`).
 
     Returns:
-        The report's path and the claims it checked.
+        The report's path and every claim of the paper, judged or not run.
     """
-    ctx = registry.context(base, dataset, out, cache=cache, retrain=retrain, progress=progress, echo=echo)
+    ctx = registry.context(base, dataset, out, cache=cache, retrain=retrain, progress=progress, echo=echo,
+                           seeds=seeds, budgets=budgets, init_from=init_from)
     started = time.perf_counter()
     done: list[tuple[Experiment, Outcome]] = []
     for experiment in applicable(ctx):
         echo(f"== {experiment.title(ctx.protocol)} ({time.perf_counter() - started:.0f} s so far)")
-        done.append((experiment, registry.run(experiment, ctx)))
+        done.append((experiment, registry.run(experiment, ctx, curves_prefix=f"{experiment.stem}-")))
     text, checked = format_report(ctx, done, time.perf_counter() - started)
     path = ctx.runner.path(REPORT)
     path.write_text(text)
@@ -82,19 +98,48 @@ def reproduce(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache
 
 
 def format_report(ctx: Context, done: list[tuple[Experiment, Outcome]], seconds: float) -> tuple[str, list[c.Claim]]:
-    """``report.md``'s text: what ran, each experiment's section, the claims, the files; and the
-    claims."""
-    base, protocol = ctx.base, ctx.protocol
-    claims: list[c.Claim] = []
+    """``report.md``'s text: what ran, each experiment's section, every claim of the paper (of
+    the experiments that ran here and those that did not), the files; and the claims."""
+    base, protocol, runner = ctx.base, ctx.protocol, ctx.runner
+    ran = {e.name: outcome for e, outcome in done}
+    claims = [claim for e in registry.experiments() for claim in registry.judged(e, ctx, ran.get(e.name))]
+    extras = [f"{runner.seeds} seeds per row" if runner.seeds > 1 else "",
+              f"budgets {', '.join(f'{b:g}x' for b in runner.budgets)} of the preset's training samples"
+              if runner.budgets else ""]
     parts = [f"# Reproducing MSDPN on {ctx.dataset.name}", "",
              f"Protocol: {protocol.what}. Preset `{base.preset}`, input {base.size[0]}x{base.size[1]}, "
-             f"{base.optim.epochs} epochs; {seconds / 60:.1f} min on this machine (reused runs cost nothing).",
+             f"{base.optim.epochs} epochs{''.join(f'; {x}' for x in extras if x)}; {seconds / 60:.1f} min on this "
+             "machine (reused runs cost nothing).",
              "", "The paper's numbers are for its own data (KAIST RGBD-scan for Tables I-III, KITTI for "
              "Table IV): beside another dataset's, compare the orderings, not the values.", ""]
+    if runner.budgets:
+        parts += ["With budgets, a point of a learning curve is each row's one run seen at that many samples, "
+                  "with that run's schedule, not a separate short run (docs/reproducing.md).", ""]
     for experiment, outcome in done:
-        parts.append(experiment.section(ctx, outcome))
-        claims += experiment.claims(ctx, outcome)
+        parts.append(experiment.section(ctx, outcome.value))
+        if runner.budgets:
+            name = f"{experiment.stem}-curves.png"
+            parts += [f"![{experiment.title(protocol)}: RMSE against training samples]({name})", ""]
     files = [name for _, outcome in done for name in outcome.files]
     parts += ["## The paper's claims, checked", "", c.format_claims(claims),
               "## Files", "", *(f"- `{name}`" for name in files), ""]
     return "\n".join(parts), claims
+
+
+def kitti_starts(preset: str, config_file: Path | None, overrides: Sequence[str], cache: Path,
+                 data_root: Path | None) -> dict[tuple[str, str], Path]:
+    """The checkpoints of MSDPN's cached KITTI runs (this preset, file and overrides under the
+    KITTI protocol, proj-d and ref-d) in ``cache``, when the catalogue's KITTI store is at hand:
+    where the paper's NCLT runs start (Sec. IV-A). Empty when there are none."""
+    try:
+        kitti = open_dataset("kitti", data_root=data_root)
+    except MsdpnError:
+        return {}
+    cfg = build_config(preset, config_file, overrides, protocol=KITTI)
+    runner = Runner(kitti, cache.parent, cache=cache)
+    starts = {}
+    for method in LASER_INPUT_METHODS:
+        run = runner.plan(cfg.for_run("msdpn", method))
+        if run.is_complete():
+            starts[("msdpn", method)] = run.checkpoint
+    return starts

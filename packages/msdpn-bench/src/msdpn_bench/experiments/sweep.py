@@ -42,7 +42,7 @@ from msdpn_bench.config import RunConfig
 from msdpn_bench.data import dropout_config
 from msdpn_bench.experiments import registry
 from msdpn_bench.experiments.core import Echo, Evaluation, Measured, Plan, Run
-from msdpn_bench.experiments.registry import Context, Outcome
+from msdpn_bench.experiments.registry import Context
 from msdpn_bench.report.plots import plot_sweep
 from msdpn_bench.report.points import SweepPoint, curve_name, write_points
 
@@ -186,12 +186,19 @@ class Sweep(registry.Experiment):
                     evaluations.append(Evaluation(label, run, dropout, Point(method, point, bridge)))
         return Plan(list(runs.values()), evaluations)
 
-    def write(self, ctx: Context, measured: Sequence[Measured]) -> Outcome:
+    @property
+    def stem(self) -> str:
+        return self.mode
+
+    def value(self, ctx: Context, measured: Sequence[Measured]) -> list[SweepPoint]:
         points = []
         for m in measured:
             p: Point = m.evaluation.about
             points.append(SweepPoint(p.input_method, p.degradation.keep_ratio, p.degradation.decimate_deg,
                                      p.bridge, m.result.overall, str(m.run.checkpoint)))
+        return points
+
+    def write(self, ctx: Context, measured: Sequence[Measured], points: list[SweepPoint]) -> tuple[str, ...]:
         runner, name = ctx.runner, self.model or ctx.base.model
         csv_path, json_path, rmse_png, delta_png = (runner.path(f) for f in outputs(self.mode))
         write_points(points, csv_path, json_path, dataset=ctx.dataset.identity, model=name,
@@ -202,14 +209,15 @@ class Sweep(registry.Experiment):
         decimated = f", decimated to {self.decimate_deg:g} deg" if self.decimate_deg else ""
         plot_sweep(points, rmse_png, delta_png, mode=self.mode,
                    title=f"{ctx.dataset.name}, {name}, {protocol}{decimated}")
-        return Outcome(points, outputs(self.mode))
+        return outputs(self.mode)
 
 
 def sweep_dropout(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, mode: Mode = "dropout",
                   values: Sequence[float] = DEFAULT_KEEP_RATIOS,
                   input_methods: Sequence[str] = LASER_INPUT_METHODS, model: str | None = None,
                   decimate_deg: float | None = None, retrain: bool = False, cache: str | Path | None = None,
-                  device: str = "auto", progress: bool = True, echo: Echo = print) -> list[SweepPoint]:
+                  device: str = "auto", progress: bool = True, echo: Echo = print,
+                  budgets: Sequence[float] = ()) -> list[SweepPoint]:
     """Train (or reuse) the study's runs, evaluate every point, write the CSV, JSON and plots.
 
     Args:
@@ -223,10 +231,13 @@ def sweep_dropout(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, m
         decimate_deg: in dropout mode, keep every k-th beam first, this many degrees apart.
         retrain: one model per point instead of one per input method.
         device: where the runs are evaluated (``"auto"``: CUDA when present).
+        progress: progress bars.
+        echo: where the one-line progress reports go.
+        budgets: training budgets (learning curves of every point, ``curves.*``).
     """
     sweep = Sweep(mode, values, input_methods, model, decimate_deg)
     ctx = registry.context(base, dataset, out, cache=cache, retrain=retrain, progress=progress, echo=echo,
-                           device=device)
+                           device=device, budgets=budgets)
     return registry.run(sweep, ctx).value
 
 

@@ -34,7 +34,7 @@ _STYLE = {"proj-d": ("tab:blue", "o"), "ref-d": ("tab:red", "s"), "rgb": ("tab:g
 _METRICS = (("rmse", "RMSE [{units}] (lower is better)"), ("delta1", "δ1 [%] (higher is better)"))
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
     """matplotlib's pyplot on the Agg backend (files, no screen)."""
     import matplotlib
 
@@ -61,7 +61,7 @@ def plot_sweep(points: Sequence[SweepPoint], rmse_path: str | Path, delta_path: 
     """Two PNGs like the paper's Fig. 5: RMSE (lower is better) and delta_1 (higher is better)
     against the share of beams kept (``mode="dropout"``) or the degrees between beams
     (``"resolution"``), one line per input method and ref-d reading (not bridged: dashed)."""
-    plt = _pyplot()
+    plt = pyplot()
     units = points[0].metrics.units if points else "m"
     curves = list(dict.fromkeys(p.curve for p in points))
     resolution = mode == "resolution"
@@ -86,7 +86,7 @@ def plot_sweep(points: Sequence[SweepPoint], rmse_path: str | Path, delta_path: 
 def plot_per_sequence(results: dict[str, EvalResult], path: str | Path, title: str = "") -> None:
     """One PNG like the paper's Fig. 6: RMSE (left, lower is better) and delta_1 (right, higher
     is better) per sequence of the split (NCLT's test dates), one line per labelled result."""
-    plt = _pyplot()
+    plt = pyplot()
     sequences = sorted({name for r in results.values() for name in r.by_sequence})
     units = next(iter(results.values())).units if results else "m"
     fig, axes = plt.subplots(1, 2, figsize=(8.0, 3.4), dpi=120)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from msdpn_bench.metrics import DepthMetrics
+from msdpn_bench.metrics import SPREAD_KEYS, DepthMetrics
 
 #: How the paper writes each input method.
 INPUT_LABELS: dict[str, str] = {"rgb": "RGB", "proj-d": "RGB+proj-d", "ref-d": "RGB+ref-d"}
@@ -66,6 +66,7 @@ class _Column:
     value: Callable[[ResultRow], float | None]
     text: Callable[[float | None], str]
     better: str  # "low" or "high"
+    metric: str = ""  # the DepthMetrics field, whose spread over seeds a cell shows
 
 
 def _fmt(digits: int) -> Callable[[float | None], str]:
@@ -81,11 +82,11 @@ def _columns(units: str) -> list[_Column]:
     return [
         _Column("Params", lambda r: r.params, format_count, "low"),
         _Column("FLOPs", lambda r: r.macs, format_count, "low"),
-        _Column(f"RMSE [{units}]", lambda r: r.metrics.rmse, _fmt(rmse_digits), "low"),
-        _Column("REL", lambda r: r.metrics.rel, _fmt(3), "low"),
-        _Column("δ1 [%]", lambda r: r.metrics.delta1, _fmt(1), "high"),
-        _Column("δ2 [%]", lambda r: r.metrics.delta2, _fmt(1), "high"),
-        _Column("δ3 [%]", lambda r: r.metrics.delta3, _fmt(1), "high"),
+        _Column(f"RMSE [{units}]", lambda r: r.metrics.rmse, _fmt(rmse_digits), "low", "rmse"),
+        _Column("REL", lambda r: r.metrics.rel, _fmt(3), "low", "rel"),
+        _Column("δ1 [%]", lambda r: r.metrics.delta1, _fmt(1), "high", "delta1"),
+        _Column("δ2 [%]", lambda r: r.metrics.delta2, _fmt(1), "high", "delta2"),
+        _Column("δ3 [%]", lambda r: r.metrics.delta3, _fmt(1), "high", "delta3"),
     ]
 
 
@@ -118,7 +119,8 @@ class ComparisonTable:
         self.columns = _columns(self.units)
 
     def _cells(self) -> list[list[tuple[str, bool]]]:
-        """Per row, per numeric column: (text, is_best)."""
+        """Per row, per numeric column: (text, is_best); a mean over seeds shows ``± std``,
+        and the best is judged on the means as printed."""
         texts = [[c.text(c.value(r)) for c in self.columns] for r in self.rows]
         best: list[str | None] = []
         for j, col in enumerate(self.columns):
@@ -129,7 +131,14 @@ class ComparisonTable:
                 continue
             pick = min if col.better == "low" else max
             best.append(pick(values, key=lambda vt: vt[0])[1])
-        return [[(t, t == best[j]) for j, t in enumerate(row)] for row in texts]
+        return [[(self._spread(r, c, t), t == best[j]) for j, (c, t) in enumerate(zip(self.columns, row, strict=True))]
+                for r, row in zip(self.rows, texts, strict=True)]
+
+    @staticmethod
+    def _spread(row: ResultRow, col: _Column, text: str) -> str:
+        if not (col.metric and row.metrics.seeds):
+            return text
+        return f"{text} ± {col.text(row.metrics.std(col.metric))}"
 
     @property
     def label_headers(self) -> list[str]:
@@ -163,15 +172,18 @@ class ComparisonTable:
         """Plain CSV with raw numbers (no rounding, no bold), one header line."""
         out = io.StringIO()
         writer = csv.writer(out, lineterminator="\n")
+        seeded = any(r.metrics.seeds for r in self.rows)  # a mean over seeds: its spread too
+        spread = [f"{key}_std" for key in SPREAD_KEYS] + ["seeds"] if seeded else []
         writer.writerow(["input", "method", "backbone", "params", "macs", "height", "width",
                          "rmse", "rmse_units", "rel", "delta1", "delta2", "delta3", "pixels",
-                         "images"])
+                         "images", *spread])
         for r in self.rows:
             m = r.metrics
+            extra = [repr(m.std(key)) for key in SPREAD_KEYS] + [max(1, len(m.seeds))] if seeded else []
             writer.writerow([r.input_method, r.method, r.backbone, r.params, r.macs,
                              r.input_size[0], r.input_size[1], repr(m.rmse), m.units,
                              repr(m.rel), repr(m.delta1), repr(m.delta2), repr(m.delta3),
-                             m.pixels, m.images])
+                             m.pixels, m.images, *extra])
         return out.getvalue()
 
     def to_latex(self) -> str:
@@ -191,6 +203,7 @@ class ComparisonTable:
             first = label if label != previous else ""
             previous = label
             nums = [rf"\textbf{{{_tex(t)}}}" if b else _tex(t) for t, b in cells]
+            nums = [n.replace(" ± ", r" $\pm$ ") for n in nums]
             lines.append(" & ".join([first, *rest] + nums) + r" \\")
         lines += [r"\bottomrule", r"\end{tabular}"]
         body = "\n".join(lines)
