@@ -90,7 +90,7 @@ def test_incompatible_stores_are_refused_naming_both(stores: dict[str, Path], tm
     newer = tmp_path / "newer.h5"
     shutil.copy(stores["11"], newer)
     with h5py.File(newer, "r+") as f:
-        f.attrs["schema_version"] = "2"
+        f.attrs["schema_version"] = 2  # a native integer attribute, as the store keeps numbers
     one_line_error(run("merge", stores["00"], newer, "--out", out),
                    f"{newer}: cannot merge with {stores['00']}: schema_version 2 here, 1 there")
     one_line_error(run("merge", stores["00"], tmp_path / "missing.h5", "--out", out), "missing.h5: no such store")

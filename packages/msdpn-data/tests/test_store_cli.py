@@ -122,7 +122,7 @@ def test_bad_stores_give_one_line_errors(tmp_path: Path, h5: Path, one_line_erro
     old = tmp_path / "old.h5"
     shutil.copy(h5, old)
     with h5py.File(old, "r+") as f:
-        f.attrs["schema_version"] = "99"
+        f.attrs["schema_version"] = 99  # a native integer attribute, as the store keeps numbers
     one_line_error(run("verify", str(old)), "old.h5: schema version 99", "reads version 1")
 
     wrong = tmp_path / "wrong.h5"

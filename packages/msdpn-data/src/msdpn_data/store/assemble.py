@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from msdpn_data.store import backends, schema
-from msdpn_data.store.codec import EncodedFrames
+from msdpn_data.store.codec import BLOSC, EncodedFrames
 from msdpn_data.store.errors import StoreError
 
 
@@ -60,10 +60,12 @@ class SequencePlan:
     blocks: Callable[[], Iterator[FrameBlock]]
 
 
-def write_store(path: Path, backend: str, root_attrs: dict[str, Any], plans: list[SequencePlan]) -> None:
-    """Write a complete store at ``path`` (which must not exist) in one go (:class:`StoreAssembler`)."""
+def write_store(path: Path, backend: str, root_attrs: dict[str, Any], plans: list[SequencePlan],
+                codec: str = BLOSC) -> None:
+    """Write a complete store at ``path`` (which must not exist) in one go (:class:`StoreAssembler`),
+    its frames in ``codec``."""
     out = StoreAssembler(path, backend, depth_dtype=root_attrs["depth_encoding"]["dtype"],
-                         min_valid_beams=root_attrs[schema.MIN_VALID_BEAMS])
+                         min_valid_beams=root_attrs[schema.MIN_VALID_BEAMS], codec=codec)
     try:
         for plan in plans:
             out.add(plan)
@@ -82,10 +84,12 @@ class StoreAssembler:
         depth_dtype: the store's depth encoding dtype.
         min_valid_beams: each sequence gets its ``flags``, computed here from the scans (so a
             copy or a merge computes the same flags).
+        codec: the frames' codec (:data:`~msdpn_data.store.codec.CODECS`).
     """
 
-    def __init__(self, path: Path, backend: str, *, depth_dtype: str, min_valid_beams: int) -> None:
-        self._out = backends.create_writer(path, backend)
+    def __init__(self, path: Path, backend: str, *, depth_dtype: str, min_valid_beams: int,
+                 codec: str = BLOSC) -> None:
+        self._out = backends.create_writer(path, backend, codec)
         self._depth_dtype = depth_dtype
         self._min_valid_beams = min_valid_beams
         self._splits: list[tuple[str, list[str]]] = []  # each sequence written: its frames' splits

@@ -16,7 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from msdpn_data.store.codec import EncodedFrames
+from msdpn_data.store.codec import BLOSC, EncodedFrames
 from msdpn_data.store.errors import StoreError
 from msdpn_data.store.hdf5 import Hdf5Reader, Hdf5Writer
 from msdpn_data.store.zarr import ZarrReader, ZarrWriter
@@ -56,14 +56,15 @@ class Backend:
         name: what ``backend=`` and ``--backend`` say, and the store records.
         suffixes: the path suffixes that select it; the first names the files msdpn creates.
         directory: a store is a directory, so a suffix-less directory is this backend.
-        writer: ``writer(path)`` starts a new store at ``path``.
+        writer: ``writer(path, codec)`` starts a new store at ``path`` whose frames are in
+            ``codec`` (:data:`~msdpn_data.store.codec.CODECS`).
         reader: ``reader(path)`` opens one (raising ``StoreError`` if it cannot).
     """
 
     name: str
     suffixes: tuple[str, ...]
     directory: bool
-    writer: Callable[[Path], WriteHandle]
+    writer: Callable[[Path, str], WriteHandle]
     reader: Callable[[Path], ReadHandle]
 
     @property
@@ -95,9 +96,9 @@ def backend_for(path: Path, backend: str | None = None) -> str:
     return DEFAULT
 
 
-def create_writer(path: Path, backend: str) -> WriteHandle:
-    """A new store of ``backend`` at ``path``."""
-    return BACKENDS[backend].writer(path)
+def create_writer(path: Path, backend: str, codec: str = BLOSC) -> WriteHandle:
+    """A new store of ``backend`` at ``path``, its frames in ``codec``."""
+    return BACKENDS[backend].writer(path, codec)
 
 
 def open_reader(path: Path, backend: str) -> ReadHandle:

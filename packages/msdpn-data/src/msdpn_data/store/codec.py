@@ -1,6 +1,10 @@
 """The frame codec both backends share: one Blosc/LZ4 chunk per frame (numcodecs, which zarr
 depends on), with or without byte shuffle, whichever is smaller (:func:`compress_frame`).
 
+That is the ``blosc`` codec, every store's unless copied with another (:data:`CODECS`): ``gzip``
+writes the frames through the backend's own deflate filter instead, for readers that have
+nothing else (HDFView, MATLAB, plain h5py); it is smaller to ship and slower to read.
+
 Both backends write and read these chunks themselves (:mod:`~msdpn_data.store.hdf5`,
 :mod:`~msdpn_data.store.zarr`), and a store's chunks are those bytes whatever the backend, so
 assembling or copying a store moves chunks (:class:`EncodedFrames`) without decoding them.
@@ -18,6 +22,12 @@ from numcodecs import blosc
 #: Blosc's settings: LZ4 at level 5, byte shuffle (1) where it makes the chunk smaller. HDF5's
 #: Blosc filter names LZ4 by its compressor code (1), zarr's codec by its name.
 CNAME, CLEVEL, SHUFFLE, LZ4_CODE = b"lz4", 5, 1, 1
+#: The frame codecs a store can be written with; the first is the default.
+BLOSC, GZIP = "blosc", "gzip"
+CODECS = (BLOSC, GZIP)
+#: Deflate's level for ``gzip`` (HDF5's and zarr's filter alike): h5py's default, near the
+#: smallest files at a fraction of level 9's time.
+GZIP_LEVEL = 4
 
 
 def compress_frame(frame: np.ndarray) -> bytes:
@@ -65,6 +75,16 @@ def frame_chunks(frames: np.ndarray | EncodedFrames) -> Iterator[bytes]:
     else:
         for frame in frames:
             yield compress_frame(frame)
+
+
+def decoded(frames: np.ndarray | EncodedFrames, dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray:
+    """``frames`` as a ``(k, *shape)`` array: as it is, or each chunk decoded."""
+    if not isinstance(frames, EncodedFrames):
+        return frames
+    out = np.empty((len(frames), *shape), dtype)
+    for i, chunk in enumerate(frames.chunks):
+        out[i] = decompress_frame(chunk, dtype, shape)
+    return out
 
 
 #: Blosc's header is 16 bytes and a chunk never exceeds its data by more; bit 0x02 of the flags

@@ -14,20 +14,26 @@ import numpy as np
 from msdpn_data.store import sidecar
 from msdpn_data.store.assemble import FrameBlock, SequencePlan, write_store
 from msdpn_data.store.backends import BACKENDS, backend_for
+from msdpn_data.store.codec import BLOSC, CODECS
 from msdpn_data.store.errors import StoreError
 from msdpn_data.store.reader import Store, open_store
 
 _BLOCK = 64
 
 
-def copy_store(src: str | Path, dst: str | Path, *, backend: str | None = None) -> Path:
+def copy_store(src: str | Path, dst: str | Path, *, backend: str | None = None, codec: str = BLOSC) -> Path:
     """Copy the complete store ``src`` to a new store ``dst`` (backend from its suffix or
-    ``backend``): every array and attribute is the same (and so is the chunk codec). ``dst`` appears
-    atomically (:func:`write_new_store`)."""
+    ``backend``): every array and attribute is the same. The frames' chunks are in ``codec``:
+    ``"blosc"``, every store's own, or ``"gzip"``, which any HDF5 or zarr reader decodes with
+    nothing added (:data:`~msdpn_data.store.codec.CODECS`). ``dst`` appears atomically
+    (:func:`write_new_store`)."""
     src, dst = Path(src), Path(dst)
     kind = backend_for(dst, backend)
+    if codec not in CODECS:
+        raise StoreError(f"{dst}: unknown codec {codec!r}; use one of {', '.join(CODECS)}")
     with open_store(src) as store:
-        write_new_store(dst, kind, dict(store.attrs_all), [store_plan(store, name) for name in store.sequences])
+        write_new_store(dst, kind, dict(store.attrs_all), [store_plan(store, name) for name in store.sequences],
+                        codec)
     return dst
 
 
@@ -41,7 +47,8 @@ def check_new_store(dst: Path) -> None:
                          f"finish or delete it first")
 
 
-def write_new_store(dst: Path, backend: str, root_attrs: dict[str, Any], plans: list[SequencePlan]) -> None:
+def write_new_store(dst: Path, backend: str, root_attrs: dict[str, Any], plans: list[SequencePlan],
+                    codec: str = BLOSC) -> None:
     """:func:`~msdpn_data.store.assemble.write_store` at ``dst`` (refused by
     :func:`check_new_store`), atomically: the store is written inside ``dst.partial/`` and renamed
     into place, and a failure leaves nothing behind."""
@@ -52,7 +59,7 @@ def write_new_store(dst: Path, backend: str, root_attrs: dict[str, Any], plans: 
     partial.mkdir(parents=True)
     tmp = partial / ("new" + BACKENDS[backend].suffix)
     try:
-        write_store(tmp, backend, root_attrs, plans)
+        write_store(tmp, backend, root_attrs, plans, codec)
     except BaseException:
         shutil.rmtree(partial)
         raise

@@ -1,11 +1,20 @@
 """The HDF5 backend: a store in one file, through h5py.
 
-Attributes are JSON values, each kept as a JSON text attribute. Frame arrays are chunked one
-frame per chunk with the registered Blosc filter (id 32001, readable elsewhere with hdf5plugin),
-written and read as raw chunks (``write_direct_chunk``, ``os.preadv``) in the store's codec
-(:mod:`~msdpn_data.store.codec`) because h5py's own LZF decodes at about 150 MB/s here, too slow
-for the loader. Metadata arrays are contiguous and uncompressed. The batch files of a conversion
-in progress are HDF5 files of the same frame datasets (:mod:`~msdpn_data.store.sidecar`).
+Attributes are native HDF5 attributes where a value is a string, a number, a boolean or a flat
+list of numbers or of strings, so that any HDF5 tool shows them as they are; any other value (a
+mapping, a nested list, an empty or mixed list, ``null``) is kept as its JSON text under the
+name with :data:`JSON_SUFFIX` appended (``options.json``). :func:`write_attrs` and
+:func:`read_attrs` are the two directions, and the values read back are those written (the zarr
+backend keeps the same values as JSON natively).
+
+Frame arrays are chunked one frame per chunk. With the ``blosc`` codec (the default) they use the
+registered Blosc filter (id 32001, readable elsewhere with hdf5plugin), written and read as raw
+chunks (``write_direct_chunk``, ``os.preadv``) in the store's codec (:mod:`~msdpn_data.store.codec`)
+because h5py's own LZF decodes at about 150 MB/s here, too slow for the loader. With ``gzip``
+they use HDF5's built-in deflate filter, which every HDF5 reader has (HDFView, MATLAB, plain
+h5py), and go through HDF5's own pipeline. Metadata arrays are contiguous and uncompressed. The
+batch files of a conversion in progress are HDF5 files of the same frame datasets
+(:mod:`~msdpn_data.store.sidecar`).
 """
 
 from __future__ import annotations
@@ -20,11 +29,14 @@ import numpy as np
 from msdpn_core.errors import one_line
 
 from msdpn_data.store.codec import (
+    BLOSC,
     CLEVEL,
+    GZIP_LEVEL,
     LZ4_CODE,
     SHUFFLE,
     EncodedFrames,
     chunk_buffer,
+    decoded,
     decompress_frame,
     frame_chunks,
 )
@@ -33,25 +45,82 @@ from msdpn_data.store.errors import StoreError
 #: HDF5's registered filter id of Blosc. Its parameters: filter revision 2, Blosc format 2,
 #: then typesize, chunk bytes, level, shuffle and compressor code (:mod:`~msdpn_data.store.codec`).
 BLOSC_FILTER = 32001
+#: Appended to the name of an attribute kept as JSON text (a value no native attribute holds).
+JSON_SUFFIX = ".json"
+_INT64 = (-(2**63), 2**63 - 1)
+
+
+def write_attrs(node: h5py.Group | h5py.Dataset, attrs: dict[str, Any]) -> None:
+    """Set ``attrs`` (JSON values) on ``node``: natively where :func:`_native` can, else as JSON
+    text under ``name + JSON_SUFFIX``; either replaces the other form of the same name."""
+    for k, v in sorted(attrs.items()):  # sorted: the file's bytes must not depend on dict order
+        native = _native(v)
+        stale = k + JSON_SUFFIX if native is not None else k
+        if stale in node.attrs:
+            del node.attrs[stale]
+        if native is None:
+            node.attrs[k + JSON_SUFFIX] = json.dumps(v, sort_keys=True, separators=(",", ":"))
+        else:
+            node.attrs[k] = native
+
+
+def _native(value: Any) -> Any:
+    """``value`` as an HDF5 attribute that reads back as exactly ``value``, or ``None``: strings
+    (UTF-8), booleans (h5py's enum), 64-bit integers, doubles, and non-empty flat lists of one
+    of those kinds but booleans (one array each)."""
+    if isinstance(value, (str, bool, float)):
+        return np.bool_(value) if isinstance(value, bool) else value
+    if isinstance(value, int):
+        return np.int64(value) if _INT64[0] <= value <= _INT64[1] else None
+    if not isinstance(value, list) or not value:
+        return None
+    if all(isinstance(v, str) for v in value):
+        return np.array(value, dtype=h5py.string_dtype())
+    if all(isinstance(v, float) for v in value):
+        return np.array(value, np.float64)
+    if all(isinstance(v, int) and not isinstance(v, bool) and _INT64[0] <= v <= _INT64[1] for v in value):
+        return np.array(value, np.int64)
+    return None
+
+
+def read_attrs(node: h5py.Group | h5py.Dataset) -> dict[str, Any]:
+    """The attributes :func:`write_attrs` set, as the JSON values given (names without the
+    suffix)."""
+    out: dict[str, Any] = {}
+    for k, v in node.attrs.items():
+        if k.endswith(JSON_SUFFIX):
+            out[k.removesuffix(JSON_SUFFIX)] = json.loads(_python(v))
+        else:
+            out[k] = _python(v)
+    return out
+
+
+def _python(value: Any) -> Any:
+    """An attribute value h5py read, as plain Python (numpy scalars and arrays, bytes)."""
+    if isinstance(value, np.ndarray):
+        return [_python(v) for v in value.tolist()]
+    if isinstance(value, bytes):
+        return value.decode()
+    return value.item() if isinstance(value, np.generic) else value
 
 
 class Hdf5Writer:
-    """Writes a new HDF5 store file; ``close`` flushes and fsyncs it."""
+    """Writes a new HDF5 store file with frame chunks in ``codec`` (``"blosc"`` or
+    ``"gzip"``); ``close`` flushes and fsyncs it."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, codec: str = BLOSC) -> None:
         self.path = path
+        self.codec = codec
         self.f = h5py.File(path, "w", track_order=False)
 
     def set_attrs(self, group: str, attrs: dict[str, Any]) -> None:
-        node = self.f.require_group(group) if group else self.f
-        for k, v in sorted(attrs.items()):  # sorted: the file's bytes must not depend on dict order
-            node.attrs[k] = json.dumps(v, sort_keys=True, separators=(",", ":"))
+        write_attrs(self.f.require_group(group) if group else self.f, attrs)
 
     def create_array(self, name: str, shape: tuple[int, ...], dtype: str, *,
-                     per_frame: bool) -> h5py.Dataset | _DirectChunks:
+                     per_frame: bool) -> h5py.Dataset | _DirectChunks | _PipelineFrames:
         if not per_frame:
             return self.f.create_dataset(name, shape=shape, dtype=dtype, track_times=False)
-        return create_frame_dataset(self.f, name, shape, dtype)
+        return create_frame_dataset(self.f, name, shape, dtype, self.codec)
 
     def sync(self) -> None:
         """Make what is written so far durable (the writes' own cost is then spread out)."""
@@ -65,16 +134,22 @@ class Hdf5Writer:
             os.fsync(fh.fileno())
 
 
-def create_frame_dataset(group: h5py.Group, name: str, shape: tuple[int, ...], dtype: Any) -> _DirectChunks:
-    """An HDF5 dataset of frames, one Blosc-filtered chunk per frame, written as raw chunks."""
+def create_frame_dataset(group: h5py.Group, name: str, shape: tuple[int, ...], dtype: Any,
+                         codec: str = BLOSC) -> _DirectChunks | _PipelineFrames:
+    """An HDF5 dataset of frames, one chunk per frame: Blosc-filtered chunks written as raw
+    chunks, or gzip-filtered ones written through HDF5's pipeline."""
     dt = np.dtype(dtype)
-    opts = (2, 2, dt.itemsize, int(np.prod(shape[1:])) * dt.itemsize, CLEVEL, SHUFFLE, LZ4_CODE)
+    if codec == BLOSC:
+        compression: Any = BLOSC_FILTER
+        opts: Any = (2, 2, dt.itemsize, int(np.prod(shape[1:])) * dt.itemsize, CLEVEL, SHUFFLE, LZ4_CODE)
+    else:
+        compression, opts = "gzip", GZIP_LEVEL
     ds = group.create_dataset(
-        name, shape=shape, dtype=dt, chunks=(1, *shape[1:]), compression=BLOSC_FILTER,
-        compression_opts=opts, allow_unknown_filter=True, track_times=False,
+        name, shape=shape, dtype=dt, chunks=(1, *shape[1:]), compression=compression,
+        compression_opts=opts, allow_unknown_filter=codec == BLOSC, track_times=False,
         maxshape=(None, *shape[1:]) if shape[0] == 0 else None,
     )
-    return _DirectChunks(ds)
+    return _DirectChunks(ds) if codec == BLOSC else _PipelineFrames(ds)
 
 
 def _is_blosc(ds: h5py.Dataset) -> bool:
@@ -99,6 +174,8 @@ class _Hdf5Frames:
     def __init__(self, ds: h5py.Dataset, blosc: bool | None = None, fd: int | None = None) -> None:
         self.ds = ds
         self.blosc = _is_blosc(ds) if blosc is None else blosc
+        if not self.blosc:
+            _load_plugins(ds)
         self.count, *frame_shape = ds.shape
         self.shape = tuple(frame_shape)
         self.dtype = ds.dtype
@@ -139,11 +216,19 @@ class _Hdf5Frames:
         return decompress_frame(chunk, self.dtype, self.shape)
 
 
+def _load_plugins(ds: h5py.Dataset) -> None:
+    """Register hdf5plugin's filters when ``ds`` uses one this HDF5 lacks (a store repacked
+    with Zstd, say); gzip, shuffle and the like are built in and need nothing."""
+    plist = ds.id.get_create_plist()
+    if any(not h5py.h5z.filter_avail(plist.get_filter(k)[0]) for k in range(plist.get_nfilters())):
+        import hdf5plugin  # noqa: F401 - importing registers the filters with HDF5
+
+
 def read_encoded(ds: h5py.Dataset) -> EncodedFrames | np.ndarray:
     """The whole frame dataset as its Blosc chunks, or decoded (:func:`read_frames`) if any
     chunk is not one (another filter, a skipped one)."""
     if not _is_blosc(ds):
-        return ds[()]
+        return read_frames(ds)
     zeros = (0,) * (ds.ndim - 1)
     chunks = [ds.id.read_direct_chunk((i, *zeros)) for i in range(ds.shape[0])]
     if any(mask for mask, _ in chunks):
@@ -154,6 +239,7 @@ def read_encoded(ds: h5py.Dataset) -> EncodedFrames | np.ndarray:
 def read_frames(ds: h5py.Dataset) -> np.ndarray:
     """The whole dataset, frame by frame."""
     if not _is_blosc(ds):
+        _load_plugins(ds)
         return ds[()]
     out = np.empty(ds.shape, ds.dtype)
     frames = _Hdf5Frames(ds, True)
@@ -174,6 +260,16 @@ class _DirectChunks:
             self.ds.id.write_direct_chunk((i, *self.zeros), chunk)
 
 
+class _PipelineFrames:
+    """Writes frames of a dataset whose filter HDF5 runs itself (gzip)."""
+
+    def __init__(self, ds: h5py.Dataset) -> None:
+        self.ds = ds
+
+    def __setitem__(self, key: slice, value: np.ndarray | EncodedFrames) -> None:
+        self.ds[key] = decoded(value, self.ds.dtype, self.ds.shape[1:])
+
+
 class Hdf5Reader:
     """Reads an HDF5 store file (see :class:`~msdpn_data.store.backends.ReadHandle`)."""
 
@@ -190,16 +286,7 @@ class Hdf5Reader:
         self.fd = None if self._raw is None else self._raw.fileno()
 
     def attrs(self, group: str) -> dict[str, Any]:
-        node = self.f[group] if group else self.f
-        out = {}
-        for k, v in node.attrs.items():
-            if isinstance(v, bytes):
-                v = v.decode()
-            try:
-                out[k] = json.loads(v) if isinstance(v, str) else v
-            except ValueError:
-                out[k] = v
-        return out
+        return read_attrs(self.f[group] if group else self.f)
 
     def groups(self, group: str) -> list[str]:
         node = self.f.get(group)

@@ -92,6 +92,9 @@ class Store:
     def _load(self) -> None:
         h = self._reader()
         root = h.attrs("")
+        if root.get("format") == f'"{schema.FORMAT}"':  # the JSON text of the earlier layout
+            raise StoreError(f"{self.path}: written by an earlier msdpn-data 0.1, whose HDF5 attributes "
+                             f"were JSON text; convert the data again")
         if root.get("format") != schema.FORMAT:
             raise StoreError(f"{self.path}: not an msdpn store (no format attribute "
                              f"{schema.FORMAT!r}; a foreign {self.backend} file?)")

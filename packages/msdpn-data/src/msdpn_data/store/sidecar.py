@@ -22,7 +22,13 @@ import h5py
 
 from msdpn_data.store.assemble import FrameBlock
 from msdpn_data.store.errors import StoreError
-from msdpn_data.store.hdf5 import create_frame_dataset, read_encoded, read_frames
+from msdpn_data.store.hdf5 import (
+    create_frame_dataset,
+    read_attrs,
+    read_encoded,
+    read_frames,
+    write_attrs,
+)
 from msdpn_data.store.schema import canonical_json
 
 MANIFEST = "manifest.json"
@@ -96,9 +102,7 @@ def write_batch_file(tmp: Path, sequence: str, block: FrameBlock) -> None:
     """Write one block of frames of ``sequence`` as a batch file at ``tmp`` (a ``*.tmp`` name in
     the sidecar) and fsync it, ready for :func:`commit_batch`."""
     with h5py.File(tmp, "w") as f:
-        f.attrs["sequence"] = sequence
-        f.attrs["key"] = json.dumps(block.key)
-        f.attrs["split"] = json.dumps(block.split)
+        write_attrs(f, {"sequence": sequence, "key": block.key, "split": block.split})
         for name in ("rgb", "depth", "ranges"):
             a = getattr(block, name)
             create_frame_dataset(f, name, a.shape, a.dtype)[:] = a
@@ -134,10 +138,10 @@ def list_batches(directory: Path) -> list[BatchIndex]:
         try:
             with h5py.File(path, "r") as f:
                 beams = f["beams"][()]
+                attrs = read_attrs(f)
                 out.append(BatchIndex(
-                    path, int(path.stem.split("-")[1]), str(f.attrs["sequence"]),
-                    json.loads(f.attrs["key"]), json.loads(f.attrs["split"]),
-                    int(beams.max()) if beams.size else 0,
+                    path, int(path.stem.split("-")[1]), str(attrs["sequence"]), list(attrs["key"]),
+                    list(attrs["split"]), int(beams.max()) if beams.size else 0,
                 ))
         except (OSError, KeyError, ValueError) as exc:
             raise StoreError(f"{path}: unreadable batch of an unfinished store ({exc}); "

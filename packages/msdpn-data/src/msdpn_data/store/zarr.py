@@ -3,7 +3,8 @@
 Attributes are kept natively in ``zarr.json``. Frame arrays are chunked one frame per chunk with
 zarr's Blosc codec, and their chunk files are written and read directly in the store's codec
 (:mod:`~msdpn_data.store.codec`; every Blosc decoder reads its header), which also bypasses
-zarr's per-call overhead (about 1 ms). Metadata arrays are one compressed chunk each.
+zarr's per-call overhead (about 1 ms). Metadata arrays are one compressed chunk each. A store
+written with the ``gzip`` codec uses zarr's gzip codec for every array, through zarr itself.
 
 ``zarr`` is imported when a zarr store is opened, not with this module: the import takes about
 0.4 s, which an HDF5-only run and the command line's ``--help`` need not pay.
@@ -20,29 +21,36 @@ import numpy as np
 from msdpn_core.errors import one_line
 
 from msdpn_data.store.codec import (
+    BLOSC,
     CLEVEL,
     CNAME,
+    GZIP_LEVEL,
     EncodedFrames,
     chunk_buffer,
+    decoded,
     decompress_frame,
     frame_chunks,
 )
 from msdpn_data.store.errors import StoreError
 
 
-def _blosc() -> Any:
-    from zarr.codecs import BloscCodec
+def _compressor(codec: str) -> Any:
+    from zarr.codecs import BloscCodec, GzipCodec
 
-    return BloscCodec(cname=CNAME.decode(), clevel=CLEVEL, shuffle="shuffle")
+    if codec == BLOSC:
+        return BloscCodec(cname=CNAME.decode(), clevel=CLEVEL, shuffle="shuffle")
+    return GzipCodec(level=GZIP_LEVEL)
 
 
 class ZarrWriter:
-    """Writes a new zarr v3 directory store."""
+    """Writes a new zarr v3 directory store, its arrays in ``codec`` (``"blosc"`` or
+    ``"gzip"``)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, codec: str = BLOSC) -> None:
         import zarr
 
         self.path = path
+        self.codec = codec
         self.root = zarr.open_group(str(path), mode="w", zarr_format=3)
 
     def set_attrs(self, group: str, attrs: dict[str, Any]) -> None:
@@ -52,10 +60,12 @@ class ZarrWriter:
     def create_array(self, name: str, shape: tuple[int, ...], dtype: str, *, per_frame: bool) -> Any:
         chunks = (1, *shape[1:]) if per_frame else tuple(max(1, s) for s in shape)
         array = self.root.create_array(
-            name, shape=shape, dtype=dtype, chunks=chunks, compressors=[_blosc()], fill_value=0,
+            name, shape=shape, dtype=dtype, chunks=chunks, compressors=[_compressor(self.codec)], fill_value=0,
             config={"write_empty_chunks": True},
         )
-        return _ZarrChunks(self.path / name, shape) if per_frame else array
+        if not per_frame:
+            return array
+        return _ZarrChunks(self.path / name, shape) if self.codec == BLOSC else _ZarrFrames(array)
 
     def sync(self) -> None:
         os.sync()
@@ -79,6 +89,16 @@ class _ZarrChunks:
             path = Path(f"{self.directory}/c/{i}{self.suffix}")
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_bytes(chunk)
+
+
+class _ZarrFrames:
+    """Writes frames of a zarr array through zarr, which runs its codec (gzip)."""
+
+    def __init__(self, array: Any) -> None:
+        self.array = array
+
+    def __setitem__(self, key: slice, value: np.ndarray | EncodedFrames) -> None:
+        self.array[key] = decoded(value, np.dtype(self.array.dtype), tuple(self.array.shape[1:]))
 
 
 class ZarrReader:

@@ -35,8 +35,8 @@ from msdpn_data.synthetic.scenes import DEPTH_RANGE, DEPTH_UNITS, FAMILIES, SCEN
 from msdpn_data.synthetic.sensor_noise import realsense_like
 from msdpn_data.synthetic.shading import albedo, expose, irradiance, sky_color
 
-#: Bumped whenever the same configuration would produce different data.
-GENERATOR_VERSION = 1
+#: Bumped whenever the same configuration would produce different data or another store layout.
+GENERATOR_VERSION = 2  # 2: the HDF5 store keeps strings and numbers as native attributes
 #: Seconds between frames (the robot's images after de-duplication, like the paper's dataset).
 FRAME_PERIOD = 0.2
 
