@@ -52,3 +52,6 @@ def one_line_error() -> Callable[..., None]:
     """``one_line_error(result, *needles)``: the command failed with exit code 1 and one line
     ``error: ...`` on stderr holding every needle, and no traceback."""
     return _one_line_error
+
+
+from msdpn_data.testing.disk import small_disk  # noqa: E402, F401 - the fixture, for every test here

@@ -6,14 +6,14 @@ the safetensors header's metadata under ``"msdpn"``, a JSON document: format ver
 name and builder arguments, input method, the run's configuration, epoch and step, the
 optimizer's param groups and non-tensor state, the scheduler's and grad scaler's state, the
 Python and NumPy RNG states, and whether the run is complete. Files are written to a temporary
-name in the same folder, flushed to disk and moved into place with ``os.replace``, so a killed
-run leaves either the previous checkpoint or the new one, never a torn file.
+name in the same folder, flushed to disk and moved into place with ``os.replace``
+(:func:`msdpn_core.atomic.atomic_write`), so a killed run, or one whose disk filled up, leaves
+either the previous checkpoint or the new one, never a torn file nor a temporary one.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import random
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from msdpn_core.errors import MsdpnError, one_line
+from msdpn_core.atomic import atomic_write
+from msdpn_core.errors import DiskFullError, MsdpnError, one_line
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
@@ -130,6 +131,10 @@ def save_checkpoint(path: str | Path, *, model_state: dict[str, torch.Tensor], m
         meta: JSON-serialisable metadata; must hold ``model`` and ``input_method``.
         optimizer_state: an ``optimizer.state_dict()``; its tensors go to safetensors.
         rng_tensors: uint8 RNG states from :func:`rng_state`.
+
+    Raises:
+        DiskFullError: the disk filled up; ``path`` is as it was, and the message says what it
+            holds.
     """
     path = Path(path)
     tensors = {f"model/{k}": _cpu(v) for k, v in model_state.items()}
@@ -147,15 +152,21 @@ def save_checkpoint(path: str | Path, *, model_state: dict[str, torch.Tensor], m
     for key, value in (rng_tensors or {}).items():
         tensors[f"rng/{key}"] = _cpu(value)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        save_file(tensors, str(tmp), metadata={"msdpn": json.dumps(meta)})
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+        with atomic_write(path) as tmp:
+            save_file(tensors, str(tmp), metadata={"msdpn": json.dumps(meta)})
+    except DiskFullError as exc:
+        raise exc.adding(held=_kept(path)) from exc
     return path
+
+
+def _kept(path: Path) -> str:
+    """What a checkpoint file that could not be replaced still holds, for a message."""
+    try:
+        epoch = checkpoint_meta(path).get("epoch")
+    except CheckpointError:
+        return f"{path.name} was not written"
+    return f"{path.name} still holds the checkpoint of epoch {epoch}, intact"
 
 
 def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path) -> None:

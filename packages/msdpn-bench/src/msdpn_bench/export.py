@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from msdpn_core.atomic import atomic_write
 from msdpn_core.errors import MsdpnError
 from torch import nn
 
@@ -148,6 +149,7 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
 
     Raises:
         ExportError: the file's output differs from PyTorch's by more than :data:`TOLERANCE`.
+        DiskFullError: the disk filled up; ``out`` is as it was.
     """
     if fmt not in FORMATS:
         raise ExportError(f"unknown export format {fmt!r}; use one of {', '.join(FORMATS)}")
@@ -159,10 +161,14 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
     example = example_inputs(names, 1, size)
     with torch.no_grad(), _quiet_tracing():
         if fmt == "onnx":
-            _export_onnx(wrapped, example, names, meta, out)
+            data = _export_onnx(wrapped, example, names, meta)
         else:
             traced = torch.jit.trace(wrapped, example, check_trace=False)
-            torch.jit.save(traced, str(out), _extra_files={"msdpn.json": json.dumps(meta)})
+            buf = io.BytesIO()  # torch.jit.save to a path aborts the process on a full disk
+            torch.jit.save(traced, buf, _extra_files={"msdpn.json": json.dumps(meta)})
+            data = buf.getvalue()
+    with atomic_write(out) as tmp:  # a full disk leaves the file as it was, and no temporary one
+        tmp.write_bytes(data)
     h, w = size
     check = example_inputs(names, 2, (h + 32, w + 32), seed=1)
     wrapped.eval()  # the ONNX exporter restores the mode it found; be sure BatchNorm is frozen
@@ -178,7 +184,8 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
 
 
 def _export_onnx(wrapped: Exported, example: tuple[torch.Tensor, ...], names: tuple[str, ...],
-                 meta: dict[str, Any], out: Path) -> None:
+                 meta: dict[str, Any]) -> bytes:
+    """The ONNX file's bytes, with ``meta`` as its ``msdpn`` metadata."""
     try:
         import onnx
     except ImportError:
@@ -193,7 +200,7 @@ def _export_onnx(wrapped: Exported, example: tuple[torch.Tensor, ...], names: tu
     proto = onnx.load_from_string(buf.getvalue())
     entry = proto.metadata_props.add()
     entry.key, entry.value = "msdpn", json.dumps(meta)
-    onnx.save(proto, str(out))
+    return proto.SerializeToString()
 
 
 def run_exported(path: str | Path, fmt: str, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:

@@ -35,7 +35,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from msdpn_core.errors import MsdpnError
+from msdpn_core.atomic import atomic_write
+from msdpn_core.errors import MsdpnError, writing
 from msdpn_data.handle import DatasetHandle
 from msdpn_data.loading import keep_freed_memory, prepare_loader_process
 from torch import nn
@@ -198,9 +199,9 @@ class Trainer:
             self._resume(self.out / LAST)
         elif self.ctx.is_main:
             self.out.mkdir(parents=True, exist_ok=True)
-            (self.out / "metrics.jsonl").write_text("")
+            _replace_text(self.out / "metrics.jsonl", "")
         if self.ctx.is_main:
-            (self.out / "config.json").write_text(json.dumps(
+            _replace_text(self.out / "config.json", json.dumps(
                 {"preset": cfg.preset, "config": cfg.to_dict(), "dataset": self.dataset.identity},
                 indent=2, default=str) + "\n")
         self.net: nn.Module = model
@@ -356,12 +357,12 @@ class Trainer:
         self.ctx.close()
 
     def _log(self, record: dict[str, Any]) -> None:
-        with open(self.out / "metrics.jsonl", "a") as fh:
-            fh.write(json.dumps(record) + "\n")
+        _append_line(self.out / "metrics.jsonl", json.dumps(record))
         if self._tb is not None:
-            for key in ("loss", "lr", "samples_per_s"):
-                self._tb.add_scalar(f"train/{key}", record[key], record["epoch"])
-            self._tb.flush()  # a killed run keeps the epochs it logged
+            with writing(self.out / "tensorboard"):
+                for key in ("loss", "lr", "samples_per_s"):
+                    self._tb.add_scalar(f"train/{key}", record[key], record["epoch"])
+                self._tb.flush()  # a killed run keeps the epochs it logged
         if self.echo:
             tqdm.write(f"epoch {record['epoch']}: loss {record['loss']:.4f}, lr {record['lr']:.2e}, "
                        f"{record['samples_per_s']:.1f} samples/s", file=sys.stderr)
@@ -381,7 +382,26 @@ def _truncate_log(path: Path, epochs: int) -> None:
         return
     keep = [line for line in path.read_text().splitlines()
             if line.strip() and json.loads(line).get("epoch", 0) <= epochs]
-    path.write_text("".join(line + "\n" for line in keep))
+    _replace_text(path, "".join(line + "\n" for line in keep))
+
+
+def _replace_text(path: Path, text: str) -> None:
+    """Write ``path`` in one step (:func:`~msdpn_core.atomic.atomic_write`): on a full disk it
+    keeps what it held."""
+    with atomic_write(path) as tmp:
+        tmp.write_text(text)
+
+
+def _append_line(path: Path, line: str) -> None:
+    """Append ``line`` to the log ``path``; a write the disk has no room for is undone (the file
+    cut back to its length before), so that the log never ends in half a record."""
+    size = path.stat().st_size if path.exists() else 0
+    try:
+        with writing(path), open(path, "a") as fh:
+            fh.write(line + "\n")
+    except BaseException:
+        os.truncate(path, size)
+        raise
 
 
 def train(cfg: RunConfig, dataset: DatasetHandle, out: str | Path, *, resume: bool = False,

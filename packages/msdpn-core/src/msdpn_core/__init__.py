@@ -3,7 +3,8 @@
 Where things live: ``camera`` (intrinsics), ``transform`` (SE(3)), ``scan`` (2D laser scans),
 ``projection`` (points to pixels, ``proj-d``), ``reference`` (``ref-d``), ``dropout`` (scan
 dropout), ``calibration`` (file readers and the msdpn rig file), ``inputs`` (the input-method
-names) and ``errors`` (the user-facing error types).
+names), ``errors`` (the user-facing error types, a full disk among them) and ``atomic``
+(replacing a file in one step).
 
 The names below are imported on first use, so that a package needing only ``inputs`` or
 ``errors`` (msdpn-models) does not load NumPy through this one.
@@ -21,7 +22,9 @@ _EXPORTS: dict[str, str] = {
     "LaserSpec": "calibration", "Rig": "calibration", "read_rig": "calibration", "write_rig": "calibration",
     "PinholeCamera": "camera",
     "decimate_scan": "dropout", "random_beam_dropout": "dropout",
-    "CalibrationError": "errors", "GeometryError": "errors", "MsdpnError": "errors", "one_line": "errors",
+    "atomic_write": "atomic",
+    "CalibrationError": "errors", "DiskFullError": "errors", "GeometryError": "errors", "MsdpnError": "errors",
+    "one_line": "errors", "writing": "errors",
     "INPUT_METHODS": "inputs", "InputMethod": "inputs",
     "ProjectedPoints": "projection", "depth_image": "projection", "project_points": "projection",
     "project_scan": "projection", "projected_depth": "projection", "projected_depth_batch": "projection",
@@ -46,10 +49,18 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:
+    from msdpn_core.atomic import atomic_write
     from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
     from msdpn_core.camera import PinholeCamera
     from msdpn_core.dropout import decimate_scan, random_beam_dropout
-    from msdpn_core.errors import CalibrationError, GeometryError, MsdpnError, one_line
+    from msdpn_core.errors import (
+        CalibrationError,
+        DiskFullError,
+        GeometryError,
+        MsdpnError,
+        one_line,
+        writing,
+    )
     from msdpn_core.inputs import INPUT_METHODS, InputMethod
     from msdpn_core.projection import (
         ProjectedPoints,

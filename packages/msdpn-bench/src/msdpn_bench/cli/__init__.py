@@ -26,7 +26,7 @@ from msdpn_bench.cli import (
 )
 
 
-@click.group(cls=MsdpnGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group("msdpn-bench", cls=MsdpnGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="msdpn-bench")
 def main() -> None:
     """Profile, train, evaluate and compare depth models on msdpn stores."""

@@ -27,11 +27,14 @@ from msdpn_bench.cli import options as opt
 @click.option("--device", default=None, help="auto, cpu, cuda or cuda:N.")
 @opt.progress_option
 @opt.data_root_option
-def command(dataset: str, model: str | None, input_method: str | None, preset: str,
+@click.pass_context
+def command(ctx: click.Context, dataset: str, model: str | None, input_method: str | None, preset: str,
             config_file: Path | None, overrides: tuple[str, ...], out: Path | None,
             init_from: Path | None, resume: bool, weights: str | None, seed: int | None,
             device: str | None, progress: bool, data_root: Path | None) -> None:
     """Train one model with one input method; writes checkpoints and a JSONL log into --out."""
+    from msdpn_data.cli.group import set_resume_command
+    from msdpn_data.cli.resume import resume_command
 
     from msdpn_bench.config import ConfigError
     from msdpn_bench.train import LAST, train
@@ -45,5 +48,7 @@ def command(dataset: str, model: str | None, input_method: str | None, preset: s
         raise ConfigError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
     if resume and init_from is not None:
         raise ConfigError("--resume continues a run, --init-from starts a new one: pass only one")
+    # after a full disk the run goes on from its last checkpoint
+    set_resume_command(ctx, resume_command(ctx, out=out, resume=True, init_from=None))
     result = train(cfg, handle, out, resume=resume, init_from=init_from, progress=progress)
     click.echo(f"{result.epochs} epochs done, {result.samples_per_s:.1f} samples/s; checkpoint {result.checkpoint}")

@@ -18,13 +18,13 @@ import contextlib
 import dataclasses
 import hashlib
 import json
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from msdpn_core.atomic import atomic_write
 from msdpn_data.handle import DatasetHandle
 from msdpn_data.views import DropoutConfig
 
@@ -167,9 +167,8 @@ class Runner:
             return EvalResult.from_dict(json.loads(path.read_text()))  # unreadable: evaluate again
         result = evaluate(run.checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress)
         path.parent.mkdir(exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(result.to_json())
-        os.replace(tmp, path)  # a killed write leaves no half a file to be read back
+        with atomic_write(path) as tmp:  # a killed or full-disk write leaves no half a file to read back
+            tmp.write_text(result.to_json())
         return result
 
     def _evaluation_key(self, run: Run, dropout: DropoutConfig | None) -> str:

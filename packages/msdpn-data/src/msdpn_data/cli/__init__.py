@@ -15,7 +15,7 @@ from msdpn_data.cli import convert, copy, info, merge, overlay, synth, verify
 from msdpn_data.cli.group import MsdpnGroup
 
 
-@click.group(cls=MsdpnGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group("msdpn-data", cls=MsdpnGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="msdpn-data")
 def main() -> None:
     """Build and inspect msdpn stores: one chunked file of RGB, ground-truth depth and 2D scans."""

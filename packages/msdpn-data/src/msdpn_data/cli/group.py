@@ -3,22 +3,38 @@
 ``msdpn-data`` and ``msdpn-bench`` are both :class:`MsdpnGroup` groups. A user error
 (:class:`msdpn_core.MsdpnError`, a missing file) is printed as ``error: <message>`` with exit
 code 1; with ``--debug`` the traceback is shown instead. Interrupting prints one line, exit 130.
+
+A full disk, whichever command meets it and whatever library raised it
+(:func:`msdpn_core.errors.disk_full_error`), is one such line too: the file being written, what
+the writer keeps (the store writer and the checkpoint writer say), and the command that carries
+on once there is room. That is the writer's own if it gave one, else what a command set with
+:func:`set_resume_command`, else the same command line again.
 """
 
 from __future__ import annotations
 
+import shlex
 import sys
 from typing import Any
 
 import click
-from msdpn_core.errors import MsdpnError
+from msdpn_core.errors import MsdpnError, disk_full_error
 
 #: Errors a user can cause; everything else is a bug and keeps its traceback.
 USER_ERRORS: tuple[type[BaseException], ...] = (MsdpnError, FileNotFoundError, PermissionError)
+#: ``ctx.meta`` keys: the command line as given, and the command a command says resumes it.
+_COMMAND_LINE, _RESUME = "msdpn.command_line", "msdpn.resume"
+
+
+def set_resume_command(ctx: click.Context, command: str) -> None:
+    """Say that ``command``, not the same command line again, carries on this invocation after
+    a full disk (``train`` adds ``--resume``)."""
+    ctx.meta[_RESUME] = command
 
 
 class MsdpnGroup(click.Group):
-    """A click group that turns user errors into one line and a non-zero exit."""
+    """A click group that turns user errors into one line and a non-zero exit. Its ``name`` is
+    the program's, as a resume command spells it."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -29,15 +45,25 @@ class MsdpnGroup(click.Group):
             )
         )
 
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        ctx.meta.setdefault(_COMMAND_LINE, shlex.join([self.name or ctx.info_name or "", *args]))
+        return super().parse_args(ctx, args)
+
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
-        except USER_ERRORS as exc:
+        except Exception as exc:
             if ctx.meta.get("msdpn.debug"):
                 raise
-            message = str(exc) or type(exc).__name__
-            if isinstance(exc, OSError) and exc.filename is not None:
-                message = f"{exc.filename}: {exc.strerror or exc}"
+            full = disk_full_error(exc)
+            if full is not None:
+                message = str(full.adding(resume=ctx.meta.get(_RESUME) or ctx.meta.get(_COMMAND_LINE)))
+            elif isinstance(exc, USER_ERRORS):
+                message = str(exc) or type(exc).__name__
+                if isinstance(exc, OSError) and exc.filename is not None:
+                    message = f"{exc.filename}: {exc.strerror or exc}"
+            else:
+                raise
             click.echo(f"error: {message}", err=True)
             sys.exit(1)
         except KeyboardInterrupt:

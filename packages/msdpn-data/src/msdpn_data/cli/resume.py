@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shlex
+from typing import Any
 
 import click
 
@@ -11,18 +12,20 @@ import click
 NOT_RECORDED = ("help", "workers")
 
 
-def resume_command(ctx: click.Context) -> str:
-    """The shell command that re-runs this click invocation (shown to resume a store).
+def resume_command(ctx: click.Context, **overrides: Any) -> str:
+    """The shell command that re-runs this click invocation (shown to resume a store), with the
+    parameters in ``overrides`` given those values instead (``None`` leaves one out).
 
-    The program is always spelled ``msdpn-data``, however it was started (``python -m ...``).
+    The program is spelled as its root group is named (``msdpn-data``), however it was started
+    (``python -m ...``).
     """
     names, c = [], ctx
     while c.parent is not None:
         names.append(c.info_name or "")
         c = c.parent
-    parts = ["msdpn-data", *reversed(names)]
+    parts = [c.command.name or "msdpn-data", *reversed(names)]
     for param in ctx.command.params:
-        value = ctx.params.get(param.name)
+        value = overrides[param.name] if param.name in overrides else ctx.params.get(param.name)
         if isinstance(param, click.Argument):
             parts += [str(v) for v in (value if param.nargs != 1 else [value])]
             continue

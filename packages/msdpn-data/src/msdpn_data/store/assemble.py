@@ -5,12 +5,15 @@ it into place."""
 
 from __future__ import annotations
 
+import contextlib
+import shutil
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from msdpn_core.errors import writing
 
 from msdpn_data.store import backends, schema
 from msdpn_data.store.codec import BLOSC, EncodedFrames
@@ -70,15 +73,17 @@ def write_store(path: Path, backend: str, root_attrs: dict[str, Any], plans: lis
         for plan in plans:
             out.add(plan)
         out.finish(root_attrs)
-    finally:
-        out.close()
+    except BaseException:
+        out.abandon()
+        raise
 
 
 class StoreAssembler:
     """Writes a store at ``path`` (which must not exist): the sequences one by one, in order
     (:meth:`add`), then what needs them all (:meth:`finish`): each sequence's ``split`` codes,
     which index the sorted names of every split, and the root attributes, ``complete`` last.
-    The file's layout depends only on what it holds, not on when each sequence came.
+    The file's layout depends only on what it holds, not on when each sequence came. A full
+    disk raises :class:`~msdpn_core.errors.DiskFullError` naming ``path``.
 
     Args:
         depth_dtype: the store's depth encoding dtype.
@@ -89,7 +94,9 @@ class StoreAssembler:
 
     def __init__(self, path: Path, backend: str, *, depth_dtype: str, min_valid_beams: int,
                  codec: str = BLOSC) -> None:
-        self._out = backends.create_writer(path, backend, codec)
+        self.path = path
+        with writing(path):
+            self._out = backends.create_writer(path, backend, codec)
         self._depth_dtype = depth_dtype
         self._min_valid_beams = min_valid_beams
         self._splits: list[tuple[str, list[str]]] = []  # each sequence written: its frames' splits
@@ -104,27 +111,44 @@ class StoreAssembler:
                 splits.extend(block.split)
                 yield block
 
-        _write_sequence(self._out, replace(plan, blocks=blocks), self._depth_dtype, self._min_valid_beams)
+        with writing(self.path):
+            _write_sequence(self._out, replace(plan, blocks=blocks), self._depth_dtype, self._min_valid_beams)
+            # to disk now, while a conversion's workers still run: the fsync at the end (HDF5) or
+            # os.sync (zarr) then waits for the last sequence only, not for the whole store
+            self._out.sync()
         self._splits.append((plan.name, splits))
-        # to disk now, while a conversion's workers still run: the fsync at the end (HDF5) or
-        # os.sync (zarr) then waits for the last sequence only, not for the whole store
-        self._out.sync()
 
     def finish(self, root_attrs: dict[str, Any]) -> None:
         """Write the split codes and ``root_attrs`` (all but ``complete``, set last), and close."""
         code = {s: i for i, s in enumerate(root_attrs["splits"])}
-        for name, splits in self._splits:
-            codes = np.array([code[x] for x in splits], np.uint8)
-            self._out.create_array(f"sequences/{name}/split", codes.shape, "uint8", per_frame=False)[...] = codes
-        self._out.set_attrs("", {k: v for k, v in root_attrs.items() if k != "complete"} | {"complete": False})
-        self._out.set_attrs("", {"complete": True})
-        self.close()
+        with writing(self.path):
+            for name, splits in self._splits:
+                codes = np.array([code[x] for x in splits], np.uint8)
+                self._out.create_array(f"sequences/{name}/split", codes.shape, "uint8", per_frame=False)[...] = codes
+            self._out.set_attrs("", {k: v for k, v in root_attrs.items() if k != "complete"} | {"complete": False})
+            self._out.set_attrs("", {"complete": True})
+            self.close()
 
     def close(self) -> None:
         """Close the file, finished or not (an unfinished one is left for the caller to delete)."""
         if not self._closed:
             self._closed = True
             self._out.close()
+
+    def abandon(self) -> None:
+        """Close and delete the unfinished store after a failure (a full disk, an interrupt):
+        whatever closing it raises, the failure's own error is the one to report."""
+        with contextlib.suppress(Exception):
+            self.close()
+        remove(self.path)
+
+
+def remove(path: Path) -> None:
+    """Delete a store, a file or a directory, if it is there."""
+    if path.is_dir():
+        shutil.rmtree(path)
+    elif path.exists():
+        path.unlink()
 
 
 #: Frames per write. Fixed, so that the HDF5 file's layout (the order chunks are allocated in)

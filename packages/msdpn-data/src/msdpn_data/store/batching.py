@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from msdpn_core.errors import writing
 from msdpn_core.scan import LaserScan
 
 from msdpn_data.store import schema, sidecar
@@ -113,12 +114,19 @@ class SequenceStager:
         return None
 
     def flush(self) -> StagedBatch | None:
-        """Write the buffered frames as one batch file (fsynced); ``None`` if there are none."""
+        """Write the buffered frames as one batch file (fsynced); ``None`` if there are none.
+        A full disk raises :class:`~msdpn_core.errors.DiskFullError` naming the batch file, which
+        is removed, and keeps the frames buffered."""
         if not self._buffer:
             return None
         block = stack_block(self._buffer)
         path = sidecar.partial_dir(self.store) / f"staged-{os.getpid()}-{next(_names)}.h5.tmp"
-        sidecar.write_batch_file(path, self.sequence, block)
+        try:
+            with writing(path):
+                sidecar.write_batch_file(path, self.sequence, block)
+        except BaseException:
+            path.unlink(missing_ok=True)  # never committed: its room is the disk's again at once
+            raise
         self._buffer, self._bytes = [], 0
         return StagedBatch(path, self.sequence, block.key, block.split, int(block.beams.max()))
 

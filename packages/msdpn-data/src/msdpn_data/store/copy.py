@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from msdpn_core.errors import DiskFullError
 
 from msdpn_data.store import sidecar
 from msdpn_data.store.assemble import FrameBlock, SequencePlan, write_store
@@ -60,6 +61,9 @@ def write_new_store(dst: Path, backend: str, root_attrs: dict[str, Any], plans: 
     tmp = partial / ("new" + BACKENDS[backend].suffix)
     try:
         write_store(tmp, backend, root_attrs, plans, codec)
+    except DiskFullError as exc:
+        shutil.rmtree(partial)
+        raise exc.adding(held=f"nothing of {dst} is left (a new store appears whole or not at all)") from exc
     except BaseException:
         shutil.rmtree(partial)
         raise

@@ -111,7 +111,10 @@ class Hdf5Writer:
     def __init__(self, path: Path, codec: str = BLOSC) -> None:
         self.path = path
         self.codec = codec
-        self.f = h5py.File(path, "w", track_order=False)
+        # No chunk cache: each frame's chunk is written once, at once. A cache would hold gzip
+        # chunks back, and after a failed write HDF5 retries flushing them while h5py frees the
+        # objects, which on a full disk ended the process (a segmentation fault).
+        self.f = h5py.File(path, "w", track_order=False, rdcc_nbytes=0)
 
     def set_attrs(self, group: str, attrs: dict[str, Any]) -> None:
         write_attrs(self.f.require_group(group) if group else self.f, attrs)

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import h5py
+from msdpn_core.atomic import atomic_write, fsync_dir, fsync_file
 
 from msdpn_data.store.assemble import FrameBlock
 from msdpn_data.store.errors import StoreError
@@ -54,19 +55,6 @@ def lock(path: Path) -> int:
     return fd
 
 
-def fsync_dir(directory: Path) -> None:
-    fd = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync(path: Path) -> None:
-    with open(path, "rb+") as fh:
-        os.fsync(fh.fileno())
-
-
 def _rename(tmp: Path, final: Path) -> None:
     """Rename a written and fsynced ``tmp`` to ``final`` and make the rename durable."""
     os.replace(tmp, final)
@@ -74,10 +62,8 @@ def _rename(tmp: Path, final: Path) -> None:
 
 
 def write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
-    tmp = directory / (MANIFEST + ".tmp")
-    tmp.write_text(canonical_json(manifest))
-    _fsync(tmp)
-    _rename(tmp, directory / MANIFEST)
+    with atomic_write(directory / MANIFEST) as tmp:
+        tmp.write_text(canonical_json(manifest))
 
 
 def read_manifest(directory: Path) -> dict[str, Any]:
@@ -98,6 +84,13 @@ def batch_path(directory: Path, number: int) -> Path:
     return directory / f"batch-{number:06d}.h5"
 
 
+def held(directory: Path, batches: list[BatchIndex]) -> str:
+    """What the committed ``batches`` hold, for a message: frames and bytes on disk."""
+    size = sum(b.path.stat().st_size for b in batches if b.path.exists())
+    frames = sum(len(b.key) for b in batches)
+    return f"the store holds {frames} frame{'s' * (frames != 1)} so far ({size / 1e6:.1f} MB committed in {directory}), kept for the resume"
+
+
 def write_batch_file(tmp: Path, sequence: str, block: FrameBlock) -> None:
     """Write one block of frames of ``sequence`` as a batch file at ``tmp`` (a ``*.tmp`` name in
     the sidecar) and fsync it, ready for :func:`commit_batch`."""
@@ -108,7 +101,7 @@ def write_batch_file(tmp: Path, sequence: str, block: FrameBlock) -> None:
             create_frame_dataset(f, name, a.shape, a.dtype)[:] = a
         for name in ("beams", "params", "timestamp", "checksum"):
             f.create_dataset(name, data=getattr(block, name))
-    _fsync(tmp)  # here, so that workers wait for their own disk writes
+    fsync_file(tmp)  # here, so that workers wait for their own disk writes
 
 
 def commit_batch(tmp: Path, directory: Path, number: int) -> Path:

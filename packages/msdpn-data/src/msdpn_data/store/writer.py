@@ -10,6 +10,11 @@ Frames are checked, encoded and written into batch files by :class:`~msdpn_data.
 SequenceStager` s: the writer's own, one per sequence, or those it hands to worker processes
 (:meth:`StoreWriter.stager`), whose batches it commits (:meth:`StoreWriter.commit`). What the
 store is written with is a :class:`~msdpn_data.store.settings.WriterSettings`.
+
+A full disk met anywhere (a batch, the manifest, the store being assembled, here or in a worker)
+leaves the block as a :class:`~msdpn_core.errors.DiskFullError` that says what the store holds
+so far and the command that resumes it; the committed batches are kept, the file whose write
+failed is removed, and re-running the command once there is room carries on.
 """
 
 from __future__ import annotations
@@ -23,11 +28,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from msdpn_core.camera import PinholeCamera
+from msdpn_core.errors import disk_full_error
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
 from msdpn_data.store import schema, sidecar
-from msdpn_data.store.assemble import SequencePlan, StoreAssembler
+from msdpn_data.store.assemble import SequencePlan, StoreAssembler, remove
 from msdpn_data.store.backends import BACKENDS, backend_for
 from msdpn_data.store.batching import SequenceStager, StagedBatch
 from msdpn_data.store.errors import StoreError, StoreIncompleteError
@@ -194,10 +200,27 @@ class StoreWriter:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        if exc_type is None:
-            self.close()
-        else:
+        if exc is None:
+            try:
+                self.close()
+            except Exception as failure:
+                raise self._explained(failure) from failure
+            return
+        try:
             self.close(complete=False)
+        except Exception:  # the block's error is the one to report (a full disk fails both)
+            pass
+        explained = self._explained(exc)
+        if explained is not exc:
+            raise explained from exc
+
+    def _explained(self, exc: BaseException) -> BaseException:
+        """A full disk (``exc``, from any library) as a :class:`~msdpn_core.errors.DiskFullError`
+        saying what the store holds so far and the command that resumes it; ``exc`` otherwise."""
+        full = disk_full_error(exc)
+        if full is None:
+            return exc
+        return full.adding(held=sidecar.held(self.partial, self._batches), resume=self.settings.command)
 
     # ------------------------------------------------------------ writing
 
@@ -370,8 +393,8 @@ class StoreWriter:
             else:
                 self._complete.close()
         finally:
-            if self._assembly.assembler is not None:  # unfinished: the next run deletes it
-                self._assembly.assembler.close()
+            if self._assembly.assembler is not None:  # unfinished: the next run writes it again
+                self._assembly.assembler.abandon()
             if self._lock is not None:
                 os.close(self._lock)
                 self._lock = None
@@ -390,7 +413,7 @@ class StoreWriter:
         a = self._assembly
         if a.assembler is None:
             tmp = self._assembling_path()
-            _remove(tmp)  # left by a killed run
+            remove(tmp)  # left by a killed run
             a.assembler = StoreAssembler(tmp, self.settings.backend,
                                          depth_dtype=self.settings.depth_encoding["dtype"],
                                          min_valid_beams=self.settings.min_valid_beams)
@@ -445,9 +468,3 @@ def _sequence_json(camera: PinholeCamera, laser_to_camera: RigidTransform, gravi
         "provenance": provenance,
     }
 
-
-def _remove(path: Path) -> None:
-    if path.is_dir():
-        shutil.rmtree(path)
-    elif path.exists():
-        path.unlink()
