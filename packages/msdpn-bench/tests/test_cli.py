@@ -10,6 +10,7 @@ import torch
 from click.testing import CliRunner
 from msdpn_bench.checkpoint import CheckpointError
 from msdpn_bench.cli import main
+from msdpn_data.testing.stores import make_store
 from safetensors.torch import save_file
 
 
@@ -108,3 +109,25 @@ def test_unknown_dataset_and_missing_store_say_what_to_do(tmp_path: Path, one_li
     res = runner.invoke(main, ["train", "--dataset", "nclt", "--out", str(tmp_path / "r")],
                         env={"MSDPN_DATA_ROOT": str(tmp_path / "root")})
     one_line_error(res, str(tmp_path / "root" / "nclt.h5"), "create it with: msdpn-data convert nclt")
+
+
+def test_a_folder_named_like_a_dataset_does_not_shadow_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                         one_line_error) -> None:
+    """``--dataset kitti`` beside a folder ``./kitti`` of raw data is the converted store; beside a
+    store ``./kitti`` it is refused, naming both; ``./kitti`` is the path."""
+    root = tmp_path / "root"
+    make_store(root / "kitti.h5", frames=4, sequences=2)
+    work = tmp_path / "work"
+    (work / "kitti" / "2011_09_26").mkdir(parents=True)  # the raw data, say
+    monkeypatch.chdir(work)
+    runner = CliRunner(env={"MSDPN_DATA_ROOT": str(root)})
+    plan = runner.invoke(main, ["compare", "--dataset", "kitti", "--preset", "quick", "--dry-run", "--json"])
+    assert plan.exit_code == 0, plan.output
+    runs = json.loads(plan.stdout)["runs"]  # planned on the converted store: its 4 training frames
+    assert runs and all(r["frames"] == 4 and r["folder"].startswith("results/kitti-quick/") for r in runs)
+    one_line_error(runner.invoke(main, ["compare", "--dataset", "./kitti", "--dry-run"]),
+                   "kitti: cannot be read as a zarr v3 store")
+    (work / "kitti" / "zarr.json").write_text("{}")  # now it looks like a store of its own
+    one_line_error(runner.invoke(main, ["compare", "--dataset", "kitti", "--dry-run"]),
+                   "kitti: both the store ./kitti here and the dataset kitti", str(root / "kitti.h5"),
+                   "write ./kitti")

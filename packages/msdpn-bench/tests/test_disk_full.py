@@ -60,8 +60,8 @@ def test_a_checkpoint_that_does_not_fit_keeps_the_last_one(small_disk: SmallDisk
 
 
 def test_a_file_replaced_in_one_step_keeps_its_content_on_a_full_disk(small_disk: SmallDisk) -> None:
-    """What Runner.evaluate's kept evaluations, export's files, train's config and the sidecar's
-    manifest are written with: a full disk leaves the file as it was, and no temporary file."""
+    """What Runner.evaluate's kept evaluations, export's files and train's config are written
+    with: a full disk leaves the file as it was, and no temporary file."""
     target = small_disk.path / "evaluations" / "kept.json"
     target.parent.mkdir()
     with atomic_write(target) as tmp:

@@ -1,6 +1,10 @@
 """The dataset catalogue: what ``--dataset NAME`` means everywhere a dataset is accepted.
 
-- an existing path is a store, used as it is;
+- an existing path is a store, used as it is; but a bare name that is also a known dataset
+  name (``kitti`` with a folder ``./kitti`` of raw data beside you) is the dataset, since a
+  folder that is not a store cannot be what was meant; if ``./kitti`` looks like a store (a
+  file, or a folder with ``zarr.json``) the name is refused, naming both candidates. Write
+  ``./kitti`` (a path with a folder in it, or a ``Path``) to mean the path;
 - ``synthetic`` (and the other names in :data:`SYNTHETIC_PRESETS`) is generated on first use
   into the cache folder (``$MSDPN_CACHE``, default ``~/.cache/msdpn``), under a file name keyed
   by the generator configuration's hash and the generator version, and reused afterwards; an
@@ -51,6 +55,10 @@ class UnknownDatasetError(MsdpnError):
 
 class DatasetNotFoundError(MsdpnError):
     """A known real dataset whose store has not been converted yet."""
+
+
+class AmbiguousDatasetError(MsdpnError):
+    """A bare dataset name that is also a store here: which one is meant is not clear."""
 
 
 def cache_dir() -> Path:
@@ -107,6 +115,7 @@ def resolve_dataset(name_or_path: str | Path, *, data_root: str | Path | None = 
     Raises:
         DatasetNotFoundError: a real dataset that has not been converted (says how to).
         UnknownDatasetError: neither a path nor a known name (lists the names).
+        AmbiguousDatasetError: a bare known name that is also a store here (names both).
     """
     return _locate(name_or_path, data_root, progress, workers, echo, synth_overrides)[0]
 
@@ -117,10 +126,16 @@ def _locate(name_or_path: str | Path, data_root: str | Path | None, progress: bo
     """``(store path, the store if it was opened to check it, label)`` of
     :func:`resolve_dataset`; the label is the catalogue name, or the file name of a path."""
     path = Path(name_or_path).expanduser()
-    if path.exists():
-        return path, None, path.stem
     name = str(name_or_path)
     key = name.lower()
+    if path.exists() and not (_is_bare(name_or_path) and key in known_datasets()):
+        return path, None, path.stem
+    if path.exists() and _looks_like_store(path):
+        where = _store_of(key, data_root)
+        raise AmbiguousDatasetError(
+            f"{name}: both the store ./{name} here and the dataset {key} ({where}); write ./{name} "
+            f"for the store here, or move it, to use the dataset"
+        )
     if key in SYNTHETIC_PRESETS:
         config = synthetic_config(key, **synth_overrides)
         store = synthetic_store_path(config)
@@ -146,6 +161,23 @@ def _locate(name_or_path: str | Path, data_root: str | Path | None, progress: bo
         raise DatasetNotFoundError(f"{store}: the {key} store does not exist; create it with: {command}")
     choices = "; ".join(f"{n} ({d})" for n, d in known_datasets().items())
     raise UnknownDatasetError(f"{name}: neither an existing store nor a known dataset; known: {choices}")
+
+
+def _is_bare(name_or_path: str | Path) -> bool:
+    """A string with no folder in it (``kitti``, not ``./kitti`` nor ``~/kitti``): a name first."""
+    return isinstance(name_or_path, str) and Path(name_or_path).name == name_or_path and name_or_path[:1] != "~"
+
+
+def _looks_like_store(path: Path) -> bool:
+    """A file (HDF5, or anything a user may have meant as a store) or a zarr folder."""
+    return path.is_file() or (path / "zarr.json").is_file()
+
+
+def _store_of(key: str, data_root: str | Path | None) -> str:
+    """Where the catalogue keeps the dataset ``key``, for a message."""
+    if key in REAL_DATASETS:
+        return str(data_root_dir(data_root) / f"{key}.h5")
+    return f"generated into {cache_dir()}"
 
 
 def _opened_if_complete(store: Path) -> Store | None:

@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 import h5py
-from msdpn_core.atomic import atomic_write, fsync_dir, fsync_file
+from msdpn_core.atomic import fsync_dir, fsync_file
+from msdpn_core.errors import writing
 
 from msdpn_data.store.assemble import FrameBlock
 from msdpn_data.store.errors import StoreError
@@ -62,8 +63,17 @@ def _rename(tmp: Path, final: Path) -> None:
 
 
 def write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
-    with atomic_write(directory / MANIFEST) as tmp:
-        tmp.write_text(canonical_json(manifest))
+    """Replace ``manifest.json`` in one step (a full disk leaves the previous one, and no
+    ``.tmp``); the rename is :func:`_rename`, as a batch's commit is."""
+    final, tmp = directory / MANIFEST, directory / (MANIFEST + ".tmp")
+    try:
+        with writing(final):
+            tmp.write_text(canonical_json(manifest))
+            fsync_file(tmp)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _rename(tmp, final)
 
 
 def read_manifest(directory: Path) -> dict[str, Any]:
