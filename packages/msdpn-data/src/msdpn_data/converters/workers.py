@@ -1,6 +1,7 @@
 """Converting sequences in worker processes: what ``convert --workers N`` runs.
 
-Each worker, a spawned process of a ``ProcessPoolExecutor``, takes one sequence at a time,
+Each worker, a process of a ``ProcessPoolExecutor`` forked from a fresh fork server (spawned
+where there is none), takes one sequence at a time,
 builds its job again from the sources (``SequenceJob.reopen``), converts it into the
 ``SequenceStager`` the writer made for it (checking, encoding and writing the batch files
 there) and sends every event (:mod:`~msdpn_data.converters.events`) on one queue, then
@@ -24,7 +25,8 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
-from multiprocessing import get_context, parent_process
+from multiprocessing import get_all_start_methods, get_context, parent_process
+from multiprocessing.context import BaseContext
 from queue import Empty
 from typing import TYPE_CHECKING, Any
 
@@ -74,7 +76,7 @@ def convert_in_workers(jobs: Sequence[SequenceJob], stagers: Sequence[SequenceSt
     missing = next((job.name for job in jobs if job.reopen is None), None)
     if missing is not None:
         raise ValueError(f"sequence {missing}: the job has no reopen, so a worker cannot build it")
-    ctx = get_context("spawn")
+    ctx = _context(jobs)
     events, stop = ctx.Queue(), ctx.Event()
     failure: tuple[BaseException, str] | None = None  # the first error, and its traceback
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx,
@@ -105,6 +107,21 @@ def convert_in_workers(jobs: Sequence[SequenceJob], stagers: Sequence[SequenceSt
             raise
     if failure is not None:
         raise failure[0] from WorkerTraceback(failure[1])
+
+
+def _context(jobs: Sequence[SequenceJob]) -> BaseContext:
+    """How the workers start: forked from a fork server (started fresh, like a spawned process,
+    so it holds none of this process's open files or threads) that imported this module and the
+    jobs' converters once, where there is one; else spawned. Spawning each worker made each
+    import them again: about 0.4 s of a core each, on a conversion of 160 KITTI frames that two
+    workers finish in 5 s."""
+    if "forkserver" not in get_all_start_methods():
+        return get_context("spawn")
+    ctx = get_context("forkserver")
+    converters = {getattr(getattr(job.reopen, "func", job.reopen), "__module__", None) for job in jobs}
+    # the main module first: a worker then need not import it (the msdpn-data script imports the CLI)
+    ctx.set_forkserver_preload(["__main__", __name__, *sorted(m for m in converters if m)])
+    return ctx
 
 
 @contextmanager

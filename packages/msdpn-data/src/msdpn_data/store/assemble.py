@@ -102,8 +102,9 @@ class StoreAssembler:
         self._splits: list[tuple[str, list[str]]] = []  # each sequence written: its frames' splits
         self._closed = False
 
-    def add(self, plan: SequencePlan) -> None:
-        """Write the sequence ``plan`` describes, all but its ``split`` codes."""
+    def add(self, plan: SequencePlan, *, durable: bool = True) -> None:
+        """Write the sequence ``plan`` describes, all but its ``split`` codes, and flush it; with
+        ``durable``, to the disk at once (else the end's fsync makes it so)."""
         splits: list[str] = []
 
         def blocks() -> Iterator[FrameBlock]:
@@ -113,9 +114,10 @@ class StoreAssembler:
 
         with writing(self.path):
             _write_sequence(self._out, replace(plan, blocks=blocks), self._depth_dtype, self._min_valid_beams)
-            # to disk now, while a conversion's workers still run: the fsync at the end (HDF5) or
-            # os.sync (zarr) then waits for the last sequence only, not for the whole store
-            self._out.sync()
+            # flushed always, so that the file's layout does not depend on what is durable when; to
+            # disk now while a conversion's workers still run: the fsync at the end (HDF5) or
+            # os.sync (zarr) then waits for the last sequences only
+            self._out.sync(durable)
         self._splits.append((plan.name, splits))
 
     def finish(self, root_attrs: dict[str, Any]) -> None:

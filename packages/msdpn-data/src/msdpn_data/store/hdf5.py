@@ -125,11 +125,13 @@ class Hdf5Writer:
             return self.f.create_dataset(name, shape=shape, dtype=dtype, track_times=False)
         return create_frame_dataset(self.f, name, shape, dtype, self.codec)
 
-    def sync(self) -> None:
-        """Make what is written so far durable (the writes' own cost is then spread out)."""
+    def sync(self, durable: bool = True) -> None:
+        """Flush what is written so far to the file, and with ``durable`` to the disk (the
+        writes' own cost is then spread out)."""
         self.f.flush()
-        with open(self.path, "rb") as fh:
-            os.fsync(fh.fileno())
+        if durable:
+            with open(self.path, "rb") as fh:
+                os.fsync(fh.fileno())
 
     def close(self) -> None:
         self.f.close()

@@ -88,6 +88,7 @@ class StoreWriter:
         self._buffer = _Buffer()
         self._assembly = _Assembly()
         self._written = 0
+        self._manifest_stale = False  # sequences added since the manifest was written
         self._closed = False
         self._lock: int | None = None  # the flock'd file descriptor of PATH.partial/lock
         if complete is not None:
@@ -192,6 +193,14 @@ class StoreWriter:
     def _write_manifest(self) -> None:
         sidecar.write_manifest(self.partial, self.settings.recorded()
                                | {"sequences": [s.entry for s in self._sequences.values()]})
+        self._manifest_stale = False
+
+    def _record_sequences(self) -> None:
+        """Write the manifest if sequences were added since it was: before a batch of theirs is
+        committed (a resumed run must know them), and at the end. Declaring a conversion's
+        sequences so costs one manifest write (two fsyncs), not one each."""
+        if self._manifest_stale:
+            self._write_manifest()
 
     # ------------------------------------------------------------ context manager
 
@@ -266,7 +275,7 @@ class StoreWriter:
             raise StoreError(f"{self.path} is already complete without sequence {name}; "
                              f"delete it to convert again")
         self._sequences[name] = _Sequence(entry)
-        self._write_manifest()
+        self._manifest_stale = True
 
     def has_frame(self, sequence: str, key: str) -> bool:
         """Whether the frame ``key`` of ``sequence`` is already written (committed or buffered)."""
@@ -341,6 +350,7 @@ class StoreWriter:
         self._commit(staged)
 
     def _commit(self, staged: StagedBatch) -> None:
+        self._record_sequences()
         number = self._batches[-1].number + 1 if self._batches else 0
         path = sidecar.commit_batch(staged.path, self.partial, number)
         self._batches.append(sidecar.BatchIndex(path, number, staged.sequence, staged.key,
@@ -388,6 +398,7 @@ class StoreWriter:
         try:
             if self._complete is None:
                 self.flush()
+                self._record_sequences()
                 if complete:
                     self._assemble()
             else:
@@ -406,7 +417,9 @@ class StoreWriter:
         names, a = list(self._sequences), self._assembly
         while a.written < len(names) and names[a.written] in a.done:
             self.flush()  # add_frame's buffer may hold its last frames
-            self._assembler().add(self._plan(names[a.written]))
+            # made durable as it is written while other sequences are converted, so that the end
+            # waits for the last one only; once all are done, the close's fsync is the one needed
+            self._assembler().add(self._plan(names[a.written]), durable=len(a.done) < len(names))
             a.written += 1
 
     def _assembler(self) -> StoreAssembler:

@@ -67,8 +67,11 @@ class ZarrWriter:
             return array
         return _ZarrChunks(self.path / name, shape) if self.codec == BLOSC else _ZarrFrames(array)
 
-    def sync(self) -> None:
-        os.sync()
+    def sync(self, durable: bool = True) -> None:
+        """Make what is written so far durable, if ``durable`` (each chunk is a file of its own,
+        written at once)."""
+        if durable:
+            os.sync()
 
     def close(self) -> None:
         # kill -9 keeps the page cache; os.sync makes the many chunk files durable in one call.

@@ -186,3 +186,16 @@ def lay_out_kitti_raw(dest: Path, calib_dir: Path, images: list[Path], sweeps: l
     stamps = [f"2011-09-26 13:02:{25 + i // 10:02d}.{i % 10 * 100_000_000:09d}" for i in range(len(images))]
     (drive / "image_02" / "timestamps.txt").write_text("\n".join(stamps) + "\n")
     return date
+
+
+def real_kitti_drives(dest: Path, sample: Path, drives: int, frames: int) -> Path:
+    """``drives`` raw-layout drives (``2011_09_26_drive_0001_sync``, ``..._0002_sync``, ...) of
+    ``frames`` frames each, the real sample's five frames repeated in order; returns the date
+    folder. Converting them is real work on real frames (what the workers' benchmark times)."""
+    pngs = sorted((sample / "frames" / "image_02" / "data").glob("*.png"))
+    bins = sorted((sample / "frames" / "velodyne_points" / "data").glob("*.bin"))
+    picks = [i % len(pngs) for i in range(frames)]
+    date = lay_out_kitti_raw(dest, sample, [pngs[i] for i in picks], [bins[i] for i in picks])
+    for k in range(2, drives + 1):
+        shutil.copytree(date / KITTI_DRIVE, date / KITTI_DRIVE.replace("_0001_", f"_{k:04d}_"))
+    return date
