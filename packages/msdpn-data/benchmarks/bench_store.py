@@ -1,4 +1,5 @@
-"""Raw frame reads from the store (rgb + depth + scan, no view work), HDF5 and zarr, 228x304.
+"""Raw frame reads from the store (rgb + depth + scan, no view work), HDF5 and zarr, 228x304;
+and an HDF5 copy with ``--codec gzip`` (read through HDF5's own deflate filter), for comparison.
 
 Run ``pytest packages/msdpn-data/benchmarks/bench_store.py --benchmark-enable``; frames/s is
 ``FRAMES / mean`` (also in ``extra_info``). The views' target is >= 500 samples/s per core
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from msdpn_data.store import StoreWriter, open_store
+from msdpn_data.store import StoreWriter, copy_store, open_store
 from msdpn_data.testing.stores import rig, wall_scan
 
 FRAMES = 64
@@ -31,9 +32,10 @@ def camera_like_frames(n: int) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-@pytest.fixture(scope="module", params=["h5", "zarr"])
+@pytest.fixture(scope="module", params=["h5", "zarr", "h5-gzip"])
 def store_path(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("bench") / f"bench.{request.param}"
+    suffix, _, codec = request.param.partition("-")
+    path = tmp_path_factory.mktemp("bench") / f"bench.{suffix}"
     camera, t = rig(SIZE)
     with StoreWriter.open(path, dataset="bench", depth_units="mm", depth_range=(0.1, 10.0),
                           command="bench", options={}) as w:
@@ -41,6 +43,8 @@ def store_path(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPath
         for k, (rgb, depth) in enumerate(camera_like_frames(FRAMES)):
             w.add_frame("s", key=str(k), rgb=rgb, depth=depth, scan=wall_scan(3.0, 720),
                         timestamp=float(k), split="train")
+    if codec:
+        return copy_store(path, path.with_name(f"bench-{codec}.{suffix}"), codec=codec)
     return path
 
 
@@ -59,3 +63,4 @@ def test_raw_frame_reads(benchmark, store_path: Path) -> None:  # noqa: ANN001 -
     if benchmark.stats is not None:
         benchmark.extra_info["frames_per_s"] = FRAMES / benchmark.stats.stats.mean
         benchmark.extra_info["backend"] = store.backend
+        benchmark.extra_info["store"] = store_path.name

@@ -89,6 +89,22 @@ def read_color_image(path: Path, size: tuple[int, int] | None = None) -> np.ndar
     return np.ascontiguousarray(img[:, :, 2::-1])  # BGR(A) -> RGB
 
 
+#: A PNG file's first bytes: its signature, then the IHDR chunk's length and type.
+_PNG_HEAD = b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR"
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """``(H, W)`` of an image file: a PNG's from its header (no pixel decoded; a KITTI frame's
+    decode takes about 10 ms), any other as :func:`read_color_image` reads it."""
+    path = require_file(path, "image")
+    with open(path, "rb") as fh:
+        head = fh.read(len(_PNG_HEAD) + 8)
+    if head.startswith(_PNG_HEAD) and len(head) == len(_PNG_HEAD) + 8:
+        width, height = int.from_bytes(head[-8:-4], "big"), int.from_bytes(head[-4:], "big")
+        return height, width
+    return read_color_image(path).shape[:2]  # type: ignore[return-value]
+
+
 def read_depth_png(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
     """A 16-bit single-channel PNG of millimetres as ``(H, W)`` float32 metres, 0 = no value.
 

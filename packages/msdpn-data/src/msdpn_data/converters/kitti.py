@@ -12,7 +12,7 @@ See docs/datasets/kitti.md for the layouts and every choice.
 from __future__ import annotations
 
 import fnmatch
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass, replace
 from functools import partial
@@ -35,6 +35,7 @@ from msdpn_data.converters.velodyne import (
 from msdpn_data.files import (
     MissingSourceError,
     SourceFormatError,
+    image_size,
     read_color_image,
     require_dir,
     require_file,
@@ -106,11 +107,12 @@ def _loader(image: Path, scan: Path, camera: PinholeCamera, velo_to_camera: Rigi
 
 def _sequence_job(name: str, split: str, camera: PinholeCamera, velo: RigidTransform,
                   images: Sequence[Path], scans: dict[str, Path], times: np.ndarray,
-                  config: SliceConfig, provenance: dict[str, object]) -> SequenceJob:
+                  config: SliceConfig, provenance: dict[str, object], known: Mapping[str, float]) -> SequenceJob:
     """The job of one sequence. Every frame of the sequence shares one laser frame: the Velodyne
     frame raised to the height the sliced laser fires from (level, like the Velodyne), estimated
-    once, from the first frame that has a scan, unless ``config.height`` fixes it."""
-    height = config.height
+    once, from the first frame that has a scan, unless ``config.height`` fixes it or ``known``
+    holds the estimate already (a worker rebuilding the job)."""
+    height = config.height if config.height is not None else known.get(name)
     if height is None:
         first = next((scans[p.stem] for p in images if p.stem in scans), None)
         height = 0.0 if first is None else estimate_ring_height(read_kitti_velodyne(first), config, first)
@@ -148,8 +150,10 @@ def _split_of(name: str, split: dict[str, str] | None, default: str | None) -> s
     return DEFAULT_ODOMETRY_SPLIT[name]
 
 
-def odometry_jobs(sequences_dir: Path, options: KittiOptions) -> list[SequenceJob]:
-    """One job per odometry sequence ``NN`` with both ``image_2/`` and ``velodyne/``."""
+def odometry_jobs(sequences_dir: Path, options: KittiOptions,
+                  known: Mapping[str, float] | None = None) -> list[SequenceJob]:
+    """One job per odometry sequence ``NN`` with both ``image_2/`` and ``velodyne/`` (``known``:
+    as :func:`kitti_jobs`')."""
     names = sorted(p.name for p in sequences_dir.iterdir() if p.is_dir())
     if options.sequences:
         missing = sorted(set(options.sequences) - set(names))
@@ -180,13 +184,13 @@ def odometry_jobs(sequences_dir: Path, options: KittiOptions) -> list[SequenceJo
             name, _split_of(name, options.split, None), camera, velo, images, scans, times, options.slice,
             {"dataset": "kitti-odometry", "sources": [str(seq)], "calibration": str(calib_path),
              "ground_truth": "Velodyne HDL-64E projected into camera 2, z-buffered",
-             "laser": "simulated from the Velodyne ring nearest the slice plane"},
+             "laser": "simulated from the Velodyne ring nearest the slice plane"}, known or {},
         ))
     return jobs
 
 
 def _camera(calib: object, first_image: Path) -> PinholeCamera:
-    h, w = read_color_image(first_image).shape[:2]
+    h, w = image_size(first_image)  # every frame's image is checked against it as it is read
     return calib.camera(CAMERA_INDEX, w, h)  # type: ignore[attr-defined]
 
 
@@ -213,8 +217,9 @@ def _read_raw_times(path: Path, count: int) -> np.ndarray:
     return stamps[:count].astype(np.int64) / 1e9
 
 
-def raw_jobs(source: Path, options: KittiOptions) -> list[SequenceJob]:
-    """One job per ``DATE/DATE_drive_NNNN_sync`` drive under ``source`` (a date folder or its parent)."""
+def raw_jobs(source: Path, options: KittiOptions, known: Mapping[str, float] | None = None) -> list[SequenceJob]:
+    """One job per ``DATE/DATE_drive_NNNN_sync`` drive under ``source`` (a date folder or its
+    parent; ``known``: as :func:`kitti_jobs`')."""
     date_dirs = [source] if (source / "calib_cam_to_cam.txt").is_file() else sorted(
         p.parent for p in source.glob("*/calib_cam_to_cam.txt")
     )
@@ -256,7 +261,7 @@ def raw_jobs(source: Path, options: KittiOptions) -> list[SequenceJob]:
             {"dataset": "kitti-raw", "sources": [str(drive)], "calibration": [str(cc), str(vc)],
              "ground_truth": "Velodyne HDL-64E projected into camera 2, z-buffered; "
                              "scans are not motion-compensated",
-             "laser": "simulated from the Velodyne ring nearest the slice plane"},
+             "laser": "simulated from the Velodyne ring nearest the slice plane"}, known or {},
         ))
     return jobs
 
@@ -266,8 +271,10 @@ def _drive_name(drive: Path) -> str:
     return drive.name.removesuffix("_sync")
 
 
-def kitti_jobs(source: Path, options: KittiOptions) -> tuple[str, list[SequenceJob]]:
-    """The layout found (or forced by ``options.layout``) and its sequence jobs."""
+def kitti_jobs(source: Path, options: KittiOptions,
+               known: Mapping[str, float] | None = None) -> tuple[str, list[SequenceJob]]:
+    """The layout found (or forced by ``options.layout``) and its sequence jobs; ``known`` maps
+    a sequence to the slice height estimated for it before (not estimated again)."""
     source = Path(source).resolve()  # provenance must not depend on the working directory
     if options.layout == "auto":
         layout, root = detect_layout(source)
@@ -280,10 +287,13 @@ def kitti_jobs(source: Path, options: KittiOptions) -> tuple[str, list[SequenceJ
         require_dir(root, "KITTI odometry sequences")
     else:
         layout, root = "raw", require_dir(source, "KITTI raw source")
-    jobs = odometry_jobs(root, options) if layout == "odometry" else raw_jobs(root, options)
-    return layout, [replace(job, reopen=partial(_reopen, source, options, job.name)) for job in jobs]
+    jobs = odometry_jobs(root, options, known) if layout == "odometry" else raw_jobs(root, options, known)
+    return layout, [replace(job, reopen=partial(_reopen, source, options, job.name,
+                                                float(job.provenance["slice_height_m"])))  # type: ignore[arg-type]
+                    for job in jobs]
 
 
-def _reopen(source: Path, options: KittiOptions, name: str, _stack: ExitStack) -> SequenceJob:
-    """The job of sequence (or drive) ``name`` alone, built again (in a conversion worker)."""
-    return kitti_jobs(source, replace(options, sequences=(name,)))[1][0]
+def _reopen(source: Path, options: KittiOptions, name: str, height: float, _stack: ExitStack) -> SequenceJob:
+    """The job of sequence (or drive) ``name`` alone, built again (in a conversion worker), its
+    slice ``height`` as estimated when it was built first."""
+    return kitti_jobs(source, replace(options, sequences=(name,)), {name: height})[1][0]
