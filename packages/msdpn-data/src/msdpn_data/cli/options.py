@@ -37,6 +37,7 @@ def conversion_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """The options of every ``convert`` subcommand: parallel sequences, and the scan threshold."""
     for option in reversed([
         click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+                     callback=_start_workers,
                      help="Convert this many sequences at a time, each in a process of its own "
                           "(the store is the same for any number)."),
         click.option("--min-valid-beams", type=click.IntRange(min=0), default=MIN_VALID_BEAMS,
@@ -46,6 +47,15 @@ def conversion_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     ]):
         fn = option(fn)
     return fn
+
+
+def _start_workers(ctx: click.Context, _param: click.Parameter, value: int) -> int:
+    """``--workers N > 1``: start the workers' fork server while the sources are read."""
+    if value > 1 and not ctx.resilient_parsing:
+        from msdpn_data.converters.workers import start_early
+
+        start_early(f"msdpn_data.converters.{ctx.info_name}")  # the subcommand names its converter
+    return value
 
 
 def split_option(fn: Callable[..., Any]) -> Callable[..., Any]:

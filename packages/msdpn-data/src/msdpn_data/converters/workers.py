@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
-from multiprocessing import get_all_start_methods, get_context, parent_process
+from multiprocessing import forkserver, get_all_start_methods, get_context, parent_process
 from multiprocessing.context import BaseContext
 from queue import Empty
 from typing import TYPE_CHECKING, Any
@@ -117,10 +117,25 @@ def _context(jobs: Sequence[SequenceJob]) -> BaseContext:
     workers finish in 5 s."""
     if "forkserver" not in get_all_start_methods():
         return get_context("spawn")
-    ctx = get_context("forkserver")
     converters = {getattr(getattr(job.reopen, "func", job.reopen), "__module__", None) for job in jobs}
+    return _fork_server(sorted(m for m in converters if m))
+
+
+def start_early(converter: str) -> None:
+    """Start the workers' fork server now, importing ``converter`` (a module name), while this
+    process reads the sources: ``convert --workers N`` calls it as it parses the option, so that
+    the server's start (about 0.3 s) overlaps the main process's own, not the conversion."""
+    if "forkserver" in get_all_start_methods():
+        with _one_thread_each():  # the server reads the environment the workers will have
+            _fork_server([converter])
+            forkserver.ensure_running()
+
+
+def _fork_server(converters: Sequence[str]) -> BaseContext:
+    """The fork-server context, its server to import ``converters`` if it is not running yet."""
+    ctx = get_context("forkserver")
     # the main module first: a worker then need not import it (the msdpn-data script imports the CLI)
-    ctx.set_forkserver_preload(["__main__", __name__, *sorted(m for m in converters if m)])
+    ctx.set_forkserver_preload(["__main__", __name__, *converters])
     return ctx
 
 
