@@ -213,7 +213,10 @@ class StoreWriter:
             try:
                 self.close()
             except Exception as failure:
-                raise self._explained(failure) from failure
+                explained = self._explained(failure)
+                if explained is failure:
+                    raise
+                raise explained from failure
             return
         try:
             self.close(complete=False)
@@ -480,4 +483,3 @@ def _sequence_json(camera: PinholeCamera, laser_to_camera: RigidTransform, gravi
         "gravity": [float(g) for g in gravity],
         "provenance": provenance,
     }
-
