@@ -19,10 +19,18 @@ from pathlib import Path
 from typing import Any
 
 import h5py
+from msdpn_core.atomic import fsync_dir, fsync_file
+from msdpn_core.errors import writing
 
 from msdpn_data.store.assemble import FrameBlock
 from msdpn_data.store.errors import StoreError
-from msdpn_data.store.hdf5 import create_frame_dataset, read_encoded, read_frames
+from msdpn_data.store.hdf5 import (
+    create_frame_dataset,
+    read_attrs,
+    read_encoded,
+    read_frames,
+    write_attrs,
+)
 from msdpn_data.store.schema import canonical_json
 
 MANIFEST = "manifest.json"
@@ -48,19 +56,6 @@ def lock(path: Path) -> int:
     return fd
 
 
-def fsync_dir(directory: Path) -> None:
-    fd = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync(path: Path) -> None:
-    with open(path, "rb+") as fh:
-        os.fsync(fh.fileno())
-
-
 def _rename(tmp: Path, final: Path) -> None:
     """Rename a written and fsynced ``tmp`` to ``final`` and make the rename durable."""
     os.replace(tmp, final)
@@ -68,10 +63,17 @@ def _rename(tmp: Path, final: Path) -> None:
 
 
 def write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
-    tmp = directory / (MANIFEST + ".tmp")
-    tmp.write_text(canonical_json(manifest))
-    _fsync(tmp)
-    _rename(tmp, directory / MANIFEST)
+    """Replace ``manifest.json`` in one step (a full disk leaves the previous one, and no
+    ``.tmp``); the rename is :func:`_rename`, as a batch's commit is."""
+    final, tmp = directory / MANIFEST, directory / (MANIFEST + ".tmp")
+    try:
+        with writing(final):
+            tmp.write_text(canonical_json(manifest))
+            fsync_file(tmp)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _rename(tmp, final)
 
 
 def read_manifest(directory: Path) -> dict[str, Any]:
@@ -92,19 +94,24 @@ def batch_path(directory: Path, number: int) -> Path:
     return directory / f"batch-{number:06d}.h5"
 
 
+def held(directory: Path, batches: list[BatchIndex]) -> str:
+    """What the committed ``batches`` hold, for a message: frames and bytes on disk."""
+    size = sum(b.path.stat().st_size for b in batches if b.path.exists())
+    frames = sum(len(b.key) for b in batches)
+    return f"the store holds {frames} frame{'s' * (frames != 1)} so far ({size / 1e6:.1f} MB committed in {directory}), kept for the resume"
+
+
 def write_batch_file(tmp: Path, sequence: str, block: FrameBlock) -> None:
     """Write one block of frames of ``sequence`` as a batch file at ``tmp`` (a ``*.tmp`` name in
     the sidecar) and fsync it, ready for :func:`commit_batch`."""
     with h5py.File(tmp, "w") as f:
-        f.attrs["sequence"] = sequence
-        f.attrs["key"] = json.dumps(block.key)
-        f.attrs["split"] = json.dumps(block.split)
+        write_attrs(f, {"sequence": sequence, "key": block.key, "split": block.split})
         for name in ("rgb", "depth", "ranges"):
             a = getattr(block, name)
             create_frame_dataset(f, name, a.shape, a.dtype)[:] = a
         for name in ("beams", "params", "timestamp", "checksum"):
             f.create_dataset(name, data=getattr(block, name))
-    _fsync(tmp)  # here, so that workers wait for their own disk writes
+    fsync_file(tmp)  # here, so that workers wait for their own disk writes
 
 
 def commit_batch(tmp: Path, directory: Path, number: int) -> Path:
@@ -134,10 +141,10 @@ def list_batches(directory: Path) -> list[BatchIndex]:
         try:
             with h5py.File(path, "r") as f:
                 beams = f["beams"][()]
+                attrs = read_attrs(f)
                 out.append(BatchIndex(
-                    path, int(path.stem.split("-")[1]), str(f.attrs["sequence"]),
-                    json.loads(f.attrs["key"]), json.loads(f.attrs["split"]),
-                    int(beams.max()) if beams.size else 0,
+                    path, int(path.stem.split("-")[1]), str(attrs["sequence"]), list(attrs["key"]),
+                    list(attrs["split"]), int(beams.max()) if beams.size else 0,
                 ))
         except (OSError, KeyError, ValueError) as exc:
             raise StoreError(f"{path}: unreadable batch of an unfinished store ({exc}); "

@@ -10,6 +10,11 @@ Frames are checked, encoded and written into batch files by :class:`~msdpn_data.
 SequenceStager` s: the writer's own, one per sequence, or those it hands to worker processes
 (:meth:`StoreWriter.stager`), whose batches it commits (:meth:`StoreWriter.commit`). What the
 store is written with is a :class:`~msdpn_data.store.settings.WriterSettings`.
+
+A full disk met anywhere (a batch, the manifest, the store being assembled, here or in a worker)
+leaves the block as a :class:`~msdpn_core.errors.DiskFullError` that says what the store holds
+so far and the command that resumes it; the committed batches are kept, the file whose write
+failed is removed, and re-running the command once there is room carries on.
 """
 
 from __future__ import annotations
@@ -23,11 +28,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from msdpn_core.camera import PinholeCamera
+from msdpn_core.errors import disk_full_error
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
 from msdpn_data.store import schema, sidecar
-from msdpn_data.store.assemble import SequencePlan, StoreAssembler
+from msdpn_data.store.assemble import SequencePlan, StoreAssembler, remove
 from msdpn_data.store.backends import BACKENDS, backend_for
 from msdpn_data.store.batching import SequenceStager, StagedBatch
 from msdpn_data.store.errors import StoreError, StoreIncompleteError
@@ -82,6 +88,7 @@ class StoreWriter:
         self._buffer = _Buffer()
         self._assembly = _Assembly()
         self._written = 0
+        self._manifest_stale = False  # sequences added since the manifest was written
         self._closed = False
         self._lock: int | None = None  # the flock'd file descriptor of PATH.partial/lock
         if complete is not None:
@@ -186,6 +193,14 @@ class StoreWriter:
     def _write_manifest(self) -> None:
         sidecar.write_manifest(self.partial, self.settings.recorded()
                                | {"sequences": [s.entry for s in self._sequences.values()]})
+        self._manifest_stale = False
+
+    def _record_sequences(self) -> None:
+        """Write the manifest if sequences were added since it was: before a batch of theirs is
+        committed (a resumed run must know them), and at the end. Declaring a conversion's
+        sequences so costs one manifest write (two fsyncs), not one each."""
+        if self._manifest_stale:
+            self._write_manifest()
 
     # ------------------------------------------------------------ context manager
 
@@ -194,10 +209,30 @@ class StoreWriter:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        if exc_type is None:
-            self.close()
-        else:
+        if exc is None:
+            try:
+                self.close()
+            except Exception as failure:
+                explained = self._explained(failure)
+                if explained is failure:
+                    raise
+                raise explained from failure
+            return
+        try:
             self.close(complete=False)
+        except Exception:  # the block's error is the one to report (a full disk fails both)
+            pass
+        explained = self._explained(exc)
+        if explained is not exc:
+            raise explained from exc
+
+    def _explained(self, exc: BaseException) -> BaseException:
+        """A full disk (``exc``, from any library) as a :class:`~msdpn_core.errors.DiskFullError`
+        saying what the store holds so far and the command that resumes it; ``exc`` otherwise."""
+        full = disk_full_error(exc)
+        if full is None:
+            return exc
+        return full.adding(held=sidecar.held(self.partial, self._batches), resume=self.settings.command)
 
     # ------------------------------------------------------------ writing
 
@@ -243,7 +278,7 @@ class StoreWriter:
             raise StoreError(f"{self.path} is already complete without sequence {name}; "
                              f"delete it to convert again")
         self._sequences[name] = _Sequence(entry)
-        self._write_manifest()
+        self._manifest_stale = True
 
     def has_frame(self, sequence: str, key: str) -> bool:
         """Whether the frame ``key`` of ``sequence`` is already written (committed or buffered)."""
@@ -318,6 +353,7 @@ class StoreWriter:
         self._commit(staged)
 
     def _commit(self, staged: StagedBatch) -> None:
+        self._record_sequences()
         number = self._batches[-1].number + 1 if self._batches else 0
         path = sidecar.commit_batch(staged.path, self.partial, number)
         self._batches.append(sidecar.BatchIndex(path, number, staged.sequence, staged.key,
@@ -365,13 +401,14 @@ class StoreWriter:
         try:
             if self._complete is None:
                 self.flush()
+                self._record_sequences()
                 if complete:
                     self._assemble()
             else:
                 self._complete.close()
         finally:
-            if self._assembly.assembler is not None:  # unfinished: the next run deletes it
-                self._assembly.assembler.close()
+            if self._assembly.assembler is not None:  # unfinished: the next run writes it again
+                self._assembly.assembler.abandon()
             if self._lock is not None:
                 os.close(self._lock)
                 self._lock = None
@@ -383,14 +420,16 @@ class StoreWriter:
         names, a = list(self._sequences), self._assembly
         while a.written < len(names) and names[a.written] in a.done:
             self.flush()  # add_frame's buffer may hold its last frames
-            self._assembler().add(self._plan(names[a.written]))
+            # made durable as it is written while other sequences are converted, so that the end
+            # waits for the last one only; once all are done, the close's fsync is the one needed
+            self._assembler().add(self._plan(names[a.written]), durable=len(a.done) < len(names))
             a.written += 1
 
     def _assembler(self) -> StoreAssembler:
         a = self._assembly
         if a.assembler is None:
             tmp = self._assembling_path()
-            _remove(tmp)  # left by a killed run
+            remove(tmp)  # left by a killed run
             a.assembler = StoreAssembler(tmp, self.settings.backend,
                                          depth_dtype=self.settings.depth_encoding["dtype"],
                                          min_valid_beams=self.settings.min_valid_beams)
@@ -444,10 +483,3 @@ def _sequence_json(camera: PinholeCamera, laser_to_camera: RigidTransform, gravi
         "gravity": [float(g) for g in gravity],
         "provenance": provenance,
     }
-
-
-def _remove(path: Path) -> None:
-    if path.is_dir():
-        shutil.rmtree(path)
-    elif path.exists():
-        path.unlink()
