@@ -158,13 +158,64 @@ def save_checkpoint(path: str | Path, *, model_state: dict[str, torch.Tensor], m
     return path
 
 
-def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path) -> None:
-    """Load the checkpoint's weights into ``model`` (strict), or say why they do not fit."""
+#: Keys named in a message about weights that do not fit, per kind (missing, unexpected, shape).
+KEYS_SHOWN = 3
+
+
+def load_model_state(model: torch.nn.Module, ckpt: Checkpoint, path: str | Path,
+                     built: dict[str, Any] | None = None) -> None:
+    """Load the checkpoint's weights into ``model`` (strict), or say in one line why they do not
+    fit: how many keys are missing, unexpected or of another shape, the first of each, and what
+    the checkpoint says it is against what was built.
+
+    Args:
+        model: the network to fill.
+        ckpt: the checkpoint, or a plain state dict wrapped as ``Checkpoint({"model": name}, state)``.
+        path: the file, for the message.
+        built: what ``model`` was built as: ``model``, ``model_args`` and ``input_method``, as
+            a checkpoint's metadata names them; default: the checkpoint's own (``model`` was
+            rebuilt from it).
+
+    Raises:
+        CheckpointError: the weights do not fit; the error torch raised, if any, is its cause.
+    """
     try:
         model.load_state_dict(ckpt.model_state, strict=True)
-    except RuntimeError as exc:
-        raise CheckpointError(f"{path}: weights do not fit this {ckpt.model} model "
-                              f"(other builder arguments?): {one_line(exc)}") from None
+    except RuntimeError as exc:  # its message lists every key: kept as the cause, for --debug
+        detail = ", ".join(state_mismatch(model.state_dict(), ckpt.model_state)) or one_line(exc)
+        said = describe_meta(ckpt.meta) if ckpt.meta.get("format") == FORMAT else \
+            "a plain state dict, with no metadata saying what it was made for"
+        mine = describe_meta(built if built is not None else ckpt.meta)
+        raise CheckpointError(f"{path}: weights do not fit: {detail}; the file says {said}; "
+                              f"built here: {mine}") from exc
+
+
+def state_mismatch(expected: dict[str, torch.Tensor], given: dict[str, torch.Tensor]) -> list[str]:
+    """What keeps ``given`` from loading into a model whose state dict is ``expected``: one
+    phrase per kind, ``"2 missing (a, b)"``, ``"1 unexpected (c)"``, ``"1 of another shape
+    (d: 64x4x3x3 given, 64x3x3x3 expected)"``, each naming the first :data:`KEYS_SHOWN` keys in
+    the model's (or the file's) order; empty when they fit."""
+    missing = [k for k in expected if k not in given]
+    unexpected = [k for k in given if k not in expected]
+    shapes = [f"{k}: {_shape(given[k])} given, {_shape(v)} expected"
+              for k, v in expected.items() if k in given and given[k].shape != v.shape]
+    return [f"{len(keys)} {what} ({', '.join(keys[:KEYS_SHOWN])}{', ...' if len(keys) > KEYS_SHOWN else ''})"
+            for what, keys in (("missing", missing), ("unexpected", unexpected), ("of another shape", shapes))
+            if keys]
+
+
+def describe_meta(meta: dict[str, Any]) -> str:
+    """``"model 'msdpn' (stages=2), input method 'ref-d'"``: what a checkpoint's metadata (or a
+    description of a built model with the same keys) says a model is."""
+    args = meta.get("model_args") or {}
+    text = f"model {meta.get('model')!r}"
+    text += " (" + ", ".join(f"{k}={v!r}" for k, v in sorted(args.items())) + ")" if args else " (its defaults)"
+    method = meta.get("input_method")
+    return text + (f", input method {method!r}" if method else "")
+
+
+def _shape(t: torch.Tensor) -> str:
+    return "x".join(map(str, t.shape)) or "scalar"
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:

@@ -126,7 +126,8 @@ def predictor_from_weights(name: str, weights: str | Path, input_method: str | N
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise PredictError(f"{weights}: expected a state dict (names -> tensors)")
     model = create(name, input_method, model_args)
-    load_model_state(model, Checkpoint({"model": name}, state), weights)
+    load_model_state(model, Checkpoint({"model": name}, state), weights,
+                     built={"model": name, "model_args": dict(model_args or {}), "input_method": input_method})
     cfg = RunConfig(model=name, input_method=input_method, model_args={name: dict(model_args or {})},
                     data=DataConfig(size=tuple(size or default_size or (228, 304))))
     return Predictor(model.eval(), cfg, str(weights))

@@ -179,7 +179,7 @@ class Trainer:
         if init_from is not None:
             ckpt = load_checkpoint(init_from)
             ckpt.check_matches(init_from, cfg.model, cfg.input_method)
-            load_model_state(model, ckpt, init_from)
+            load_model_state(model, ckpt, init_from, built=_built(cfg))
         self.channels_last = device.type == "cuda" if cfg.channels_last == "auto" else bool(cfg.channels_last)
         model.to(device)
         if self.channels_last:
@@ -223,7 +223,7 @@ class Trainer:
         if saved.training_identity() != self.cfg.training_identity():
             raise CheckpointError(f"{path}: this run folder was trained with another configuration; "
                                   "use a new --out folder, or the same settings to resume")
-        load_model_state(self.model, ckpt, path)
+        load_model_state(self.model, ckpt, path, built=_built(self.cfg))
         self.optimizer.load_state_dict(ckpt.optimizer_state())
         self.scheduler.load_state_dict(ckpt.meta["scheduler"])
         if ckpt.meta.get("scaler"):
@@ -237,8 +237,7 @@ class Trainer:
         """Write ``last.safetensors`` for the epochs done so far (main process only)."""
         tensors, extra = rng_state(self.loader_generator)
         meta = {
-            "model": self.cfg.model, "model_args": self.cfg.builder_args,
-            "input_method": self.cfg.input_method, "loss": self.cfg.loss_kind, "preset": self.cfg.preset,
+            **_built(self.cfg), "loss": self.cfg.loss_kind, "preset": self.cfg.preset,
             "config": self.cfg.to_dict(), "dataset": self.dataset.identity,
             "epoch": self.epoch, "step": self.step,
             "complete": self.epoch >= self.cfg.optim.epochs,
@@ -365,6 +364,11 @@ class Trainer:
         if self.echo:
             tqdm.write(f"epoch {record['epoch']}: loss {record['loss']:.4f}, lr {record['lr']:.2e}, "
                        f"{record['samples_per_s']:.1f} samples/s", file=sys.stderr)
+
+
+def _built(cfg: RunConfig) -> dict[str, Any]:
+    """What a run's model is built as, in a checkpoint's metadata keys (for messages)."""
+    return {"model": cfg.model, "model_args": cfg.builder_args, "input_method": cfg.input_method}
 
 
 def _mean_over_processes(value: float, ctx: DistContext) -> float:
