@@ -25,6 +25,13 @@ def test_card_defaults_are_the_builders():
     assert CARD.defaults == {name: p.default for name, p in params.items()}
 
 
+def test_card_says_what_msdpn_bench_reads():
+    # check_model below holds the model to these: no sparse=, no stage outputs, any size
+    assert not CARD.takes_sparse and not CARD.stage_outputs
+    assert str(CARD.input_sizes) == "any size" and CARD.input_sizes.accepts((1, 1))
+    assert msdpn_models.card_of(msdpn_models.create_model("example-unet", width=8)) is CARD
+
+
 def test_conformance_for_every_input_method():
     report = check_model("example-unet", sizes=((24, 32), (19, 29)), config={"width": 8})
     assert [m.input_method for m in report.methods] == ["rgb", "proj-d", "ref-d"]

@@ -154,3 +154,98 @@ def test_every_registered_model_passes_check_model(name: str) -> None:
         exported = method == default
         check_model(name, input_methods=[method], sizes=((37, 53), (29, 43)), batch=1,
                     config=LIGHT_CONFIG.get(name), torchscript=exported, onnx=exported)
+
+
+# --- the card's takes_sparse, stage_outputs and input_sizes against what the model does ----------
+
+def _card(**fields) -> msdpn_models.ModelCard:
+    return msdpn_models.ModelCard(name="placeholder", paper="test", summary="a placeholder", **fields)
+
+
+class ReadsSparse(Placeholder):
+    def forward(self, rgb, depth=None, sparse=None):
+        out = super().forward(rgb, depth)
+        return out if sparse is None else torch.where(sparse > 0, sparse, out)
+
+
+class IgnoresExtras(Placeholder):
+    def forward(self, rgb, depth=None, **extra):
+        return super().forward(rgb, depth)
+
+
+class Stages(Placeholder):
+    def forward(self, rgb, depth=None, return_stages=False):
+        out = super().forward(rgb, depth)
+        return [out * 0.5, out] if return_stages else out
+
+
+def test_card_flags_that_match_the_model_pass():
+    check_model(ReadsSparse("rgb"), sizes=SIZES[:1], card=_card(takes_sparse=True), torchscript=False, onnx=False)
+    check_model(IgnoresExtras("proj-d"), sizes=SIZES[:1], card=_card(), torchscript=False, onnx=False)
+    check_model(Stages("ref-d"), sizes=SIZES[:1], card=_card(stage_outputs=True), torchscript=False, onnx=False)
+
+
+@pytest.mark.parametrize(
+    ("model", "fields", "message"),
+    [
+        (Placeholder("proj-d"), {"takes_sparse": True}, r"takes_sparse=True, but forward\(..., sparse=hits\) raised "
+                                                        "TypeError"),
+        (IgnoresExtras("proj-d"), {"takes_sparse": True}, "takes_sparse=True, but the output does not change"),
+        (ReadsSparse("proj-d"), {}, "takes_sparse=False, but the output changes with sparse=: set takes_sparse=True"),
+        (Placeholder("proj-d"), {"stage_outputs": True}, r"stage_outputs=True, but forward\(..., return_stages=True\) "
+                                                         "raised TypeError"),
+        (IgnoresExtras("proj-d"), {"stage_outputs": True}, "returned Tensor, not a list"),
+        (Stages("proj-d"), {}, "returns a list: set stage_outputs=True"),
+    ],
+)
+def test_a_card_that_says_otherwise_fails(model, fields, message):
+    with pytest.raises(AssertionError, match=rf"check_model\({type(model).__name__} \[.+\]\): .*{message}"):
+        check_model(model, sizes=SIZES[:1], card=_card(**fields), torchscript=False, onnx=False)
+
+
+class EvenOnly(Placeholder):
+    """Works only at even sizes of at least 16x16, as its card says."""
+
+    def forward(self, rgb, depth=None):
+        h, w = rgb.shape[-2:]
+        if h % 2 or w % 2 or h < 16 or w < 16:
+            raise ValueError(f"EvenOnly needs even sizes of at least 16x16, got {h}x{w}")
+        return super().forward(rgb, depth)
+
+
+def test_input_sizes_fit_the_default_sizes_and_refuse_others():
+    sizes = msdpn_models.InputSizes(multiple=2, minimum=(16, 16))
+    assert str(sizes) == "multiples of 2, at least 16x16 (HxW)" and str(msdpn_models.InputSizes()) == "any size"
+    assert sizes.problem((19, 29)) == "height 19 is not a multiple of 2" and sizes.problem((8, 20)) == \
+        "height 8 is below the minimum 16"
+    assert sizes.fit((57, 83)) == (58, 84) and sizes.fit((1, 1)) == (16, 16) and sizes.accepts((16, 18))
+    report = check_model(EvenOnly("proj-d"), card=_card(input_sizes=sizes), onnx=False)
+    assert report.methods[0].sizes == ((64, 80), (58, 84), (46, 62))  # DEFAULT_SIZES, rounded up
+    with pytest.raises(ValueError, match=r"size 19x29 is not one its card accepts \(width 29|height 19"):
+        check_model(EvenOnly("proj-d"), sizes=SIZES, card=_card(input_sizes=sizes))
+    # without the card the odd default sizes break it
+    with pytest.raises(AssertionError, match="forward at 57x83 raised ValueError"):
+        check_model(EvenOnly("proj-d"), onnx=False, torchscript=False)
+    with pytest.raises(ValueError, match="multiple must be"):
+        msdpn_models.InputSizes(multiple=0)
+    with pytest.raises(ValueError, match="input_sizes must be a msdpn_models.InputSizes"):
+        _card(input_sizes=(32, 32))
+
+
+def test_list_models_takes_a_pattern_as_timm_does():
+    everything = msdpn_models.list_models()
+    assert msdpn_models.list_models("*") == everything and "msdpn" in everything
+    assert msdpn_models.list_models("msdpn*") == [n for n in everything if n.startswith("msdpn")]
+    assert msdpn_models.list_models("*-cspn") == ["cheng-cspn"]
+    assert msdpn_models.list_models(["liao", "ma-*"]) == ["liao", "ma-karaman"]
+    assert msdpn_models.list_models("MSDPN*") == [] and msdpn_models.list_models("nothing*") == []
+
+
+def test_builtin_cards_say_what_msdpn_bench_used_to_guess():
+    assert msdpn_models.get_card("cheng-cspn").takes_sparse
+    assert not any(msdpn_models.get_card(n).takes_sparse for n in ("msdpn", "liao", "ma-karaman"))
+    assert msdpn_models.get_card("msdpn").stage_outputs
+    assert all(str(msdpn_models.get_card(n).input_sizes) == "any size" for n in msdpn_models.list_models())
+    model = msdpn_models.create_model("cheng-cspn", input_method="ref-d")
+    assert msdpn_models.card_of(model) is msdpn_models.get_card("cheng-cspn")
+    assert msdpn_models.card_of(nn.Conv2d(1, 1, 1)) is None and msdpn_models.card_of("msdpn") is None

@@ -8,17 +8,18 @@ errors (an unknown model, with its "did you mean" hint; a bad builder argument) 
 from __future__ import annotations
 
 import contextlib
-import inspect
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import msdpn_models
 import torch
+from msdpn_core.camera import size_text
 from msdpn_core.errors import MsdpnError, one_line
 from msdpn_models.cards import ModelCard
 from msdpn_models.losses import loss_for
 from torch import nn
+from torch.nn.parallel import DistributedDataParallel
 
 from msdpn_bench.config import RunConfig
 
@@ -70,7 +71,9 @@ def create(name: str, input_method: str, args: dict[str, Any] | None = None) -> 
 
 
 def build_model(cfg: RunConfig) -> nn.Module:
-    """The run's model, freshly initialised (seed torch first for a repeatable init)."""
+    """The run's model, freshly initialised (seed torch first for a repeatable init); a
+    ``data.size`` its card does not accept is refused first."""
+    check_input_size(cfg.model, cfg.size, "data.size")
     return create(cfg.model, cfg.input_method, cfg.builder_args)
 
 
@@ -107,26 +110,42 @@ def describe(name: str, args: dict[str, Any]) -> str:
     return name + " (" + ", ".join(f"{k}={v}" for k, v in sorted(args.items())) + ")"
 
 
-def _takes(model: nn.Module, name: str, *, open_ended: bool = False) -> bool:
-    """True when ``model``'s forward takes the keyword ``name`` (or, with ``open_ended``, any
-    keyword through ``**extra``). A built-in model's forward hands its extra keywords to its
-    ``_forward`` (:class:`~msdpn_models.architectures.base.DepthModel`), which names them."""
-    model = getattr(model, "module", model)  # DDP
-    for method in (model.forward, getattr(model, "_forward", None)):
-        try:
-            params = inspect.signature(method).parameters.values()
-        except (TypeError, ValueError):
-            continue
-        if any(p.name == name for p in params):
-            return True
-        if open_ended and any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
-            return True
-    return False
+def model_card(model: nn.Module) -> ModelCard | None:
+    """The card of a module the registry built (:func:`msdpn_models.card_of`), through the
+    wrappers training puts around it (DDP, ``torch.compile``); ``None`` for a module built
+    otherwise."""
+    while model is not None:
+        found = msdpn_models.card_of(model)
+        if found is not None:
+            return found
+        inner = model.module if isinstance(model, DistributedDataParallel) else getattr(model, "_orig_mod", None)
+        model = inner if isinstance(inner, nn.Module) else None
+    return None
 
 
 def accepts_sparse(model: nn.Module) -> bool:
-    """True when ``model``'s forward takes ``sparse=`` (by name or through ``**extra``)."""
-    return _takes(model, "sparse", open_ended=True)
+    """True when ``model``'s card says its forward reads ``sparse=`` (``ModelCard.takes_sparse``);
+    a module without a card is given none."""
+    found = model_card(model)
+    return bool(found and found.takes_sparse)
+
+
+def returns_stages(model: nn.Module) -> bool:
+    """True when ``model``'s card says ``return_stages=True`` gives every stage's prediction
+    (``ModelCard.stage_outputs``)."""
+    found = model_card(model)
+    return bool(found and found.stage_outputs)
+
+
+def check_input_size(name: str, size: tuple[int, int], what: str = "input size") -> None:
+    """Refuse an input ``size`` ``(H, W)`` that model ``name``'s card does not accept
+    (``ModelCard.input_sizes``), naming ``what`` set it."""
+    sizes = card(name).input_sizes
+    problem = sizes.problem(tuple(size))
+    if problem:
+        h, w = sizes.fit(tuple(size))
+        raise BenchModelError(f"{what} {size_text(size)}: model {name!r} does not take it ({problem}); "
+                              f"it takes {sizes}, e.g. {size_text((h, w))}")
 
 
 def model_inputs(batch: dict[str, Any], input_method: str, device: torch.device,
@@ -171,8 +190,8 @@ def make_loss(cfg: RunConfig) -> LossFn:
 
     ``"l1"`` is Eq. 4 (rgb, proj-d) or Eq. 5 against the ref-d input; ``"liao"`` adds the bin
     classification term and needs a model with a bin head (``return_logits``, ``bin_centres``).
-    With ``loss.stages="all"`` every stage's prediction of a multi-stage model (one whose forward
-    takes ``return_stages``) adds its own L1 term (Eq. 4 or 5); a one-stage model has only its
+    With ``loss.stages="all"`` every stage's prediction of a multi-stage model (one whose card
+    says ``stage_outputs``: :func:`returns_stages`) adds its own L1 term (Eq. 4 or 5); a one-stage model has only its
     output to supervise.
     """
     cfg = cfg.resolved()
@@ -186,7 +205,7 @@ def make_loss(cfg: RunConfig) -> LossFn:
 
     def loss(net: nn.Module, args: tuple, kwargs: dict, targets: dict) -> torch.Tensor:
         reference = args[1] if method == "ref-d" else None
-        flags = {"return_stages": True} if every_stage and _takes(net, "return_stages") else {}
+        flags = {"return_stages": True} if every_stage and returns_stages(net) else {}
         if kind == "liao":
             out, logits = net(*args, return_logits=True, **flags, **kwargs)
             centres = getattr(net, "module", net).bin_centres

@@ -1,5 +1,8 @@
 """Pinhole camera intrinsics (the paper's K, with skew) and their updates under resize and crop.
 
+Image sizes are written ``HxW``, height first, as array shapes and ``data.size`` have them
+(:func:`size_text`); the paper writes its input size W x H, 304x228, which is 228x304 here.
+
 Pixel convention: integer pixel coordinates are pixel *centres*; the image spans
 ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` (the OpenCV convention). Under that convention resizing an
 image by ``s`` maps a coordinate ``u`` to ``(u + 0.5) * s - 0.5``, which is what ``cv2.resize``
@@ -34,9 +37,9 @@ class PinholeCamera:
         if self.fx <= 0 or self.fy <= 0:
             raise GeometryError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
         if int(self.width) != self.width or int(self.height) != self.height:
-            raise GeometryError(f"image size must be whole pixels, got {self.width}x{self.height}")
+            raise GeometryError(f"image size must be whole pixels, got {self.height}x{self.width} (HxW)")
         if self.width <= 0 or self.height <= 0:
-            raise GeometryError(f"image size must be positive, got {self.width}x{self.height}")
+            raise GeometryError(f"image size must be positive, got {self.height}x{self.width} (HxW)")
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
         for name in ("fx", "fy", "cx", "cy", "skew"):
@@ -144,7 +147,8 @@ class PinholeCamera:
         """Intrinsics of the sub-image ``[top:top+height, left:left+width]``."""
         if left < 0 or top < 0 or left + width > self.width or top + height > self.height:
             raise GeometryError(
-                f"crop {width}x{height}+{left}+{top} exceeds the {self.width}x{self.height} image"
+                f"crop of {height}x{width} at (top {top}, left {left}) exceeds the "
+                f"{self.height}x{self.width} image (HxW)"
             )
         return PinholeCamera(
             fx=self.fx,
@@ -171,3 +175,25 @@ class PinholeCamera:
             width=self.width,
             height=self.height,
         )
+
+
+def size_text(size: tuple[int, int]) -> str:
+    """``(H, W)`` pixels as every message and flag writes a size: ``"228x304"``, height first."""
+    return f"{int(size[0])}x{int(size[1])}"
+
+
+def keeps_aspect(source: tuple[int, int], size: tuple[int, int]) -> bool:
+    """True when resizing an image of ``source`` ``(H, W)`` pixels to ``size`` ``(H, W)`` keeps
+    its aspect ratio to within a pixel: ``fx`` and ``fy`` then scale alike, where any other
+    size stretches the image one way and gives them different scales.
+
+    Exactly: the height of ``size`` is less than a pixel from the source's height scaled as the
+    width is, or its width less than a pixel from the source's width scaled as the height is.
+    """
+    (h0, w0), (h, w) = source, size
+    return abs(h - h0 * w / w0) < 1 or abs(w - w0 * h / h0) < 1
+
+
+def aspect_size(source: tuple[int, int], width: int) -> tuple[int, int]:
+    """``(H, W)``: the size ``width`` pixels wide with the aspect ratio of ``source`` ``(H, W)``."""
+    return max(1, round(source[0] * width / source[1])), int(width)

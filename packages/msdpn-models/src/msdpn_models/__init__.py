@@ -10,7 +10,7 @@
 Importing this package loads no plugin and no torch: plugins load on the first call.
 """
 
-from msdpn_models.cards import INPUT_METHODS, ModelCard
+from msdpn_models.cards import INPUT_METHODS, InputSizes, ModelCard
 from msdpn_models.hookspecs import HOOK_VERSION, hookimpl
 from msdpn_models.registry import (
     DuplicateModelError,
@@ -23,6 +23,7 @@ from msdpn_models.registry import (
     RegistrationError,
     RegistryError,
     UnknownModelError,
+    card_of,
     create_model,
     get_card,
     list_models,
@@ -36,6 +37,7 @@ __all__ = [
     "HOOK_VERSION",
     "INPUT_METHODS",
     "DuplicateModelError",
+    "InputSizes",
     "ModelCard",
     "ModelConfigError",
     "PluginFailure",
@@ -46,6 +48,7 @@ __all__ = [
     "RegistrationError",
     "RegistryError",
     "UnknownModelError",
+    "card_of",
     "create_model",
     "get_card",
     "hookimpl",

@@ -35,8 +35,11 @@ from msdpn_models.cards import ModelCard
 #: The pluggy project name: the markers below only work with a plugin manager of this name.
 PROJECT_NAME = "msdpn"
 
-#: The version of the contract in this module. History: 1 = ``msdpn_register_models(registry)``.
-HOOK_VERSION = 1
+#: The version of the contract in this module. History: 1 = ``msdpn_register_models(registry)``;
+#: 2 = the same hook, and the card says what msdpn-bench used to guess from the forward's
+#: signature: ``takes_sparse`` (only such a model gets ``sparse=``), ``stage_outputs`` (only
+#: such a model gets ``return_stages=True``) and ``input_sizes`` (the sizes it accepts).
+HOOK_VERSION = 2
 
 #: The entry-point group scanned for model plugins.
 ENTRY_POINT_GROUP = "msdpn.models"

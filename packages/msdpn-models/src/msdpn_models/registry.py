@@ -18,12 +18,14 @@ The default registry is loaded on the first call of :func:`list_models`, :func:`
 from __future__ import annotations
 
 import difflib
+import fnmatch
 import importlib.metadata
 import inspect
 import os
 import re
 import warnings
-from collections.abc import Callable, Mapping
+import weakref
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -43,6 +45,9 @@ BUILTIN_PLUGIN = "msdpn_models.builtin"
 
 _NAME_RE = re.compile(r"[a-z0-9][a-z0-9._-]*\Z")
 _HOOK = "msdpn_register_models"
+
+#: The card of every module a registry built and still alive (:func:`card_of`).
+_BUILT: weakref.WeakKeyDictionary[Any, ModelCard] = weakref.WeakKeyDictionary()
 
 
 class RegistryError(Exception):
@@ -173,6 +178,7 @@ class ModelEntry:
                 f"builder of model {self.name!r} from {self.source} returned "
                 f"{type(model).__name__}, not a torch.nn.Module"
             )
+        _BUILT[model] = card
         return model
 
 
@@ -377,9 +383,10 @@ class ModelRegistry:
         warnings.warn(f"{message} (set {STRICT_ENV}=1 to make this an error)", PluginWarning,
                       stacklevel=2)
 
-    def names(self) -> list[str]:
-        """Registered model names, sorted."""
-        return sorted(self._entries)
+    def names(self, pattern: str | Iterable[str] = "*") -> list[str]:
+        """Registered model names matching ``pattern`` (:func:`list_models`), sorted."""
+        patterns = [pattern] if isinstance(pattern, str) else list(pattern)
+        return sorted(n for n in self._entries if any(fnmatch.fnmatchcase(n, p) for p in patterns))
 
     def entry(self, name: str) -> ModelEntry:
         """The entry of ``name``.
@@ -431,9 +438,24 @@ def reload_plugins() -> None:
     _default = None
 
 
-def list_models() -> list[str]:
-    """Names of every registered model, sorted."""
-    return default_registry().names()
+def list_models(pattern: str | Iterable[str] = "*") -> list[str]:
+    """Names of the registered models, sorted: every one, or those matching ``pattern``.
+
+    Args:
+        pattern: a shell-style wildcard (:mod:`fnmatch`, case-sensitive), e.g. ``"msdpn*"`` or
+            ``"*-cspn"``, or several: a name matching any of them is listed (as timm's
+            ``list_models`` filters).
+    """
+    return default_registry().names(pattern)
+
+
+def card_of(model: Any) -> ModelCard | None:
+    """The card of a module :func:`create_model` (or any :class:`ModelRegistry`) built, or
+    ``None`` for a module built otherwise (a copy of one included)."""
+    try:
+        return _BUILT.get(model)
+    except TypeError:  # not weakly referenceable: not a module at all
+        return None
 
 
 def get_card(name: str) -> ModelCard:

@@ -8,9 +8,11 @@
         check_model("my-net", sizes=((32, 40), (29, 43)), config={"width": 8})
 
 It checks, for each input method, what msdpn-bench relies on: output shape ``(B, 1, H, W)`` at
-every size (including sizes that are not multiples of 32), finite outputs, gradients reaching
-every parameter, the ref-d residual rule, and export to TorchScript (``torch.jit.trace``) and
-ONNX (legacy exporter, dynamic batch/height/width, checked with onnxruntime against PyTorch).
+every size (including sizes that are not multiples of 32) and at the smallest size the card
+accepts, finite outputs, gradients reaching every parameter, the ref-d residual rule, that the
+card tells the truth about ``sparse=`` and ``return_stages``, and export to TorchScript
+(``torch.jit.trace``) and ONNX (legacy exporter, dynamic batch/height/width, checked with
+onnxruntime against PyTorch).
 The export checks need the ``testing`` extra (``pip install msdpn-models[testing]``).
 """
 
@@ -29,9 +31,11 @@ from msdpn_core.errors import one_line
 from msdpn_core.inputs import INPUT_METHODS
 from torch import nn
 
-from msdpn_models.registry import create_model, get_card
+from msdpn_models.cards import ModelCard
+from msdpn_models.registry import card_of, create_model, get_card
 
-#: Default input sizes (H, W): one multiple of 16 and two odd sizes.
+#: Default input sizes (H, W): one multiple of 16 and two odd sizes; for a card that accepts
+#: fewer sizes, each is rounded up to the next it accepts (:meth:`InputSizes.fit`).
 DEFAULT_SIZES: tuple[tuple[int, int], ...] = ((64, 80), (57, 83), (45, 61))
 
 
@@ -77,6 +81,7 @@ def check_model(
     rtol: float = 1e-3,
     atol: float = 1e-4,
     seed: int = 0,
+    card: ModelCard | None = None,
 ) -> ConformanceReport:
     """Check that a model honours the msdpn model contract.
 
@@ -86,7 +91,8 @@ def check_model(
             checked for one input method: ``input_methods`` if it names exactly one, else its
             ``input_method`` attribute.
         input_methods: default: every method on the model's card.
-        sizes: (H, W) input sizes; the first is the one traced and exported.
+        sizes: (H, W) input sizes; the first is the one traced and exported. Each must be one
+            the card accepts (``card.input_sizes``); the default ones are rounded up to such.
         batch: batch size B of the inputs (the ONNX graph is also run at B = 1).
         config: extra keyword arguments for :func:`create_model`.
         unused_parameters: ``fnmatch`` patterns of parameter names that legitimately get no
@@ -100,6 +106,9 @@ def check_model(
         rtol: relative tolerance of the export comparisons.
         atol: absolute tolerance of the export comparisons, metres.
         seed: seed of the random inputs.
+        card: the card a module is checked against; default: the one it was built with
+            (:func:`~msdpn_models.registry.card_of`), or none for a module built otherwise (the
+            card's checks are then skipped). A registered name is checked against its own card.
 
     Inputs are rgb ``(B, 3, H, W)`` uniform in [0, 1] and depth ``(B, 1, H, W)`` in metres:
     5 % of pixels in [1, 10] m for proj-d, [1, 10] m below the top quarter for ref-d; ``None``
@@ -110,17 +119,17 @@ def check_model(
 
     Raises:
         AssertionError: the first check that failed, as ``check_model(<model> [<method>]): ...``.
+        ValueError: ``sizes`` is empty or holds a size the card does not accept.
     """
-    sizes = tuple((int(h), int(w)) for h, w in sizes)
-    if not sizes:
-        raise ValueError("check_model: sizes is empty")
     unused = tuple(unused_parameters)
     config = dict(config or {})
     if isinstance(model_or_name, str):
         name = model_or_name
-        methods = tuple(input_methods or get_card(name).input_methods)
+        card = get_card(name)
+        methods = tuple(input_methods or card.input_methods)
         models = ((m, create_model(name, **{**config, "input_method": m})) for m in methods)
     else:
+        card = card or card_of(model_or_name)
         name = type(model_or_name).__name__
         methods = tuple(input_methods or (getattr(model_or_name, "input_method", None),))
         if len(methods) != 1 or methods[0] not in INPUT_METHODS:
@@ -129,18 +138,40 @@ def check_model(
                 "without an input_method attribute"
             )
         models = iter([(methods[0], copy.deepcopy(model_or_name))])
+    sizes = _sizes(name, sizes, card)
 
     reports = []
     for method, model in models:
         checker = _Checker(f"{name} [{method}]", model, method, batch, seed, rtol, atol)
-        checker.forward_shapes(sizes)
+        checker.forward_shapes(sizes if card is None else (*sizes, card.input_sizes.fit((1, 1))))
         n_params = checker.gradients(sizes[0], unused)
         if method == "ref-d":
             checker.residual(sizes[0], zero_residual or _zero_parameters)
+        if card is not None:
+            checker.sparse(sizes[0], card.takes_sparse)
+            checker.stages(sizes[0], card.stage_outputs)
         ts_error = checker.torchscript(sizes) if torchscript else None
         onnx_error = checker.onnx(sizes) if onnx else None
         reports.append(MethodReport(method, sizes, n_params, ts_error, onnx_error))
     return ConformanceReport(name, tuple(reports))
+
+
+def _sizes(name: str, sizes: Iterable[tuple[int, int]], card: ModelCard | None) -> tuple[tuple[int, int], ...]:
+    """``sizes`` as (H, W) ints; the default ones fitted to the card, any other it refuses an error."""
+    default = sizes is DEFAULT_SIZES
+    sizes = tuple((int(h), int(w)) for h, w in sizes)
+    if not sizes:
+        raise ValueError("check_model: sizes is empty")
+    if card is None:
+        return sizes
+    if default:
+        return tuple(dict.fromkeys(card.input_sizes.fit(s) for s in sizes))
+    for size in sizes:
+        problem = card.input_sizes.problem(size)
+        if problem:
+            raise ValueError(f"check_model({name}): size {size[0]}x{size[1]} is not one its card accepts "
+                             f"({problem}; the card says {card.input_sizes})")
+    return sizes
 
 
 class _Positional(nn.Module):
@@ -258,6 +289,59 @@ class _Checker:
                 f"with its residual zeroed a ref-d model must return ref-d (Eq. 5: output = "
                 f"ref-d + residual), but max |output - ref-d| = {error:.3g} m"
             )
+
+    def sparse(self, size: tuple[int, int], takes_sparse: bool) -> None:
+        """The card's ``takes_sparse``: such a model's output follows ``sparse=``; any other's
+        does not (or its forward refuses the keyword)."""
+        self.model.eval()
+        inputs = self.inputs(size)
+        b, _, h, w = inputs[0].shape
+        gen = torch.Generator().manual_seed(self.seed + 7)
+        hits = [(1.0 + 9.0 * torch.rand(b, 1, h, w, generator=gen)) * (torch.rand(b, 1, h, w, generator=gen) < 0.2)
+                for _ in range(2)]
+        with torch.no_grad():
+            if takes_sparse:
+                one, two = (self.run(lambda *x, s=s: self.model(*x, sparse=s), inputs,
+                                     "its card says takes_sparse=True, but forward(..., sparse=hits)")
+                            for s in hits)
+                if torch.allclose(one, two):
+                    raise self.fail("its card says takes_sparse=True, but the output does not change with sparse=")
+                return
+            try:
+                given = self.model(*inputs, sparse=hits[0])
+            except TypeError:
+                return  # it does not take the keyword, and msdpn-bench does not pass it
+            plain = self.run(self.model, inputs, "forward")
+            if not isinstance(given, torch.Tensor) or not torch.allclose(given, plain):
+                raise self.fail("its card says takes_sparse=False, but the output changes with sparse=: "
+                                "set takes_sparse=True so that msdpn-bench passes it")
+
+    def stages(self, size: tuple[int, int], stage_outputs: bool) -> None:
+        """The card's ``stage_outputs``: ``return_stages=True`` gives every stage's prediction,
+        the last one the output; a model whose card says otherwise returns no list with it."""
+        self.model.eval()
+        inputs = self.inputs(size)
+        with torch.no_grad():
+            plain = self.run(self.model, inputs, "forward")
+            try:
+                out = self.model(*inputs, return_stages=True)
+            except TypeError as exc:
+                if stage_outputs:
+                    raise self.fail(f"its card says stage_outputs=True, but forward(..., return_stages=True) "
+                                    f"raised {one_line(exc, with_type=True)}") from exc
+                return
+        if not isinstance(out, (list, tuple)):
+            if stage_outputs:
+                raise self.fail("its card says stage_outputs=True, but forward(..., return_stages=True) "
+                                f"returned {type(out).__name__}, not a list of every stage's prediction")
+            return
+        if not stage_outputs:
+            raise self.fail("forward(..., return_stages=True) returns a list: set stage_outputs=True on its card "
+                            "so that msdpn-bench's loss.stages='all' supervises every stage")
+        for i, stage in enumerate(out):
+            self.run(lambda *_, t=stage: t, inputs, f"stage {i + 1} of {len(out)}")
+        if not torch.allclose(out[-1], plain):
+            raise self.fail("the last of forward(..., return_stages=True) is not the output")
 
     def torchscript(self, sizes: tuple[tuple[int, int], ...]) -> float:
         self.model.eval()

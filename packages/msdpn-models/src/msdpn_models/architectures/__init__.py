@@ -34,6 +34,7 @@ _MSDPN_CARD = ModelCard(
     defaults=_defaults(MSDPN),
     paper_params=47.4e6,
     paper_macs=30.0e9,
+    stage_outputs=True,
     notes=(
         "stage n > 1 takes stage n-1's raw 1-channel head output (the residual for ref-d)",
         "CSFA sites: the stem output before max-pooling, layer1, layer2, layer3 outputs; "
@@ -93,6 +94,7 @@ _CHENG_CARD = ModelCard(
     summary="ResNet-18 U-Net with initial-depth and 8-affinity heads, then 24 steps of CSPN re-imposing the sparse depths.",
     backbone="Res-18",
     defaults=_defaults(ChengCSPN),
+    takes_sparse=True,
     notes=(
         "re-imposes sparse= when given, else the proj-d input; nothing for ref-d/rgb without sparse=",
         "ref-d: the residual is added to ref-d before propagation",
