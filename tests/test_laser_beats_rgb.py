@@ -20,7 +20,7 @@ def test_a_model_given_the_laser_beats_rgb_alone(tmp_path: Path) -> None:
     store = tmp_path / "synthetic.h5"
     runner = CliRunner()
     made = runner.invoke(data, ["synth", "--out", str(store), "--frames", "192",
-                                "--test-frames", "48", "--size", "128x96", "--seed", "7"])
+                                "--test-frames", "48", "--size", "96x128", "--seed", "7"])
     assert made.exit_code == 0, made.output
     out = tmp_path / "compare"
     ran = runner.invoke(bench, [

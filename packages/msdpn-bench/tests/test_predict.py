@@ -132,7 +132,7 @@ def test_bad_input_is_one_line(checkpoint: Path, tiny_store: Path, files: dict[s
     big = tmp_path / "big.png"
     cv2.imwrite(str(big), np.zeros((50, 64, 3), np.uint8))
     one_line_error(runner.invoke(main, [*ck, "--image", str(big), "--rig", str(files["rig"]), "--scan",
-                                         str(files["npy"])]), "big.png", "64x50", "64x48")
+                                         str(files["npy"])]), "big.png", "50x64", "48x64 (HxW)")
     one_line_error(runner.invoke(main, [*ck, "--image", str(files["image"]), "--scan", str(files["npy"])]),
                     "--rig")
     one_line_error(runner.invoke(main, [*ck, "--store", str(tiny_store), "--frame", "99"]), "frame 99", "16 frames")

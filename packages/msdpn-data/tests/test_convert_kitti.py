@@ -173,8 +173,8 @@ def test_split_override_and_unassigned_sequence(tmp_path: Path) -> None:
         ("empty", "000000.bin: Velodyne scan has no points"),
         ("no_velodyne_dir", "velodyne: Velodyne (velodyne) folder not found"),
         ("no_calib", "calib.txt: calibration calib.txt not found"),
-        ("image_size", "000001.png: image is 1241x376"),
-        ("foreign_calib", "principal point (609.6, 172.9) lies outside the 600x150 image"),
+        ("image_size", "000001.png: image is 376x1241"),
+        ("foreign_calib", "principal point (609.6, 172.9) lies outside the 150x600 (HxW) image"),
         ("shuffled", "000000.bin: splits into"),
     ],
 )
@@ -208,7 +208,7 @@ def test_raw_rectified_size_must_match_images(tmp_path: Path) -> None:
     fx.write_kitti_raw(tmp_path / "src", 1, rect_size=(1224, 370))
     code, out = run(str(tmp_path / "src"), "--out", str(tmp_path / "r.h5"))
     assert code == 1
-    assert "S_rect_02" in out and "rectified size 1224x370 does not match the image" in out
+    assert "S_rect_02" in out and "rectified size 370x1224 does not match the image" in out
 
 
 def test_frame_without_valid_scan_is_skipped_and_progress_shown(tmp_path: Path) -> None:

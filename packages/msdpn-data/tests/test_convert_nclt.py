@@ -184,8 +184,8 @@ def test_hokuyo_4m_conversion_gravity(tmp_path: Path) -> None:
         ("cut_velodyne", ".bin: 803 bytes is not a multiple of 8 (<HHHBB records)"),
         ("no_cam_params", "cam_params: camera calibration (cam_params) folder not found"),
         ("no_velodyne_sync", "velodyne_sync: folder not found (extract DATE_vel.tar.gz)"),
-        ("tiff_size", ".tiff: image is 200x154, the undistortion map and calibration are for 202x154"),
-        ("foreign_k", "lies outside the 202x154 image of U2D_Cam5_1616X1232.txt: calibration and map do not match"),
+        ("tiff_size", ".tiff: image is 154x200, the undistortion map and calibration are for 154x202 (HxW)"),
+        ("foreign_k", "lies outside the 154x202 (HxW) image of U2D_Cam5_1616X1232.txt: calibration and map do not match"),
         ("cut_u2d", "U2D_Cam5_1616X1232.txt: expected 31108 lines 'row col v u' after the header"),
     ],
 )

@@ -92,7 +92,7 @@ def test_a_rig_file_is_enough(tmp_path: Path) -> None:
     sample = renderer.render(np.zeros((48, 64, 3), np.uint8), np.zeros((48, 64), np.float32), scan)
     hits = sample["proj_d"][0]
     assert hits.shape == (48, 64) and torch.allclose(hits[hits > 0], torch.tensor(3.0), atol=1e-4)
-    with pytest.raises(ViewError, match="rig.yaml: crop .* lies outside the 64x48 images"):
+    with pytest.raises(ViewError, match="rig.yaml: crop .* lies outside the 48x64 \\(HxW\\) images"):
         FrameRenderer(loaded.camera, loaded.laser_to_camera, crop=(0, 0, 49, 64), where=path)
     with pytest.raises(ViewError, match="rig.yaml: unknown input method 'lidar'"):
         FrameRenderer(loaded.camera, loaded.laser_to_camera, input_method="lidar", where=path)  # type: ignore[arg-type]

@@ -91,7 +91,7 @@ def test_info_reports_counts_geometry_and_scan_rows(h5: Path) -> None:
     assert info["scan_rows"]["stored"]["beams_in_image_mean"] == 64  # one beam per column, z-buffered
     text = run("info", str(h5))
     assert text.exit_code == 0
-    assert "frames    12: test 6, train 6" in text.stdout and "at 304x228" in text.stdout
+    assert "frames    12: test 6, train 6" in text.stdout and "at 228x304" in text.stdout
     assert f"min v {info['scan_rows']['paper']['min_v_mean']:.1f} ±" in text.stdout
 
 

@@ -190,7 +190,7 @@ def test_optional_realsense_noise_and_holes() -> None:
 
 def test_synth_command_writes_and_resumes(tmp_path: Path) -> None:
     out = tmp_path / "cli.h5"
-    args = ["synth", "--out", str(out), "--frames", "4", "--test-frames", "2", "--size", "40x30",
+    args = ["synth", "--out", str(out), "--frames", "4", "--test-frames", "2", "--size", "30x40",
             "--min-length", "2", "--max-length", "3", "--no-progress"]
     first = CliRunner().invoke(main, args)
     assert first.exit_code == 0, first.output
@@ -203,5 +203,34 @@ def test_synth_command_writes_and_resumes(tmp_path: Path) -> None:
     other = CliRunner().invoke(main, args[:-1] + ["--seed", "5", "--no-progress"])
     assert other.exit_code == 1 and other.output.startswith("error: ") and "cannot resume" in other.output
     bad = CliRunner().invoke(main, ["synth", "--out", str(tmp_path / "x.h5"), "--size", "40by30"])
-    assert bad.exit_code == 2 and "WIDTHxHEIGHT" in bad.output
+    assert bad.exit_code == 2 and "HxW" in bad.output
     assert frame_key(7) == "000007"
+
+
+def test_synth_size_is_hxw_and_keeps_the_cameras_aspect(tmp_path: Path) -> None:
+    """--size is HxW; the old WxH order is read only where it alone keeps the camera's aspect,
+    with a deprecation warning; a size that would stretch the images needs --stretch."""
+    base = ["synth", "--frames", "2", "--test-frames", "0", "--min-length", "2", "--max-length", "2", "--no-progress"]
+
+    def synth(name: str, *extra: str):  # noqa: ANN202
+        res = CliRunner().invoke(main, [*base, "--out", str(tmp_path / name), *extra])
+        return res, (open_store(tmp_path / name) if res.exit_code == 0 else None)
+
+    res, store = synth("hw.h5", "--size", "60x80")
+    assert res.exit_code == 0 and "warning" not in res.stderr, res.output
+    cam = store.sequences[store.table.sequence[0]].camera
+    assert cam.size == (60, 80) and cam.fx == pytest.approx(cam.fy, rel=1e-3)  # not fx 57.7 / fy 102.6
+    assert "--size 60x80" in store.attrs_all["command"] and "--stretch" not in store.attrs_all["command"]
+    res, store = synth("wh.h5", "--size", "80x60")  # the old order: 80 wide, 60 high
+    assert res.exit_code == 0, res.output
+    assert store.sequences[store.table.sequence[0]].camera.size == (60, 80)
+    assert "--size 80x60 read as WxH" in res.stderr and "write --size 60x80" in res.stderr
+    res, _ = synth("square.h5", "--size", "80x80")
+    assert res.exit_code == 2 and not (tmp_path / "square.h5").exists()
+    assert "80x80 (HxW) would stretch the 480x640 synthetic camera's images" in res.output
+    assert "such as 60x80" in res.output and "--stretch" in res.output
+    res, store = synth("square.h5", "--size", "80x80", "--stretch")
+    assert res.exit_code == 0, res.output
+    cam = store.sequences[store.table.sequence[0]].camera
+    assert cam.size == (80, 80) and cam.fy / cam.fx == pytest.approx(4 / 3, rel=1e-3)
+    assert store.attrs_all["command"].endswith("--size 80x80 --stretch")

@@ -13,9 +13,10 @@ from typing import Any
 
 import msdpn_models
 import torch
+from msdpn_core.camera import size_text
 from msdpn_models.profile import executed_macs, profile_model
 
-from msdpn_bench.models import card, create
+from msdpn_bench.models import card, check_input_size, create
 from msdpn_bench.report.tables import format_count
 
 #: Input method profiled by default: the paper's Table III counts the 4-channel (laser) models.
@@ -67,6 +68,7 @@ def executed(name: str, input_size: tuple[int, int] = (228, 304), input_method: 
 def _count(counter: Callable[..., Any], name: str, input_size: tuple[int, int], method: str,
            args: dict[str, Any] | None) -> tuple[torch.nn.Module, Any]:
     """``(model, counter(model, input_size, method))``, the model built on the ``meta`` device."""
+    check_input_size(name, input_size)
     with torch.device("meta"):
         model = create(name, method, args)
     try:
@@ -100,7 +102,7 @@ def profile_many(names: list[str] | None = None, input_size: tuple[int, int] = (
 
 def profile_table(rows: list[ModelProfile]) -> str:
     """A Markdown table: Method, Backbone, Input, Params, FLOPs (MACs) with the paper's rounding."""
-    size = f"{rows[0].input_size[0]}x{rows[0].input_size[1]}" if rows else ""
+    size = size_text(rows[0].input_size) if rows else ""
     lines = [f"| Method | Backbone | Input | Params | FLOPs (MACs @ {size}) |", "|---|---|---|---:|---:|"]
     for r in rows:
         lines.append(f"| {r.model} | {r.backbone or '-'} | {r.input_method} | "

@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from msdpn_core.calibration import LaserSpec
+from msdpn_core.camera import size_text
 from msdpn_core.errors import MsdpnError, one_line
 from msdpn_core.scan import LaserScan
 
@@ -61,8 +62,8 @@ def require_dir(path: Path, what: str) -> Path:
 
 def _check_size(path: Path, shape: tuple[int, ...], size: tuple[int, int] | None, what: str) -> None:
     if size is not None and shape[:2] != tuple(size):
-        raise SourceFormatError(path, f"{what} is {shape[1]}x{shape[0]}, but the rig camera is "
-                                f"{size[1]}x{size[0]}")
+        raise SourceFormatError(path, f"{what} is {size_text(shape[:2])}, but the rig camera is "
+                                f"{size_text(size)} (HxW)")
 
 
 def read_color_image(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:

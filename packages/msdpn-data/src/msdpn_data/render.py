@@ -28,7 +28,7 @@ from typing import Any, NamedTuple
 import cv2
 import numpy as np
 import torch
-from msdpn_core.camera import PinholeCamera
+from msdpn_core.camera import PinholeCamera, size_text
 from msdpn_core.dropout import decimate_scan, random_beam_dropout
 from msdpn_core.errors import MsdpnError
 from msdpn_core.inputs import INPUT_METHODS, InputMethod
@@ -427,6 +427,6 @@ def _resolve_crop(crop: Any, camera: PinholeCamera, size: tuple[int, int] | None
         of = f" of sequence {name!r}" if name else ""
         raise ViewError(
             f"{where}: crop (top={top}, left={left}, height={h}, width={w}) lies outside the "
-            f"{camera.width}x{camera.height} images{of}"
+            f"{size_text(camera.size)} (HxW) images{of}"
         )
     return top, left, h, w

@@ -9,7 +9,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
+from msdpn_core.camera import PinholeCamera, aspect_size, keeps_aspect, size_text
+from msdpn_core.errors import MsdpnError
 from msdpn_core.inputs import INPUT_METHODS
+from msdpn_data.cli.options import height_by_width
 
 from msdpn_bench.config import RunConfig, build_config, parse_override
 from msdpn_bench.protocols import protocol_for
@@ -32,14 +35,21 @@ progress_option = click.option("--progress/--no-progress", default=None, callbac
 INPUT_METHOD = click.Choice(INPUT_METHODS)
 
 
-def size(_ctx: click.Context, _param: click.Parameter, value: str | None) -> tuple[int, int] | None:
-    """``"228x304"`` -> ``(228, 304)``: an image size as ``HxW``."""
-    if value is None:
-        return None
-    h, sep, w = value.lower().partition("x")
-    if not sep or not h.isdigit() or not w.isdigit() or int(h) < 1 or int(w) < 1:
-        raise click.BadParameter(f"{value!r}: expected HxW in pixels, e.g. 228x304")
-    return int(h), int(w)
+def check_aspect(source: PinholeCamera, sample: PinholeCamera, option: str = "--size") -> None:
+    """Refuse a sample camera that stretches ``source``'s image (after any crop) when resized to
+    the size ``option`` gave: fx and fy scaled apart (:func:`msdpn_core.camera.keeps_aspect`)."""
+    sx, sy = sample.fx / source.fx, sample.fy / source.fy
+    box = (sample.height / sy, sample.width / sx)  # (H, W) of the image that was resized
+    if not keeps_aspect(box, sample.size):
+        shown = (round(box[0]), round(box[1]))
+        raise MsdpnError(f"{option} {size_text(sample.size)} (HxW) stretches the frame's {size_text(shown)} image "
+                         f"(after any crop): x scaled by {sx:.3g}, y by {sy:.3g}; give a size of its aspect, such "
+                         f"as {size_text(aspect_size(shown, sample.width))}, or --stretch")
+
+
+#: ``--size``'s callback: ``"228x304"`` -> ``(228, 304)``, an image size as ``HxW`` (height
+#: first, as ``data.size`` has it), the one parser of both command-line tools.
+size = height_by_width
 
 
 def names(_ctx: click.Context, _param: click.Parameter, value: tuple[str, ...]) -> list[str] | None:

@@ -93,10 +93,12 @@ def expand_items(items: str, option: str) -> list[str]:
     return out
 
 
-def width_by_height(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[int, int]:
-    """``"304x228"`` -> ``(304, 228)``: an image size as ``WIDTHxHEIGHT``."""
-    try:
-        w, h = (int(x) for x in value.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter(f"expected WIDTHxHEIGHT such as 304x228, got {value!r}") from None
-    return w, h
+def height_by_width(_ctx: click.Context, _param: click.Parameter, value: str | None) -> tuple[int, int] | None:
+    """``"228x304"`` -> ``(228, 304)``: an image size as ``HxW``, height first, as ``data.size``,
+    array shapes and torch have it (the paper writes W x H: its 304x228 is 228x304 here)."""
+    if value is None:
+        return None
+    h, sep, w = value.lower().partition("x")
+    if not sep or not h.isdigit() or not w.isdigit() or int(h) < 1 or int(w) < 1:
+        raise click.BadParameter(f"{value!r}: expected HxW in pixels, height first, e.g. 228x304")
+    return int(h), int(w)

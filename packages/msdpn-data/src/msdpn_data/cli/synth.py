@@ -6,11 +6,33 @@ import time
 from pathlib import Path
 
 import click
+from msdpn_core.camera import aspect_size, keeps_aspect, size_text
 
-from msdpn_data.cli.options import progress_option, width_by_height
+from msdpn_data.cli.options import height_by_width, progress_option
 from msdpn_data.synthetic.generate import SynthConfig, SynthConfigError, write_synthetic
+from msdpn_data.synthetic.rig import NATIVE_CAMERA
 
 _D = SynthConfig()
+
+
+def stored_size(size: tuple[int, int], stretch: bool) -> tuple[int, int]:
+    """``--size`` as the ``(H, W)`` to store: the synthetic camera's images keep its aspect ratio
+    unless ``stretch`` (fx and fy would scale apart). A size that keeps it only when read as
+    ``WxH``, the order this option had before, is read so, with a deprecation warning."""
+    native = NATIVE_CAMERA.size
+    if stretch or keeps_aspect(native, size):
+        return size
+    swapped = (size[1], size[0])
+    if keeps_aspect(native, swapped):
+        click.echo(f"warning: --size {size_text(size)} read as WxH, this option's old order, so as "
+                   f"{size_text(swapped)}; sizes are HxW now: write --size {size_text(swapped)} (WxH will "
+                   "be refused in a later release)", err=True)
+        return swapped
+    sx, sy = size[1] / native[1], size[0] / native[0]
+    raise click.BadParameter(
+        f"{size_text(size)} (HxW) would stretch the {size_text(native)} synthetic camera's images "
+        f"(x scaled by {sx:.3g}, y by {sy:.3g}: fx and fy apart); give a size of its aspect, such as "
+        f"{size_text(aspect_size(native, size[1]))}, or --stretch to store them stretched", param_hint="--size")
 
 
 @click.command("synth")
@@ -23,8 +45,12 @@ _D = SynthConfig()
               help="Master seed; the same seed gives byte-identical frames.")
 @click.option("--family", type=click.Choice(["indoor", "street"]), default=_D.family, show_default=True,
               help="Scene family.")
-@click.option("--size", "size", default=f"{_D.width}x{_D.height}", show_default=True, callback=width_by_height,
-              metavar="WxH", help="Stored image size (the 640x480 camera, resized).")
+@click.option("--size", "size", default=size_text((_D.height, _D.width)), show_default=True,
+              callback=height_by_width, metavar="HxW",
+              help=f"Stored image size, height first (the {size_text(NATIVE_CAMERA.size)} camera, resized).")
+@click.option("--stretch", is_flag=True,
+              help="Allow a --size of another aspect ratio than the camera's: the images are stretched "
+                   "and fx, fy scale apart.")
 @click.option("--laser-noise", type=click.FloatRange(min=0.0), default=_D.laser_noise, show_default=True,
               help="Laser range noise, 1 sigma, metres.")
 @click.option("--depth-noise/--no-depth-noise", default=_D.depth_noise, show_default=True,
@@ -39,15 +65,16 @@ _D = SynthConfig()
               help="Rendering processes (the frames do not depend on it).")
 @progress_option
 def command(out: Path, frames: int, test_frames: int, seed: int, family: str, size: tuple[int, int],
-                  laser_noise: float, depth_noise: bool, sequences_per_scene: int, min_length: int,
+                  stretch: bool, laser_noise: float, depth_noise: bool, sequences_per_scene: int, min_length: int,
                   max_length: int, workers: int, progress: bool | None) -> None:
     """Generate a synthetic camera + 2D LiDAR dataset into the store OUT.
 
     Re-running the same command resumes an interrupted run; a complete store is left as it is.
     """
+    height, width = stored_size(size, stretch)
     try:
         config = SynthConfig(
-            family=family, frames=frames, test_frames=test_frames, seed=seed, width=size[0], height=size[1],
+            family=family, frames=frames, test_frames=test_frames, seed=seed, width=width, height=height,
             laser_noise=laser_noise, depth_noise=depth_noise, sequences_per_scene=sequences_per_scene,
             min_length=min_length, max_length=max_length,
         )

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from msdpn_core.calibration import Rig, read_rig
+from msdpn_core.camera import size_text
 from msdpn_core.errors import CalibrationError
 
 from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
@@ -166,8 +167,8 @@ def _loader(image: Path, depth: Path, ranges: np.ndarray, rig: Rig, rig_path: Pa
         cam = rig.camera
         for path, shape in ((image, rgb.shape[:2]), (depth, d.shape)):
             if shape != cam.size:
-                raise CalibrationError(path, f"image is {shape[1]}x{shape[0]} but the rig's camera "
-                                       f"({rig_path}) is {cam.width}x{cam.height}")
+                raise CalibrationError(path, f"image is {size_text(shape)} but the rig's camera "
+                                       f"({rig_path}) is {size_text(cam.size)} (HxW)")
         d[(d < depth_range[0]) | (d > depth_range[1])] = 0.0
         return Frame(rgb, d, rig.laser.scan(ranges))
 
@@ -213,8 +214,8 @@ def kaist_jobs(source: Path, options: KaistOptions) -> tuple[list[SequenceJob], 
         images = [_image_file(rgb_dir, n) for n in names]
         h, w = read_color_image(images[0]).shape[:2]
         if (w, h) != (rig.camera.width, rig.camera.height):
-            raise CalibrationError(rig_path, f"camera is {rig.camera.width}x{rig.camera.height} but "
-                                   f"{images[0]} is {w}x{h}", key="camera")
+            raise CalibrationError(rig_path, f"camera is {size_text(rig.camera.size)} but "
+                                   f"{images[0]} is {size_text((h, w))} (HxW)", key="camera")
         scan_i = match_nearest(t_img, t_scan, options.tolerance)
         frames = []
         for n, img, t, si in zip(names, images, t_img.tolist(), scan_i, strict=True):

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 from msdpn_core.calibration.kitti import read_kitti_odometry_calibration, read_kitti_raw_calibration
-from msdpn_core.camera import PinholeCamera
+from msdpn_core.camera import PinholeCamera, size_text
 from msdpn_core.errors import CalibrationError
 from msdpn_core.projection import depth_image, project_points
 from msdpn_core.transform import RigidTransform
@@ -94,8 +94,8 @@ def _loader(image: Path, scan: Path, camera: PinholeCamera, velo_to_camera: Rigi
         rgb = read_color_image(image)
         if rgb.shape[:2] != camera.size:
             raise CalibrationError(
-                image, f"image is {rgb.shape[1]}x{rgb.shape[0]}, the sequence's first image and "
-                f"calibration are {camera.width}x{camera.height}",
+                image, f"image is {size_text(rgb.shape[:2])}, the sequence's first image and "
+                f"calibration are {size_text(camera.size)} (HxW)",
             )
         cloud = read_kitti_velodyne(scan)
         depth = project_cloud(cloud, camera, velo_to_camera)
@@ -131,7 +131,7 @@ def _check_principal_point(camera: PinholeCamera, calib: Path, image: Path) -> N
     if not (0 <= camera.cx < camera.width and 0 <= camera.cy < camera.height):
         raise CalibrationError(
             calib, f"principal point ({camera.cx:.1f}, {camera.cy:.1f}) lies outside the "
-            f"{camera.width}x{camera.height} image {image.name}: calibration and images do not match",
+            f"{size_text(camera.size)} (HxW) image {image.name}: calibration and images do not match",
         )
 
 
@@ -244,8 +244,8 @@ def raw_jobs(source: Path, options: KittiOptions) -> list[SequenceJob]:
         size = calib.image_sizes.get(f"S_rect_0{CAMERA_INDEX}")
         if size is not None and size != (camera.width, camera.height):
             raise CalibrationError(
-                cc, f"rectified size {size[0]}x{size[1]} does not match the image "
-                f"{images[0].name} ({camera.width}x{camera.height})", key=f"S_rect_0{CAMERA_INDEX}",
+                cc, f"rectified size {size_text((size[1], size[0]))} does not match the image "
+                f"{images[0].name} ({size_text(camera.size)}, HxW)", key=f"S_rect_0{CAMERA_INDEX}",
             )
         _check_principal_point(camera, cc, images[0])
         velo = calib.velo_to_camera(CAMERA_INDEX)

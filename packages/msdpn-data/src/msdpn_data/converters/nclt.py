@@ -24,7 +24,7 @@ from msdpn_core.calibration.nclt import (
     NcltCameraCalibration,
     read_nclt_camera_calibration,
 )
-from msdpn_core.camera import PinholeCamera
+from msdpn_core.camera import PinholeCamera, size_text
 from msdpn_core.errors import CalibrationError, GeometryError
 from msdpn_core.projection import depth_image, project_points
 from msdpn_core.scan import LaserScan
@@ -157,11 +157,11 @@ def read_u2d_map(path: Path) -> tuple[np.ndarray, np.ndarray]:
     values = np.fromstring(body.decode("ascii", "replace"), dtype=np.float64, sep=" ")
     if values.size != 4 * w * h:
         raise TruncatedFileError(path, f"expected {w * h} lines 'row col v u' after the header "
-                                       f"({w}x{h}), got {values.size / 4:g}")
+                                       f"({size_text((h, w))}, HxW), got {values.size / 4:g}")
     rows = values.reshape(-1, 4)
     r, c = rows[:, 0].astype(np.int64), rows[:, 1].astype(np.int64)
     if r.min() < 0 or r.max() >= h or c.min() < 0 or c.max() >= w:
-        raise SourceFormatError(path, f"row/col outside the {w}x{h} image of the header")
+        raise SourceFormatError(path, f"row/col outside the {size_text((h, w))} (HxW) image of the header")
     map_u = np.full((h, w), -1.0, dtype=np.float32)
     map_v = np.full((h, w), -1.0, dtype=np.float32)
     map_u[r, c] = rows[:, 3]
@@ -291,7 +291,8 @@ def build_geometry(calib: NcltCameraCalibration, u2d: Path, laser: HokuyoModel,
     camera = calib.camera(w, h)
     if not (0 <= camera.cx < w and 0 <= camera.cy < h):
         raise CalibrationError(calib.k_path, f"principal point ({camera.cx:.1f}, {camera.cy:.1f}) lies "
-                               f"outside the {w}x{h} image of {u2d.name}: calibration and map do not match")
+                               f"outside the {size_text((h, w))} (HxW) image of {u2d.name}: calibration and map "
+                               "do not match")
     down = calib.body_to_camera.apply_direction(np.array([0.0, 0.0, 1.0]))  # body z is down
     rotation = upright_rotation(down)
     rotated, cam_to_rot = rotate_camera(camera, rotation)
@@ -356,8 +357,8 @@ def _loader(image: Path, cloud: Path, raw_scan: np.ndarray, geo: NcltGeometry) -
         rgb = read_color_image(image)
         h, w = geo.maps[0].shape
         if rgb.shape[:2] != (h, w):
-            raise CalibrationError(image, f"image is {rgb.shape[1]}x{rgb.shape[0]}, the undistortion "
-                                   f"map and calibration are for {w}x{h}")
+            raise CalibrationError(image, f"image is {size_text(rgb.shape[:2])}, the undistortion "
+                                   f"map and calibration are for {size_text((h, w))} (HxW)")
         rgb = rotate_image(undistort(rgb, geo.maps), geo.rotation)
         points, _ = read_nclt_velodyne(cloud)
         return Frame(rgb, project_cloud(points, geo), hokuyo_scan(np.asarray(raw_scan), geo.laser))

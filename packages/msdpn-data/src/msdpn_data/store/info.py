@@ -4,7 +4,7 @@ good the scans are.
 The scan-row statistic is the paper's: per frame, the smallest image row ``v`` among the
 projected valid beams (after the z-buffer), summarised over frames as mean ± std (numpy's
 population std) and 10th/90th percentiles, at the stored image size and with the intrinsics
-resized to 304x228. Scan quality, per frame: the valid beams (``LaserScan.valid``) and the share
+resized to 228x304 (HxW, the paper's 304x228 W x H; every size here is HxW). Scan quality, per frame: the valid beams (``LaserScan.valid``) and the share
 of them that lands in the image at the stored size (z-buffered hits, i.e. ``proj-d`` pixels, over
 valid beams), each summarised as min / median / max; and the frames the store flags (fewer valid
 beams than its ``min_valid_beams``). ``msdpn-data convert`` prints the same quality lines.
@@ -17,12 +17,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from msdpn_core.camera import size_text
 from msdpn_core.projection import project_scan
 
 from msdpn_data.store.reader import Store, open_store
 
-#: The paper's network input size, (width, height).
-PAPER_SIZE = (304, 228)
+#: The paper's network input size, (H, W) (it writes W x H, 304x228).
+PAPER_SIZE = (228, 304)
 #: Flagged frames named in text (``--json`` lists them all).
 FLAGGED_SHOWN = 10
 
@@ -61,7 +62,7 @@ def _info(store: Store) -> dict[str, Any]:
         idx = store.indices(sequence=name)
         beams, params = store.scan_meta(name)
         cam = info.camera
-        sizes = {"stored": cam, "paper": cam.resize(*PAPER_SIZE)}
+        sizes = {"stored": cam, "paper": cam.resize(PAPER_SIZE[1], PAPER_SIZE[0])}
         rows, hits, valid = _scan_rows(store, idx, sizes)
         for k in sizes:
             all_rows[k].append(rows[k])
@@ -147,7 +148,7 @@ def _summary(rows: np.ndarray, hits: np.ndarray, cam: Any) -> dict[str, Any]:
         "beams_in_image_mean": float(hits.mean()) if hits.size else None,
     }
     if cam is not None:
-        out["size"] = [cam.width, cam.height]
+        out["size"] = [cam.height, cam.width]
     if seen.size:
         out |= {"min_v_mean": float(seen.mean()), "min_v_std": float(seen.std()),
                 "min_v_p10": float(np.percentile(seen, 10)), "min_v_p90": float(np.percentile(seen, 90))}
@@ -188,7 +189,7 @@ def format_info(info: dict[str, Any]) -> str:
         t = np.asarray(s["laser_to_camera"])[:3, 3]
         lines += [
             f"sequence  {name}: {s['frames']} frames ({splits(s['splits'])})",
-            f"  camera  {c['width']}x{c['height']}, fx {c['fx']:.2f} fy {c['fy']:.2f} "
+            f"  camera  {size_text((c['height'], c['width']))} (HxW), fx {c['fx']:.2f} fy {c['fy']:.2f} "
             f"cx {c['cx']:.2f} cy {c['cy']:.2f} skew {c['skew']:g}",
         ]
         if g:
@@ -202,7 +203,7 @@ def format_info(info: dict[str, Any]) -> str:
         rows = s["scan_rows"]
         # One line when the stored size is already the paper's.
         for k in ("stored",) if rows["stored"]["size"] == rows["paper"]["size"] else ("stored", "paper"):
-            lines.append(f"  scan rows at {'x'.join(map(str, rows[k]['size']))}: {_rows(rows[k])}")
+            lines.append(f"  scan rows at {size_text(rows[k]['size'])}: {_rows(rows[k])}")
         lines.append(f"  scans   {quality_text(s['scan_quality'])}")
         if s["skipped"]:
             lines.append(f"  skipped {splits(s['skipped'])}")
@@ -212,7 +213,7 @@ def format_info(info: dict[str, Any]) -> str:
     lines.append(f"  at the stored size: {_rows(info['scan_rows']['stored'])}")
     seqs = info["sequences"].values()
     if any(q["scan_rows"]["stored"]["size"] != q["scan_rows"]["paper"]["size"] for q in seqs):
-        lines.append(f"  at {PAPER_SIZE[0]}x{PAPER_SIZE[1]}:         {_rows(info['scan_rows']['paper'])}")
+        lines.append(f"  at {size_text(PAPER_SIZE)}:         {_rows(info['scan_rows']['paper'])}")
     return "\n".join(lines)
 
 

@@ -21,6 +21,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
+from msdpn_core.camera import keeps_aspect, size_text
 from msdpn_core.errors import MsdpnError
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform, rotation_from_rpy
@@ -85,7 +86,7 @@ class SynthConfig:
             if getattr(self, name) < 0:
                 raise SynthConfigError(f"synthetic {name} must be >= 0, got {getattr(self, name)}")
         if self.width < 8 or self.height < 8:
-            raise SynthConfigError(f"synthetic image size must be at least 8x8, got {self.width}x{self.height}")
+            raise SynthConfigError(f"synthetic image size must be at least 8x8, got {size_text((self.height, self.width))} (HxW)")
         if not (1 <= self.min_length <= self.max_length) or self.sequences_per_scene < 1:
             raise SynthConfigError(
                 f"synthetic sequence lengths need 1 <= min_length <= max_length and sequences_per_scene >= 1, "
@@ -120,7 +121,9 @@ class SynthConfig:
             else:
                 args += [flag, str(value)]
         if (self.width, self.height) != (default.width, default.height):
-            args += ["--size", f"{self.width}x{self.height}"]
+            args += ["--size", size_text((self.height, self.width))]
+            if not keeps_aspect(rigmod.NATIVE_CAMERA.size, (self.height, self.width)):
+                args.append("--stretch")
         return shlex.join(args)
 
     def rng(self, split: str, scene: int, purpose: str, *extra: int) -> np.random.Generator:
