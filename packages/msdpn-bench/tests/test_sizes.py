@@ -55,20 +55,10 @@ def test_a_size_the_card_refuses_is_refused_before_any_work(sized_model: str, ti
     assert not out.exists()
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tiny: list[str], tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """example-unet with proj-d, one epoch on the tiny store (48x64 frames)."""
-    out = tmp_path_factory.mktemp("sizes-run")
-    res = CliRunner().invoke(main, ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method",
-                                    "proj-d", "--out", str(out), "--no-progress", *_sets(tiny + ["optim.epochs=1"])])
-    assert res.exit_code == 0, res.output
-    return out / "last.safetensors"
-
-
-def test_predict_size_keeps_the_frames_aspect_unless_stretch(checkpoint: Path, tiny_store: Path, tmp_path: Path,
+def test_predict_size_keeps_the_frames_aspect_unless_stretch(proj_d_checkpoint: Path, tiny_store: Path, tmp_path: Path,
                                                               one_line_error) -> None:
     runner = CliRunner()
-    args = ["predict", "--checkpoint", str(checkpoint), "--store", str(tiny_store), "--frame", "1"]
+    args = ["predict", "--checkpoint", str(proj_d_checkpoint), "--store", str(tiny_store), "--frame", "1"]
     res = runner.invoke(main, [*args, "--size", "32x32", "--out", str(tmp_path / "a")])
     one_line_error(res, "--size 32x32 (HxW) stretches the frame's 48x64 image", "x scaled by 0.5, y by 0.667",
                    "such as 24x32, or --stretch")

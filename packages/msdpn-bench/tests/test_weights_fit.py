@@ -21,20 +21,10 @@ def _sets(items: list[str]) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def checkpoint(tiny: list[str], tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """example-unet (its default width, 16) with proj-d, trained for one epoch."""
-    out = tmp_path_factory.mktemp("fit-run")
-    res = CliRunner().invoke(main, ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method",
-                                    "proj-d", "--out", str(out), "--no-progress", *_sets(tiny + ["optim.epochs=1"])])
-    assert res.exit_code == 0, res.output
-    return out / "last.safetensors"
-
-
-@pytest.fixture(scope="module")
-def reshaped(checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def reshaped(proj_d_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The checkpoint with its head's weight gone, one key it never had, and metadata that
     says width 8 (so the model rebuilt from it is narrower than its tensors)."""
-    ckpt = load_checkpoint(checkpoint)
+    ckpt = load_checkpoint(proj_d_checkpoint)
     state = dict(ckpt.model_state)
     state.pop("head.weight")
     state["extra.weight"] = state["head.bias"].clone()
@@ -44,13 +34,13 @@ def reshaped(checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
     return save_checkpoint(tmp_path_factory.mktemp("fit-bad") / "reshaped.safetensors", model_state=state, meta=meta)
 
 
-def test_init_from_names_the_keys_and_both_descriptions(checkpoint: Path, tiny: list[str], tiny_store: Path,
+def test_init_from_names_the_keys_and_both_descriptions(proj_d_checkpoint: Path, tiny: list[str], tiny_store: Path,
                                                         tmp_path: Path, one_line_error) -> None:
     args = ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method", "proj-d",
-            "--out", str(tmp_path / "ft"), "--init-from", str(checkpoint), "--no-progress",
+            "--out", str(tmp_path / "ft"), "--init-from", str(proj_d_checkpoint), "--no-progress",
             *_sets(tiny + ["optim.epochs=1", "model_args.example-unet.width=8"])]
     res = CliRunner().invoke(main, args)
-    one_line_error(res, f"{checkpoint}: weights do not fit", "26 of another shape",
+    one_line_error(res, f"{proj_d_checkpoint}: weights do not fit", "26 of another shape",
                    "enc0.0.weight: 16x4x3x3 given, 8x4x3x3 expected", ", ...",
                    "the file says model 'example-unet' (its defaults), input method 'proj-d'",
                    "built here: model 'example-unet' (width=8), input method 'proj-d'")
@@ -76,10 +66,10 @@ def test_evaluate_and_export_count_missing_and_unexpected_keys(reshaped: Path, t
     assert not out.exists()
 
 
-def test_predict_weights_says_a_plain_state_dict_has_no_card(checkpoint: Path, tiny_store: Path, tmp_path: Path,
+def test_predict_weights_says_a_plain_state_dict_has_no_card(proj_d_checkpoint: Path, tiny_store: Path, tmp_path: Path,
                                                              one_line_error) -> None:
     plain = tmp_path / "plain.safetensors"
-    save_file(load_checkpoint(checkpoint).model_state, str(plain))
+    save_file(load_checkpoint(proj_d_checkpoint).model_state, str(plain))
     res = CliRunner().invoke(main, ["predict", "--model", "example-unet", "--weights", str(plain), "--arg", "width=8",
                                     "--store", str(tiny_store), "--frame", "1", "--out", str(tmp_path / "o")])
     one_line_error(res, f"{plain}: weights do not fit", "26 of another shape",
