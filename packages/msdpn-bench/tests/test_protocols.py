@@ -67,7 +67,10 @@ def test_each_model_trains_with_its_own_loss(tiny_store: Path, tmp_path: Path) -
 
 
 def test_the_dataset_decides_the_protocol(kitti_store: Path, nclt_store: Path, tiny_store: Path,
-                                          tmp_path: Path) -> None:
+                                          tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the paper's runs take many seconds a step here: their estimates are scaled from the
+    # reference run's rather than timed (msdpn_bench.estimate)
+    monkeypatch.setenv("MSDPN_ESTIMATE_BUDGET", "0")
     # Table IV on KITTI: the crop and size, the models and inputs, Cheng et al.'s KITTI network
     plan = _plan(["compare", "--dataset", str(kitti_store), "--preset", "paper", "--out", str(tmp_path / "k")])
     assert {tuple(p["size"]) for p in plan} == {(228, 912)}
@@ -94,7 +97,8 @@ def test_the_dataset_decides_the_protocol(kitti_store: Path, nclt_store: Path, t
     assert config["data"]["crop"] == "kitti" and config["data"]["size"] == [16, 64]
 
 
-def test_dry_runs_of_every_experiment(tiny_store: Path, tmp_path: Path) -> None:
+def test_dry_runs_of_every_experiment(tiny_store: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MSDPN_ESTIMATE_BUDGET", "0")  # what is planned, not how long it takes
     cache = tmp_path / "runs"
     common = ["--dataset", str(tiny_store), "--preset", "quick", "--cache", str(cache), "--out", str(tmp_path / "o")]
     ablation = _plan(["ablation", "--table", "csfa", *common])

@@ -1,58 +1,264 @@
 """How long a run will take on this machine, before it runs (``--dry-run``).
 
-The estimate counts the run's multiply-accumulates (the paper's FLOPs, :mod:`msdpn_bench.profile`)
-and divides by the device's own matmul rate, measured here in a fraction of a second, times the
-share of it a training step reaches (:data:`STEP_EFFICIENCY`). A training step costs about three
-forward passes (forward, and a backward of twice the work); evaluation one per test frame. It is
-an order of magnitude to plan with, not a promise: ``msdpn-bench profile --speed`` measures.
+The estimate times the run itself, in small: a few training steps of the run's model at its
+input size, batch and precision, fed by its own training loader, the checkpoint it writes after
+each epoch, and a few evaluation batches, each on a small store written for the purpose
+(:func:`msdpn_bench.speed.scratch_dataset`). A run then costs its steps, epochs and evaluation
+batches times those figures (:func:`run_seconds`).
+
+The figures are measured once per machine and kept in the msdpn cache folder
+(``$MSDPN_CACHE/timings/``, default ``~/.cache/msdpn/timings/``), one small JSON file per
+:func:`timing_key`: everything that changes them (the CPU or GPU model, torch's version and
+threads, the model and its builder arguments, the input method, the size, the batch, the
+precision, the loader's and the step's settings). A plan measures only what no plan measured
+before, with one line on stderr each time; a second plan reads every figure back.
+
+Measuring has a budget: a process spends at most ``$MSDPN_ESTIMATE_BUDGET`` seconds
+(:data:`DEFAULT_BUDGET_S`) timing figures, so that the first dry run of the paper's runs on a CPU
+(many seconds a step) stays minutes. A figure whose timing would not fit in what is left is
+scaled instead from the reference run's (:func:`reference_config`, always measured: the quick
+preset's MSDPN, seconds) by the executed multiply-accumulates of a batch, and is not cached: a
+later plan with budget left measures it. ``MSDPN_ESTIMATE_BUDGET=0`` measures the reference alone.
+
+What a small store at the input size leaves out: a dataset stored at another size is resampled
+by the loader (a few percent of a CPU step), and a machine busier or idler than when the figures
+were measured trains slower or faster. ``msdpn-bench profile --speed`` measures the parts.
 """
 
 from __future__ import annotations
 
-import functools
+import contextlib
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import sys
 import time
+from datetime import date
+from pathlib import Path
+from typing import Any
 
 import torch
+from msdpn_core.errors import MsdpnError
 
 from msdpn_bench.config import RunConfig
 from msdpn_bench.distributed import pick_device
-from msdpn_bench.profile import profile
 
-#: The share of the matmul rate a training step of these networks reaches (CPU, fp32, measured
-#: with the benchmarks in packages/msdpn-models/benchmarks: 35-60%).
-STEP_EFFICIENCY = 0.4
+#: Training steps (evaluation batches) timed after the untimed first one, at most ...
+TIMED = 3
+#: ... and no more once this many seconds are timed: a step of the paper's runs on a CPU takes
+#: many seconds, and one already tells its cost to a few percent.
+BUDGET_S = 10.0
+#: Bump when what a figure measures changes, so that figures cached before are measured again.
+TIMING_VERSION = 1
+#: Seconds a process may spend timing figures when ``$MSDPN_ESTIMATE_BUDGET`` does not say.
+DEFAULT_BUDGET_S = 120.0
+BUDGET_ENV = "MSDPN_ESTIMATE_BUDGET"
+
+#: Seconds this process has spent timing figures, and the keys it scaled (each said once).
+_spent = 0.0
+_scaled: set[Path] = set()
 
 
-@functools.cache
-def matmul_rate(device: str = "cpu", dtype: torch.dtype = torch.float32) -> float:
-    """Multiply-accumulates per second of a square ``dtype`` matmul on ``device`` (best of 3):
-    1024^3 on a CPU; 8192^3, ten back to back, on a GPU, where a smaller one is bound by the
-    kernel's launch rather than by the tensor cores."""
-    dev = torch.device(device)
-    n, repeat = (8192, 10) if dev.type == "cuda" else (1024, 1)
-    a, b = torch.rand(n, n, device=dev, dtype=dtype), torch.rand(n, n, device=dev, dtype=dtype)
-    best = float("inf")
-    for _ in range(4):  # the first warms up
-        if dev.type == "cuda":
-            torch.cuda.synchronize(dev)
+def timings_dir() -> Path:
+    """Where measured figures are cached: ``timings/`` in the msdpn cache folder."""
+    from msdpn_data.catalog import cache_dir
+
+    return cache_dir() / "timings"
+
+
+def timing_key(cfg: RunConfig, kind: str) -> dict[str, Any]:
+    """What figure ``kind`` (``"train"``: seconds per step and per checkpoint; ``"eval"``:
+    seconds per evaluation batch) of ``cfg`` depends on, as a JSON-ready mapping."""
+    from msdpn_bench.speed import cpu_name
+    from msdpn_bench.train import amp_mode
+
+    cfg = cfg.resolved()
+    device = pick_device(cfg.device)
+    precision = amp_mode(cfg.amp, device)[0]
+    key: dict[str, Any] = {
+        "kind": kind, "version": TIMING_VERSION, "cpu": cpu_name(), "torch": torch.__version__,
+        "threads": torch.get_num_threads(), "device": device.type,
+        "gpu": torch.cuda.get_device_name(device) if device.type == "cuda" else None,
+        "model": cfg.model, "model_args": cfg.builder_args, "input_method": cfg.input_method,
+        "size": list(cfg.size), "precision": str(precision or "fp32"),
+        "channels_last": cfg.channels_last, "compile": cfg.compile,
+    }
+    if kind == "train":
+        o = cfg.optim
+        key |= {"batch": o.batch_size, "micro_batches": o.micro_batches, "loss": cfg.loss_kind,
+                "loss_stages": cfg.loss.stages, "augment": cfg.data.augment, "workers": cfg.data.num_workers,
+                "deterministic": cfg.deterministic}
+    else:
+        key |= {"batch": cfg.eval.batch_size}
+    return key
+
+
+def timing_file(key: dict[str, Any]) -> Path:
+    """The cache file of ``key``: a digest of it, in :func:`timings_dir`."""
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return timings_dir() / f"{key['kind']}-{key['model']}-{digest}.json"
+
+
+def timing(cfg: RunConfig, kind: str) -> dict[str, float]:
+    """Figure ``kind`` of ``cfg`` on this machine (:func:`timing_key`): read from the cache, or
+    measured now (one line on stderr) and cached, or, past the budget, scaled from the reference
+    run's. ``"train"``: ``{"step_s", "save_s"}``; ``"eval"``: ``{"batch_s"}``."""
+    global _spent
+    key = timing_key(cfg, kind)
+    path = timing_file(key)
+    with contextlib.suppress(FileNotFoundError, ValueError, KeyError, TypeError):
+        saved = json.loads(path.read_text())
+        if saved["key"] == json.loads(json.dumps(key, default=str)):
+            return {k: float(v) for k, v in saved["seconds"].items()}
+    what = f"{_label(cfg)} at {cfg.size[0]}x{cfg.size[1]}, batch {key['batch']}, {key['precision']}"
+    reference = reference_config(cfg)
+    if timing_key(reference, kind) != key:
+        guess = _scaled_from(timing(reference, kind), reference, cfg, kind)
+        cost = 2 * (guess["step_s"] if kind == "train" else guess["batch_s"])  # the warm-up and one timed
+        if _spent + cost > budget_s():
+            if path not in _scaled:
+                _scaled.add(path)
+                print(f"estimate: {kind} figure of {what} scaled from the reference run's by its multiply-"
+                      f"accumulates: timing it (about {cost:.0f} s) would pass ${BUDGET_ENV} ({budget_s():g} s "
+                      "for this process)", file=sys.stderr, flush=True)
+            return guess
+    steps = "training steps" if kind == "train" else "evaluation batches"
+    print(f"estimate: timing a few {steps} of {what} on this {key['gpu'] or key['cpu']} (once; kept in "
+          f"{timings_dir()})", file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    seconds = measure_train(cfg) if kind == "train" else measure_eval(cfg)
+    _spent += time.perf_counter() - start
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps({"key": key, "seconds": seconds, "measured": date.today().isoformat()},
+                              indent=2, default=str) + "\n")
+    os.replace(tmp, path)  # a plan beside this one reads the whole file or none
+    return seconds
+
+
+def budget_s() -> float:
+    """Seconds a process may spend timing figures: ``$MSDPN_ESTIMATE_BUDGET`` or
+    :data:`DEFAULT_BUDGET_S`."""
+    text = os.environ.get(BUDGET_ENV, "").strip()
+    if not text:
+        return DEFAULT_BUDGET_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0:
+        raise MsdpnError(f"{BUDGET_ENV}={text!r}: expected seconds, a number >= 0")
+    return value
+
+
+def reference_config(cfg: RunConfig) -> RunConfig:
+    """The run every scaled figure is scaled from: the quick preset's MSDPN (1 stage) with
+    proj-d at 72x96, batch 8, on ``cfg``'s device and precision (a few seconds to time on a CPU)."""
+    from msdpn_bench.config import build_config
+
+    return build_config("quick", start={"input_method": "proj-d", "device": cfg.device, "amp": cfg.amp,
+                                        "channels_last": cfg.channels_last})
+
+
+def _scaled_from(seconds: dict[str, float], reference: RunConfig, cfg: RunConfig, kind: str) -> dict[str, float]:
+    """``reference``'s figure ``seconds`` scaled to ``cfg``: steps and batches by the executed
+    multiply-accumulates of a batch (:func:`msdpn_bench.profile.executed`), the checkpoint's
+    writing by the parameters."""
+    from msdpn_bench.profile import executed, profile
+
+    def work(c: RunConfig) -> float:
+        batch = c.optim.batch_size if kind == "train" else c.eval.batch_size
+        return executed(c.model, c.size, c.input_method, c.builder_args) * batch
+
+    scaled = {k: v * work(cfg) / work(reference) for k, v in seconds.items() if k != "save_s"}
+    if "save_s" in seconds:
+        params = [profile(c.model, c.size, c.input_method, c.builder_args).params for c in (cfg, reference)]
+        scaled["save_s"] = seconds["save_s"] * params[0] / params[1]
+    return scaled
+
+
+def measure_train(cfg: RunConfig) -> dict[str, float]:
+    """``{"step_s", "save_s"}``: seconds per training step of ``cfg`` fed by its loader (the
+    first, which warms up, untimed; then the fastest of up to :data:`TIMED`, the one least
+    disturbed by other work, within :data:`BUDGET_S`), and seconds to write its checkpoint."""
+    from msdpn_bench.speed import scratch_trainer
+
+    with scratch_trainer(cfg.replace(weights=None), cfg.optim.batch_size * (1 + TIMED)) as trainer:
+        device = trainer.ctx.device
+        trainer.net.train()
+        trainer.sampler.set_epoch(0)
+        times = _timed(trainer.loader(), trainer.train_step, device)
         start = time.perf_counter()
-        for _ in range(repeat):
-            torch.mm(a, b)
-        if dev.type == "cuda":
-            torch.cuda.synchronize(dev)
-        best = min(best, time.perf_counter() - start)
-    return repeat * n**3 / best
+        trainer.save()
+        save_s = time.perf_counter() - start
+    return {"step_s": min(times), "save_s": save_s}
+
+
+def measure_eval(cfg: RunConfig) -> dict[str, float]:
+    """``{"batch_s"}``: seconds per evaluation batch of ``cfg``'s model, rendered by its
+    evaluation view (the first batch untimed; the fastest of the rest, as :func:`measure_train`)."""
+    from torch.utils.data import DataLoader
+
+    from msdpn_bench import data as bench_data
+    from msdpn_bench.evaluate import evaluate_model
+    from msdpn_bench.models import build_model
+    from msdpn_bench.speed import scratch_dataset
+
+    size = cfg.eval.batch_size
+    model, device = build_model(cfg), pick_device(cfg.device)
+    with scratch_dataset(cfg.size, size * (1 + TIMED), split="test") as handle:
+        # no crop: the scratch frames are the input size already
+        view = bench_data.view(cfg.replace(data=dataclasses.replace(cfg.data, crop=None)), handle, "test", train=False)
+        batches = DataLoader(range(len(view)), batch_size=size)  # index batches: one evaluation each
+
+        def evaluate(indices: torch.Tensor) -> None:
+            subset = torch.utils.data.Subset(view, indices.tolist())
+            evaluate_model(model, subset, cfg.input_method, units=handle.depth_units, batch_size=size, device=device)
+
+        times = _timed(batches, evaluate, device)
+    return {"batch_s": min(times)}
 
 
 def run_seconds(cfg: RunConfig, train_frames: int, eval_frames: int, evaluations: int = 1) -> float:
     """Seconds to train ``cfg`` on ``train_frames`` frames and evaluate it ``evaluations`` times
-    on ``eval_frames``, on the device the run would use, at the matmul rate of the precision its
-    steps autocast to (:func:`~msdpn_bench.train.amp_mode`)."""
-    from msdpn_bench.train import amp_mode
+    on ``eval_frames``, on the device the run would use: its steps (``train_frames //
+    optim.batch_size`` per epoch) and checkpoints (one per epoch) and its evaluation batches,
+    at the figures :func:`timing` measured for them here."""
+    seconds = 0.0
+    steps = train_frames // cfg.optim.batch_size
+    if steps:
+        train = timing(cfg, "train")
+        seconds += cfg.optim.epochs * (steps * train["step_s"] + train["save_s"])
+    batches = math.ceil(eval_frames / cfg.eval.batch_size) * evaluations
+    if batches:
+        seconds += batches * timing(cfg, "eval")["batch_s"]
+    return seconds
 
-    device = pick_device(cfg.device)
-    macs = profile(cfg.model, cfg.size, cfg.input_method, cfg.builder_args).macs
-    steps = cfg.optim.epochs * (train_frames // cfg.optim.batch_size)
-    work = 3 * macs * cfg.optim.batch_size * steps + macs * eval_frames * evaluations
-    dtype = amp_mode(cfg.amp, device)[0] or torch.float32
-    return work / (matmul_rate(str(device), dtype) * STEP_EFFICIENCY)
+
+def _timed(items: Any, step: Any, device: torch.device) -> list[float]:
+    """Seconds of each ``step(item)`` over ``items`` (fetching the item included), after the
+    first; stops after :data:`TIMED` timed ones or once :data:`BUDGET_S` are timed."""
+    from msdpn_bench.speed import synchronize
+
+    times: list[float] = []
+    start = time.perf_counter()
+    for n, item in enumerate(items):
+        step(item)
+        synchronize(device)
+        now = time.perf_counter()
+        if n:
+            times.append(now - start)
+        start = now
+        if len(times) >= TIMED or sum(times) >= BUDGET_S:
+            break
+    if not times:
+        raise RuntimeError("estimate: nothing was timed (the scratch store gave one batch)")
+    return times
+
+
+def _label(cfg: RunConfig) -> str:
+    from msdpn_bench.models import describe
+
+    return f"{describe(cfg.model, cfg.builder_args)} {cfg.input_method}"

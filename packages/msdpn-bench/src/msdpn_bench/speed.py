@@ -12,10 +12,13 @@ Adam, the model's loss):
   needed and the view renders without resampling, as for the synthetic dataset), one epoch
   timed from its first batch, so the loader's head start does not count;
 - **loader**: that DataLoader alone, one epoch;
-- the device's matmul rate in the precision the step autocasts to
-  (:func:`msdpn_bench.estimate.matmul_rate`), and each figure's share of it: executed MACs per
-  sample (:func:`msdpn_bench.profile.executed`) times samples/s, three times that for a step
-  (the forward, the input gradients and the weight gradients), over the rate.
+- the device's matmul rate in the precision the step autocasts to (:func:`matmul_rate`), and
+  each figure's share of it: executed MACs per sample (:func:`msdpn_bench.profile.executed`)
+  times samples/s, three times that for a step (the forward, the input gradients and the weight
+  gradients), over the rate;
+- with a reduced precision (``amp=bf16``), the training step in fp32 as well, and a plain
+  verdict when the reduced one is the slower (:func:`precision_verdict`): a CPU without bf16
+  instructions (AVX-512 BF16, AMX) emulates them, several times slower than fp32.
 
 Each figure is the mean of ``iters`` timed calls after ``warmup`` untimed ones, with the device
 synchronised around them (a step itself never waits for the device).
@@ -23,19 +26,29 @@ synchronised around them (a step itself never waits for the device).
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import functools
 import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import msdpn_models
 import torch
+from msdpn_core.camera import size_text
 from torch.utils.data import default_collate
 
+from msdpn_bench.config import RunConfig
 from msdpn_bench.models import model_inputs
 from msdpn_bench.profile import default_input_method, executed, profile
+
+if TYPE_CHECKING:
+    from msdpn_data.handle import DatasetHandle
+
+    from msdpn_bench.train import Trainer
 
 #: Autocast dtype -> the name a row gives the precision.
 PRECISIONS = {None: "fp32", torch.bfloat16: "bf16", torch.float16: "fp16"}
@@ -57,6 +70,9 @@ class SpeedRow:
         loader_samples_per_s: the DataLoader alone, with ``loader_workers`` worker processes (0:
             the main process renders).
         matmul_macs_per_s: the device's square-matmul rate in ``precision``.
+        fp32_train_samples_per_s: with a reduced ``precision``, the same training steps in fp32
+            (``None`` for an fp32 row).
+        cpu: the CPU's model name (:func:`cpu_name`).
     """
 
     model: str
@@ -73,6 +89,8 @@ class SpeedRow:
     loader_samples_per_s: float
     loader_workers: int
     matmul_macs_per_s: float
+    fp32_train_samples_per_s: float | None = None
+    cpu: str = ""
 
     def share(self, samples_per_s: float, passes: int) -> float:
         """The share of the matmul rate ``samples_per_s`` reaches at ``passes`` forward passes'
@@ -81,7 +99,8 @@ class SpeedRow:
 
     def as_json(self) -> dict[str, Any]:
         """Every attribute, with the three shares (``forward_share``, ``train_share``,
-        ``loader_train_share``): the ``--speed --json`` record."""
+        ``loader_train_share``) and, with a reduced precision, ``vs_fp32`` (its training steps'
+        speed over fp32's, below 1 when it is the slower): the ``--speed --json`` record."""
         return {
             "model": self.model, "input_method": self.input_method, "device": self.device,
             "batch": self.batch, "input_size": list(self.input_size), "precision": self.precision,
@@ -95,6 +114,11 @@ class SpeedRow:
             "forward_share": round(self.share(self.forward_samples_per_s, 1), 4),
             "train_share": round(self.share(self.train_samples_per_s, 3), 4),
             "loader_train_share": round(self.share(self.loader_train_samples_per_s, 3), 4),
+            "fp32_train_samples_per_s": None if self.fp32_train_samples_per_s is None
+            else round(self.fp32_train_samples_per_s, 3),
+            "vs_fp32": None if self.fp32_train_samples_per_s is None
+            else round(self.train_samples_per_s / self.fp32_train_samples_per_s, 3),
+            "cpu": self.cpu,
         }
 
 
@@ -115,12 +139,7 @@ def measure_speed(name: str, *, input_size: tuple[int, int] = (228, 304), input_
         warmup: untimed calls of each figure before the timed ones.
         iters: timed calls of each figure; the loader's epoch is ``iters`` batches.
     """
-    from msdpn_data.handle import DatasetHandle
-    from msdpn_data.scratch import make_store
-
     from msdpn_bench.config import build_config
-    from msdpn_bench.estimate import matmul_rate
-    from msdpn_bench.train import Trainer
 
     method = input_method or default_input_method(name)
     h, w = input_size
@@ -128,33 +147,129 @@ def measure_speed(name: str, *, input_size: tuple[int, int] = (228, 304), input_
     cfg = build_config("paper", overrides=overrides, start={
         "model": name, "input_method": method, "data.size": (h, w), "optim.batch_size": batch,
         "weights": None, "device": device, f"model_args.{name}": args or {}})
+    with scratch_trainer(cfg, batch * iters) as trainer:
+        dev = trainer.ctx.device
+        batch_on_device = {key: v.to(dev) for key, v in _one_batch(trainer.train_set, batch).items()
+                           if isinstance(v, torch.Tensor)}
+        inputs, kwargs, _ = model_inputs(batch_on_device, method, dev, trainer.channels_last, trainer.sparse)
+
+        def forward() -> None:
+            with torch.inference_mode(), trainer.autocast():
+                trainer.net(*inputs, **kwargs)
+
+        trainer.net.eval()
+        forward_s = seconds_per_call(forward, warmup, iters, dev)
+        trainer.net.train()
+        train_s = seconds_per_call(lambda: trainer.train_step(batch_on_device), warmup, iters, dev)
+        next(iter(trainer.loader()))  # starts the workers, which persist through the epochs below
+        with_loader_s = _seconds_per_epoch(trainer.loader(), trainer.train_step, dev)
+        loader_s = _seconds_per_epoch(trainer.loader(), lambda _batch: None, dev)
+        workers, amp_dtype = trainer.loader().num_workers, trainer.amp_dtype
+    fp32_s = None
+    if amp_dtype is not None:  # the same steps in fp32, to say which precision is the faster here
+        with scratch_trainer(cfg.replace(amp="off"), batch) as fp32:
+            on_device = {key: v.to(dev) for key, v in _one_batch(fp32.train_set, batch).items()
+                         if isinstance(v, torch.Tensor)}
+            fp32.net.train()
+            fp32_s = seconds_per_call(lambda: fp32.train_step(on_device), warmup, iters, dev)
+    rate = matmul_rate(str(dev), amp_dtype or torch.float32)
+    return SpeedRow(name, method, str(dev), batch, (h, w), PRECISIONS[amp_dtype],
+                    profile(name, input_size, method, args).macs, executed(name, input_size, method, args),
+                    batch / forward_s, batch / train_s, batch / with_loader_s, batch / loader_s, workers, rate,
+                    None if fp32_s is None else batch / fp32_s, cpu_name())
+
+
+@contextlib.contextmanager
+def scratch_dataset(size: tuple[int, int], frames: int, split: str = "train") -> Iterator[DatasetHandle]:
+    """A store of ``frames`` frames of ``size`` ``(H, W)``, all in ``split``, written to a
+    temporary folder for as long as the block runs (:func:`msdpn_data.scratch.make_store`: no
+    dataset is needed, and the view renders without resampling)."""
+    from msdpn_data.handle import DatasetHandle
+    from msdpn_data.scratch import make_store
+
     with tempfile.TemporaryDirectory(prefix="msdpn-speed-") as tmp:
-        store = make_store(Path(tmp) / "speed.h5", frames=batch * iters, size=input_size, splits=("train",))
-        trainer = Trainer(cfg, DatasetHandle(store), Path(tmp) / "run", progress=False, echo=False)
+        handle = DatasetHandle(make_store(Path(tmp) / "speed.h5", frames=frames, size=size, splits=(split,)))
         try:
-            dev = trainer.ctx.device
-            batch_on_device = {key: v.to(dev) for key, v in _one_batch(trainer.train_set, batch).items()
-                               if isinstance(v, torch.Tensor)}
-            inputs, kwargs, _ = model_inputs(batch_on_device, method, dev, trainer.channels_last, trainer.sparse)
+            yield handle
+        finally:
+            handle.close()
 
-            def forward() -> None:
-                with torch.inference_mode(), trainer.autocast():
-                    trainer.net(*inputs, **kwargs)
 
-            trainer.net.eval()
-            forward_s = _seconds_per_call(forward, warmup, iters, dev)
-            trainer.net.train()
-            train_s = _seconds_per_call(lambda: trainer.train_step(batch_on_device), warmup, iters, dev)
-            next(iter(trainer.loader()))  # starts the workers, which persist through the epochs below
-            with_loader_s = _seconds_per_epoch(trainer.loader(), trainer.train_step, dev)
-            loader_s = _seconds_per_epoch(trainer.loader(), lambda _batch: None, dev)
-            workers, precision = trainer.loader().num_workers, PRECISIONS[trainer.amp_dtype]
+@contextlib.contextmanager
+def scratch_trainer(cfg: RunConfig, frames: int) -> Iterator[Trainer]:
+    """A :class:`~msdpn_bench.train.Trainer` of ``cfg`` on a :func:`scratch_dataset` of ``frames``
+    training frames at its size, writing into the same temporary folder; closed after the block.
+    The configuration's crop and frame limit are dropped (the scratch frames are the input size)."""
+    from msdpn_bench.train import Trainer
+
+    cfg = cfg.replace(data=dataclasses.replace(cfg.data, crop=None, max_train_frames=None))
+    with scratch_dataset(cfg.size, frames) as handle:
+        trainer = Trainer(cfg, handle, Path(handle.path).parent / "run", progress=False, echo=False)
+        try:
+            yield trainer
         finally:
             trainer.close()
-    rate = matmul_rate(str(dev), trainer.amp_dtype or torch.float32)
-    return SpeedRow(name, method, str(dev), batch, (h, w), precision, profile(name, input_size, method, args).macs,
-                    executed(name, input_size, method, args), batch / forward_s, batch / train_s,
-                    batch / with_loader_s, batch / loader_s, workers, rate)
+
+
+@functools.cache
+def matmul_rate(device: str = "cpu", dtype: torch.dtype = torch.float32) -> float:
+    """Multiply-accumulates per second of a square ``dtype`` matmul on ``device`` (best of 3):
+    1024^3 on a CPU; 8192^3, ten back to back, on a GPU, where a smaller one is bound by the
+    kernel's launch rather than by the tensor cores."""
+    dev = torch.device(device)
+    n, repeat = (8192, 10) if dev.type == "cuda" else (1024, 1)
+    a, b = torch.rand(n, n, device=dev, dtype=dtype), torch.rand(n, n, device=dev, dtype=dtype)
+    best = float("inf")
+    for _ in range(4):  # the first warms up
+        synchronize(dev)
+        start = time.perf_counter()
+        for _ in range(repeat):
+            torch.mm(a, b)
+        synchronize(dev)
+        best = min(best, time.perf_counter() - start)
+    return repeat * n**3 / best
+
+
+@functools.cache
+def cpu_name() -> str:
+    """The CPU's model name (``/proc/cpuinfo``'s ``model name``, else the platform's)."""
+    import platform
+
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.partition(":")[2].strip()
+    return platform.processor() or platform.machine() or "unknown CPU"
+
+
+@functools.cache
+def cpu_bf16_instructions() -> tuple[str, ...]:
+    """The bf16 instruction sets this CPU has (``avx512_bf16``, ``amx_bf16``), as Linux lists its
+    flags in ``/proc/cpuinfo``; empty where it has none, or where it cannot be told."""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                flags = set(line.partition(":")[2].split())
+                return tuple(f for f in ("avx512_bf16", "amx_bf16") if f in flags)
+    return ()
+
+
+def precision_verdict(row: SpeedRow) -> str | None:
+    """One plain line on a reduced-precision row against fp32 on this machine, e.g. ``"msdpn:
+    bf16 training steps are 3.1x slower than fp32 here (AMD EPYC, no AVX-512 BF16 or AMX
+    instructions): keep amp=off on this machine"``; ``None`` for an fp32 row."""
+    if row.fp32_train_samples_per_s is None:
+        return None
+    ratio = row.train_samples_per_s / row.fp32_train_samples_per_s
+    where = row.device
+    if row.device == "cpu":
+        found = cpu_bf16_instructions()
+        has = f"with {', '.join(found)}" if found else "no AVX-512 BF16 or AMX instructions"
+        where = f"{row.cpu or cpu_name()}, {has}"
+    if ratio < 1:
+        return (f"{row.model}: {row.precision} training steps are {1 / ratio:.1f}x slower than fp32 here "
+                f"({where}): keep amp=off on this machine")
+    return f"{row.model}: {row.precision} training steps are {ratio:.1f}x faster than fp32 here ({where})"
 
 
 def measure_many(names: list[str] | None = None, **options: Any) -> Iterator[SpeedRow]:
@@ -181,8 +296,10 @@ def speed_table(rows: list[SpeedRow]) -> str:
                      f"| {r.forward_samples_per_s:.1f} | {r.train_samples_per_s:.1f} "
                      f"| {r.loader_train_samples_per_s:.1f} | {r.loader_samples_per_s:.1f} ({r.loader_workers}) "
                      f"| {r.matmul_macs_per_s / 1e9:.0f} | " + ", ".join(f"{s:.0%}" for s in shares) + " |")
-    size = f"{rows[0].input_size[0]}x{rows[0].input_size[1]}" if rows else ""
-    return "\n".join(lines) + f"\n\nsamples per second at {size}; shares count the executed MACs, 3x for a step\n"
+    size = size_text(rows[0].input_size) if rows else ""
+    verdicts = [v for v in map(precision_verdict, rows) if v]
+    return ("\n".join(lines) + f"\n\nsamples per second at {size} (HxW); shares count the executed MACs, 3x for a "
+            "step\n" + "".join(f"\n{v}\n" for v in verdicts))
 
 
 def _one_batch(dataset: Any, batch: int) -> dict[str, Any]:
@@ -190,29 +307,30 @@ def _one_batch(dataset: Any, batch: int) -> dict[str, Any]:
     return default_collate([dataset[i] for i in range(batch)])
 
 
-def _synchronize(device: torch.device) -> None:
+def synchronize(device: torch.device) -> None:
+    """Wait for ``device``'s queued work (a CUDA device; nothing to wait for on a CPU)."""
     if device.type == "cuda":
         torch.cuda.synchronize(device)
 
 
-def _seconds_per_call(fn: Callable[[], Any], warmup: int, iters: int, device: torch.device) -> float:
+def seconds_per_call(fn: Callable[[], Any], warmup: int, iters: int, device: torch.device) -> float:
     """Mean seconds of ``fn()`` over ``iters`` calls after ``warmup`` untimed ones."""
     for _ in range(warmup):
         fn()
-    _synchronize(device)
+    synchronize(device)
     start = time.perf_counter()
     for _ in range(iters):
         fn()
-    _synchronize(device)
+    synchronize(device)
     return (time.perf_counter() - start) / iters
 
 
 def _seconds_per_epoch(loader: Any, step: Callable[[Any], Any], device: torch.device) -> float:
     """Mean seconds per batch of one epoch of ``loader``, each batch handed to ``step``."""
-    _synchronize(device)
+    synchronize(device)
     start, batches = time.perf_counter(), 0
     for batch in loader:
         step(batch)
         batches += 1
-    _synchronize(device)
+    synchronize(device)
     return (time.perf_counter() - start) / batches
