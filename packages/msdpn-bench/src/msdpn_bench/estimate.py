@@ -33,6 +33,7 @@ import hashlib
 import json
 import math
 import os
+import statistics
 import sys
 import time
 from datetime import date
@@ -71,7 +72,7 @@ def timings_dir() -> Path:
 def timing_key(cfg: RunConfig, kind: str) -> dict[str, Any]:
     """What figure ``kind`` (``"train"``: seconds per step and per checkpoint; ``"eval"``:
     seconds per evaluation batch) of ``cfg`` depends on, as a JSON-ready mapping."""
-    from msdpn_bench.speed import cpu_name
+    from msdpn_bench.speed import PRECISIONS, cpu_name
     from msdpn_bench.train import amp_mode
 
     cfg = cfg.resolved()
@@ -82,7 +83,7 @@ def timing_key(cfg: RunConfig, kind: str) -> dict[str, Any]:
         "threads": torch.get_num_threads(), "device": device.type,
         "gpu": torch.cuda.get_device_name(device) if device.type == "cuda" else None,
         "model": cfg.model, "model_args": cfg.builder_args, "input_method": cfg.input_method,
-        "size": list(cfg.size), "precision": str(precision or "fp32"),
+        "size": list(cfg.size), "precision": PRECISIONS[precision],
         "channels_last": cfg.channels_last, "compile": cfg.compile,
     }
     if kind == "train":
@@ -181,8 +182,9 @@ def _scaled_from(seconds: dict[str, float], reference: RunConfig, cfg: RunConfig
 
 def measure_train(cfg: RunConfig) -> dict[str, float]:
     """``{"step_s", "save_s"}``: seconds per training step of ``cfg`` fed by its loader (the
-    first, which warms up, untimed; then the fastest of up to :data:`TIMED`, the one least
-    disturbed by other work, within :data:`BUDGET_S`), and seconds to write its checkpoint."""
+    first, which warms up, untimed; then the median of up to :data:`TIMED`, within
+    :data:`BUDGET_S`: what a long run sees, where the fastest would be the step least disturbed
+    by other work), and seconds to write its checkpoint."""
     from msdpn_bench.speed import scratch_trainer
 
     with scratch_trainer(cfg.replace(weights=None), cfg.optim.batch_size * (1 + TIMED)) as trainer:
@@ -193,12 +195,12 @@ def measure_train(cfg: RunConfig) -> dict[str, float]:
         start = time.perf_counter()
         trainer.save()
         save_s = time.perf_counter() - start
-    return {"step_s": min(times), "save_s": save_s}
+    return {"step_s": statistics.median(times), "save_s": save_s}
 
 
 def measure_eval(cfg: RunConfig) -> dict[str, float]:
     """``{"batch_s"}``: seconds per evaluation batch of ``cfg``'s model, rendered by its
-    evaluation view (the first batch untimed; the fastest of the rest, as :func:`measure_train`)."""
+    evaluation view (the first batch untimed; the median of the rest, as :func:`measure_train`)."""
     from torch.utils.data import DataLoader
 
     from msdpn_bench import data as bench_data
@@ -218,7 +220,7 @@ def measure_eval(cfg: RunConfig) -> dict[str, float]:
             evaluate_model(model, subset, cfg.input_method, units=handle.depth_units, batch_size=size, device=device)
 
         times = _timed(batches, evaluate, device)
-    return {"batch_s": min(times)}
+    return {"batch_s": statistics.median(times)}
 
 
 def run_seconds(cfg: RunConfig, train_frames: int, eval_frames: int, evaluations: int = 1) -> float:

@@ -149,8 +149,7 @@ def measure_speed(name: str, *, input_size: tuple[int, int] = (228, 304), input_
         "weights": None, "device": device, f"model_args.{name}": args or {}})
     with scratch_trainer(cfg, batch * iters) as trainer:
         dev = trainer.ctx.device
-        batch_on_device = {key: v.to(dev) for key, v in _one_batch(trainer.train_set, batch).items()
-                           if isinstance(v, torch.Tensor)}
+        batch_on_device = _batch_on_device(trainer, batch)
         inputs, kwargs, _ = model_inputs(batch_on_device, method, dev, trainer.channels_last, trainer.sparse)
 
         def forward() -> None:
@@ -168,8 +167,7 @@ def measure_speed(name: str, *, input_size: tuple[int, int] = (228, 304), input_
     fp32_s = None
     if amp_dtype is not None:  # the same steps in fp32, to say which precision is the faster here
         with scratch_trainer(cfg.replace(amp="off"), batch) as fp32:
-            on_device = {key: v.to(dev) for key, v in _one_batch(fp32.train_set, batch).items()
-                         if isinstance(v, torch.Tensor)}
+            on_device = _batch_on_device(fp32, batch)
             fp32.net.train()
             fp32_s = seconds_per_call(lambda: fp32.train_step(on_device), warmup, iters, dev)
     rate = matmul_rate(str(dev), amp_dtype or torch.float32)
@@ -302,9 +300,11 @@ def speed_table(rows: list[SpeedRow]) -> str:
             "step\n" + "".join(f"\n{v}\n" for v in verdicts))
 
 
-def _one_batch(dataset: Any, batch: int) -> dict[str, Any]:
-    """The first ``batch`` samples of ``dataset``, collated as the DataLoader collates them."""
-    return default_collate([dataset[i] for i in range(batch)])
+def _batch_on_device(trainer: Trainer, batch: int) -> dict[str, torch.Tensor]:
+    """The tensors of the first ``batch`` training samples, collated as the DataLoader collates
+    them, on the trainer's device."""
+    samples = default_collate([trainer.train_set[i] for i in range(batch)])
+    return {key: v.to(trainer.ctx.device) for key, v in samples.items() if isinstance(v, torch.Tensor)}
 
 
 def synchronize(device: torch.device) -> None:
