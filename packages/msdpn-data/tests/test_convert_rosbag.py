@@ -54,7 +54,8 @@ def hand_projection(scene: fr.Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 CASES = [("ros1", "rgb8", "16UC1"), ("sqlite3", "bgr8", "32FC1"), ("mcap", "mono8", "16UC1"),
-         ("ros1", "png", "32FC1"), ("mcap", "jpeg", "16UC1"), ("sqlite3", "png", "compressedDepth")]
+         ("ros1", "png", "32FC1"), ("mcap", "jpeg", "16UC1"), ("sqlite3", "png", "compressedDepth"),
+         ("mcap-file", "rgb8", "16UC1")]
 
 
 @pytest.mark.parametrize(("fmt", "color", "depth"), CASES, ids=["-".join(c) for c in CASES])
@@ -191,6 +192,27 @@ def test_clear_errors(tmp_path: Path) -> None:
         f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
         code, text = convert(str(src), "--out", out, "--preset", "kaist")
         assert code == 1 and "cut short or damaged" in text, text
+    # a bare .mcap file cut short
+    src = bag(tmp_path, fmt="mcap-file")
+    src.write_bytes(src.read_bytes()[: src.stat().st_size // 2])
+    code, text = convert(str(src), "--out", out, "--preset", "kaist")
+    assert code == 1 and "robot.mcap: a storage file of the bag is cut short or damaged" in text, text
+
+
+def test_an_empty_bag_says_it_holds_no_messages(tmp_path: Path) -> None:
+    from rosbags.rosbag1 import Writer
+
+    with Writer(tmp_path / "empty.bag"):
+        pass  # a recording that was started and stopped with nothing published
+    code, text = convert(str(tmp_path / "empty.bag"), "--out", str(tmp_path / "e.h5"))
+    assert code == 1 and "empty.bag: the bag holds no messages" in text, text
+    assert "--image-topic" not in text and len(text.strip().splitlines()) == 1
+    # a ROS 2 recording whose topics were subscribed but never published on: topics, no messages
+    for fmt in ("mcap", "mcap-file"):
+        empty = fr.write_messages(tmp_path / f"e-{fr.bag_name(fmt)}", fmt, [])
+        code, text = convert(str(empty), "--out", str(tmp_path / "e.h5"))
+        assert code == 1 and "the bag holds no messages" in text, text
+    assert not (tmp_path / "e.h5").exists()
 
 
 def test_calibration_and_scan_errors(tmp_path: Path) -> None:

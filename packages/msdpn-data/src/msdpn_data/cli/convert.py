@@ -166,7 +166,7 @@ def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backen
                    laser_frame: str | None, base_frame: str, tolerance_ms: float,
                    depth_tolerance_ms: float | None, clock: str, split: str, depth_min: float,
                    depth_max: float, dataset_name: str) -> None:
-    """ROS 1 .bag files or ROS 2 bag folders (sqlite3, mcap) into a store: one sequence per bag."""
+    """ROS 1 .bag files, ROS 2 bag folders (sqlite3, mcap) or bare .mcap files into a store: one sequence per bag."""
     from contextlib import ExitStack
 
     from msdpn_data.converters.rosbag import RosbagOptions, rosbag_jobs

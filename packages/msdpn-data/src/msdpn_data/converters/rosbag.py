@@ -1,9 +1,15 @@
-"""ROS bags (ROS 1 ``.bag``, ROS 2 sqlite3 or mcap folders) into the store, read with ``rosbags``.
+"""ROS bags (ROS 1 ``.bag``, ROS 2 sqlite3 or mcap folders, bare ``.mcap`` files) into the
+store, read with ``rosbags``.
 
 Each bag is one sequence. A first pass indexes the chosen topics (header stamps, scan lengths,
 the first CameraInfo, ``/tf_static``) and time-matches colour to depth and to scans; the frames
 are then read in a second, streaming pass, so a bag of any length converts in bounded memory.
 See docs/datasets/rosbag.md for every choice.
+
+The same passes serve ``msdpn-bench predict --bag``: :func:`plan_bag` (topics, geometry,
+pairing), :func:`pair_frames` (which messages each image needs, or why it is skipped) and
+:func:`read_pairs` (the paired messages, streamed). A bag given as a tuple of files is one
+recording split over them (``rosbag record --split``), read as one time-ordered stream.
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ import functools
 import sqlite3
 import struct
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -97,9 +103,14 @@ class RosbagOptions:
 
 
 # --- opening a bag, with errors that say what to do -----------------------------------------------
+#: A bag: one path, or the files of one recording split over several (ROS 1 ``.bag`` files).
+BagSource = Path | tuple[Path, ...]
+
+
 def bag_path(path: Path) -> Path:
-    """The path rosbags opens: a ``.bag`` file, or a ROS 2 bag folder (a ``.db3`` / ``.mcap``
-    file inside one is accepted for its folder)."""
+    """The path rosbags opens: a ``.bag`` file, a ROS 2 bag folder (a ``.db3`` / ``.mcap`` file
+    inside one is accepted for its folder), or a bare ``.mcap`` file (as Foxglove and
+    ``ros2 bag record -s mcap`` write them, without ``metadata.yaml``)."""
     path = Path(path)
     if not path.exists():
         raise MissingSourceError(path, "bag not found")
@@ -108,15 +119,32 @@ def bag_path(path: Path) -> Path:
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         raise MissingSourceError(path / "metadata.yaml", "not found: a ROS 2 bag is the folder that "
                                  "`ros2 bag record` writes, holding metadata.yaml")
-    if path.is_file() and path.suffix != ".bag":
-        raise RosbagError(path, "not a ROS bag: expected a ROS 1 .bag file or a ROS 2 bag folder")
+    if path.is_file() and path.suffix not in (".bag", ".mcap"):
+        raise RosbagError(path, "not a ROS bag: expected a ROS 1 .bag file, a ROS 2 bag folder or an "
+                          ".mcap file")
     return path
+
+
+def bag_files(bag: BagSource) -> tuple[Path, ...]:
+    """The paths of ``bag``, each checked by :func:`bag_path`; several must all be ROS 1 bags
+    (a ROS 2 recording split over files is one folder already)."""
+    files = tuple(bag_path(Path(p)) for p in ((bag,) if isinstance(bag, (str, Path)) else bag))
+    if not files:
+        raise RosbagError("--bag", "no bag given")
+    if len(files) > 1:
+        other = next((p for p in files if p.suffix != ".bag"), None)
+        if other is not None:
+            raise RosbagError(other, "a recording split over several files is read from ROS 1 .bag "
+                              "files; a ROS 2 recording is one bag folder (or one .mcap file)")
+        if len(set(files)) < len(files):
+            raise RosbagError(next(p for p in files if files.count(p) > 1), "given twice")
+    return files
 
 
 def _describe(path: Path, exc: BaseException) -> MsdpnError:
     """Turn what rosbags (or sqlite, or a short read) raised into one line that says what to do."""
     text = " ".join(str(a) for a in exc.args) or type(exc).__name__
-    if path.is_file():
+    if path.is_file() and path.suffix != ".mcap":  # a ROS 1 bag
         with open(path, "rb") as f:
             magic = f.readline(32)
         if magic.startswith(b"#ROSRECORD V1.2"):
@@ -158,8 +186,9 @@ def bag_errors(path: Path) -> Iterator[None]:
         raise _describe(path, exc) from exc
 
 
-def open_reader(path: Path) -> Any:
-    """An opened ``rosbags.highlevel.AnyReader``; the caller closes it.
+def open_reader(bag: BagSource) -> Any:
+    """An opened ``rosbags.highlevel.AnyReader`` of one bag (or of the files of one recording,
+    merged in time order); the caller closes it.
 
     ROS 2 bags before Iron store no message definitions; their messages are read with rosbags'
     latest ROS 2 types, which are the same as older distributions' for the messages used here.
@@ -167,10 +196,19 @@ def open_reader(path: Path) -> Any:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    with bag_errors(path):
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
+    files = (bag,) if isinstance(bag, Path) else bag
+    if len(files) > 1:  # open each alone first, so that an error names the file it is in
+        for path in files:
+            open_reader(path).close()
+    with bag_errors(files[0]):
+        reader = AnyReader(list(files), default_typestore=get_typestore(Stores.LATEST))
         reader.open()
     return reader
+
+
+def _first(bag: BagSource) -> Path:
+    """The path messages about ``bag`` name: the bag, or the first file of a split recording."""
+    return bag if isinstance(bag, Path) else bag[0]
 
 
 # --- pass 1: the index ----------------------------------------------------------------------------
@@ -191,7 +229,7 @@ class TopicIndex:
 
 @dataclass
 class BagIndex:
-    path: Path
+    path: Path  # the bag (the first file of a split recording), named in messages
     topics: dict[str, str]  # every topic of the bag -> message type
     streams: dict[str, TopicIndex]  # role ("image", "depth", "scan") -> index
     camera_info: Any = None
@@ -215,11 +253,16 @@ def _require_topic(path: Path, topics: dict[str, str], topic: str | None, types:
     return topic
 
 
-def index_bag(path: Path, opts: RosbagOptions) -> tuple[BagIndex, RosbagOptions]:
+def index_bag(bag: BagSource, opts: RosbagOptions) -> tuple[BagIndex, RosbagOptions]:
     """Pass 1 over the chosen topics; returns the index and the options with topics resolved."""
-    reader = open_reader(path)
+    reader = open_reader(bag)
+    path = _first(bag)
     try:
         with bag_errors(path):
+            if not reader.message_count:
+                raise RosbagError(path, "the bag holds no messages: an empty recording (was "
+                                  "`rosbag record` / `ros2 bag record` given topics that nothing "
+                                  "published?)")
             topics = {name: info.msgtype or "" for name, info in reader.topics.items()}
             image = _require_topic(path, topics, opts.image_topic, IMAGE_TYPES, "--image-topic")
             scan = _require_topic(path, topics, opts.scan_topic, (SCAN_TYPE,), "--scan-topic")
@@ -308,7 +351,7 @@ class BagStream:
     message no later frame needs is dropped, so memory stays bounded by the timing window.
     """
 
-    def __init__(self, path: Path, topics: list[str], last_use: dict[tuple[str, int], int]) -> None:
+    def __init__(self, path: BagSource, topics: list[str], last_use: dict[tuple[str, int], int]) -> None:
         self.path, self.topics, self.last_use = path, topics, last_use
         self.reader: Any = None
         self.messages: Iterator[tuple[Any, int, bytes]] | None = None
@@ -322,11 +365,11 @@ class BagStream:
             conns = [c for c in self.reader.connections if c.topic in self.topics]
             self.messages = self.reader.messages(connections=conns)
         self.buffer = {k: v for k, v in self.buffer.items() if self.last_use[k] >= frame}
-        with bag_errors(self.path):
+        with bag_errors(_first(self.path)):
             while any(w not in self.buffer for w in wanted):
                 item = next(self.messages, None)  # type: ignore[arg-type]
                 if item is None:
-                    raise RosbagError(self.path, "ended before the messages the index found: was the bag "
+                    raise RosbagError(_first(self.path), "ended before the messages the index found: was the bag "
                                       "changed during the conversion?")
                 conn, _, raw = item
                 key = (conn.topic, self.counts[conn.topic])
@@ -434,7 +477,8 @@ class BagPlan:
     without a second pass over the bag (the index pass deserializes every image): picklable.
 
     Attributes:
-        path, name: the bag and its sequence name; opts: the options with the topics resolved.
+        path, name: the bag (or the files of a split recording) and its sequence name; opts:
+            the options with the topics resolved.
         geometry: the camera and the laser-to-camera transform.
         times: each image's timestamp, ns; ``scan_i``, ``depth_i``: the scan and depth message
             matched to each image (-1: none within the tolerance; ``depth_i`` None without depth).
@@ -442,7 +486,7 @@ class BagPlan:
         provenance: what the store records of the conversion.
     """
 
-    path: Path
+    path: BagSource
     name: str
     opts: RosbagOptions
     geometry: BagGeometry
@@ -452,17 +496,23 @@ class BagPlan:
     beams: list[int]
     provenance: dict[str, Any]
 
+    @property
+    def where(self) -> Path:
+        """The path messages name: the bag, or the first file of a split recording."""
+        return _first(self.path)
 
-def plan_bag(path: Path, opts: RosbagOptions, name: str) -> tuple[BagPlan, list[str]]:
+
+def plan_bag(path: BagSource, opts: RosbagOptions, name: str) -> tuple[BagPlan, list[str]]:
     """Index the bag at ``path``, check it and match every image with a scan (and a depth
     image); returns the plan and notes for the user."""
     idx, opts = index_bag(path, opts)
+    where = idx.path
     image, scan = idx.streams["image"], idx.streams["scan"]
     for s in idx.streams.values():
         if not s.times and s is not scan:
-            raise RosbagError(path, f"topic {s.topic} has no messages")
+            raise RosbagError(where, f"topic {s.topic} has no messages")
     if not scan.times or not any(scan.beams):
-        raise EmptyScanError(f"{path} [{scan.topic}]", "no scan with any beam: the laser topic is empty")
+        raise EmptyScanError(f"{where} [{scan.topic}]", "no scan with any beam: the laser topic is empty")
     geo = bag_geometry(idx, opts)
     notes = list(geo.notes)
     t_img = image.array()
@@ -476,22 +526,59 @@ def plan_bag(path: Path, opts: RosbagOptions, name: str) -> tuple[BagPlan, list[
         notes.append(_offsets_note(name, t_img * 1e-9, depth.array() * 1e-9, depth_i, "depth"))
     else:
         notes.append(f"{name}: no depth topic: the frames have no ground truth (0 everywhere)")
-    prov = {"dataset": "rosbag", "sources": [str(path)], "image_topic": image.topic,
+    sources = [str(p) for p in ((path,) if isinstance(path, Path) else path)]
+    prov = {"dataset": "rosbag", "sources": sources, "image_topic": image.topic,
             "depth_topic": depth.topic if depth else None, "scan_topic": scan.topic,
             "camera_info_topic": opts.camera_info_topic, "clock": opts.clock, **geo.provenance}
     return BagPlan(path, name, opts, geo, t_img.tolist(), scan_i, depth_i, list(scan.beams), prov), notes
 
 
-def open_bag_job(plan: BagPlan, stack: ExitStack) -> SequenceJob:
-    """The sequence job of a planned bag; its reader is closed by ``stack``."""
-    opts, geo, scan_i, depth_i = plan.opts, plan.geometry, plan.scan_i, plan.depth_i
+@dataclass(frozen=True)
+class BagPair:
+    """One image of a planned bag and the messages paired with it.
+
+    Attributes:
+        index: the image's number among the bag's images (0 first).
+        key: its store key, the stamp in ns (with ``-index`` for a duplicate stamp).
+        time_ns: its timestamp.
+        skip_reason: why the image cannot make a frame (``None``: it can).
+        wanted: ``(topic, message number)`` of the image, its scan and its depth image (if any).
+    """
+
+    index: int
+    key: str
+    time_ns: int
+    skip_reason: str | None = None
+    wanted: tuple[tuple[str, int], ...] = ()
+
+
+@dataclass(frozen=True)
+class BagPairing:
+    """Every image of a planned bag, paired or skipped, and when each message is last needed.
+
+    Attributes:
+        pairs: one per image, in bag order.
+        topics: the topics a frame reads (image, scan, depth).
+        last_use: ``(topic, message number)`` -> the last image index that needs it.
+    """
+
+    pairs: list[BagPair]
+    topics: list[str]
+    last_use: dict[tuple[str, int], int]
+
+    def stream(self, plan: BagPlan) -> BagStream:
+        """A second pass over ``plan``'s bag that reads these pairs' messages."""
+        return BagStream(plan.path, self.topics, self.last_use)
+
+
+def pair_frames(plan: BagPlan) -> BagPairing:
+    """Pair every image of ``plan`` with its scan (and depth image), or give the reason it
+    cannot be: a duplicate stamp, no scan (or depth) within the tolerance, an empty scan."""
+    opts, scan_i, depth_i = plan.opts, plan.scan_i, plan.depth_i
     image_topic, scan_topic, depth_topic = opts.image_topic, opts.scan_topic, opts.depth_topic
     last_use: dict[tuple[str, int], int] = {}
-    frames: list[FrameJob] = []
+    pairs: list[BagPair] = []
     seen: set[int] = set()
-    topics = [image_topic, scan_topic] + ([depth_topic] if depth_i is not None else [])
-    stream = BagStream(plan.path, topics, last_use)
-    stack.callback(stream.close)
     for i, t in enumerate(plan.times):
         key = f"{t:019d}"
         reason = None
@@ -505,42 +592,71 @@ def open_bag_job(plan: BagPlan, stack: ExitStack) -> SequenceJob:
             reason = "scan message has no beams"
         seen.add(t)
         if reason is not None:
-            frames.append(FrameJob(key, t * 1e-9, skip_reason=reason))
+            pairs.append(BagPair(i, key, t, reason))
             continue
         wanted = [(image_topic, i), (scan_topic, int(scan_i[i]))]
         if depth_i is not None:
             wanted.append((depth_topic, int(depth_i[i])))
         for w in wanted:
             last_use[w] = max(last_use.get(w, -1), i)
-        frames.append(FrameJob(key, t * 1e-9, _loader(stream, i, wanted, geo.camera, opts, plan.path)))
-    return SequenceJob(name=plan.name, split=opts.split, camera=geo.camera, laser_to_camera=geo.laser_to_camera,
-                       frames=frames, gravity=geo.gravity, provenance=plan.provenance,
-                       reopen=functools.partial(open_bag_job, plan))
+        pairs.append(BagPair(i, key, t, None, tuple(wanted)))  # type: ignore[arg-type]
+    topics = [image_topic, scan_topic] + ([depth_topic] if depth_i is not None else [])
+    return BagPairing(pairs, topics, last_use)  # type: ignore[arg-type]
 
 
-def _loader(stream: BagStream, i: int, wanted: list[tuple[str, int]], camera: PinholeCamera,
-            opts: RosbagOptions, path: Path) -> Callable[[], Frame]:
-    def load() -> Frame:
-        msgs = stream.fetch(i, wanted)
-        where = f"{path} [{wanted[0][0]} message {i}]"
-        rgb = rm.decode_color(msgs[0], where)
-        if rgb.shape[:2] != camera.size:
-            raise CalibrationError(where, f"image is {rgb.shape[1]}x{rgb.shape[0]} but the camera "
-                                   f"calibration is {camera.width}x{camera.height}")
-        scan = rm.decode_scan(msgs[1], f"{path} [{wanted[1][0]} message {wanted[1][1]}]")
-        if len(msgs) > 2:
-            dwhere = f"{path} [{wanted[2][0]} message {wanted[2][1]}]"
-            depth = rm.decode_depth(msgs[2], dwhere)
-            if depth.shape != camera.size:
-                raise CalibrationError(dwhere, f"depth is {depth.shape[1]}x{depth.shape[0]}, colour "
-                                       f"{camera.width}x{camera.height}")
-            lo, hi = opts.depth_range
-            depth[(depth < lo) | (depth > hi)] = 0.0
-        else:
-            depth = np.zeros(camera.size, dtype=np.float32)
-        return Frame(rgb, depth, scan)
+def read_pairs(plan: BagPlan, pairing: BagPairing | None = None) -> Iterator[tuple[BagPair, list[Any]]]:
+    """The paired images of ``plan`` with their deserialised messages (image, scan, depth), in
+    one streaming pass: a message is dropped once no later image needs it."""
+    pairing = pairing or pair_frames(plan)
+    stream = pairing.stream(plan)
+    try:
+        for pair in pairing.pairs:
+            if pair.skip_reason is None:
+                yield pair, stream.fetch(pair.index, list(pair.wanted))
+    finally:
+        stream.close()
 
-    return load
+
+def decode_pair(plan: BagPlan, pair: BagPair, msgs: list[Any]) -> Frame:
+    """The frame of a paired image: its colour image, scan and depth (zeros without a depth
+    topic, and outside ``opts.depth_range``), checked against the plan's camera."""
+    camera, opts, path = plan.geometry.camera, plan.opts, plan.where
+    wanted = pair.wanted
+    where = f"{path} [{wanted[0][0]} message {pair.index}]"
+    rgb = rm.decode_color(msgs[0], where)
+    if rgb.shape[:2] != camera.size:
+        raise CalibrationError(where, f"image is {rgb.shape[1]}x{rgb.shape[0]} but the camera "
+                               f"calibration is {camera.width}x{camera.height}")
+    scan = rm.decode_scan(msgs[1], f"{path} [{wanted[1][0]} message {wanted[1][1]}]")
+    if len(msgs) > 2:
+        dwhere = f"{path} [{wanted[2][0]} message {wanted[2][1]}]"
+        depth = rm.decode_depth(msgs[2], dwhere)
+        if depth.shape != camera.size:
+            raise CalibrationError(dwhere, f"depth is {depth.shape[1]}x{depth.shape[0]}, colour "
+                                   f"{camera.width}x{camera.height}")
+        lo, hi = opts.depth_range
+        depth[(depth < lo) | (depth > hi)] = 0.0
+    else:
+        depth = np.zeros(camera.size, dtype=np.float32)
+    return Frame(rgb, depth, scan)
+
+
+def open_bag_job(plan: BagPlan, stack: ExitStack) -> SequenceJob:
+    """The sequence job of a planned bag; its reader is closed by ``stack``."""
+    geo = plan.geometry
+    pairing = pair_frames(plan)
+    stream = pairing.stream(plan)
+    stack.callback(stream.close)
+    frames = [FrameJob(p.key, p.time_ns * 1e-9, skip_reason=p.skip_reason) if p.skip_reason is not None
+              else FrameJob(p.key, p.time_ns * 1e-9, functools.partial(_load, plan, stream, p))
+              for p in pairing.pairs]
+    return SequenceJob(name=plan.name, split=plan.opts.split, camera=geo.camera,
+                       laser_to_camera=geo.laser_to_camera, frames=frames, gravity=geo.gravity,
+                       provenance=plan.provenance, reopen=functools.partial(open_bag_job, plan))
+
+
+def _load(plan: BagPlan, stream: BagStream, pair: BagPair) -> Frame:
+    return decode_pair(plan, pair, stream.fetch(pair.index, list(pair.wanted)))
 
 
 def sequence_name(path: Path) -> str:

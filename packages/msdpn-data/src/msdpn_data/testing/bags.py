@@ -8,6 +8,7 @@ geometric quantity here is computed with plain 4x4 matrices, independently of ms
 
 from __future__ import annotations
 
+import shutil
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -127,7 +128,7 @@ class Scene:
 
 @dataclass
 class BagSpec:
-    fmt: str = "ros1"  # "ros1" | "sqlite3" | "mcap"
+    fmt: str = "ros1"  # "ros1" | "sqlite3" | "mcap" (ROS 2 folders) | "mcap-file" (a bare .mcap)
     color: str = "rgb8"  # rgb8 | bgr8 | mono8 | png | jpeg
     depth: str | None = "16UC1"  # 16UC1 | 32FC1 | compressedDepth | None
     camera_info: bool = True
@@ -156,11 +157,8 @@ def _typestore(fmt: str):  # noqa: ANN202
 
 
 def write_bag(path: Path, spec: BagSpec) -> Path:
-    """Write the bag; returns what to pass to the converter (the .bag file or the ROS 2 folder)."""
-    from rosbags.rosbag1 import Writer as Writer1
-    from rosbags.rosbag2 import StoragePlugin
-    from rosbags.rosbag2 import Writer as Writer2
-
+    """Write the bag; returns what to pass to the converter (the .bag file, the ROS 2 folder or
+    the bare .mcap file)."""
     ts = _typestore(spec.fmt)
     t = ts.types
     sc = spec.scene
@@ -235,17 +233,34 @@ def write_bag(path: Path, spec: BagSpec) -> Path:
     # the bag records each message a little after its header stamp, as a real recorder does
     timed = sorted(((sec + 0.004 + spec.latency.get(topic, 0.0), topic, typ, m) for topic, typ, sec, m in msgs),
                    key=lambda x: x[0])
-    if ros1:
+    return write_messages(path, spec.fmt, [(int(round(sec * 1e9)), topic, typ, ser(m, typ))
+                                           for sec, topic, typ, m in timed])
+
+
+def write_messages(path: Path, fmt: str, messages: list[tuple[int, str, str, bytes]]) -> Path:
+    """Write serialised messages ``(record time ns, topic, type, bytes)`` as a bag of ``fmt``
+    (:class:`BagSpec`'s); a bare .mcap is the storage file of a ROS 2 folder, moved out of it.
+    Returns ``path``."""
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    ts = _typestore(fmt)
+    folder = path.with_name(path.name + ".folder") if fmt == "mcap-file" else path
+    if fmt == "ros1":
         writer = Writer1(path)
     else:
-        plugin = StoragePlugin.MCAP if spec.fmt == "mcap" else StoragePlugin.SQLITE3
-        writer = Writer2(path, version=9, storage_plugin=plugin)
+        plugin = StoragePlugin.SQLITE3 if fmt == "sqlite3" else StoragePlugin.MCAP
+        writer = Writer2(folder, version=9, storage_plugin=plugin)
     conns: dict[str, object] = {}
     with writer:
-        for sec, topic, typ, m in timed:
+        for ns, topic, typ, raw in messages:
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, typ, typestore=ts)
-            writer.write(conns[topic], int(round(sec * 1e9)), ser(m, typ))
+            writer.write(conns[topic], ns, raw)
+    if fmt == "mcap-file":
+        (folder / f"{folder.name}.mcap").rename(path)
+        shutil.rmtree(folder)
     return path
 
 
@@ -257,7 +272,7 @@ def _image(t, hdr, px: np.ndarray, encoding: str):  # noqa: ANN001, ANN202
 
 
 def bag_name(fmt: str) -> str:
-    return "robot.bag" if fmt == "ros1" else f"robot_{fmt}"
+    return {"ros1": "robot.bag", "mcap-file": "robot.mcap"}.get(fmt, f"robot_{fmt}")
 
 
 #: The real Hokuyo recording of the shared data folder (leg_tracker, BSD-3-Clause), and the
