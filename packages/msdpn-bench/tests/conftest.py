@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from click.testing import Result
+from click.testing import CliRunner, Result
 from msdpn_data.testing.stores import make_store
 
 #: A run small enough for a test: the example plugin's U-Net at 48x64, 2 steps per epoch.
@@ -26,6 +26,20 @@ def tiny_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """16 frames (8 train, 8 test) of 48x64 in two sequences."""
     return make_store(tmp_path_factory.mktemp("store") / "tiny.h5", frames=8, sequences=2,
                       size=(48, 64))
+
+
+@pytest.fixture(scope="session")
+def checkpoint(tiny: list[str], tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """example-unet with ref-d, trained for one epoch on the tiny store (BatchNorm statistics
+    and weights that are not the initial ones): what predict and export are tested with."""
+    from msdpn_bench.cli import main
+
+    out = tmp_path_factory.mktemp("ref-d-run")
+    sets = [a for s in tiny + ["optim.epochs=1"] for a in ("--set", s)]
+    res = CliRunner().invoke(main, ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method",
+                                    "ref-d", "--out", str(out), "--no-progress", *sets])
+    assert res.exit_code == 0, res.output
+    return out / "last.safetensors"
 
 
 @pytest.fixture(scope="module")

@@ -24,18 +24,6 @@ from msdpn_models.registry import PluginSource, default_registry
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tiny: list[str], tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """example-unet with ref-d, trained for one epoch on the tiny store (BatchNorm statistics
-    and weights that are not the initial ones)."""
-    out = tmp_path_factory.mktemp("export-run")
-    sets = [a for s in tiny + ["optim.epochs=1"] for a in ("--set", s)]
-    res = CliRunner().invoke(main, ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method",
-                                    "ref-d", "--out", str(out), "--no-progress", *sets])
-    assert res.exit_code == 0, res.output
-    return out / "last.safetensors"
-
-
 def _reference(checkpoint: Path, inputs: tuple[torch.Tensor, ...]) -> np.ndarray:
     model = model_from_checkpoint(load_checkpoint(checkpoint), checkpoint).eval()
     with torch.no_grad():

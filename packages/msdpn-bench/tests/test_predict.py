@@ -36,17 +36,6 @@ class _RunsCode:
 
 
 @pytest.fixture(scope="module")
-def checkpoint(tiny: list[str], tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """example-unet with ref-d, trained for one epoch on the tiny store."""
-    out = tmp_path_factory.mktemp("predict-run")
-    sets = [a for s in tiny + ["optim.epochs=1"] for a in ("--set", s)]
-    res = CliRunner().invoke(main, ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method",
-                                    "ref-d", "--out", str(out), "--no-progress", *sets])
-    assert res.exit_code == 0, res.output
-    return out / "last.safetensors"
-
-
-@pytest.fixture(scope="module")
 def files(tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Frame FRAME of the tiny store as a PNG, a scan in three formats, a rig file and a 16-bit
     millimetre ground-truth PNG."""

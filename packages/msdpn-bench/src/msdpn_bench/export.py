@@ -8,8 +8,11 @@ It returns ``prediction`` ``(B, 1, H, W)`` float32 metres, clamped to the valid 
 training data as every msdpn-bench output is (:func:`~msdpn_bench.models.clamp_depth`; the range
 is in the metadata). Batch, height and width are dynamic in
 both formats. ONNX uses the TorchScript-based exporter (``dynamo=False``, no onnxscript needed)
-at opset :data:`OPSET`; both files carry a JSON description (model, input method, inputs, units)
-in ONNX ``metadata_props["msdpn"]`` or the TorchScript extra file ``msdpn.json``.
+at opset :data:`OPSET`; both files carry a JSON description in ONNX ``metadata_props["msdpn"]``
+or the TorchScript extra file ``msdpn.json``: the model, its input method and inputs, the units,
+and everything rendering an input needs: the ``size`` and ``crop`` of the view the model was
+trained on and the ``depth_range`` its output is clamped to
+(``msdpn-bench predict --onnx`` renders from these alone, :mod:`msdpn_bench.onnx_model`).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from torch import nn
 from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint, run_config
 from msdpn_bench.models import accepts_sparse, clamp_depth
+from msdpn_bench.onnx_model import onnx_session
 
 FORMATS = ("onnx", "torchscript")
 OPSET = 17
@@ -135,9 +139,13 @@ def prepare(checkpoint: str | Path) -> tuple[Exported, tuple[str, ...], dict[str
     mode = _sparse_mode(model, method, size)
     names = ("rgb",) + (() if method == "rgb" else ("depth",)) + (("sparse",) if mode == "input" else ())
     depth_range = depth_range_of(ckpt)
+    crop = cfg.data.crop
     meta = {"model": ckpt.model, "model_args": ckpt.meta.get("model_args", {}), "input_method": method,
             "inputs": list(names), "output": "prediction", "units": "metres", "rgb_range": [0, 1],
             "depth_range": list(depth_range) if depth_range else None,
+            # what rendering an input needs: the training view's resize (H, W) and its crop
+            # ((top, left, height, width) in image pixels, "kitti", "centre" or null) before it
+            "size": list(size), "crop": list(crop) if isinstance(crop, tuple) else crop,
             "trained_size": list(size), "checkpoint": str(checkpoint), "epoch": ckpt.meta.get("epoch")}
     return Exported(model, method, mode, depth_range), names, meta, size
 
@@ -201,10 +209,6 @@ def run_exported(path: str | Path, fmt: str, inputs: tuple[torch.Tensor, ...]) -
     if fmt == "torchscript":
         with torch.no_grad(), _quiet_tracing():
             return torch.jit.load(str(path), map_location="cpu")(*inputs)
-    try:
-        import onnxruntime as ort
-    except ImportError:
-        raise ExportError("checking an ONNX export needs onnxruntime: pip install onnxruntime") from None
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    session = onnx_session(path)
     feed = {i.name: t.numpy() for i, t in zip(session.get_inputs(), inputs, strict=True)}
     return torch.from_numpy(session.run(None, feed)[0])

@@ -1,17 +1,29 @@
-"""``msdpn-bench predict``: dense depth for one frame, from files or from a store."""
+"""``msdpn-bench predict``: dense depth for one frame (files, a store frame) or for many (a
+recording, a range or split of a store)."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from msdpn_bench.cli import options as opt
 
+if TYPE_CHECKING:
+    from msdpn_data.handle import DatasetHandle
+
+    from msdpn_bench.predict import Predictor
+    from msdpn_bench.predict_sources import BagFrames, StoreFrames
+
 
 @click.command("predict")
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="A checkpoint written by msdpn-bench train.")
+@click.option("--onnx", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Instead: an ONNX file written by msdpn-bench export, run with onnxruntime.")
 @click.option("--model", default=None, help="A registered model, with --weights instead of --checkpoint.")
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Its state dict: .safetensors, or .pt/.pth (loaded with weights_only).")
@@ -24,35 +36,69 @@ from msdpn_bench.cli import options as opt
 @click.option("--scan", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="The scan: .csv/.txt, .npy or .json ranges in metres (docs/predict-export.md).")
 @click.option("--rig", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="The rig file (docs/rig-file.md).")
+              help="The rig file (docs/rig-file.md); with --bag it replaces /tf_static and CameraInfo.")
 @click.option("--gt", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Optional ground truth for --image: a 16-bit PNG of millimetres.")
+@click.option("--bag", "bags", multiple=True, type=click.Path(path_type=Path),
+              help="A recording: a ROS 1 .bag, a ROS 2 bag folder or an .mcap file (repeatable: the "
+                   ".bag files of one recording split over several).")
+@click.option("--image-topic", default=None, help="With --bag: the colour Image or CompressedImage topic.")
+@click.option("--scan-topic", default=None, help="With --bag: the LaserScan topic (default: the bag's only one).")
+@click.option("--camera-info-topic", default=None,
+              help="With --bag: the CameraInfo topic (default: beside the image topic).")
+@click.option("--tolerance-ms", type=click.FloatRange(min=0.0), default=12.5, show_default=True,
+              help="With --bag: the largest image-to-scan time difference; images without a scan that "
+                   "close are skipped.")
 @click.option("--store", default=None, help="Instead of files: a store path or dataset name ...")
 @click.option("--frame", type=int, default=None, help="... and a frame index in it.")
+@click.option("--frames", default=None, metavar="A:B",
+              help="Many frames: A to B-1 of the store or of the recording's images (either may be left out).")
+@click.option("--split", default=None, help="Many frames: every frame of this split of the store.")
 @click.option("--size", "render_size", default=None, callback=opt.size,
               help="Render at HxW (default: the checkpoint's training size; with --weights the image's).")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("prediction"),
-              show_default=True, help="Output folder.")
+@click.option("--out", type=click.Path(path_type=Path), default=Path("prediction"), show_default=True,
+              help="Output: a folder, or for many frames X.mcap (ROS 2) or X.bag (ROS 1).")
+@click.option("--npy", is_flag=True, help="Many frames into a folder: also depth_m/NNNNNN.npy (float32 metres).")
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+@opt.progress_option
 @opt.data_root_option
-def command(checkpoint: Path | None, model: str | None, weights: Path | None, input_method: str | None,
-            args: tuple[str, ...], image: Path | None, scan: Path | None, rig: Path | None,
-            gt: Path | None, store: str | None, frame: int | None, render_size: tuple[int, int] | None,
-            out: Path, data_root: Path | None) -> None:
-    """Dense depth for one frame: 16-bit PNG (mm), .npy (m) and a side-by-side picture."""
+def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weights: Path | None,
+            input_method: str | None, args: tuple[str, ...], image: Path | None, scan: Path | None,
+            rig: Path | None, gt: Path | None, bags: tuple[Path, ...], image_topic: str | None,
+            scan_topic: str | None, camera_info_topic: str | None, tolerance_ms: float, store: str | None,
+            frame: int | None, frames: str | None, split: str | None, render_size: tuple[int, int] | None,
+            out: Path, npy: bool, device: str, progress: bool, data_root: Path | None) -> None:
+    """Dense depth for one frame (16-bit PNG in mm, .npy in m, a side-by-side picture), or for
+    every frame of a recording or a store (MCAP, ROS 1 bag or a folder, and a summary)."""
 
     from msdpn_bench import predict as p
+    from msdpn_bench import predict_sources as src
 
-    p.check_weights_source(checkpoint, model, weights)
+    p.check_weights_source(checkpoint, model, weights, onnx)
+    started = time.perf_counter()
+    weights_from = {"checkpoint": checkpoint, "onnx": onnx, "model": model, "weights": weights,
+                    "input_method": input_method, "args": args, "size": render_size, "device": device}
+    if src.check_stream_source(bags, store, frame, frames, split, (image, scan, gt)):
+        if bags:
+            from msdpn_data.converters.rosbag import RosbagOptions
+
+            options = RosbagOptions(image_topic=image_topic, scan_topic=scan_topic,
+                                    camera_info_topic=camera_info_topic, rig=rig.resolve() if rig else None,
+                                    tolerance=tolerance_ms / 1e3)
+            source = src.BagFrames(bags, options, src.parse_frames(frames) if frames else (None, None))
+            dataset = None
+        else:
+            if rig is not None:
+                raise p.PredictError("--rig is for --bag and --image (a store holds its rig)")
+            dataset = opt.dataset(store, data_root)
+            source = src.StoreFrames(dataset, src.parse_frames(frames) if frames else None, split)
+        predictor = _predictor(weights_from, lambda: source.camera_size, dataset)
+        _stream(predictor, source, out, npy, progress, started)
+        return
     p.check_frame_source(image, scan, rig, gt, store, frame)
     dataset = opt.dataset(store, data_root) if store is not None else None
-    if checkpoint is not None:
-        predictor = p.predictor_from_checkpoint(checkpoint, render_size)
-    else:
-        predictor = p.predictor_from_weights(model, weights, input_method, render_size, opt.model_args(args),
-                                             default_size=p.native_size(dataset, frame, rig))
+    predictor = _predictor(weights_from, lambda: p.native_size(dataset, frame, rig), dataset)
     if dataset is not None:
-        if predictor.depth_range is None:  # bare weights record none: the store's range
-            predictor.depth_range = dataset.depth_range
         sample = p.sample_from_store(predictor, dataset, frame)
     else:
         sample = p.sample_from_files(predictor, image, scan, rig, gt)
@@ -60,3 +106,36 @@ def command(checkpoint: Path | None, model: str | None, weights: Path | None, in
     paths = p.write_outputs(out, predictor, sample, depth)
     click.echo(f"{sample.name}: depth {depth.shape[0]}x{depth.shape[1]}, "
                f"{float(depth.min()):.3f}..{float(depth.max()):.3f} m; wrote {', '.join(map(str, paths))}")
+
+
+def _predictor(w: dict[str, Any], native: Callable[[], tuple[int, int]], dataset: DatasetHandle | None) -> Predictor:
+    """The predictor of ``--checkpoint``, ``--onnx`` or ``--model`` with ``--weights`` (rendering
+    at the frames' own size ``native()`` unless ``--size`` says otherwise); bare weights, which
+    record no depth range, are clamped to the store's."""
+    from msdpn_bench import predict as p
+
+    if w["model"] is None:
+        predictor = p.load_predictor(w["checkpoint"], w["onnx"], device=w["device"], size=w["size"])
+    else:
+        predictor = p.predictor_from_weights(w["model"], w["weights"], w["input_method"], w["size"],
+                                             opt.model_args(w["args"]), default_size=native())
+        predictor.device = p.resolve_device(w["device"])
+        predictor.model.to(predictor.device)
+    if predictor.depth_range is None and dataset is not None:
+        predictor.depth_range = dataset.depth_range
+    return predictor
+
+
+def _stream(predictor: Predictor, source: BagFrames | StoreFrames, out: Path, npy: bool, progress: bool,
+            started: float) -> None:
+    """Many frames into an MCAP, a bag or a folder, and the summary beside them."""
+    from msdpn_bench import predict_run, predict_writers
+
+    writer = predict_writers.open_writer(out, npy=npy, scale=predictor.depth_range)
+    summary = predict_run.run(predictor, source, writer, progress=progress, echo=opt.echo_err,
+                              setup_s=time.perf_counter() - started)
+    click.echo(predict_run.summary_line(summary))
+    opt.echo_err(f"wrote {writer.path} and {writer.summary_path}")
+    code = predict_run.exit_code(summary)
+    if code:
+        raise SystemExit(code)

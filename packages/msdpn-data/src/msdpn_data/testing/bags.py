@@ -300,34 +300,53 @@ def excerpt_scans(src: Path, dest: Path, count: int) -> Path:
     return dest
 
 
-def bag_around_real_scans(path: Path, real: Path, scene: Scene, offset: float = 0.003) -> list:
-    """A ROS 1 bag holding every LaserScan of the real ROS 1 bag ``real`` byte for byte (its
-    topic, frame, header stamps and record times), and for each scan a ``scene``-sized colour
-    image stamped ``offset`` seconds after the scan's header stamp and recorded as far after its
-    record time: no depth, CameraInfo or tf (a rig file gives the geometry). Returns the real
-    scans, deserialised, in order."""
+def bag_around_real_scans(path: Path, real: Path, scene: Scene, offset: float = 0.003, fmt: str = "ros1") -> list:
+    """A bag holding every LaserScan of the real ROS 1 bag ``real`` (its topic, frame, header
+    stamps and record times), and for each scan a ``scene``-sized colour image stamped
+    ``offset`` seconds after the scan's header stamp and recorded as far after its record
+    time: no depth, CameraInfo or tf (a rig file gives the geometry). ``fmt`` is
+    :class:`BagSpec`'s: a ROS 1 bag copies the scans byte for byte; a ROS 2 bag (folder or bare
+    .mcap) holds the same scans as ROS 2 messages. Returns the real scans, deserialised, in order."""
     from rosbags.rosbag1 import Reader, Writer
 
     ts = _typestore("ros1")
-    t = ts.types
-    scans = []
-    with Reader(real) as reader, Writer(path) as writer:
-        image_conn, conns = None, {}
+    out = ts if fmt == "ros1" else _typestore(fmt)
+    t = out.types
+    scans, messages = [], []
+    with Reader(real) as reader:
         for conn, rec, raw in reader.messages():
             if conn.msgtype != "sensor_msgs/msg/LaserScan":
                 continue
-            if conn.id not in conns:
-                conns[conn.id] = _copy_connection(writer, conn)
-                image_conn = writer.add_connection(COLOR_TOPIC, "sensor_msgs/msg/Image", typestore=ts)
             scan = ts.deserialize_ros1(raw, conn.msgtype)
-            writer.write(conns[conn.id], rec, raw)
             ns = scan.header.stamp.sec * 1_000_000_000 + scan.header.stamp.nanosec + int(offset * 1e9)
-            hdr = t["std_msgs/msg/Header"](seq=0, frame_id="camera_color_optical_frame",
-                                           stamp=t["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000,
-                                                                                  nanosec=ns % 1_000_000_000))
+            stamp = t["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+            hdr = (t["std_msgs/msg/Header"](seq=0, frame_id="camera_color_optical_frame", stamp=stamp) if fmt == "ros1"
+                   else t["std_msgs/msg/Header"](frame_id="camera_color_optical_frame", stamp=stamp))
             image = _image(t, hdr, scene.rgb(len(scans)), "rgb8")
-            writer.write(image_conn, rec + int(offset * 1e9), ts.serialize_ros1(image, "sensor_msgs/msg/Image"))
+            messages.append((conn, rec, raw, scan, rec + int(offset * 1e9), image))
             scans.append(scan)
+    if fmt == "ros1":
+        with Writer(path) as writer:
+            conns: dict = {}
+            image_conn = None
+            for conn, rec, raw, _, image_rec, image in messages:
+                if conn.id not in conns:
+                    conns[conn.id] = _copy_connection(writer, conn)
+                    image_conn = writer.add_connection(COLOR_TOPIC, "sensor_msgs/msg/Image", typestore=ts)
+                writer.write(conns[conn.id], rec, raw)
+                writer.write(image_conn, image_rec, ts.serialize_ros1(image, "sensor_msgs/msg/Image"))
+        return scans
+    timed = []
+    for conn, rec, _, scan, image_rec, image in messages:
+        s = scan.header.stamp
+        hdr = t["std_msgs/msg/Header"](frame_id=scan.header.frame_id,
+                                       stamp=t["builtin_interfaces/msg/Time"](sec=s.sec, nanosec=s.nanosec))
+        fields = {f: getattr(scan, f) for f in ("angle_min", "angle_max", "angle_increment", "time_increment",
+                                                 "scan_time", "range_min", "range_max", "ranges", "intensities")}
+        ros2 = t["sensor_msgs/msg/LaserScan"](header=hdr, **fields)
+        timed.append((rec, conn.topic, conn.msgtype, out.serialize_cdr(ros2, conn.msgtype)))
+        timed.append((image_rec, COLOR_TOPIC, "sensor_msgs/msg/Image", out.serialize_cdr(image, "sensor_msgs/msg/Image")))
+    write_messages(path, fmt, sorted(timed, key=lambda m: m[0]))
     return scans
 
 

@@ -1,0 +1,217 @@
+"""Where ``msdpn-bench predict`` takes many frames from: a recording (ROS bags) or a store.
+
+A source is an iterable of :class:`~msdpn_bench.predict.RigFrame` s, read lazily (one frame in
+memory at a time), with what it knows about itself for the summary: ``total`` images,
+``skipped`` frames (each with its reason) and ``describe()``.
+
+A recording is read as ``msdpn-data convert rosbag`` reads it (:mod:`msdpn_data.converters.rosbag`):
+the same topic auto-detection and flags, the same pairing of each image with the scan nearest
+in time, the rig from a rig file or from the bag's ``/tf_static`` and CameraInfo, and the same
+reasons for leaving an image out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from msdpn_core.calibration import LaserSpec, Rig, read_rig
+from msdpn_data.converters import rosbag as rb
+from msdpn_data.handle import DatasetHandle
+
+from msdpn_bench.predict import PredictError, RigFrame
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A frame of the source that makes no prediction.
+
+    Attributes:
+        index: its number in the source (an image of the recording, a frame of the store).
+        stamp: seconds.
+        reason: why it is left out.
+    """
+
+    index: int
+    stamp: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class BagInput:
+    """What a recording read for one frame, passed to the writers through ``RigFrame.source``.
+
+    Attributes:
+        image, scan: the deserialised image (Image or CompressedImage) and LaserScan messages.
+        image_topic, scan_topic: their topics; image_type: the image's message type.
+    """
+
+    image: Any
+    scan: Any
+    image_topic: str
+    scan_topic: str
+    image_type: str
+
+
+def parse_frames(text: str) -> tuple[int | None, int | None]:
+    """``"A:B"`` -> ``(A, B)``: frames A to B-1; either may be left out (``":100"``, ``"50:"``)."""
+    start, sep, stop = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        bounds = tuple(int(v) if v.strip() else None for v in (start, stop))
+    except ValueError:
+        raise PredictError(f"--frames {text!r}: expected A:B (frames A to B-1; e.g. 0:100, :100 or 50:)") from None
+    if any(b is not None and b < 0 for b in bounds):
+        raise PredictError(f"--frames {text!r}: frame numbers start at 0")
+    return bounds  # type: ignore[return-value]
+
+
+class BagFrames:
+    """The paired frames of one recording: a ROS 1 ``.bag``, a ROS 2 bag folder, a bare
+    ``.mcap``, or the ``.bag`` files of one recording split over several.
+
+    Args:
+        bags: the recording's paths.
+        options: topics, rig file and pairing tolerance, as ``msdpn-data convert rosbag`` takes
+            them (:class:`~msdpn_data.converters.rosbag.RosbagOptions`).
+        frames: ``(A, B)``: only images A to B-1 (``None``: from the first, to the last).
+
+    Raises:
+        PredictError: no image of the recording pairs with a scan.
+    """
+
+    def __init__(self, bags: Sequence[Path], options: rb.RosbagOptions,
+                 frames: tuple[int | None, int | None] = (None, None)) -> None:
+        files = rb.bag_files(tuple(bags))
+        self.files = files
+        where = files[0]
+        self.plan, self.notes = rb.plan_bag(files[0] if len(files) == 1 else files, options,
+                                            rb.sequence_name(where))
+        opts = self.plan.opts
+        pairing = rb.pair_frames(self.plan)
+        lo, hi = frames
+        pairs = pairing.pairs[lo:hi]
+        self.pairing = rb.BagPairing(pairs, pairing.topics, pairing.last_use)
+        self.total = len(pairs)
+        self.skipped = [Skipped(p.index, p.time_ns * 1e-9, p.skip_reason) for p in pairs if p.skip_reason]
+        if pairs and len(self.skipped) == len(pairs):
+            reasons = sorted({s.reason for s in self.skipped})
+            raise PredictError(f"{where}: no image of {opts.image_topic} pairs with a scan of {opts.scan_topic} "
+                               f"({len(pairs)} images: {'; '.join(reasons)}); check --scan-topic, or widen "
+                               f"--tolerance-ms")
+        if not pairs:
+            raise PredictError(f"{where}: --frames leaves no image ({len(pairing.pairs)} images of "
+                               f"{opts.image_topic} in the recording)")
+        self._rig: Rig | None = read_rig(opts.rig) if opts.rig is not None else None
+
+    def _rig_for(self, scan: Any) -> Rig:
+        """The rig file's, or one made of the bag's geometry and the first scan's layout."""
+        if self._rig is None:
+            geo = self.plan.geometry
+            self._rig = Rig(geo.camera, geo.laser_to_camera, LaserSpec.from_scan(scan), np.array(geo.gravity))
+        return self._rig
+
+    def __iter__(self) -> Iterator[RigFrame]:
+        opts, where = self.plan.opts, self.plan.where
+        for pair, msgs in rb.read_pairs(self.plan, self.pairing):
+            frame = rb.decode_pair(self.plan, pair, msgs)
+            image, scan = msgs[0], msgs[1]
+            kind = "sensor_msgs/msg/Image" if hasattr(image, "encoding") else "sensor_msgs/msg/CompressedImage"
+            yield RigFrame(rgb=frame.rgb, scan=frame.scan, rig=self._rig_for(frame.scan),
+                           stamp=pair.time_ns * 1e-9, stamp_ns=pair.time_ns, frame_id=str(image.header.frame_id),
+                           index=pair.index,
+                           name=f"{where} [{opts.image_topic} message {pair.index}]",
+                           source=BagInput(image, scan, str(opts.image_topic), str(opts.scan_topic), kind))
+
+    @property
+    def camera_size(self) -> tuple[int, int]:
+        """``(H, W)`` of the recording's images."""
+        return self.plan.geometry.camera.size
+
+    def describe(self) -> dict[str, Any]:
+        """The source as the summary records it."""
+        opts = self.plan.opts
+        return {"kind": "bag", "paths": [str(p) for p in self.files], "image_topic": opts.image_topic,
+                "scan_topic": opts.scan_topic, "camera_info_topic": opts.camera_info_topic,
+                "rig": str(opts.rig) if opts.rig else None, "tolerance_ms": opts.tolerance * 1e3,
+                "intrinsics": self.plan.provenance.get("intrinsics"),
+                "extrinsics": self.plan.provenance.get("extrinsics"), "notes": list(self.notes)}
+
+
+@dataclass
+class StoreFrames:
+    """Frames of a store: a range of indices, or a split.
+
+    Args:
+        dataset: the store's handle.
+        frames: ``(A, B)``: store frames A to B-1 (``None``: from the first, to the last).
+        split: instead, every frame of this split.
+    """
+
+    dataset: DatasetHandle
+    frames: tuple[int | None, int | None] | None = None
+    split: str | None = None
+    indices: np.ndarray = field(init=False)
+    skipped: list[Skipped] = field(default_factory=list, init=False)
+
+    def __post_init__(self) -> None:
+        store, path = self.dataset.store, self.dataset.path
+        if self.split is not None:
+            self.indices = store.indices(split=self.split)
+            if not self.indices.size:
+                sizes = ", ".join(f"{k} ({v})" for k, v in self.dataset.split_sizes.items()) or "none"
+                raise PredictError(f"{path}: no frame of split {self.split!r}; its splits: {sizes}")
+        else:
+            lo, hi = self.frames or (None, None)
+            n = len(store)
+            if (lo or 0) >= n:
+                raise PredictError(f"{path}: --frames starts at {lo}, but the store has {n} frames (0..{n - 1})")
+            self.indices = np.arange(n)[lo:hi]
+            if not self.indices.size:
+                raise PredictError(f"{path}: --frames {lo}:{hi} holds no frame")
+        self.total = int(self.indices.size)
+
+    def __iter__(self) -> Iterator[RigFrame]:
+        store, path = self.dataset.store, self.dataset.path
+        for i in self.indices:
+            item = store[int(i)]
+            yield RigFrame(rgb=item.rgb, scan=item.scan, rig=store.sequences[item.sequence],
+                           stamp=float(item.timestamp), frame_id="camera", index=int(item.index),
+                           name=f"{path} frame {int(item.index)} ({item.sequence}/{item.key})", gt=item.depth)
+
+    @property
+    def camera_size(self) -> tuple[int, int]:
+        """``(H, W)`` of the first frame's camera."""
+        return self.dataset.store.read(int(self.indices[0]), ("camera",))["camera"].size
+
+    def describe(self) -> dict[str, Any]:
+        """The source as the summary records it."""
+        lo, hi = self.frames or (None, None)
+        return {"kind": "store", "path": str(self.dataset.path), "dataset": self.dataset.name,
+                "split": self.split, "frames": None if self.split else f"{'' if lo is None else lo}:{'' if hi is None else hi}"}
+
+
+def check_stream_source(bags: Sequence[Path], store: str | None, frame: int | None, frames: str | None,
+                        split: str | None, files: Sequence[Path | None]) -> bool:
+    """True when the flags ask for many frames: ``--bag`` (with ``--frames``), or ``--store``
+    with ``--frames`` or ``--split``; refuses flags of the other sources mixed in (``files``:
+    ``--image``, ``--scan``, ``--gt``)."""
+    if not bags and frames is None and split is None:
+        return False
+    if bags and store is not None:
+        raise PredictError("pass either --bag or --store, not both")
+    if frame is not None:
+        raise PredictError("--frame picks one frame of a store; for many frames pass --frames A:B")
+    if any(f is not None for f in files):
+        raise PredictError("--image, --scan and --gt give one frame; --bag and --store with --frames give many")
+    if bags and split is not None:
+        raise PredictError("--split picks frames of a store; a recording takes --frames A:B")
+    if store is not None and frames is not None and split is not None:
+        raise PredictError("pass --frames A:B or --split NAME with --store, not both")
+    if not bags and store is None:
+        raise PredictError("--frames and --split need a source: --bag PATH or --store NAME|PATH")
+    return True

@@ -1,0 +1,125 @@
+"""A prediction as ROS messages: REP 118 depth, its CameraInfo, the preview, the inputs.
+
+The ``*_fields`` functions give a message's fields (but its header) as plain Python and numpy
+values, the same for every ROS client: ``rosbags``' types here, ``rospy``'s in a live node.
+:class:`RosTypes` builds and serialises them with ``rosbags``' ROS 1 (Noetic) or ROS 2 (Humble)
+types, for a ``.bag`` or an ``.mcap`` file.
+
+- depth: ``sensor_msgs/Image`` ``32FC1``, metres, NaN where there is no value (REP 118);
+- camera info: ``sensor_msgs/CameraInfo`` of the depth image's camera (K after crop and
+  resize), no distortion, ``P = [K | 0]``;
+- preview: ``sensor_msgs/CompressedImage``, JPEG.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import cv2
+import numpy as np
+from msdpn_core.camera import PinholeCamera
+from msdpn_core.errors import MsdpnError
+from msdpn_core.scan import LaserScan
+
+DEPTH_TOPIC = "/msdpn/depth"
+CAMERA_INFO_TOPIC = "/msdpn/camera_info"
+PREVIEW_TOPIC = "/msdpn/preview"
+#: Where a store's frames (which have no topics of their own) write their inputs.
+INPUT_IMAGE_TOPIC = "/msdpn/input/image"
+INPUT_SCAN_TOPIC = "/msdpn/input/scan"
+
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+LASER_SCAN = "sensor_msgs/msg/LaserScan"
+#: JPEG quality of the preview.
+PREVIEW_QUALITY = 90
+
+
+def depth_image_fields(depth: np.ndarray) -> dict[str, Any]:
+    """``(H, W)`` metres -> an Image's fields: ``32FC1``, little-endian, NaN where the depth is
+    not a positive finite number (REP 118's "no value")."""
+    d = np.asarray(depth, dtype=np.float32)
+    d = np.where(np.isfinite(d) & (d > 0), d, np.float32(np.nan)).astype("<f4")
+    h, w = d.shape
+    return {"height": h, "width": w, "encoding": "32FC1", "is_bigendian": 0, "step": w * 4,
+            "data": np.ascontiguousarray(d).view(np.uint8).reshape(-1)}
+
+
+def rgb_image_fields(rgb: np.ndarray) -> dict[str, Any]:
+    """``(H, W, 3)`` uint8 RGB -> an Image's fields, ``rgb8``."""
+    h, w = rgb.shape[:2]
+    return {"height": h, "width": w, "encoding": "rgb8", "is_bigendian": 0, "step": w * 3,
+            "data": np.ascontiguousarray(rgb, dtype=np.uint8).reshape(-1)}
+
+
+def camera_info_fields(camera: PinholeCamera) -> dict[str, Any]:
+    """A CameraInfo's fields for ``camera`` (ROS 2's lower-case ``d k r p``): no distortion, the
+    identity rectification, ``P = [K | 0]``, no binning, the whole image as region of interest."""
+    k = camera.K.astype(np.float64)
+    return {"height": camera.height, "width": camera.width, "distortion_model": "plumb_bob",
+            "d": np.zeros(5), "k": k.reshape(-1), "r": np.eye(3).reshape(-1),
+            "p": np.c_[k, np.zeros(3)].reshape(-1), "binning_x": 0, "binning_y": 0}
+
+
+def scan_fields(scan: LaserScan) -> dict[str, Any]:
+    """A LaserScan's fields for ``scan`` (no intensities, no timing)."""
+    n = len(scan)
+    return {"angle_min": float(scan.angle_min), "angle_max": float(scan.angle_min + (n - 1) * scan.angle_increment),
+            "angle_increment": float(scan.angle_increment), "time_increment": 0.0, "scan_time": 0.0,
+            "range_min": float(scan.range_min), "range_max": float(scan.range_max),
+            "ranges": np.asarray(scan.ranges, dtype=np.float32), "intensities": np.zeros(0, np.float32)}
+
+
+def preview_fields(rgb: np.ndarray) -> dict[str, Any]:
+    """``(H, W, 3)`` uint8 RGB -> a CompressedImage's fields: JPEG."""
+    ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, PREVIEW_QUALITY])
+    if not ok:
+        raise MsdpnError("could not encode the preview as JPEG")
+    return {"format": "jpeg", "data": buf.reshape(-1)}
+
+
+class RosTypes:
+    """``rosbags``' message types of ROS 1 (Noetic) or ROS 2 (Humble): builds, re-types and
+    serialises the messages of a prediction."""
+
+    def __init__(self, ros1: bool) -> None:
+        from rosbags.typesys import Stores, get_typestore
+
+        self.ros1 = ros1
+        self.store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+        self.types = self.store.types
+
+    def header(self, stamp_ns: int, frame_id: str) -> Any:
+        """A ``std_msgs/Header`` (ROS 1's ``seq`` is 0)."""
+        t = self.types
+        stamp = t["builtin_interfaces/msg/Time"](sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        extra = {"seq": 0} if self.ros1 else {}
+        return t["std_msgs/msg/Header"](**extra, stamp=stamp, frame_id=frame_id)
+
+    def make(self, msgtype: str, header: Any, fields: dict[str, Any]) -> Any:
+        """A message of ``msgtype`` from its header and fields (CameraInfo's ``d k r p`` are
+        ROS 1's ``D K R P``; its region of interest is the whole image)."""
+        t = self.types
+        fields = dict(fields)
+        if msgtype == CAMERA_INFO:
+            fields["roi"] = t["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                                 do_rectify=False)
+            if self.ros1:
+                fields = {(k.upper() if k in ("d", "k", "r", "p") else k): v for k, v in fields.items()}
+        return t[msgtype](header=header, **fields)
+
+    def copy(self, msg: Any, msgtype: str) -> Any:
+        """``msg`` (an Image, CompressedImage or LaserScan deserialised by ``rosbags`` from
+        either ROS) as this ROS's message: the same fields and header stamp and frame."""
+        names = [f.name for f in dataclasses.fields(self.types[msgtype]) if f.name != "header"]
+        s = msg.header.stamp
+        header = self.header(int(s.sec) * 1_000_000_000 + int(s.nanosec), str(msg.header.frame_id))
+        return self.make(msgtype, header, {n: getattr(msg, n) for n in names})
+
+    def serialize(self, msg: Any, msgtype: str) -> bytes:
+        """The message's bytes: ROS 1 serialisation, or ROS 2's CDR."""
+        if self.ros1:
+            return bytes(self.store.serialize_ros1(msg, msgtype))
+        return bytes(self.store.serialize_cdr(msg, msgtype))
