@@ -9,7 +9,10 @@ Pages named in ``RUN_PAGES`` mark every fenced block of commands with a comment 
   and click made unimportable, as in a project that installed only msdpn-models;
 - ``<!-- docs-test: file NAME -->``: the block is written to NAME for the blocks after it;
 - ``<!-- docs-test: readme -->``: too slow for the suite; must be exactly a README command;
-- ``<!-- docs-test: install [light] -->``: ``pip install`` of this repository's packages.
+- ``<!-- docs-test: install [light] -->``: ``pip install`` of this repository's packages;
+- ``<!-- docs-test: shown REASON -->``: shown, not run, because it cannot run here: recording on a
+  robot, a download, a ROS node. The reason is required. Where later blocks need what such a
+  block makes (a robot's recording), ``PAGE_FILES`` writes a stand-in into the folder first.
 
 An unmarked command block fails the test, so nothing is skipped silently.
 """
@@ -35,9 +38,9 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
-RUN_PAGES = ("getting-started.md", "plugins.md")
+RUN_PAGES = ("getting-started.md", "plugins.md", "your-robot.md")
 COMMAND_LANGS = {"python", "console", "bash", "sh", "shell"}
-KINDS = {"run", "file", "readme", "install"}
+KINDS = {"run", "file", "readme", "install", "shown"}
 #: What a project with only msdpn-core and msdpn-models installed does not have.
 NOT_IN_MODELS_ONLY = ("msdpn_data", "msdpn_bench", "h5py", "zarr", "click")
 LIGHT_FORBIDDEN = {"h5py", "zarr", "click", "msdpn-data", "msdpn-bench"}
@@ -175,10 +178,27 @@ def run_python(block: Block, cwd: Path) -> None:
     _run([sys.executable, str(script)], cwd, block.where)
 
 
+def robot_recordings(cwd: Path) -> None:
+    """What docs/your-robot.md's recording step (shown, not run) gives: ROS 1 bags of a RealSense
+    (colour, aligned 16UC1 depth, CameraInfo) and a Hokuyo-like scan, with ``/tf_static``, written
+    with rosbags (msdpn_data.testing.bags): two to train on, one to test on."""
+    from msdpn_data.testing import bags
+
+    for name, frames, t0 in (("lab-01", 12, 1.6e9), ("lab-02", 12, 1.6e9 + 600), ("hall-01", 8, 1.6e9 + 1200)):
+        scene = bags.Scene(frames=frames, t0=t0)
+        bags.write_bag(cwd / f"{name}.bag", bags.BagSpec(fmt="ros1", depth="16UC1", scene=scene))
+
+
+#: Files a page's shown-only blocks would have made, written into its folder before it runs.
+PAGE_FILES = {"your-robot.md": robot_recordings}
+
+
 def run_page(page: str, cwd: Path) -> int:
     """Run the page's run and file blocks in order in ``cwd``; returns how many ran."""
     # commands are written as the README leaves them: relative to a folder holding .venv
     (cwd / ".venv").symlink_to(Path(sys.prefix), target_is_directory=True)
+    if page in PAGE_FILES:
+        PAGE_FILES[page](cwd)
     ran = 0
     for block in page_blocks(page):
         if block.kind == "file":
@@ -204,6 +224,8 @@ def test_every_command_block_is_marked(page: str) -> None:
             assert block.arg in ("", "models-only"), f"{block.where}: run takes no {block.arg!r}"
         if block.kind == "file":
             assert re.fullmatch(r"[\w.-]+", block.arg), f"{block.where}: file needs a plain NAME"
+        if block.kind == "shown":
+            assert block.arg, f"{block.where}: shown needs a reason (why it cannot run here)"
 
 
 @pytest.mark.parametrize("page", RUN_PAGES)

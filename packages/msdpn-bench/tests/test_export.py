@@ -46,6 +46,9 @@ def test_onnx_has_dynamic_axes_and_matches_pytorch(checkpoint: Path, tmp_path: P
         assert [dims[k].dim_param for k in (0, 2, 3)] == ["batch", "height", "width"], value.name
     meta = json.loads({p.key: p.value for p in proto.metadata_props}["msdpn"])
     assert meta["model"] == "example-unet" and meta["input_method"] == "ref-d" and meta["units"] == "metres"
+    # what rendering an input needs (msdpn-bench predict --onnx): the training view and depth range
+    assert meta["size"] == [48, 64] and meta["crop"] is None
+    assert meta["depth_range"] == list(load_checkpoint(checkpoint).meta["depth_range"])
     session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     for batch, size in SHAPES:
         inputs = example_inputs(("rgb", "depth"), batch, size, seed=batch)

@@ -144,7 +144,9 @@ def test_each_recording_form_gives_single_frame_depth(checkpoint: Path, tmp_path
 
 
 def test_ros1_bag_and_folder_outputs(checkpoint: Path, tmp_path: Path) -> None:
-    bag = fr.write_bag(tmp_path / fr.bag_name("mcap-file"), fr.BagSpec(fmt="mcap-file", depth=None, scene=SCENE))
+    # PNG-compressed colour: the input topic keeps its CompressedImage type and bytes
+    bag = fr.write_bag(tmp_path / fr.bag_name("mcap-file"),
+                       fr.BagSpec(fmt="mcap-file", color="png", depth=None, scene=SCENE))
     base = ["predict", "--checkpoint", str(checkpoint), "--bag", str(bag), "--no-progress"]
     assert invoke(main, *base, "--out", str(tmp_path / "d.mcap")).exit_code == 0
     res = invoke(main, *base, "--out", str(tmp_path / "d.bag"))
@@ -158,6 +160,12 @@ def test_ros1_bag_and_folder_outputs(checkpoint: Path, tmp_path: Path) -> None:
     for (_, a, _), (_, b, _) in zip(mcap["/msdpn/depth"], ros1["/msdpn/depth"], strict=True):
         assert np.array_equal(depth_of(a), depth_of(b)) and stamp_ns(a) == stamp_ns(b)
         assert b.header.frame_id == OPTICAL
+    recorded = read_bag(bag)[fr.COLOR_TOPIC]
+    for topics in (mcap, ros1):
+        for (_, got, kind), (_, want, _) in zip(topics[fr.COLOR_TOPIC], [recorded[i] for i in (0, 1, 3, 4, 5)],
+                                                strict=True):
+            assert kind == "sensor_msgs/msg/CompressedImage" and got.format == "png"
+            assert np.array_equal(got.data, want.data) and stamp_ns(got) == stamp_ns(want)
     for (_, a, _), (_, b, _) in zip(mcap["/msdpn/camera_info"], ros1["/msdpn/camera_info"], strict=True):
         np.testing.assert_array_equal(a.k, b.K)  # ROS 1 spells it K
     assert (tmp_path / "d.summary.json").is_file()

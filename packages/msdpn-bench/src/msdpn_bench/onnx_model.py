@@ -42,8 +42,14 @@ def onnx_session(path: str | Path, device: str | torch.device = "cpu") -> Any:
     elif kind == "cuda":
         raise OnnxModelError(f"{path}: device cuda, but this onnxruntime has no CUDA provider "
                              f"(it has {', '.join(available)}): pip install onnxruntime-gpu")
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = torch.get_num_threads()  # as many as eager PyTorch uses
+    options.inter_op_num_threads = 1
+    # idle threads sleep instead of spinning: a stream reads, renders and writes in threads of
+    # its own beside the model, on the same cores
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     try:
-        return ort.InferenceSession(str(path), providers=providers)
+        return ort.InferenceSession(str(path), options, providers=providers)
     except Exception as exc:  # onnxruntime's own errors (Fail, InvalidProtobuf, ...) share no base
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise OnnxModelError(f"{path}: onnxruntime cannot load it ({first})") from None

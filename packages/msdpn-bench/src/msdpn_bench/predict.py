@@ -144,7 +144,8 @@ class Predictor:
         source: the checkpoint, weights or ONNX file.
         depth_range: metres, what predictions are clamped to (the training dataset's; ``None``:
             unknown, clamped at 0 only; :func:`~msdpn_bench.models.clamp_depth`).
-        device: where the model runs.
+        device: where the model's inputs are made and an eager model runs (an ONNX model's
+            inputs are made on the CPU; onnxruntime's provider decides where it runs).
     """
 
     model: nn.Module | OnnxModel
@@ -163,6 +164,13 @@ class Predictor:
     def backend(self) -> str:
         """``"onnxruntime"`` or ``"pytorch"``."""
         return "onnxruntime" if isinstance(self.model, OnnxModel) else "pytorch"
+
+    @property
+    def runs_on(self) -> str:
+        """Where the model runs: the torch device, or onnxruntime's execution provider."""
+        if isinstance(self.model, OnnxModel):
+            return self.model.session.get_providers()[0]
+        return str(self.device)
 
     def renderer(self, rig: Rig | Any, where: Path | str, name: str = "") -> FrameRenderer:
         """A renderer of ``rig``'s frames (anything with ``camera``, ``laser_to_camera`` and
@@ -272,14 +280,14 @@ def load_predictor(checkpoint: str | Path | None = None, onnx: str | Path | None
         predictor.model.to(dev)
         predictor.device = dev
         return predictor
-    model = OnnxModel(onnx, dev)
+    model = OnnxModel(onnx, device)  # "auto": where onnxruntime has CUDA, whatever torch has
     meta = model.meta
     crop = tuple(meta["crop"]) if isinstance(meta["crop"], list) else meta["crop"]
     cfg = RunConfig(model=meta["model"], input_method=meta["input_method"],
                     model_args={meta["model"]: dict(meta.get("model_args") or {})},
                     data=DataConfig(size=tuple(size or meta["size"]), crop=crop))
     rng = meta.get("depth_range")
-    return Predictor(model, cfg, str(onnx), (float(rng[0]), float(rng[1])) if rng else None, dev)
+    return Predictor(model, cfg, str(onnx), (float(rng[0]), float(rng[1])) if rng else None)
 
 
 def predictor_from_checkpoint(path: str | Path, size: tuple[int, int] | None = None) -> Predictor:

@@ -158,7 +158,7 @@ def _summary(predictor: Predictor, source: BagFrames | StoreFrames, writer: Stre
     return {
         "out": str(writer.path), "format": writer.kind, "source": source.describe(),
         "model": {"name": cfg.model, "model_args": cfg.builder_args, "input_method": predictor.input_method,
-                  "weights": predictor.source, "backend": predictor.backend, "device": str(predictor.device),
+                  "weights": predictor.source, "backend": predictor.backend, "device": predictor.runs_on,
                   "depth_range": list(predictor.depth_range) if predictor.depth_range else None},
         "input_size": [h, w], "crop": list(cfg.data.crop) if isinstance(cfg.data.crop, tuple) else cfg.data.crop,
         "frames_total": source.total, "frames_written": len(written), "frames_skipped": len(skipped),

@@ -45,8 +45,11 @@ class BagInput:
     """What a recording read for one frame, passed to the writers through ``RigFrame.source``.
 
     Attributes:
-        image, scan: the deserialised image (Image or CompressedImage) and LaserScan messages.
-        image_topic, scan_topic: their topics; image_type: the image's message type.
+        image: the deserialised image message (Image or CompressedImage).
+        scan: the deserialised LaserScan message.
+        image_topic: the image's topic.
+        scan_topic: the scan's topic.
+        image_type: the image's message type.
     """
 
     image: Any

@@ -115,7 +115,7 @@ def scan_overlay(rgb: np.ndarray, sparse: np.ndarray, vmin: float, vmax: float) 
     spread = cv2.dilate(np.where(hits > 0, sparse, 0).astype(np.float32), np.ones((3, 3), np.uint8))
     mask = cv2.dilate(hits, np.ones((3, 3), np.uint8)) > 0
     out = (rgb.astype(np.float32) * 0.45).astype(np.uint8)
-    out[mask] = colourise_depth(spread, vmin, vmax)[mask]
+    out[mask] = colourise_depth(spread[mask], vmin, vmax)  # the hits only: a stream draws one per frame
     return out
 
 
