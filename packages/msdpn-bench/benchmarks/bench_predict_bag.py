@@ -10,11 +10,15 @@ The recording is a ROS 1 bag of 640x480 ``rgb8`` images, their CameraInfo, ``/tf
 costs the same). Each of ``ROUNDS`` rounds measures the bare forward (``FRAMES`` calls on one
 rendered frame already in memory, in inference mode) and then ``predict --bag`` on ``FRAMES``
 frames in the same process, one right after the other, so that a slow spell of the shared
-machine slows both alike; ``predict``'s rate is the summary's ``frames_per_s`` (the stream, from
-the first frame read to the last written; ``setup_s``, loading the model and indexing the bag,
-is printed beside it). The median over the rounds of each round's ratio is checked (short
-rounds, paired: on a machine whose other jobs come and go, a ratio of two runs minutes apart
-measures them instead), and the ratio of the fastest rounds is printed beside it. ``pytest
+machine slows both alike. ``predict``'s rate is the summary's ``steady_frames_per_s``: frames
+written per second once the first is out, the throughput a long recording approaches, against
+the bare forward's, which is measured after a warm-up call too. The first frame carries the
+model's one-time warm-up (oneDNN or onnxruntime setting up kernels and memory: about one
+forward more), so the summary's ``frames_per_s`` over the whole stream, ``first_frame_s`` and
+``setup_s`` (loading the model, indexing the bag) are printed beside it. The median over the
+rounds of each round's ratio is checked (short rounds, paired: on a machine whose other jobs
+come and go, a ratio of two runs minutes apart measures them instead), and the ratio of the
+fastest rounds is printed beside it. ``pytest
 packages/msdpn-bench/benchmarks/bench_predict_bag.py --benchmark-enable -s`` measures; in the
 test suite one tiny round runs (a 1-stage MSDPN at 32x32, 2 frames of 64x48) and the ratio is
 left unchecked.
@@ -43,8 +47,8 @@ from msdpn_data.converters.rosbag import RosbagOptions
 from msdpn_data.testing import bags as fr
 
 SIZE = (228, 304)
-FRAMES = int(os.environ.get("MSDPN_BENCH_FRAMES", "6"))
-ROUNDS = int(os.environ.get("MSDPN_BENCH_ROUNDS", "6"))
+FRAMES = int(os.environ.get("MSDPN_BENCH_FRAMES", "12"))
+ROUNDS = int(os.environ.get("MSDPN_BENCH_ROUNDS", "4"))
 TARGET_RATIO = 0.9
 
 
@@ -120,18 +124,21 @@ def test_predict_bag_keeps_up_with_the_bare_forward(request: pytest.FixtureReque
         bare.append(bare_rate(predictor, setup["bag"], setup["frames"]))
         summary = predict_rate(flag, weights, setup["bag"], setup["root"] / f"{backend}.mcap")
         assert summary["frames_written"] == setup["frames"]
-        streamed.append(summary["frames_per_s"])
+        streamed.append(summary["steady_frames_per_s"])
         summaries.append(summary)
     ratio = float(np.median([p / b for p, b in zip(streamed, bare, strict=True)]))
     best = max(streamed) / max(bare)
     t = summaries[-1]["timings_ms"]
+    whole = [round(x["frames_per_s"], 3) for x in summaries]
+    first = [round(x["first_frame_s"], 2) for x in summaries]
     h, w = setup["size"]
     print(f"\npredict --bag, msdpn {setup['stages']}-stage ref-d {h}x{w}, {backend}: {max(streamed):.2f} frames/s against "
           f"the bare forward's {max(bare):.2f}/s (fastest rounds: ratio {best:.3f}); median ratio of the rounds "
           f"{ratio:.3f} (rounds: bare "
           f"{', '.join(f'{r:.2f}' for r in bare)}; predict {', '.join(f'{r:.2f}' for r in streamed)}); per frame "
           f"p50 read {t['read']['p50']} ms, render {t['render']['p50']} ms, model {t['model']['p50']} ms, write "
-          f"{t['write']['p50']} ms; setup {summaries[-1]['setup_s']} s; {setup['frames']} frames of "
+          f"{t['write']['p50']} ms; over the whole stream {whole} frames/s, first frame after {first} s; setup "
+          f"{summaries[-1]['setup_s']} s; {setup['frames']} frames of "
           f"{setup['image'][0]}x{setup['image'][1]}; "
           f"{cpu_model()}, {os.cpu_count()} CPUs, torch threads "
           f"{torch.get_num_threads()}")

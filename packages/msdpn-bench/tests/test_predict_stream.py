@@ -242,8 +242,9 @@ def test_store_range_and_split(checkpoint: Path, tiny_store: Path, tmp_path: Pat
         assert preview.shape == cv2.imread(str(tmp_path / f"one-{k}" / "preview.png")).shape
     assert sorted(p.name for p in (tmp_path / "range" / "depth_mm").iterdir()) == [f"{k:06d}.png" for k in range(3, 7)]
     res = invoke(main, "predict", "--checkpoint", str(checkpoint), "--store", str(tiny_store), "--split", "test",
-                 "--out", str(tmp_path / "test.mcap"), "--no-progress")
+                 "--out", str(tmp_path / "test.mcap"), "--progress")
     assert res.exit_code == 0, res.output
+    assert "predict: 100%" in res.stderr and "8/8" in res.stderr  # the bar a terminal shows
     summary = json.loads((tmp_path / "test.summary.json").read_text())
     assert summary["frames_written"] == 8 and summary["source"]["split"] == "test"
     topics = read_bag(tmp_path / "test.mcap")

@@ -70,7 +70,7 @@ class PredictError(MsdpnError, ValueError):
     """An input file (image, scan, ground truth, weights) that cannot be used."""
 
 
-# ---- the model -----------------------------------------------------------------------------
+# ---- a frame in, its depth out ----------------------------------------------------------------
 
 @dataclass(frozen=True)
 class RigFrame:
@@ -131,6 +131,8 @@ class DepthFrame:
     timings: dict[str, float]
     rendered: Sample | None = field(default=None, repr=False)
 
+
+# ---- the model -----------------------------------------------------------------------------
 
 @dataclass
 class Predictor:

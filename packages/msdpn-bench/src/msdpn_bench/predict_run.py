@@ -23,6 +23,7 @@ from collections import Counter
 from collections.abc import Callable, Iterator
 from typing import Any
 
+import cv2
 import numpy as np
 
 from msdpn_bench.pipeline import Behind
@@ -40,6 +41,19 @@ class Stop(threading.Event):
     """Set by the first SIGINT or SIGTERM; ``signal`` is its number (0: none)."""
 
     signal: int = 0
+
+
+@contextlib.contextmanager
+def one_opencv_thread() -> Iterator[None]:
+    """OpenCV on one thread while the model runs: the reader, renderer and writer threads each
+    take a core's share beside the model's threads; OpenCV's own pool would take every core,
+    and a model thread it preempts holds up all the others at the next barrier."""
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(threads)
 
 
 @contextlib.contextmanager
@@ -112,6 +126,7 @@ def run(predictor: Predictor, source: BagFrames | StoreFrames, writer: StreamWri
     """
     times: dict[str, list[float]] = {k: [] for k in STAGES}
     written: list[int] = []
+    written_at: list[float] = []
     interrupted: str | None = None
     bar = _Progress(source.total - len(source.skipped), progress, echo)
 
@@ -120,13 +135,14 @@ def run(predictor: Predictor, source: BagFrames | StoreFrames, writer: StreamWri
         writer.write(out)
         times["write"].append(time.perf_counter() - t0)
         written.append(out.frame.index)
+        written_at.append(time.perf_counter())
         for k in ("read", "render", "model"):
             times[k].append(out.timings[k])
         bar.update()
 
     start = time.perf_counter()
     try:
-        with stop_on_signals() as stop:
+        with stop_on_signals() as stop, one_opencv_thread():
             try:
                 with Behind(write, size=2, name="msdpn-write") as behind, \
                         contextlib.closing(predictor.predict_stream(source)) as stream:
@@ -145,13 +161,26 @@ def run(predictor: Predictor, source: BagFrames | StoreFrames, writer: StreamWri
         raise
     finally:
         bar.close()
-    summary = _summary(predictor, source, writer, written, times, wall, setup_s, interrupted)
+    rates = _rates(len(written), wall, [t - start for t in written_at])
+    summary = _summary(predictor, source, writer, written, times, rates, setup_s, interrupted)
     writer.summary_path.write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
 
+def _rates(count: int, wall: float, done_at: list[float]) -> dict[str, float | None]:
+    """How fast the stream went: ``frames_per_s`` over its whole wall time; ``first_frame_s``, the
+    seconds to the first frame written (reading, rendering and the model's first forward, which
+    sets up its kernels and memory); ``steady_frames_per_s``, the rate after it (the pipeline's
+    throughput, what a long recording approaches; ``None`` below two frames)."""
+    steady = (count - 1) / (done_at[-1] - done_at[0]) if count > 1 and done_at[-1] > done_at[0] else None
+    return {"frames_per_s": round(count / wall, 3) if wall > 0 else None,
+            "steady_frames_per_s": round(steady, 3) if steady is not None else None,
+            "first_frame_s": round(done_at[0], 3) if done_at else None, "stream_s": round(wall, 3)}
+
+
 def _summary(predictor: Predictor, source: BagFrames | StoreFrames, writer: StreamWriter, written: list[int],
-             times: dict[str, list[float]], wall: float, setup_s: float, interrupted: str | None) -> dict[str, Any]:
+             times: dict[str, list[float]], rates: dict[str, float | None], setup_s: float,
+             interrupted: str | None) -> dict[str, Any]:
     cfg = predictor.config
     skipped = source.skipped
     h, w = cfg.size
@@ -169,8 +198,7 @@ def _summary(predictor: Predictor, source: BagFrames | StoreFrames, writer: Stre
         "first_frame": written[0] if written else None, "last_frame": written[-1] if written else None,
         "messages": dict(getattr(writer, "counts", {})),
         "timings_ms": {k: percentiles_ms(v) for k, v in times.items()},
-        "frames_per_s": round(len(written) / wall, 3) if wall > 0 else None,
-        "stream_s": round(wall, 3), "setup_s": round(setup_s, 3),
+        **rates, "setup_s": round(setup_s, 3),
     }
 
 
