@@ -28,18 +28,29 @@ def tiny_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
                       size=(48, 64))
 
 
-@pytest.fixture(scope="session")
-def proj_d_checkpoint(tiny: list[str], tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """``last.safetensors`` of the tiny run (the example U-Net at its default width) with
-    proj-d, one epoch on the tiny store."""
+def _train_tiny(method: str, tiny: list[str], store: Path, factory: pytest.TempPathFactory) -> Path:
+    """``last.safetensors`` of the tiny run with ``method``, one epoch on ``store``."""
     from msdpn_bench.cli import main
 
-    out = tmp_path_factory.mktemp("proj-d-run")
+    out = factory.mktemp(f"{method}-run")
     sets = [a for s in [*tiny, "optim.epochs=1"] for a in ("--set", s)]
-    res = CliRunner().invoke(main, ["train", "--dataset", str(tiny_store), "--preset", "quick", "--input-method",
-                                    "proj-d", "--out", str(out), "--no-progress", *sets])
+    res = CliRunner().invoke(main, ["train", "--dataset", str(store), "--preset", "quick", "--input-method",
+                                    method, "--out", str(out), "--no-progress", *sets])
     assert res.exit_code == 0, res.output
     return out / "last.safetensors"
+
+
+@pytest.fixture(scope="session")
+def proj_d_checkpoint(tiny: list[str], tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tiny run (the example U-Net at its default width) with proj-d."""
+    return _train_tiny("proj-d", tiny, tiny_store, tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def checkpoint(tiny: list[str], tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tiny run with ref-d (BatchNorm statistics and weights that are not the initial ones):
+    what predict and export are tested with."""
+    return _train_tiny("ref-d", tiny, tiny_store, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

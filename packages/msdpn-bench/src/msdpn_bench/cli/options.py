@@ -39,12 +39,18 @@ def check_aspect(source: PinholeCamera, sample: PinholeCamera, option: str = "--
     """Refuse a sample camera that stretches ``source``'s image (after any crop) when resized to
     the size ``option`` gave: fx and fy scaled apart (:func:`msdpn_core.camera.keeps_aspect`)."""
     sx, sy = sample.fx / source.fx, sample.fy / source.fy
-    box = (sample.height / sy, sample.width / sx)  # (H, W) of the image that was resized
-    if not keeps_aspect(box, sample.size):
-        shown = (round(box[0]), round(box[1]))
-        raise MsdpnError(f"{option} {size_text(sample.size)} (HxW) stretches the frame's {size_text(shown)} image "
+    check_aspect_of_size((sample.height / sy, sample.width / sx), sample.size, option)
+
+
+def check_aspect_of_size(source: tuple[float, float], size: tuple[int, int], option: str = "--size") -> None:
+    """Refuse resizing an image of ``source`` ``(H, W)`` pixels to ``size`` ``(H, W)`` when that
+    stretches it (the frames of a recording, known before any is rendered)."""
+    if not keeps_aspect(source, size):
+        shown = (round(source[0]), round(source[1]))
+        sx, sy = size[1] / source[1], size[0] / source[0]
+        raise MsdpnError(f"{option} {size_text(size)} (HxW) stretches the frame's {size_text(shown)} image "
                          f"(after any crop): x scaled by {sx:.3g}, y by {sy:.3g}; give a size of its aspect, such "
-                         f"as {size_text(aspect_size(shown, sample.width))}, or --stretch")
+                         f"as {size_text(aspect_size(shown, size[1]))}, or --stretch")
 
 
 #: ``--size``'s callback: ``"228x304"`` -> ``(228, 304)``, an image size as ``HxW`` (height
