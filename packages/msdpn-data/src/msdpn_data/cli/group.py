@@ -35,16 +35,25 @@ class MsdpnGroup(click.Group):
         except USER_ERRORS as exc:
             if ctx.meta.get("msdpn.debug"):
                 raise
-            message = str(exc) or type(exc).__name__
-            if isinstance(exc, OSError) and exc.filename is not None:
-                message = f"{exc.filename}: {exc.strerror or exc}"
-            click.echo(f"error: {message}", err=True)
+            click.echo(error_line(exc), err=True)
             sys.exit(1)
         except KeyboardInterrupt:
             if ctx.meta.get("msdpn.debug"):
                 raise
             click.echo("interrupted: re-run the same command to resume", err=True)
             sys.exit(130)
+
+
+def error_line(exc: BaseException) -> str:
+    """``error: <message>``: how every msdpn command prints a user error (one of :data:`USER_ERRORS`).
+
+    Args:
+        exc: the error; an ``OSError`` is said as ``FILE: problem``.
+    """
+    message = str(exc) or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename is not None:
+        message = f"{exc.filename}: {exc.strerror or exc}"
+    return f"error: {message}"
 
 
 def _set_debug(ctx: click.Context, _param: click.Parameter, value: bool) -> None:

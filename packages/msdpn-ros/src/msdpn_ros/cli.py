@@ -1,0 +1,73 @@
+"""``msdpn-ros``: the node's command line (docs/ros-node.md).
+
+Every flag is also a private ROS parameter (``--rig FILE`` or ``_rig:=FILE``); arguments with
+``:=`` (parameters and remappings) go to rospy. A user error (a bad rig or checkpoint, a topic
+of the wrong type, images of another size than the camera) is printed as one line
+``error: ...`` with exit code 1, as ``msdpn-data`` and ``msdpn-bench`` print theirs.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+from msdpn_data.cli.group import USER_ERRORS, error_line
+
+from msdpn_ros.settings import DEFAULT_SLOP, DEVICES, NodeError
+
+_FILE = click.Path(dir_okay=False, path_type=Path)
+
+
+@click.command("msdpn-ros")
+@click.option("--checkpoint", type=_FILE, default=None, help="A checkpoint written by msdpn-bench train.")
+@click.option("--onnx", type=_FILE, default=None, help="Or a model written by msdpn-bench export --format onnx.")
+@click.option("--rig", type=_FILE, default=None,
+              help="A rig file (docs/rig-file.md); without it K comes from CameraInfo and the "
+                   "laser-to-camera transform from /tf_static.")
+@click.option("--image-topic", default=None, help="sensor_msgs/Image or CompressedImage.")
+@click.option("--scan-topic", default=None, help="sensor_msgs/LaserScan.")
+@click.option("--camera-info-topic", default=None,
+              help="sensor_msgs/CameraInfo (default: camera_info beside the image topic).")
+@click.option("--slop", type=float, default=None,
+              help=f"Seconds: the largest stamp difference of an image and its scan (default {DEFAULT_SLOP}).")
+@click.option("--device", type=click.Choice(DEVICES), default=None, help="Where the model runs (default auto).")
+@click.option("--preview/--no-preview", default=None, help="Also publish ~preview (CompressedImage).")
+@click.option("--base-frame", default=None,
+              help="The tf frame whose -z is down, for ref-d's gravity (default base_link).")
+def command(**flags: Any) -> None:
+    """Publish MSDPN depth (~depth, ~camera_info, ~preview) from a camera and a 2D laser."""
+    from msdpn_ros.system import add_debian_fallback, missing_ros
+
+    add_debian_fallback()
+    why = missing_ros()
+    if why is not None:
+        raise NodeError(why)
+    from msdpn_ros import node
+
+    failure = node.run(flags, click.get_current_context().obj)
+    if failure is not None:
+        raise failure
+
+
+def main(argv: list[str] | None = None) -> None:
+    """The ``msdpn-ros`` console script.
+
+    Args:
+        argv: the arguments (default: ``sys.argv[1:]``); ``NAME:=VALUE`` ones are rospy's.
+    """
+    args = sys.argv[1:] if argv is None else argv
+    try:
+        command.main([a for a in args if ":=" not in a], prog_name="msdpn-ros", standalone_mode=False,
+                     obj=["msdpn-ros", *args])
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.Abort:
+        sys.exit(130)
+    except USER_ERRORS as exc:
+        click.echo(error_line(exc), err=True)
+        sys.exit(1)

@@ -1,0 +1,227 @@
+"""The ROS 1 node: image + CameraInfo + LaserScan in, ``~depth``, ``~camera_info``, ``~preview`` out.
+
+Subscribers only decode and pair (:mod:`msdpn_ros.pairing`); the model runs in the node's main
+thread on the pair in the one-slot queue, so the newest pair is always the next one predicted
+and stale ones are dropped and counted. Every topic is subscribed as ``rospy.AnyMsg`` and its
+type checked against what the node accepts before it is deserialised: a topic of another type
+is a one-line error, whether the master lists it at start-up or it appears later. Each output
+carries the source image's stamp and ``frame_id``.
+
+This module imports rospy: load it after :func:`msdpn_ros.system.missing_ros` found ROS.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import rospy
+import tf2_ros
+from msdpn_core.errors import MsdpnError
+from msdpn_data.converters.ros_messages import decode_scan
+from rospy.msg import AnyMsg
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
+from std_msgs.msg import Header
+
+from msdpn_ros.calibration import FileRig, NotYet, TfRig
+from msdpn_ros.messages import (
+    CAMERA_INFO_TYPES,
+    IMAGE_TYPES,
+    SCAN_TYPES,
+    camera_info_fields,
+    decode_image,
+    depth_image_fields,
+    preview_fields,
+    stamp_seconds,
+)
+from msdpn_ros.pairing import LatestPair, Pair, PairCounts, StampPairer
+from msdpn_ros.predictor import FramePredictor
+from msdpn_ros.settings import NodeError, NodeSettings, resolve
+
+#: ROS 1 type name -> message class, for what the node deserialises.
+MESSAGE_CLASSES = {"sensor_msgs/Image": Image, "sensor_msgs/CompressedImage": CompressedImage,
+                   "sensor_msgs/LaserScan": LaserScan, "sensor_msgs/CameraInfo": CameraInfo}
+#: Seconds between two log lines about the same thing (stale pairs, waiting for calibration).
+LOG_EVERY = 5.0
+#: Bytes rospy may buffer per image connection: a few 1080p frames, so none waits on the socket.
+IMAGE_BUFFER = 1 << 25
+
+
+class DepthNode:
+    """The node's subscribers, queue, model and publishers.
+
+    Args:
+        settings: the resolved parameters.
+        predictor: the loaded model.
+    """
+
+    def __init__(self, settings: NodeSettings, predictor: FramePredictor) -> None:
+        self.settings = settings
+        self.predictor = predictor
+        self.counts = PairCounts()
+        self.pairer = StampPairer(settings.slop, self.counts)
+        self.queue = LatestPair(self.counts)
+        self.failure: MsdpnError | None = None
+        self._lock = threading.Lock()
+        self._logged = {"stale": 0, "unpaired": 0}
+        s = settings
+        if s.rig is not None:
+            self.rig_source: FileRig | TfRig = FileRig(s.rig, s.image_topic, s.scan_topic)
+        else:
+            self._tf = tf2_ros.Buffer()
+            self._tf_listener = tf2_ros.TransformListener(self._tf)
+            self.rig_source = TfRig(self._lookup, s.base_frame, s.image_topic, s.camera_info_topic,
+                                    rospy.logwarn)
+        self.topics = {s.image_topic: ("image", IMAGE_TYPES, "--image-topic"),
+                       s.scan_topic: ("scan", SCAN_TYPES, "--scan-topic")}
+        if s.rig is None:
+            self.topics[s.camera_info_topic] = ("camera_info", CAMERA_INFO_TYPES, "--camera-info-topic")
+        self.check_listed_types(rospy.get_published_topics())
+        self.depth_pub = rospy.Publisher("~depth", Image, queue_size=2)
+        self.info_pub = rospy.Publisher("~camera_info", CameraInfo, queue_size=2)
+        self.preview_pub = rospy.Publisher("~preview", CompressedImage, queue_size=2) if s.preview else None
+        self._subscribers = [
+            rospy.Subscriber(topic, AnyMsg, self._on_message, callback_args=topic, queue_size=10,
+                             buff_size=IMAGE_BUFFER if role == "image" else 1 << 20, tcp_nodelay=True)
+            for topic, (role, _, _) in self.topics.items()]
+
+    def check_listed_types(self, published: list[list[str]]) -> None:
+        """A topic the master lists with a type the node does not take is an error now, before
+        any message arrives.
+
+        Args:
+            published: ``[topic, type]`` pairs, as ``rospy.get_published_topics()`` gives them.
+        """
+        for topic, typ in published:
+            if topic in self.topics:
+                self._check_type(topic, typ)
+
+    def _check_type(self, topic: str, typ: str) -> None:
+        _, types, flag = self.topics[topic]
+        if typ not in types:
+            raise NodeError(f"{topic} is a {typ} topic; msdpn-ros takes {' or '.join(types)} there ({flag})")
+
+    def _lookup(self, target: str, source: str) -> Any:
+        try:
+            return self._tf.lookup_transform(target, source, rospy.Time(0))
+        except tf2_ros.TransformException:
+            return None
+
+    # ---- subscribers (rospy's threads) ------------------------------------------------------
+    def _on_message(self, raw: AnyMsg, topic: str) -> None:
+        typ = raw._connection_header["type"]
+        try:
+            self._check_type(topic, typ)
+        except NodeError as exc:
+            self.fail(exc)
+            return
+        msg = MESSAGE_CLASSES[typ]().deserialize(raw._buff)
+        role = self.topics[topic][0]
+        with self._lock:
+            if role == "camera_info":
+                self.rig_source.camera_info = msg  # type: ignore[union-attr]
+                return
+            stamp = stamp_seconds(msg.header)
+            if role == "image":
+                pair = self.pairer.add_image(stamp, msg)
+                pairs = [pair] if pair is not None else []
+            else:
+                pairs = self.pairer.add_scan(stamp, msg)
+            for pair in pairs:
+                self.queue.put(pair)
+
+    def fail(self, exc: MsdpnError) -> None:
+        """Stop the node with ``exc`` (the first failure wins).
+
+        Args:
+            exc: what went wrong, said in one line.
+        """
+        if self.failure is None:
+            self.failure = exc
+
+    # ---- the model (the main thread) ---------------------------------------------------------
+    def spin(self, stop: Callable[[], bool] = rospy.is_shutdown) -> MsdpnError | None:
+        """Predict the newest pair, again and again, until ``stop()`` or a failure; returns the
+        failure (``None`` after a shutdown).
+
+        Args:
+            stop: whether to stop (rospy's shutdown by default).
+        """
+        index = 0
+        while not stop() and self.failure is None:
+            pair = self.queue.take(timeout=0.1)
+            self._log_counts()
+            if pair is None:
+                continue
+            try:
+                self.process(pair, index)
+                index += 1
+            except NotYet as wait:
+                self.counts.uncalibrated += 1
+                rospy.logwarn_throttle(LOG_EVERY, f"waiting: {wait}")
+            except MsdpnError as exc:
+                self.fail(exc)
+        return self.failure
+
+    def process(self, pair: Pair, index: int) -> None:
+        """Predict one pair and publish its depth, camera info and preview.
+
+        Args:
+            pair: the image and its scan.
+            index: the frame's number since the node started.
+        """
+        s = self.settings
+        image = pair.image
+        rgb = decode_image(image, s.image_topic)
+        scan = decode_scan(pair.scan, s.scan_topic)
+        rig = self.rig_source.rig_for((rgb.shape[1], rgb.shape[0]), image.header.frame_id, scan,
+                                      pair.scan.header.frame_id)
+        out = self.predictor.predict(rgb, scan, rig, stamp=pair.image_stamp, frame_id=image.header.frame_id,
+                                     index=index, name=self.rig_source.name)
+        self.depth_pub.publish(Image(header=self._header(image), **depth_image_fields(out.depth)))
+        self.counts.published += 1
+        self.info_pub.publish(CameraInfo(header=self._header(image), **camera_info_fields(out.camera)))
+        if self.preview_pub is not None:
+            self.preview_pub.publish(CompressedImage(header=self._header(image), **preview_fields(out.depth)))
+
+    @staticmethod
+    def _header(image: Any) -> Header:
+        """A header of the source image's stamp and frame (one per message: rospy sets seq)."""
+        return Header(stamp=image.header.stamp, frame_id=image.header.frame_id)
+
+    def _log_counts(self) -> None:
+        c = self.counts
+        if c.stale > self._logged["stale"]:
+            self._logged["stale"] = c.stale
+            rospy.loginfo_throttle(LOG_EVERY, f"dropped {c.stale} stale pairs so far (the latest pair wins; "
+                                   f"last dropped image stamp {self.queue.last_stale:.6f})")
+        if c.unpaired > self._logged["unpaired"]:
+            self._logged["unpaired"] = c.unpaired
+            rospy.logwarn_throttle(LOG_EVERY, f"{c.unpaired} images so far had no {self.settings.scan_topic} scan "
+                                   f"within {self.settings.slop:g} s of their stamp (--slop)")
+
+
+
+def run(flags: dict[str, Any], argv: list[str]) -> MsdpnError | None:
+    """Start the node (``argv`` may hold ROS remappings and ``_name:=value`` parameters), run it
+    until shutdown, print the counts; returns the failure that stopped it, if any.
+
+    Args:
+        flags: the command line's flags by parameter name (``None``: not given).
+        argv: the whole command line, as rospy reads it.
+    """
+    rospy.init_node("msdpn_ros", argv=argv)
+    try:
+        settings = resolve(flags, lambda name: rospy.get_param("~" + name, None))
+        predictor = FramePredictor(settings.checkpoint, settings.onnx, settings.device)
+        node = DepthNode(settings, predictor)
+        h, w = predictor.size
+        rospy.loginfo(f"msdpn-ros: {predictor.source} at {h}x{w}; {settings.image_topic} + "
+                      f"{settings.scan_topic} (slop {settings.slop:g} s), rig from {node.rig_source.name}; "
+                      f"publishing {rospy.resolve_name('~depth')}")
+        failure = node.spin()
+        print(f"msdpn-ros: {node.counts.summary()}", flush=True)
+        return failure
+    finally:
+        rospy.signal_shutdown("msdpn-ros stopped")

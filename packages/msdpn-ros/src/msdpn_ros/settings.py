@@ -1,0 +1,108 @@
+"""The node's parameters: each a command-line flag and a private ROS parameter.
+
+``msdpn-ros --rig FILE`` and ``msdpn-ros _rig:=FILE`` (or ``<param name="rig">`` in a launch
+file) set the same thing; a flag wins over the parameter, the parameter over the default.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from msdpn_core.errors import MsdpnError
+
+#: Pairing tolerance (seconds) by default: ``msdpn-data convert rosbag --tolerance``'s.
+DEFAULT_SLOP = 0.0125
+DEVICES = ("auto", "cpu", "cuda")
+
+
+class NodeError(MsdpnError, ValueError):
+    """A parameter, topic or message the node cannot use."""
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """What the node runs with.
+
+    Attributes:
+        checkpoint: an ``msdpn-bench train`` checkpoint (or ``onnx``).
+        onnx: an ``msdpn-bench export --format onnx`` file (or ``checkpoint``).
+        rig: a rig file (docs/rig-file.md); ``None``: K from CameraInfo, the laser-to-camera
+            transform from ``/tf_static``.
+        image_topic: ``sensor_msgs/Image`` or ``CompressedImage``.
+        scan_topic: ``sensor_msgs/LaserScan``.
+        camera_info_topic: ``sensor_msgs/CameraInfo``; by default the image topic's sibling
+            ``camera_info``, as image_transport names it.
+        slop: seconds, the largest stamp difference of an image and its scan.
+        device: ``"auto"``, ``"cpu"`` or ``"cuda"``.
+        preview: publish ``~preview`` too.
+        base_frame: the tf frame whose ``-z`` is down (gravity for ``ref-d``), when in tf.
+    """
+
+    checkpoint: Path | None
+    onnx: Path | None
+    rig: Path | None
+    image_topic: str
+    scan_topic: str
+    camera_info_topic: str
+    slop: float = DEFAULT_SLOP
+    device: str = "auto"
+    preview: bool = False
+    base_frame: str = "base_link"
+
+
+def camera_info_beside(image_topic: str) -> str:
+    """``/cam/image_raw`` (or ``/cam/image_raw/compressed``) -> ``/cam/camera_info``.
+
+    Args:
+        image_topic: the image topic.
+    """
+    base = image_topic.removesuffix("/compressed")
+    return base.rsplit("/", 1)[0] + "/camera_info"
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def resolve(flags: Mapping[str, Any], param: Callable[[str], Any]) -> NodeSettings:
+    """The settings from the flags given (``None``: not given) and the private parameters.
+
+    Args:
+        flags: flag values by parameter name; ``None`` where the flag was not given.
+        param: the private ROS parameter of a name, ``None`` where it is not set.
+    """
+    names = [f.name for f in fields(NodeSettings)]
+    raw = {n: flags.get(n) if flags.get(n) is not None else param(n) for n in names}
+    if (raw["checkpoint"] is None) == (raw["onnx"] is None):
+        raise NodeError("pass --checkpoint CKPT or --onnx FILE (or _checkpoint:= / _onnx:=), exactly one")
+    for name in ("image_topic", "scan_topic"):
+        if not raw[name]:
+            raise NodeError(f"no {name.replace('_', ' ')}: pass {_flag(name)} T or _{name}:=T")
+    out: dict[str, Any] = {
+        "image_topic": str(raw["image_topic"]), "scan_topic": str(raw["scan_topic"]),
+        "camera_info_topic": str(raw["camera_info_topic"] or camera_info_beside(str(raw["image_topic"]))),
+    }
+    for name in ("checkpoint", "onnx", "rig"):
+        out[name] = Path(str(raw[name])) if raw[name] is not None else None
+    if raw["slop"] is not None:
+        try:
+            out["slop"] = float(raw["slop"])
+        except (TypeError, ValueError):
+            out["slop"] = -1.0
+        if not out["slop"] >= 0:
+            raise NodeError(f"slop must be seconds >= 0 (--slop / _slop:=), got {raw['slop']!r}")
+    if raw["device"] is not None:
+        if raw["device"] not in DEVICES:
+            raise NodeError(f"device must be one of {', '.join(DEVICES)} (--device / _device:=), "
+                            f"got {raw['device']!r}")
+        out["device"] = str(raw["device"])
+    if raw["preview"] is not None:
+        if not isinstance(raw["preview"], bool):
+            raise NodeError(f"preview must be true or false (--preview / _preview:=), got {raw['preview']!r}")
+        out["preview"] = raw["preview"]
+    if raw["base_frame"] is not None:
+        out["base_frame"] = str(raw["base_frame"]).lstrip("/")
+    return NodeSettings(**out)
