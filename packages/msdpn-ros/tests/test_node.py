@@ -23,7 +23,7 @@ from msdpn_core.transform import RigidTransform
 from msdpn_data.testing import bags as fr
 from msdpn_data.testing.real import shared_data_dir
 from msdpn_ros.testing.models import untrained_checkpoint
-from msdpn_ros.testing.processes import client, node
+from msdpn_ros.testing.processes import client, node, running_client
 
 ROOT = Path(__file__).resolve().parents[3]
 EXCERPT = ROOT / "packages" / "msdpn-data" / "tests" / "data" / fr.HOKUYO_EXCERPT
@@ -77,14 +77,17 @@ def predicted(checkpoint: Path, rig: Path, frames: list[tuple[int, np.ndarray, n
     return out
 
 
+def client_args(mode: str, bag: Path, out: Path, wait: list[str], frame_timeout: float) -> list[str]:
+    return [mode, "--bag", str(bag), "--out", str(out), "--image-topic", fr.COLOR_TOPIC,
+            "--frame-timeout", str(frame_timeout), *[a for t in wait for a in ("--wait", t)]]
+
+
 def play(env: dict[str, str], tmp: Path, node_args: list[str], mode: str, bag: Path, wait: list[str],
          frame_timeout: float = 60.0) -> tuple[dict[str, np.ndarray], str, int]:
     """Run the node, play ``bag`` into it; returns what it published, its output and exit code."""
     log = tmp / "node.log"
     with node(env, node_args, log) as proc:
-        res = client(env, [mode, "--bag", str(bag), "--out", str(tmp / "out.npz"), "--image-topic", fr.COLOR_TOPIC,
-                           "--frame-timeout", str(frame_timeout), *[a for t in wait for a in ("--wait", t)]],
-                     timeout=900)
+        res = client(env, client_args(mode, bag, tmp / "out.npz", wait, frame_timeout), timeout=900)
         assert res.returncode == 0, res.stderr[-3000:] + log.read_text()[-3000:]
     with np.load(tmp / "out.npz") as data:
         return dict(data), log.read_text(), proc.returncode
@@ -137,3 +140,96 @@ def test_depth_of_a_real_recording_equals_predict(ros_master: dict[str, str], ch
     assert (n["images"], n["scans"], n["pairs"], n["published"]) == (len(sent),) * 4
     assert n["stale"] == n["unpaired"] == n["uncalibrated"] == 0
 
+
+
+def test_rig_from_tf_static_and_camera_info(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
+    # a bag as a robot records it: CameraInfo beside the image, the tf tree on /tf_static
+    scene = fr.Scene(width=SCENE.width, height=SCENE.height, frames=6)
+    bag = fr.write_bag(tmp_path / "robot.bag", fr.BagSpec(fmt="ros1", depth=None, scene=scene))
+    # the rig composed by hand: K, the tf chain laser -> base_link -> camera, gravity = -z of base_link
+    laser = LaserSpec(scene.angle_min, scene.angle_increment, scene.beams, 0.02, 20.0)
+    rig = Rig(PinholeCamera.from_matrix(scene.K, scene.width, scene.height),
+              RigidTransform.from_matrix(fr.laser_to_optical()), laser, fr.base_to("laser")[:3, :3].T @ [0, 0, -1])
+    write_rig(tmp_path / "rig.yaml", rig)
+    # each image pairs with the scan 3 ms after it (the scans are 25 ms apart)
+    scan_times = scene.scan_times()
+    assert all(np.min(np.abs(scan_times - t)) == pytest.approx(0.003, abs=1e-6) for t in scene.image_times())
+    frames = [(int(round(t * 1e9)), scene.rgb(i), scene.wall_ranges()) for i, t in enumerate(scene.image_times())]
+    want = predicted(checkpoint, tmp_path / "rig.yaml", frames, tmp_path / "predict")
+    data, log, code = play(ros_master, tmp_path, ["--checkpoint", str(checkpoint), "--image-topic", fr.COLOR_TOPIC,
+                                                   "--scan-topic", fr.SCAN_TOPIC],
+                           "lockstep", bag, [fr.COLOR_TOPIC, fr.SCAN_TOPIC, fr.INFO_TOPIC], frame_timeout=10)
+    assert code == 0, log
+    assert f"rig from {fr.INFO_TOPIC} + /tf_static" in log
+    n = counts(log)
+    # the first image may be paired before its CameraInfo arrives (their topics race): it waits, counted
+    assert n["pairs"] == 6 and n["uncalibrated"] <= 1 and n["published"] == 6 - n["uncalibrated"]
+    assert list(data["depth_stamp"]) == [f[0] for f in frames][n["uncalibrated"]:]
+    check_published(data, want, predictor_from_checkpoint(checkpoint).renderer(rig, "rig").camera)
+
+
+def test_stale_pairs_are_dropped_and_counted(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
+    bag, rig, frames = real_bag(tmp_path, EXCERPT)
+    want = predicted(checkpoint, rig, frames, tmp_path / "predict")
+    # all 24 frames at once: far faster than the model
+    data, log, code = play(ros_master, tmp_path, ["--checkpoint", str(checkpoint), "--rig", str(rig),
+                                                   "--image-topic", fr.COLOR_TOPIC, "--scan-topic", "right_scan"],
+                           "burst", bag, [fr.COLOR_TOPIC, "right_scan"])
+    assert code == 0, log
+    n = counts(log)
+    stamps = list(data["depth_stamp"])
+    # every image has its scan: each is published or stale (superseded waiting, or in the queue)
+    assert n["images"] == len(frames) and n["published"] == len(stamps) and n["unpaired"] == 0, log
+    assert n["stale"] >= 1 and n["published"] + n["stale"] == len(frames), log
+    assert stamps == sorted(set(stamps))  # never an older frame after a newer one
+    assert stamps[-1] == frames[-1][0]  # the latest pair wins
+    assert re.search(r"dropped \d+ stale pairs so far .*last dropped image stamp \d+\.\d+", log)
+    check_published(data, want, predictor_from_checkpoint(checkpoint).renderer(read_rig(rig), rig).camera)
+
+
+def failing(env: dict[str, str], tmp: Path, node_args: list[str], bag: Path, wait: list[str]) -> str:
+    """Play ``bag`` into the node until it stops by itself with exit code 1; returns its output."""
+    log = tmp / "node.log"
+    with node(env, node_args, log) as proc, running_client(env, client_args("lockstep", bag, tmp / "out.npz", wait, 3),
+                                                           tmp / "client.log"):
+        assert proc.wait(120) == 1
+    return log.read_text()
+
+
+def _one_error_line(log: str, *needles: str) -> None:
+    lines = [x for x in log.splitlines() if x.startswith("error: ")]
+    assert len(lines) == 1 and "Traceback" not in log, log
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_bad_input_is_one_line(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
+    scene = fr.Scene(width=SCENE.width, height=SCENE.height, frames=2)
+    bag = fr.write_bag(tmp_path / "robot.bag", fr.BagSpec(fmt="ros1", depth=None, scene=scene))
+    base = ["--checkpoint", str(checkpoint), "--image-topic", fr.COLOR_TOPIC]
+    # a rig of another camera size than the images: the first pair says so
+    small = tmp_path / "small.yaml"
+    laser = LaserSpec(scene.angle_min, scene.angle_increment, scene.beams, 0.02, 20.0)
+    write_rig(small, Rig(PinholeCamera(40, 40, 31.5, 23.5, 64, 48), RigidTransform.identity(), laser))
+    _one_error_line(failing(ros_master, tmp_path, [*base, "--scan-topic", fr.SCAN_TOPIC, "--rig", str(small)], bag,
+                            [fr.COLOR_TOPIC, fr.SCAN_TOPIC]),
+                    f"{small} [camera]: camera is 64x48 but {fr.COLOR_TOPIC} images are {scene.width}x{scene.height}")
+    # a topic of another type than the node takes (listed by the master, or seen in its first message)
+    _one_error_line(failing(ros_master, tmp_path, [*base, "--scan-topic", fr.INFO_TOPIC, "--rig", str(small)], bag,
+                            [fr.COLOR_TOPIC, fr.INFO_TOPIC]),
+                    f"{fr.INFO_TOPIC} is a sensor_msgs/CameraInfo topic; msdpn-ros takes sensor_msgs/LaserScan "
+                    "there (--scan-topic)")
+    # parameters and files refused at start-up, before any message
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("msdpn_rig: 1\ncamera: [1, 2\n")
+    for k, (args, needles) in enumerate([
+        ([*base], ["no scan topic: pass --scan-topic T or _scan_topic:=T"]),
+        ([*base, "--scan-topic", fr.SCAN_TOPIC, "_slop:=soon"], ["slop must be seconds >= 0", "'soon'"]),
+        ([*base, "--scan-topic", fr.SCAN_TOPIC, "--rig", str(broken)], [str(broken)]),
+        (["--onnx", str(tmp_path / "m.onnx"), *base, "--scan-topic", fr.SCAN_TOPIC],
+         ["pass --checkpoint CKPT or --onnx FILE"]),
+    ]):
+        # a node of its own name each: private parameters stay on the parameter server after it
+        with node(ros_master, [*args, f"__name:=msdpn_ros_{k}"], tmp_path / "start.log") as proc:
+            assert proc.wait(120) == 1
+        _one_error_line((tmp_path / "start.log").read_text(), *needles)

@@ -195,7 +195,7 @@ class DepthNode:
         if c.stale > self._logged["stale"]:
             self._logged["stale"] = c.stale
             rospy.loginfo_throttle(LOG_EVERY, f"dropped {c.stale} stale pairs so far (the latest pair wins; "
-                                   f"last dropped image stamp {self.queue.last_stale:.6f})")
+                                   f"last dropped image stamp {c.last_stale:.6f})")
         if c.unpaired > self._logged["unpaired"]:
             self._logged["unpaired"] = c.unpaired
             rospy.logwarn_throttle(LOG_EVERY, f"{c.unpaired} images so far had no {self.settings.scan_topic} scan "

@@ -5,7 +5,8 @@ does over a whole bag: :class:`StampPairer` pairs an image, as soon as it arrive
 buffered scan nearest its stamp within ``slop`` seconds; an image with none waits for the next
 scans and is given up (counted ``unpaired``) once a scan later than ``stamp + slop`` arrives.
 With ``slop`` at most half the scan period no two scans lie within ``slop`` of one image, so
-the pair is the nearest scan, as the converter pairs.
+the pair is the nearest scan, as the converter pairs. At most :data:`WAITING_IMAGES` images wait;
+an older one is then stale, superseded by newer images.
 
 :class:`LatestPair` is the queue policy: one slot that the newest pair replaces. The model
 takes the pair in the slot when it is free; a pair replaced before the model took it, or one no
@@ -54,10 +55,12 @@ class PairCounts:
         scans: scans received.
         pairs: images paired with a scan.
         unpaired: images given up: no scan within ``slop`` of their stamp.
-        stale: pairs dropped by the queue policy (replaced by a newer pair, or out of order).
+        stale: dropped by the queue policy: pairs replaced by a newer pair or out of order, and
+            images still waiting for a scan when :data:`WAITING_IMAGES` newer ones wait too.
         processed: pairs the model took.
         uncalibrated: pairs taken before the rig could be made (no CameraInfo or tf yet).
         published: depth images published.
+        last_stale: the image stamp of the last stale pair or image (seconds), for the log.
     """
 
     images: int = 0
@@ -68,6 +71,7 @@ class PairCounts:
     processed: int = 0
     uncalibrated: int = 0
     published: int = 0
+    last_stale: float | None = None
 
     def summary(self) -> str:
         """One line of every count."""
@@ -125,9 +129,9 @@ class StampPairer:
         if self._scans and self._scans[-1][0] > stamp + self.slop:  # only later scans will come
             self.counts.unpaired += 1
             return None
-        if len(self._waiting) == WAITING_IMAGES:
-            self._waiting.popleft()
-            self.counts.unpaired += 1
+        if len(self._waiting) == WAITING_IMAGES:  # superseded by newer images before its scan came
+            self.counts.stale += 1
+            self.counts.last_stale = self._waiting.popleft()[0]
         self._waiting.append((stamp, image))
         return None
 
@@ -143,11 +147,9 @@ class LatestPair:
 
     Attributes:
         counts: the counts ``stale`` and ``processed`` go to.
-        last_stale: the last stale pair's image stamp (seconds), for the log.
     """
 
     counts: PairCounts
-    last_stale: float | None = None
     _slot: Pair | None = None
     _taken: float = float("-inf")
     _cond: threading.Condition = field(default_factory=threading.Condition)
@@ -187,4 +189,4 @@ class LatestPair:
 
     def _stale(self, pair: Pair) -> None:
         self.counts.stale += 1
-        self.last_stale = pair.image_stamp
+        self.counts.last_stale = pair.image_stamp

@@ -113,7 +113,7 @@ class Recorder:
             out["depth_values"] = np.stack([d["values"] for d in self.depth]).astype(np.float32)
         out["info_K"] = np.array([i["K"] for i in self.info], np.float64).reshape(-1, 9)
         out["info_P"] = np.array([i["P"] for i in self.info], np.float64).reshape(-1, 12)
-        out["info_D"] = np.array([i["D"] for i in self.info], np.float64).reshape(len(self.info), -1)
+        out["info_D"] = np.array([i["D"] for i in self.info], np.float64) if self.info else np.zeros((0, 5))
         out["info_distortion_model"] = np.array([i["distortion_model"] for i in self.info], str)
         out["preview_format"] = np.array([p["format"] for p in self.preview], str)
         return out

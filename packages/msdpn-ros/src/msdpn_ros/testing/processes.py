@@ -15,7 +15,7 @@ import sys
 import time
 import xmlrpc.client
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
 
 #: Seconds a roscore may take to answer.
@@ -97,23 +97,38 @@ def roscore(home: Path) -> Iterator[dict[str, str]]:
 
 
 @contextmanager
-def node(env: dict[str, str], args: list[str], log: Path) -> Iterator[subprocess.Popen]:
-    """Run ``msdpn-ros ARGS`` (the venv's console script) in ``env``; its stdout and stderr go
-    to ``log``. It is stopped with SIGINT on leaving, as Ctrl-C stops it.
+def _process(command: list[str], env: dict[str, str], log: Path, timeout: float) -> Iterator[subprocess.Popen]:
+    """Run ``command`` in ``env``, its output to ``log``; stopped on leaving (SIGINT, as Ctrl-C)."""
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(command, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+        try:
+            yield proc
+        finally:
+            _stop(proc, timeout)
+
+
+def node(env: dict[str, str], args: list[str], log: Path) -> AbstractContextManager[subprocess.Popen]:
+    """Run ``msdpn-ros ARGS`` (the venv's console script) in ``env`` while in the block; its
+    stdout and stderr go to ``log``.
 
     Args:
         env: the roscore's environment.
         args: the command line after ``msdpn-ros``.
         log: where its output goes.
     """
-    exe = Path(sys.executable).with_name("msdpn-ros")
-    with open(log, "wb") as out:
-        proc = subprocess.Popen([str(exe), *args], env=env, stdout=out, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True)
-        try:
-            yield proc
-        finally:
-            _stop(proc, 30.0)
+    return _process([str(Path(sys.executable).with_name("msdpn-ros")), *args], env, log, 30.0)
+
+
+def running_client(env: dict[str, str], args: list[str], log: Path) -> AbstractContextManager[subprocess.Popen]:
+    """Run :mod:`msdpn_ros.testing.client` with ``args`` in ``env`` while in the block.
+
+    Args:
+        env: the roscore's environment.
+        args: its command line.
+        log: where its output goes.
+    """
+    return _process([sys.executable, "-m", "msdpn_ros.testing.client", *args], env, log, 10.0)
 
 
 def client(env: dict[str, str], args: list[str], timeout: float) -> subprocess.CompletedProcess:
