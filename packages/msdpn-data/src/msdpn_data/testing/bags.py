@@ -8,6 +8,7 @@ geometric quantity here is computed with plain 4x4 matrices, independently of ms
 
 from __future__ import annotations
 
+import shutil
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -127,7 +128,7 @@ class Scene:
 
 @dataclass
 class BagSpec:
-    fmt: str = "ros1"  # "ros1" | "sqlite3" | "mcap"
+    fmt: str = "ros1"  # "ros1" | "sqlite3" | "mcap" (ROS 2 folders) | "mcap-file" (a bare .mcap)
     color: str = "rgb8"  # rgb8 | bgr8 | mono8 | png | jpeg
     depth: str | None = "16UC1"  # 16UC1 | 32FC1 | compressedDepth | None
     camera_info: bool = True
@@ -156,11 +157,8 @@ def _typestore(fmt: str):  # noqa: ANN202
 
 
 def write_bag(path: Path, spec: BagSpec) -> Path:
-    """Write the bag; returns what to pass to the converter (the .bag file or the ROS 2 folder)."""
-    from rosbags.rosbag1 import Writer as Writer1
-    from rosbags.rosbag2 import StoragePlugin
-    from rosbags.rosbag2 import Writer as Writer2
-
+    """Write the bag; returns what to pass to the converter (the .bag file, the ROS 2 folder or
+    the bare .mcap file)."""
     ts = _typestore(spec.fmt)
     t = ts.types
     sc = spec.scene
@@ -235,17 +233,34 @@ def write_bag(path: Path, spec: BagSpec) -> Path:
     # the bag records each message a little after its header stamp, as a real recorder does
     timed = sorted(((sec + 0.004 + spec.latency.get(topic, 0.0), topic, typ, m) for topic, typ, sec, m in msgs),
                    key=lambda x: x[0])
-    if ros1:
+    return write_messages(path, spec.fmt, [(int(round(sec * 1e9)), topic, typ, ser(m, typ))
+                                           for sec, topic, typ, m in timed])
+
+
+def write_messages(path: Path, fmt: str, messages: list[tuple[int, str, str, bytes]]) -> Path:
+    """Write serialised messages ``(record time ns, topic, type, bytes)`` as a bag of ``fmt``
+    (:class:`BagSpec`'s); a bare .mcap is the storage file of a ROS 2 folder, moved out of it.
+    Returns ``path``."""
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    ts = _typestore(fmt)
+    folder = path.with_name(path.name + ".folder") if fmt == "mcap-file" else path
+    if fmt == "ros1":
         writer = Writer1(path)
     else:
-        plugin = StoragePlugin.MCAP if spec.fmt == "mcap" else StoragePlugin.SQLITE3
-        writer = Writer2(path, version=9, storage_plugin=plugin)
+        plugin = StoragePlugin.SQLITE3 if fmt == "sqlite3" else StoragePlugin.MCAP
+        writer = Writer2(folder, version=9, storage_plugin=plugin)
     conns: dict[str, object] = {}
     with writer:
-        for sec, topic, typ, m in timed:
+        for ns, topic, typ, raw in messages:
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, typ, typestore=ts)
-            writer.write(conns[topic], int(round(sec * 1e9)), ser(m, typ))
+            writer.write(conns[topic], ns, raw)
+    if fmt == "mcap-file":
+        (folder / f"{folder.name}.mcap").rename(path)
+        shutil.rmtree(folder)
     return path
 
 
@@ -257,7 +272,7 @@ def _image(t, hdr, px: np.ndarray, encoding: str):  # noqa: ANN001, ANN202
 
 
 def bag_name(fmt: str) -> str:
-    return "robot.bag" if fmt == "ros1" else f"robot_{fmt}"
+    return {"ros1": "robot.bag", "mcap-file": "robot.mcap"}.get(fmt, f"robot_{fmt}")
 
 
 #: The real Hokuyo recording of the shared data folder (leg_tracker, BSD-3-Clause), and the
@@ -285,34 +300,53 @@ def excerpt_scans(src: Path, dest: Path, count: int) -> Path:
     return dest
 
 
-def bag_around_real_scans(path: Path, real: Path, scene: Scene, offset: float = 0.003) -> list:
-    """A ROS 1 bag holding every LaserScan of the real ROS 1 bag ``real`` byte for byte (its
-    topic, frame, header stamps and record times), and for each scan a ``scene``-sized colour
-    image stamped ``offset`` seconds after the scan's header stamp and recorded as far after its
-    record time: no depth, CameraInfo or tf (a rig file gives the geometry). Returns the real
-    scans, deserialised, in order."""
+def bag_around_real_scans(path: Path, real: Path, scene: Scene, offset: float = 0.003, fmt: str = "ros1") -> list:
+    """A bag holding every LaserScan of the real ROS 1 bag ``real`` (its topic, frame, header
+    stamps and record times), and for each scan a ``scene``-sized colour image stamped
+    ``offset`` seconds after the scan's header stamp and recorded as far after its record
+    time: no depth, CameraInfo or tf (a rig file gives the geometry). ``fmt`` is
+    :class:`BagSpec`'s: a ROS 1 bag copies the scans byte for byte; a ROS 2 bag (folder or bare
+    .mcap) holds the same scans as ROS 2 messages. Returns the real scans, deserialised, in order."""
     from rosbags.rosbag1 import Reader, Writer
 
     ts = _typestore("ros1")
-    t = ts.types
-    scans = []
-    with Reader(real) as reader, Writer(path) as writer:
-        image_conn, conns = None, {}
+    out = ts if fmt == "ros1" else _typestore(fmt)
+    t = out.types
+    scans, messages = [], []
+    with Reader(real) as reader:
         for conn, rec, raw in reader.messages():
             if conn.msgtype != "sensor_msgs/msg/LaserScan":
                 continue
-            if conn.id not in conns:
-                conns[conn.id] = _copy_connection(writer, conn)
-                image_conn = writer.add_connection(COLOR_TOPIC, "sensor_msgs/msg/Image", typestore=ts)
             scan = ts.deserialize_ros1(raw, conn.msgtype)
-            writer.write(conns[conn.id], rec, raw)
             ns = scan.header.stamp.sec * 1_000_000_000 + scan.header.stamp.nanosec + int(offset * 1e9)
-            hdr = t["std_msgs/msg/Header"](seq=0, frame_id="camera_color_optical_frame",
-                                           stamp=t["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000,
-                                                                                  nanosec=ns % 1_000_000_000))
+            stamp = t["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+            hdr = (t["std_msgs/msg/Header"](seq=0, frame_id="camera_color_optical_frame", stamp=stamp) if fmt == "ros1"
+                   else t["std_msgs/msg/Header"](frame_id="camera_color_optical_frame", stamp=stamp))
             image = _image(t, hdr, scene.rgb(len(scans)), "rgb8")
-            writer.write(image_conn, rec + int(offset * 1e9), ts.serialize_ros1(image, "sensor_msgs/msg/Image"))
+            messages.append((conn, rec, raw, scan, rec + int(offset * 1e9), image))
             scans.append(scan)
+    if fmt == "ros1":
+        with Writer(path) as writer:
+            conns: dict = {}
+            image_conn = None
+            for conn, rec, raw, _, image_rec, image in messages:
+                if conn.id not in conns:
+                    conns[conn.id] = _copy_connection(writer, conn)
+                    image_conn = writer.add_connection(COLOR_TOPIC, "sensor_msgs/msg/Image", typestore=ts)
+                writer.write(conns[conn.id], rec, raw)
+                writer.write(image_conn, image_rec, ts.serialize_ros1(image, "sensor_msgs/msg/Image"))
+        return scans
+    timed = []
+    for conn, rec, _, scan, image_rec, image in messages:
+        s = scan.header.stamp
+        hdr = t["std_msgs/msg/Header"](frame_id=scan.header.frame_id,
+                                       stamp=t["builtin_interfaces/msg/Time"](sec=s.sec, nanosec=s.nanosec))
+        fields = {f: getattr(scan, f) for f in ("angle_min", "angle_max", "angle_increment", "time_increment",
+                                                 "scan_time", "range_min", "range_max", "ranges", "intensities")}
+        ros2 = t["sensor_msgs/msg/LaserScan"](header=hdr, **fields)
+        timed.append((rec, conn.topic, conn.msgtype, out.serialize_cdr(ros2, conn.msgtype)))
+        timed.append((image_rec, COLOR_TOPIC, "sensor_msgs/msg/Image", out.serialize_cdr(image, "sensor_msgs/msg/Image")))
+    write_messages(path, fmt, sorted(timed, key=lambda m: m[0]))
     return scans
 
 
