@@ -1,4 +1,4 @@
-"""The fields of what the node publishes, and decoding images as rospy delivers them."""
+"""Decoding images as rospy delivers them; what predict --bag writes, in rospy's spelling."""
 
 from __future__ import annotations
 
@@ -7,43 +7,23 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 import pytest
+from msdpn_bench import ros_output
 from msdpn_core.camera import PinholeCamera
-from msdpn_data.colour import colourise_depth
 from msdpn_data.files import SourceFormatError
-from msdpn_ros.messages import (
-    camera_info_fields,
-    decode_image,
-    depth_image_fields,
-    preview_fields,
-    stamp_seconds,
-)
+from msdpn_ros.messages import decode_image, ros1_fields, stamp_ns
 
 
-def test_depth_is_32fc1_metres_with_nan_for_no_value() -> None:
-    depth = np.array([[1.5, 0.0, -1.0], [np.inf, 2.25, 10.0]], np.float32)
-    f = depth_image_fields(depth)
-    assert (f["height"], f["width"], f["encoding"], f["is_bigendian"], f["step"]) == (2, 3, "32FC1", 0, 12)
-    back = np.frombuffer(f["data"], "<f4").reshape(2, 3)
-    np.testing.assert_array_equal(back, [[1.5, np.nan, np.nan], [np.nan, 2.25, 10.0]])
-
-
-def test_camera_info_is_the_predicted_camera() -> None:
-    cam = PinholeCamera(fx=100.0, fy=101.0, cx=30.5, cy=22.0, width=64, height=48, skew=0.5)
-    f = camera_info_fields(cam)
-    assert (f["width"], f["height"], f["distortion_model"], f["D"]) == (64, 48, "plumb_bob", [0.0] * 5)
+def test_fields_for_rospy() -> None:
+    depth = np.array([[1.5, 0.0], [np.inf, 2.25]], np.float32)
+    f = ros1_fields(ros_output.depth_image_fields(depth))
+    assert isinstance(f["data"], bytes) and (f["encoding"], f["step"]) == ("32FC1", 8)
+    np.testing.assert_array_equal(np.frombuffer(f["data"], "<f4").reshape(2, 2), [[1.5, np.nan], [np.nan, 2.25]])
+    cam = PinholeCamera(fx=100.0, fy=101.0, cx=30.5, cy=22.0, width=64, height=48)
+    f = ros1_fields(ros_output.camera_info_fields(cam))
+    assert {"D", "K", "R", "P"} <= set(f) and not {"d", "k", "r", "p"} & set(f)
     np.testing.assert_array_equal(np.reshape(f["K"], (3, 3)), cam.K)
-    np.testing.assert_array_equal(np.reshape(f["P"], (3, 4)), np.c_[cam.K, np.zeros(3)])
-    np.testing.assert_array_equal(np.reshape(f["R"], (3, 3)), np.eye(3))
-
-
-def test_preview_is_a_jpeg_of_the_depth_size() -> None:
-    depth = np.linspace(0.5, 5.0, 48 * 64, dtype=np.float32).reshape(48, 64)
-    f = preview_fields(depth)
-    img = cv2.imdecode(np.frombuffer(f["data"], np.uint8), cv2.IMREAD_COLOR)
-    assert f["format"] == "jpeg" and img.shape == (48, 64, 3)
-    # msdpn's one colour scale on the depth's own range (near red, far blue), up to JPEG's loss
-    want = colourise_depth(depth, 0.5, 5.0)[:, :, ::-1]
-    assert np.abs(img.astype(int) - want).mean() < 4
+    f = ros1_fields(ros_output.preview_fields(np.zeros((4, 6, 3), np.uint8)))
+    assert f["format"] == "jpeg" and cv2.imdecode(np.frombuffer(f["data"], np.uint8), cv2.IMREAD_COLOR).shape == (4, 6, 3)
 
 
 def _raw(px: np.ndarray, encoding: str, step_pad: int = 0) -> SimpleNamespace:
@@ -67,6 +47,6 @@ def test_images_as_rospy_delivers_them() -> None:
         decode_image(_raw(rgb, "yuv422"), "/img")
 
 
-def test_stamp_seconds() -> None:
-    header = SimpleNamespace(stamp=SimpleNamespace(secs=1_600_000_000, nsecs=250_000_000))
-    assert stamp_seconds(header) == 1_600_000_000.25
+def test_stamp_ns() -> None:
+    header = SimpleNamespace(stamp=SimpleNamespace(secs=1_600_000_000, nsecs=250_000_001))
+    assert stamp_ns(header) == 1_600_000_000_250_000_001

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main as bench_main
-from msdpn_bench.predict import predict_sample, predictor_from_checkpoint, sample_from_files
+from msdpn_bench.predict import load_predictor, predict_sample, sample_from_files
+from msdpn_bench.report.plots import GAP, TITLE_HEIGHT
 from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
@@ -25,11 +26,14 @@ from msdpn_data.testing.real import shared_data_dir
 from msdpn_ros.testing.models import untrained_checkpoint
 from msdpn_ros.testing.processes import client, node, running_client
 
+pytestmark = pytest.mark.usefixtures("one_thread")
+
 ROOT = Path(__file__).resolve().parents[3]
 EXCERPT = ROOT / "packages" / "msdpn-data" / "tests" / "data" / fr.HOKUYO_EXCERPT
 _SHARED = shared_data_dir(Path(__file__))
-REAL_BAGS = [pytest.param(EXCERPT, id="committed-excerpt"),
-             pytest.param(_SHARED / fr.REAL_HOKUYO if _SHARED else None, id="shared-243-scans",
+REAL_BAGS = [pytest.param(EXCERPT, "checkpoint", id="committed-excerpt-eager"),
+             pytest.param(EXCERPT, "onnx", id="committed-excerpt-onnx"),
+             pytest.param(_SHARED / fr.REAL_HOKUYO if _SHARED else None, "checkpoint", id="shared-243-scans-eager",
                           marks=pytest.mark.skipif(_SHARED is None, reason="no shared real data folder"))]
 #: The size the test model predicts at.
 SIZE = (48, 64)
@@ -42,6 +46,16 @@ OPTICAL = "camera_color_optical_frame"
 def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """An untrained 2-stage MSDPN with ref-d, predicting at :data:`SIZE`."""
     return untrained_checkpoint(tmp_path_factory.mktemp("ckpt") / "msdpn.safetensors", SIZE)
+
+
+@pytest.fixture(scope="module")
+def weights(checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The checkpoint, and its ONNX file written by ``msdpn-bench export``, by ``--`` flag."""
+    onnx = tmp_path_factory.mktemp("onnx") / "msdpn.onnx"
+    res = CliRunner().invoke(bench_main, ["export", "--checkpoint", str(checkpoint), "--format", "onnx",
+                                          "--out", str(onnx)])
+    assert res.exit_code == 0, res.output
+    return {"checkpoint": checkpoint, "onnx": onnx}
 
 
 def real_bag(tmp: Path, real: Path) -> tuple[Path, Path, list[tuple[int, np.ndarray, np.ndarray]]]:
@@ -57,11 +71,12 @@ def real_bag(tmp: Path, real: Path) -> tuple[Path, Path, list[tuple[int, np.ndar
     return tmp / "real.bag", tmp / "rig.yaml", frames
 
 
-def predicted(checkpoint: Path, rig: Path, frames: list[tuple[int, np.ndarray, np.ndarray]],
-              tmp: Path) -> dict[int, np.ndarray]:
-    """Single-frame ``predict``'s depth of each frame (image PNG + scan .npy + rig file), by stamp."""
+def predicted(weights: Path, rig: Path, frames: list[tuple[int, np.ndarray, np.ndarray]], tmp: Path,
+              kind: str = "checkpoint") -> dict[int, np.ndarray]:
+    """Single-frame ``predict``'s depth of each frame (image PNG + scan .npy + rig file), by
+    stamp, with ``weights`` a ``checkpoint`` or an ``onnx`` file."""
     tmp.mkdir(exist_ok=True)
-    predictor = predictor_from_checkpoint(checkpoint)
+    predictor = load_predictor(**{kind: weights})
     out = {}
     for stamp, rgb, ranges in frames:
         image, scan = tmp / f"{stamp}.png", tmp / f"{stamp}.npy"
@@ -70,7 +85,7 @@ def predicted(checkpoint: Path, rig: Path, frames: list[tuple[int, np.ndarray, n
         out[stamp] = predict_sample(predictor, sample_from_files(predictor, image, scan, rig))
     # the functions are the command's: its file for the first frame is the same depth
     stamp = frames[0][0]
-    res = CliRunner().invoke(bench_main, ["predict", "--checkpoint", str(checkpoint), "--image", str(tmp / f"{stamp}.png"),
+    res = CliRunner().invoke(bench_main, ["predict", f"--{kind}", str(weights), "--image", str(tmp / f"{stamp}.png"),
                                           "--scan", str(tmp / f"{stamp}.npy"), "--rig", str(rig), "--out", str(tmp / "cli")])
     assert res.exit_code == 0, res.output
     np.testing.assert_array_equal(np.load(tmp / "cli" / "depth_m.npy"), out[stamp])
@@ -118,28 +133,33 @@ def check_published(data: dict[str, np.ndarray], want: dict[int, np.ndarray], ca
     assert list(data["info_distortion_model"]) == ["plumb_bob"] * len(stamps)
 
 
-@pytest.mark.parametrize("real", REAL_BAGS)
-def test_depth_of_a_real_recording_equals_predict(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path,
-                                                  real: Path) -> None:
+@pytest.mark.parametrize(("real", "kind"), REAL_BAGS)
+def test_depth_of_a_real_recording_equals_predict(ros_master: dict[str, str], weights: dict[str, Path],
+                                                  tmp_path: Path, real: Path, kind: str) -> None:
     bag, rig, frames = real_bag(tmp_path, real)
-    want = predicted(checkpoint, rig, frames, tmp_path / "predict")
+    want = predicted(weights[kind], rig, frames, tmp_path / "predict", kind)
     # flags and private parameters mixed: both are the node's parameters
-    data, log, code = play(ros_master, tmp_path, ["--checkpoint", str(checkpoint), "--image-topic", fr.COLOR_TOPIC,
+    data, log, code = play(ros_master, tmp_path, [f"--{kind}", str(weights[kind]), "--image-topic", fr.COLOR_TOPIC,
                                                    "--scan-topic", "right_scan", f"_rig:={rig}", "_preview:=true",
                                                    "_slop:=0.02"],
                            "lockstep", bag, [fr.COLOR_TOPIC, "right_scan"])
     assert code == 0, log
+    assert ("onnxruntime" if kind == "onnx" else "pytorch") + " on cpu" in log
     sent = [f[0] for f in frames]
     assert list(data["sent"]) == sent and list(data["depth_stamp"]) == sent  # every frame, in order
-    renderer_camera = predictor_from_checkpoint(checkpoint).renderer(read_rig(rig), rig).camera
-    assert (renderer_camera.width, renderer_camera.height) == (SIZE[1], SIZE[0])
-    check_published(data, want, renderer_camera)
+    camera = load_predictor(**{kind: weights[kind]}).renderer(read_rig(rig), rig).camera
+    assert (camera.width, camera.height) == (SIZE[1], SIZE[0])
+    check_published(data, want, camera)
+    if kind == "onnx":  # and the two backends agree within the export's own check
+        eager = predicted(weights["checkpoint"], rig, frames[:3], tmp_path / "eager")
+        for stamp, depth in eager.items():
+            np.testing.assert_allclose(want[stamp], depth, rtol=0, atol=1e-3)
+    # ~preview: what predict writes beside its depth (RGB | scan | prediction), as JPEG
     assert list(data["preview_stamp"]) == sent and list(data["preview_format"]) == ["jpeg"] * len(sent)
-    assert (data["preview_size"] == SIZE).all()
+    assert (data["preview_size"] == (TITLE_HEIGHT + SIZE[0], 3 * SIZE[1] + 2 * GAP)).all()
     n = counts(log)
     assert (n["images"], n["scans"], n["pairs"], n["published"]) == (len(sent),) * 4
     assert n["stale"] == n["unpaired"] == n["uncalibrated"] == 0
-
 
 
 def test_rig_from_tf_static_and_camera_info(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
@@ -165,7 +185,7 @@ def test_rig_from_tf_static_and_camera_info(ros_master: dict[str, str], checkpoi
     # the first image may be paired before its CameraInfo arrives (their topics race): it waits, counted
     assert n["pairs"] == 6 and n["uncalibrated"] <= 1 and n["published"] == 6 - n["uncalibrated"]
     assert list(data["depth_stamp"]) == [f[0] for f in frames][n["uncalibrated"]:]
-    check_published(data, want, predictor_from_checkpoint(checkpoint).renderer(rig, "rig").camera)
+    check_published(data, want, load_predictor(checkpoint).renderer(rig, "rig").camera)
 
 
 def test_stale_pairs_are_dropped_and_counted(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
@@ -184,7 +204,7 @@ def test_stale_pairs_are_dropped_and_counted(ros_master: dict[str, str], checkpo
     assert stamps == sorted(set(stamps))  # never an older frame after a newer one
     assert stamps[-1] == frames[-1][0]  # the latest pair wins
     assert re.search(r"dropped \d+ stale pairs so far .*last dropped image stamp \d+\.\d+", log)
-    check_published(data, want, predictor_from_checkpoint(checkpoint).renderer(read_rig(rig), rig).camera)
+    check_published(data, want, load_predictor(checkpoint).renderer(read_rig(rig), rig).camera)
 
 
 def failing(env: dict[str, str], tmp: Path, node_args: list[str], bag: Path, wait: list[str]) -> str:
@@ -226,8 +246,8 @@ def test_bad_input_is_one_line(ros_master: dict[str, str], checkpoint: Path, tmp
         ([*base], ["no scan topic: pass --scan-topic T or _scan_topic:=T"]),
         ([*base, "--scan-topic", fr.SCAN_TOPIC, "_slop:=soon"], ["slop must be seconds >= 0", "'soon'"]),
         ([*base, "--scan-topic", fr.SCAN_TOPIC, "--rig", str(broken)], [str(broken)]),
-        (["--onnx", str(tmp_path / "m.onnx"), *base, "--scan-topic", fr.SCAN_TOPIC],
-         ["pass --checkpoint CKPT or --onnx FILE"]),
+        (["--onnx", str(tmp_path / "none.onnx"), *base[2:], "--scan-topic", fr.SCAN_TOPIC],
+         [f"{tmp_path / 'none.onnx'}: no such ONNX file"]),
     ]):
         # a node of its own name each: private parameters stay on the parameter server after it
         with node(ros_master, [*args, f"__name:=msdpn_ros_{k}"], tmp_path / "start.log") as proc:

@@ -19,16 +19,16 @@ def test_defaults() -> None:
     s = resolve({"checkpoint": Path("c.safetensors"), **TOPICS}, params({}))
     assert s == NodeSettings(checkpoint=Path("c.safetensors"), onnx=None, rig=None, image_topic="/cam/image_raw",
                              scan_topic="/scan", camera_info_topic="/cam/camera_info", slop=DEFAULT_SLOP,
-                             device="auto", preview=False, base_frame="base_link")
+                             device="cpu", preview=False, base_frame="base_link")
 
 
 def test_every_parameter_as_a_private_parameter_and_flags_win() -> None:
     ros = {"onnx": "/m.onnx", "rig": "/rig.yaml", "image_topic": "/a/image", "scan_topic": "/a/scan",
-           "camera_info_topic": "/a/info", "slop": 0.02, "device": "cpu", "preview": True, "base_frame": "/base"}
+           "camera_info_topic": "/a/info", "slop": 0.02, "device": "cuda:1", "preview": True, "base_frame": "/base"}
     s = resolve({}, params(ros))
     assert (s.onnx, s.rig, s.image_topic, s.scan_topic, s.camera_info_topic) == (
         Path("/m.onnx"), Path("/rig.yaml"), "/a/image", "/a/scan", "/a/info")
-    assert (s.slop, s.device, s.preview, s.base_frame) == (0.02, "cpu", True, "base")
+    assert (s.slop, s.device, s.preview, s.base_frame) == (0.02, "cuda:1", True, "base")
     s = resolve({"rig": Path("mine.yaml"), "slop": 0.005, "preview": False, "scan_topic": "/b"}, params(ros))
     assert (s.rig, s.slop, s.preview, s.scan_topic, s.image_topic) == (Path("mine.yaml"), 0.005, False, "/b", "/a/image")
     assert resolve({"slop": 0}, params(ros)).slop == 0.0  # 0 is given, not missing
@@ -45,7 +45,6 @@ def test_camera_info_beside_the_image() -> None:
     ({"checkpoint": "c", "scan_topic": "/s"}, "no image topic: pass --image-topic T or _image_topic:=T"),
     ({"checkpoint": "c", "slop": "soon", **TOPICS}, "slop must be seconds >= 0 (--slop / _slop:=), got 'soon'"),
     ({"checkpoint": "c", "slop": -0.1, **TOPICS}, "got -0.1"),
-    ({"checkpoint": "c", "device": "tpu", **TOPICS}, "device must be one of auto, cpu, cuda"),
     ({"checkpoint": "c", "preview": "yes", **TOPICS}, "preview must be true or false"),
 ])
 def test_refusals(given: dict[str, Any], message: str) -> None:

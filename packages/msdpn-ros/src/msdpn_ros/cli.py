@@ -15,7 +15,7 @@ from typing import Any
 import click
 from msdpn_data.cli.group import USER_ERRORS, error_line
 
-from msdpn_ros.settings import DEFAULT_SLOP, DEVICES, NodeError
+from msdpn_ros.settings import DEFAULT_SLOP, NodeError
 
 _FILE = click.Path(dir_okay=False, path_type=Path)
 
@@ -32,7 +32,7 @@ _FILE = click.Path(dir_okay=False, path_type=Path)
               help="sensor_msgs/CameraInfo (default: camera_info beside the image topic).")
 @click.option("--slop", type=float, default=None,
               help=f"Seconds: the largest stamp difference of an image and its scan (default {DEFAULT_SLOP}).")
-@click.option("--device", type=click.Choice(DEVICES), default=None, help="Where the model runs (default auto).")
+@click.option("--device", default=None, help="Where the model runs: cpu (the default), cuda or auto.")
 @click.option("--preview/--no-preview", default=None, help="Also publish ~preview (CompressedImage).")
 @click.option("--base-frame", default=None,
               help="The tf frame whose -z is down, for ref-d's gravity (default base_link).")

@@ -1,10 +1,11 @@
-"""rospy's messages in and out: decoding the inputs, the fields of what the node publishes.
+"""rospy's messages in and out, as ``convert rosbag`` reads them and ``predict --bag`` writes them.
 
 Decoding goes through msdpn-data's decoders (:mod:`msdpn_data.converters.ros_messages`, the ones
 ``convert rosbag`` uses), so an image or scan means the same to the node as to a conversion.
-rospy's (genpy's) messages differ from rosbags' in two ways handled here: ``uint8[]`` fields
-are ``bytes``, and stamps are ``secs``/``nsecs``. The output fields follow REP 118 (depth as
-``32FC1`` metres, NaN where there is no value). No ROS import: the node builds the messages.
+The outputs' fields are :mod:`msdpn_bench.ros_output`'s, the ones ``predict --bag`` writes into
+an MCAP or a bag (REP 118 depth, its CameraInfo, the preview). rospy's (genpy's) messages differ
+from rosbags' in three ways handled here: ``uint8[]`` fields are ``bytes``, stamps are
+``secs``/``nsecs`` and CameraInfo's matrices are ``D K R P``. No ROS import here.
 """
 
 from __future__ import annotations
@@ -12,28 +13,24 @@ from __future__ import annotations
 from types import SimpleNamespace
 from typing import Any
 
-import cv2
 import numpy as np
-from msdpn_core.camera import PinholeCamera
-from msdpn_data.colour import colourise_depth, depth_range
 from msdpn_data.converters import ros_messages as rm
 
 #: The ROS 1 types each input topic may have.
 IMAGE_TYPES = ("sensor_msgs/Image", "sensor_msgs/CompressedImage")
 SCAN_TYPES = ("sensor_msgs/LaserScan",)
 CAMERA_INFO_TYPES = ("sensor_msgs/CameraInfo",)
-#: ``CompressedImage.format`` of ``~preview``.
-PREVIEW_FORMAT = "jpeg"
-PREVIEW_QUALITY = 90
+#: ROS 2's field names that ROS 1 spells otherwise.
+RENAMED = {"d": "D", "k": "K", "r": "R", "p": "P"}
 
 
-def stamp_seconds(header: Any) -> float:
-    """A ROS 1 header's stamp in seconds.
+def stamp_ns(header: Any) -> int:
+    """A ROS 1 header's stamp in integer nanoseconds.
 
     Args:
         header: a ``std_msgs/Header`` (``stamp.secs``, ``stamp.nsecs``).
     """
-    return int(header.stamp.secs) + int(header.stamp.nsecs) * 1e-9
+    return int(header.stamp.secs) * 1_000_000_000 + int(header.stamp.nsecs)
 
 
 def _with_array_data(msg: Any, fields: tuple[str, ...]) -> SimpleNamespace:
@@ -54,43 +51,14 @@ def decode_image(msg: Any, where: str) -> np.ndarray:
     return rm.decode_color(_with_array_data(msg, fields), where)
 
 
-def depth_image_fields(depth: np.ndarray) -> dict[str, Any]:
-    """The fields of a ``32FC1`` ``sensor_msgs/Image`` holding ``depth`` (REP 118).
+def ros1_fields(fields: dict[str, Any]) -> dict[str, Any]:
+    """The fields of :mod:`msdpn_bench.ros_output` (what ``predict --bag`` writes) for rospy's
+    ROS 1 classes: ``uint8[]`` as ``bytes``, CameraInfo's ``D K R P`` upper-case.
 
     Args:
-        depth: ``(H, W)`` metres; ``<= 0`` and non-finite values become NaN (no value).
+        fields: a message's fields (but its header), as ``*_fields`` give them.
     """
-    d = np.asarray(depth, dtype=np.float32)
-    d = np.where(np.isfinite(d) & (d > 0), d, np.float32(np.nan)).astype("<f4")
-    h, w = d.shape
-    return {"height": h, "width": w, "encoding": "32FC1", "is_bigendian": 0, "step": 4 * w,
-            "data": d.tobytes()}
-
-
-def camera_info_fields(camera: PinholeCamera) -> dict[str, Any]:
-    """The fields of a ``sensor_msgs/CameraInfo`` for the predicted image's camera: its ``K``
-    and size after crop and resize; no distortion (the image is the rectified one).
-
-    Args:
-        camera: the intrinsics of the predicted depth image.
-    """
-    k = np.asarray(camera.K, dtype=np.float64)
-    p = np.concatenate([k, np.zeros((3, 1))], axis=1)
-    return {"height": int(camera.height), "width": int(camera.width), "distortion_model": "plumb_bob",
-            "D": [0.0] * 5, "K": [float(x) for x in k.reshape(-1)],
-            "R": [float(x) for x in np.eye(3).reshape(-1)], "P": [float(x) for x in p.reshape(-1)]}
-
-
-def preview_fields(depth: np.ndarray) -> dict[str, Any]:
-    """The fields of a ``sensor_msgs/CompressedImage``: ``depth`` coloured on its own range
-    (near red, far blue, no value black; :func:`~msdpn_data.colour.colourise_depth`) as JPEG.
-
-    Args:
-        depth: ``(H, W)`` metres.
-    """
-    lo, hi = depth_range(depth)
-    ok, buf = cv2.imencode(".jpg", colourise_depth(depth, lo, hi)[:, :, ::-1],
-                           [cv2.IMWRITE_JPEG_QUALITY, PREVIEW_QUALITY])
-    if not ok:  # cv2 encodes any uint8 image; a failure is a bug, not bad input
-        raise RuntimeError("cv2.imencode could not encode the preview")
-    return {"format": PREVIEW_FORMAT, "data": buf.tobytes()}
+    out = {RENAMED.get(k, k): v for k, v in fields.items()}
+    if "data" in out:
+        out["data"] = np.ascontiguousarray(out["data"], dtype=np.uint8).tobytes()
+    return out

@@ -2,7 +2,9 @@
 
 Subscribers only decode and pair (:mod:`msdpn_ros.pairing`); the model runs in the node's main
 thread on the pair in the one-slot queue, so the newest pair is always the next one predicted
-and stale ones are dropped and counted. Every topic is subscribed as ``rospy.AnyMsg`` and its
+and stale ones are dropped and counted. The model is msdpn-bench's streaming prediction API
+(:func:`~msdpn_bench.predict.load_predictor`, :meth:`~msdpn_bench.predict.Predictor.predict_frame`),
+the one ``msdpn-bench predict --bag`` runs, eager PyTorch or ONNX. Every topic is subscribed as ``rospy.AnyMsg`` and its
 type checked against what the node accepts before it is deserialised: a topic of another type
 is a one-line error, whether the master lists it at start-up or it appears later. Each output
 carries the source image's stamp and ``frame_id``.
@@ -18,6 +20,8 @@ from typing import Any
 
 import rospy
 import tf2_ros
+from msdpn_bench import ros_output
+from msdpn_bench.predict import Predictor, RigFrame, load_predictor, preview
 from msdpn_core.errors import MsdpnError
 from msdpn_data.converters.ros_messages import decode_scan
 from rospy.msg import AnyMsg
@@ -29,14 +33,11 @@ from msdpn_ros.messages import (
     CAMERA_INFO_TYPES,
     IMAGE_TYPES,
     SCAN_TYPES,
-    camera_info_fields,
     decode_image,
-    depth_image_fields,
-    preview_fields,
-    stamp_seconds,
+    ros1_fields,
+    stamp_ns,
 )
 from msdpn_ros.pairing import LatestPair, Pair, PairCounts, StampPairer
-from msdpn_ros.predictor import FramePredictor
 from msdpn_ros.settings import NodeError, NodeSettings, resolve
 
 #: ROS 1 type name -> message class, for what the node deserialises.
@@ -53,10 +54,10 @@ class DepthNode:
 
     Args:
         settings: the resolved parameters.
-        predictor: the loaded model.
+        predictor: the loaded model (:func:`msdpn_bench.predict.load_predictor`).
     """
 
-    def __init__(self, settings: NodeSettings, predictor: FramePredictor) -> None:
+    def __init__(self, settings: NodeSettings, predictor: Predictor) -> None:
         self.settings = settings
         self.predictor = predictor
         self.counts = PairCounts()
@@ -81,8 +82,10 @@ class DepthNode:
         self.depth_pub = rospy.Publisher("~depth", Image, queue_size=2)
         self.info_pub = rospy.Publisher("~camera_info", CameraInfo, queue_size=2)
         self.preview_pub = rospy.Publisher("~preview", CompressedImage, queue_size=2) if s.preview else None
+        # no queue limit: rospy would drop the oldest messages unseen and uncounted; the callbacks
+        # only decode and pair, and the pairing and the queue bound what is kept
         self._subscribers = [
-            rospy.Subscriber(topic, AnyMsg, self._on_message, callback_args=topic, queue_size=10,
+            rospy.Subscriber(topic, AnyMsg, self._on_message, callback_args=topic, queue_size=None,
                              buff_size=IMAGE_BUFFER if role == "image" else 1 << 20, tcp_nodelay=True)
             for topic, (role, _, _) in self.topics.items()]
 
@@ -122,7 +125,7 @@ class DepthNode:
             if role == "camera_info":
                 self.rig_source.camera_info = msg  # type: ignore[union-attr]
                 return
-            stamp = stamp_seconds(msg.header)
+            stamp = stamp_ns(msg.header) * 1e-9
             if role == "image":
                 pair = self.pairer.add_image(stamp, msg)
                 pairs = [pair] if pair is not None else []
@@ -177,13 +180,18 @@ class DepthNode:
         scan = decode_scan(pair.scan, s.scan_topic)
         rig = self.rig_source.rig_for((rgb.shape[1], rgb.shape[0]), image.header.frame_id, scan,
                                       pair.scan.header.frame_id)
-        out = self.predictor.predict(rgb, scan, rig, stamp=pair.image_stamp, frame_id=image.header.frame_id,
-                                     index=index, name=self.rig_source.name)
-        self.depth_pub.publish(Image(header=self._header(image), **depth_image_fields(out.depth)))
+        out = self.predictor.predict_frame(RigFrame(
+            rgb=rgb, scan=scan, rig=rig, stamp=pair.image_stamp, stamp_ns=stamp_ns(image.header),
+            frame_id=image.header.frame_id, index=index, name=self.rig_source.name))
+        fields = ros1_fields(ros_output.depth_image_fields(out.depth))
+        self.depth_pub.publish(Image(header=self._header(image), **fields))
         self.counts.published += 1
-        self.info_pub.publish(CameraInfo(header=self._header(image), **camera_info_fields(out.camera)))
-        if self.preview_pub is not None:
-            self.preview_pub.publish(CompressedImage(header=self._header(image), **preview_fields(out.depth)))
+        fields = ros1_fields(ros_output.camera_info_fields(out.camera))
+        self.info_pub.publish(CameraInfo(header=self._header(image), **fields))
+        if self.preview_pub is not None:  # the picture predict --bag writes, on the training depth range
+            picture = preview(out.rendered, out.depth, self.predictor.depth_range)
+            fields = ros1_fields(ros_output.preview_fields(picture))
+            self.preview_pub.publish(CompressedImage(header=self._header(image), **fields))
 
     @staticmethod
     def _header(image: Any) -> Header:
@@ -214,10 +222,11 @@ def run(flags: dict[str, Any], argv: list[str]) -> MsdpnError | None:
     rospy.init_node("msdpn_ros", argv=argv)
     try:
         settings = resolve(flags, lambda name: rospy.get_param("~" + name, None))
-        predictor = FramePredictor(settings.checkpoint, settings.onnx, settings.device)
+        predictor = load_predictor(settings.checkpoint, settings.onnx, device=settings.device)
         node = DepthNode(settings, predictor)
-        h, w = predictor.size
-        rospy.loginfo(f"msdpn-ros: {predictor.source} at {h}x{w}; {settings.image_topic} + "
+        h, w = predictor.config.size
+        rospy.loginfo(f"msdpn-ros: {predictor.source} ({predictor.backend} on {predictor.device}) at {h}x{w}; "
+                      f"{settings.image_topic} + "
                       f"{settings.scan_topic} (slop {settings.slop:g} s), rig from {node.rig_source.name}; "
                       f"publishing {rospy.resolve_name('~depth')}")
         failure = node.spin()

@@ -15,7 +15,6 @@ from msdpn_core.errors import MsdpnError
 
 #: Pairing tolerance (seconds) by default: ``msdpn-data convert rosbag --tolerance``'s.
 DEFAULT_SLOP = 0.0125
-DEVICES = ("auto", "cpu", "cuda")
 
 
 class NodeError(MsdpnError, ValueError):
@@ -36,7 +35,8 @@ class NodeSettings:
         camera_info_topic: ``sensor_msgs/CameraInfo``; by default the image topic's sibling
             ``camera_info``, as image_transport names it.
         slop: seconds, the largest stamp difference of an image and its scan.
-        device: ``"auto"``, ``"cpu"`` or ``"cuda"``.
+        device: ``"cpu"``, ``"cuda"`` (``"cuda:N"``) or ``"auto"``, as ``msdpn-bench predict``
+            takes it.
         preview: publish ``~preview`` too.
         base_frame: the tf frame whose ``-z`` is down (gravity for ``ref-d``), when in tf.
     """
@@ -48,7 +48,7 @@ class NodeSettings:
     scan_topic: str
     camera_info_topic: str
     slop: float = DEFAULT_SLOP
-    device: str = "auto"
+    device: str = "cpu"
     preview: bool = False
     base_frame: str = "base_link"
 
@@ -94,10 +94,7 @@ def resolve(flags: Mapping[str, Any], param: Callable[[str], Any]) -> NodeSettin
             out["slop"] = -1.0
         if not out["slop"] >= 0:
             raise NodeError(f"slop must be seconds >= 0 (--slop / _slop:=), got {raw['slop']!r}")
-    if raw["device"] is not None:
-        if raw["device"] not in DEVICES:
-            raise NodeError(f"device must be one of {', '.join(DEVICES)} (--device / _device:=), "
-                            f"got {raw['device']!r}")
+    if raw["device"] is not None:  # load_predictor says which it does not know
         out["device"] = str(raw["device"])
     if raw["preview"] is not None:
         if not isinstance(raw["preview"], bool):
