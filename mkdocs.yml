@@ -46,6 +46,7 @@ plugins:
             - packages/msdpn-data/src
             - packages/msdpn-models/src
             - packages/msdpn-bench/src
+            - packages/msdpn-ros/src
           options:
             docstring_style: google
             show_source: false
@@ -80,6 +81,7 @@ nav:
       - From calibration to ONNX: your-robot.md
       - The rig file: rig-file.md
       - Predict and export: predict-export.md
+      - The ROS node: ros-node.md
   - Models:
       - models/index.md
       - MSDPN: models/msdpn.md
@@ -97,3 +99,4 @@ nav:
       - msdpn_data: reference/data.md
       - msdpn_models: reference/models.md
       - msdpn_bench: reference/bench.md
+      - msdpn_ros: reference/ros.md

@@ -1,11 +1,13 @@
 """The node's latency, image stamp to depth received, against the model's bare forward.
 
 A 2-stage MSDPN (ref-d, untrained weights) predicting at 228x304, batch 1, from 640x480 rgb8
-images and 1081-beam scans, through a real roscore on 127.0.0.1. The client
+images and 1081-beam scans, through a real roscore on 127.0.0.1, eager (``--checkpoint``) and
+ONNX (``--onnx``, the file ``msdpn-bench export`` writes of it). The client
 (:mod:`msdpn_ros.testing.client`, ``latency``) publishes a scan and an image stamped now, waits
-for the depth, and between two frames times the bare forward (``model(rgb, depth)`` under
-``inference_mode``, same checkpoint, torch's default threads in both) in its own process: the two alternate,
-so both see the same load. The node is idle while the bare forward runs, and the client waits
+for the depth, and between two frames times the same backend's bare forward in its own process
+(eager: ``model(rgb, depth)`` under ``inference_mode``; ONNX: the onnxruntime session the node
+runs; torch's and onnxruntime's default threads in both): the two alternate, so both see the
+same load. The node is idle while the bare forward runs, and the client waits
 while the node works. ``extra_info``: ``latency_p50_ms`` / ``latency_p95_ms``, the bare forward's
 ``bare_p50_ms`` / ``bare_p95_ms``, and the ratios ``p50_to_bare`` and ``p95_to_bare`` (each
 percentile over the same percentile of the bare forward); at most 1.3 is the target (asserted).
@@ -24,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from msdpn_bench.export import export
 from msdpn_core.calibration import LaserSpec, Rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
@@ -39,9 +42,13 @@ SMOKE = ((48, 64), (96, 128), 2, 1)
 
 
 @pytest.mark.skipif(NO_ROS is not None, reason=f"ROS 1 is not installed: {NO_ROS}")
-def test_node_latency_against_the_bare_forward(benchmark, tmp_path: Path) -> None:  # noqa: ANN001
+@pytest.mark.parametrize("kind", ["checkpoint", "onnx"], ids=["eager", "onnx"])
+def test_node_latency_against_the_bare_forward(benchmark, tmp_path: Path, kind: str) -> None:  # noqa: ANN001
     size, (height, width), frames, warmup = MEASURED if benchmark.enabled else SMOKE
-    checkpoint = untrained_checkpoint(tmp_path / "msdpn.safetensors", size, stages=2)
+    weights = untrained_checkpoint(tmp_path / "msdpn.safetensors", size, stages=2)
+    if kind == "onnx":
+        pytest.importorskip("onnxruntime")
+        weights = export(weights, "onnx", tmp_path / "msdpn.onnx").path
     scene = fr.Scene(width=width, height=height, beams=1081, frames=1, fx_scale=0.95)
     bag = fr.write_bag(tmp_path / "frame.bag", fr.BagSpec(fmt="ros1", depth=None, camera_info=False,
                                                           tf_static=False, scene=scene))
@@ -52,13 +59,13 @@ def test_node_latency_against_the_bare_forward(benchmark, tmp_path: Path) -> Non
     with roscore(tmp_path / "ros") as env:
         if not benchmark.enabled:  # the smoke test on one thread: no OpenMP spinning against other jobs
             env = env | {"OMP_NUM_THREADS": "1"}
-        with node(env, ["--checkpoint", str(checkpoint), "--rig", str(tmp_path / "rig.yaml"),
+        with node(env, [f"--{kind}", str(weights), "--rig", str(tmp_path / "rig.yaml"),
                         "--image-topic", fr.COLOR_TOPIC, "--scan-topic", fr.SCAN_TOPIC], tmp_path / "node.log"):
 
             def measure() -> None:
                 res = client(env, ["latency", "--bag", str(bag), "--out", str(out), "--image-topic", fr.COLOR_TOPIC,
                                    "--wait", fr.COLOR_TOPIC, "--wait", fr.SCAN_TOPIC, "--frames", str(frames),
-                                   "--warmup", str(warmup), "--bare", str(checkpoint)], timeout=1200)
+                                   "--warmup", str(warmup), "--bare", str(weights)], timeout=1200)
                 assert res.returncode == 0, res.stderr[-3000:] + (tmp_path / "node.log").read_text()[-3000:]
 
             benchmark.pedantic(measure, rounds=1, iterations=1)
@@ -72,7 +79,7 @@ def test_node_latency_against_the_bare_forward(benchmark, tmp_path: Path) -> Non
                 "bare_p50_ms": round(bare50 * 1e3, 1), "bare_p95_ms": round(bare95 * 1e3, 1),
                 "p50_to_bare": round(lat50 / bare50, 3), "p95_to_bare": round(lat95 / bare95, 3),
                 "frames": frames, "size": list(size), "image": [height, width],
-                "torch_threads": torch.get_num_threads()}
+                "backend": "eager" if kind == "checkpoint" else "onnx", "torch_threads": torch.get_num_threads()}
         benchmark.extra_info.update(info)
-        print(f"\nmsdpn-ros latency (eager, {size[0]}x{size[1]} from {height}x{width}, {frames} frames): {info}")
+        print(f"\nmsdpn-ros latency ({info['backend']}, {size[0]}x{size[1]} from {height}x{width}, {frames} frames): {info}")
         assert lat50 / bare50 <= TARGET and lat95 / bare95 <= TARGET, info

@@ -87,3 +87,11 @@ def test_help_lists_every_flag() -> None:
     for flag in ("--checkpoint", "--onnx", "--rig", "--image-topic", "--scan-topic", "--camera-info-topic",
                  "--slop", "--device", "--preview"):
         assert flag in proc.stdout
+
+
+def test_ci_and_the_docs_install_what_the_node_asks_for() -> None:
+    root = Path(__file__).resolve().parents[3]
+    packages = APT_INSTALL.split("install -y ", 1)[1]
+    ci = (root / ".ci" / "run").read_text()
+    assert f'ROS_DEBS="{packages}"' in ci and "apt-get install" in ci
+    assert APT_INSTALL in (root / "docs" / "ros-node.md").read_text()

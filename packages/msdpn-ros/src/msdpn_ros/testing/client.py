@@ -10,7 +10,7 @@ holds them (deserialised with the ROS 1 classes, re-serialised by rospy), on the
 - ``burst``: publish everything at once, then wait for the last image's depth;
 - ``latency``: publish the bag's first scan and image again and again, stamped now, each after
   the last one's depth came back; between two frames time the model's bare forward
-  (``--bare CKPT``) on the same machine and load.
+  (``--bare CKPT|FILE.onnx``) on the same machine and load.
 
 ``OUT.npz`` holds every ``~depth``, ``~camera_info`` and ``~preview`` received (stamps in ns,
 frames, encodings, sizes, values), the stamps of the images sent, and for ``latency`` the
@@ -135,18 +135,25 @@ def wait_for(what: str, ready: Callable[[], bool], timeout: float = CONNECT_TIME
         time.sleep(0.05)
 
 
-def bare_forward(checkpoint: Path) -> Callable[[], float]:
-    """The checkpoint's model alone on one input of its size: a call returns its seconds."""
+def bare_forward(weights: Path) -> Callable[[], float]:
+    """The model of a checkpoint (eager, under ``inference_mode``) or of an ``.onnx`` file
+    (onnxruntime, as :class:`~msdpn_bench.onnx_model.OnnxModel` runs it for the node) alone, on
+    one input of its size: a call returns its seconds."""
     import torch
     from msdpn_bench.checkpoint import load_checkpoint
     from msdpn_bench.evaluate import model_from_checkpoint, run_config
+    from msdpn_bench.onnx_model import OnnxModel
 
-    ckpt = load_checkpoint(checkpoint)
-    model = model_from_checkpoint(ckpt, checkpoint).eval()
-    h, w = run_config(ckpt).size
+    if weights.suffix == ".onnx":
+        model = OnnxModel(weights)
+        (h, w), rgb_only = model.meta["size"], model.meta["input_method"] == "rgb"
+    else:
+        ckpt = load_checkpoint(weights)
+        model = model_from_checkpoint(ckpt, weights).eval()
+        (h, w), rgb_only = run_config(ckpt).size, ckpt.input_method == "rgb"
     gen = torch.Generator().manual_seed(0)
     rgb, depth = torch.rand(1, 3, h, w, generator=gen), 0.5 + 10 * torch.rand(1, 1, h, w, generator=gen)
-    inputs = (rgb,) if ckpt.input_method == "rgb" else (rgb, depth)
+    inputs = (rgb,) if rgb_only else (rgb, depth)
 
     def run() -> float:
         start = time.perf_counter()
@@ -168,7 +175,7 @@ def main() -> None:
     parser.add_argument("--frame-timeout", type=float, default=30.0)
     parser.add_argument("--frames", type=int, default=20, help="latency: frames timed")
     parser.add_argument("--warmup", type=int, default=3, help="latency: frames not timed")
-    parser.add_argument("--bare", type=Path, default=None, help="latency: the checkpoint to time bare")
+    parser.add_argument("--bare", type=Path, default=None, help="latency: the checkpoint or .onnx to time bare")
     args = parser.parse_args()
 
     add_debian_fallback()
