@@ -37,7 +37,11 @@ _FILE = click.Path(dir_okay=False, path_type=Path)
 @click.option("--base-frame", default=None,
               help="The tf frame whose -z is down, for ref-d's gravity (default base_link).")
 def command(**flags: Any) -> None:
-    """Publish MSDPN depth (~depth, ~camera_info, ~preview) from a camera and a 2D laser."""
+    """Publish MSDPN depth (~depth, ~camera_info, ~preview) from a camera and a 2D laser.
+
+    Every flag is also a private ROS parameter (--rig FILE or _rig:=FILE; a flag wins), and
+    NAME:=VALUE arguments go to rospy (remappings, __name:=NODE). Docs: docs/ros-node.md.
+    """
     from msdpn_ros.system import add_debian_fallback, missing_ros
 
     add_debian_fallback()

@@ -74,10 +74,12 @@ class DepthNode:
             self._tf_listener = tf2_ros.TransformListener(self._tf)
             self.rig_source = TfRig(self._lookup, s.base_frame, s.image_topic, s.camera_info_topic,
                                     rospy.logwarn)
-        self.topics = {s.image_topic: ("image", IMAGE_TYPES, "--image-topic"),
-                       s.scan_topic: ("scan", SCAN_TYPES, "--scan-topic")}
+        # by resolved name, as the master lists topics ("scan" is "/scan" in the root namespace)
+        self.topics = {rospy.resolve_name(s.image_topic): ("image", IMAGE_TYPES, "--image-topic"),
+                       rospy.resolve_name(s.scan_topic): ("scan", SCAN_TYPES, "--scan-topic")}
         if s.rig is None:
-            self.topics[s.camera_info_topic] = ("camera_info", CAMERA_INFO_TYPES, "--camera-info-topic")
+            self.topics[rospy.resolve_name(s.camera_info_topic)] = ("camera_info", CAMERA_INFO_TYPES,
+                                                                    "--camera-info-topic")
         self.check_listed_types(rospy.get_published_topics())
         self.depth_pub = rospy.Publisher("~depth", Image, queue_size=2)
         self.info_pub = rospy.Publisher("~camera_info", CameraInfo, queue_size=2)
