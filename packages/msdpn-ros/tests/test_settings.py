@@ -46,9 +46,10 @@ def test_camera_info_beside_the_image() -> None:
     ({"checkpoint": "c", "slop": "soon", **TOPICS}, "slop must be seconds >= 0 (--slop / _slop:=), got 'soon'"),
     ({"checkpoint": "c", "slop": -0.1, **TOPICS}, "got -0.1"),
     ({"checkpoint": "c", "preview": "yes", **TOPICS}, "preview must be true or false"),
+    ({"checkpoint": "c", "image_topic": "/s", "scan_topic": "/s"}, "--image-topic and --scan-topic are both /s"),
 ])
 def test_refusals(given: dict[str, Any], message: str) -> None:
     # as a ROS parameter (the flags' own types are checked by click)
-    with pytest.raises(NodeError, match=None) as info:
+    with pytest.raises(NodeError) as info:
         resolve({}, params(given))
     assert message in str(info.value) and "\n" not in str(info.value)

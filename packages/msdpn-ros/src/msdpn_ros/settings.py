@@ -81,6 +81,8 @@ def resolve(flags: Mapping[str, Any], param: Callable[[str], Any]) -> NodeSettin
     for name in ("image_topic", "scan_topic"):
         if not raw[name]:
             raise NodeError(f"no {name.replace('_', ' ')}: pass {_flag(name)} T or _{name}:=T")
+    if raw["image_topic"] == raw["scan_topic"]:
+        raise NodeError(f"--image-topic and --scan-topic are both {raw['image_topic']}")
     out: dict[str, Any] = {
         "image_topic": str(raw["image_topic"]), "scan_topic": str(raw["scan_topic"]),
         "camera_info_topic": str(raw["camera_info_topic"] or camera_info_beside(str(raw["image_topic"]))),
