@@ -144,7 +144,7 @@ def test_depth_of_a_real_recording_equals_predict(ros_master: dict[str, str], we
                                                    "_slop:=0.02"],
                            "lockstep", bag, [fr.COLOR_TOPIC, "right_scan"])
     assert code == 0, log
-    assert ("onnxruntime" if kind == "onnx" else "pytorch") + " on cpu" in log
+    assert ("onnxruntime on CPUExecutionProvider" if kind == "onnx" else "pytorch on cpu") in log
     sent = [f[0] for f in frames]
     assert list(data["sent"]) == sent and list(data["depth_stamp"]) == sent  # every frame, in order
     camera = load_predictor(**{kind: weights[kind]}).renderer(read_rig(rig), rig).camera

@@ -227,7 +227,7 @@ def run(flags: dict[str, Any], argv: list[str]) -> MsdpnError | None:
         predictor = load_predictor(settings.checkpoint, settings.onnx, device=settings.device)
         node = DepthNode(settings, predictor)
         h, w = predictor.config.size
-        rospy.loginfo(f"msdpn-ros: {predictor.source} ({predictor.backend} on {predictor.device}) at {h}x{w}; "
+        rospy.loginfo(f"msdpn-ros: {predictor.source} ({predictor.backend} on {predictor.runs_on}) at {h}x{w}; "
                       f"{settings.image_topic} + "
                       f"{settings.scan_topic} (slop {settings.slop:g} s), rig from {node.rig_source.name}; "
                       f"publishing {rospy.resolve_name('~depth')}")
