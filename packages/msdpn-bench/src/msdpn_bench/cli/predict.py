@@ -124,6 +124,7 @@ def _predictor(w: dict[str, Any], native: Callable[[], tuple[int, int]], dataset
     at the frames' own size ``native()`` unless ``--size`` says otherwise); bare weights, which
     record no depth range, are clamped to the store's."""
     from msdpn_bench import predict as p
+    from msdpn_bench.models import check_input_size
 
     if w["model"] is None:
         predictor = p.load_predictor(w["checkpoint"], w["onnx"], device=w["device"], size=w["size"])

@@ -57,20 +57,30 @@ class MsdpnGroup(click.Group):
                 raise
             full = disk_full_error(exc)
             if full is not None:
-                message = str(full.adding(resume=ctx.meta.get(_RESUME) or ctx.meta.get(_COMMAND_LINE)))
+                click.echo(f"error: {full.adding(resume=ctx.meta.get(_RESUME) or ctx.meta.get(_COMMAND_LINE))}",
+                           err=True)
             elif isinstance(exc, USER_ERRORS):
-                message = str(exc) or type(exc).__name__
-                if isinstance(exc, OSError) and exc.filename is not None:
-                    message = f"{exc.filename}: {exc.strerror or exc}"
+                click.echo(error_line(exc), err=True)
             else:
                 raise
-            click.echo(f"error: {message}", err=True)
             sys.exit(1)
         except KeyboardInterrupt:
             if ctx.meta.get("msdpn.debug"):
                 raise
             click.echo("interrupted: re-run the same command to resume", err=True)
             sys.exit(130)
+
+
+def error_line(exc: BaseException) -> str:
+    """``error: <message>``: how every msdpn command prints a user error (one of :data:`USER_ERRORS`).
+
+    Args:
+        exc: the error; an ``OSError`` is said as ``FILE: problem``.
+    """
+    message = str(exc) or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename is not None:
+        message = f"{exc.filename}: {exc.strerror or exc}"
+    return f"error: {message}"
 
 
 def _set_debug(ctx: click.Context, _param: click.Parameter, value: bool) -> None:

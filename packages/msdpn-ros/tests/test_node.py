@@ -1,0 +1,255 @@
+"""The node through a real roscore: a real Hokuyo recording played into it, its depth read back.
+
+Each test starts a roscore on a free port of 127.0.0.1, the node (``msdpn-ros``, the console
+script) and a client (:mod:`msdpn_ros.testing.client`) as processes, and stops them after. The
+depth the node publishes must be what single-frame ``msdpn-bench predict`` writes for the same
+image, scan and rig, within 1e-4 m, with the image's stamp and frame.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from msdpn_bench.cli import main as bench_main
+from msdpn_bench.predict import load_predictor, predict_sample, sample_from_files
+from msdpn_bench.report.plots import GAP, TITLE_HEIGHT
+from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
+from msdpn_core.camera import PinholeCamera
+from msdpn_core.transform import RigidTransform
+from msdpn_data.testing import bags as fr
+from msdpn_data.testing.real import shared_data_dir
+from msdpn_ros.testing.models import untrained_checkpoint
+from msdpn_ros.testing.processes import client, node, running_client
+
+pytestmark = pytest.mark.usefixtures("one_thread")
+
+ROOT = Path(__file__).resolve().parents[3]
+EXCERPT = ROOT / "packages" / "msdpn-data" / "tests" / "data" / fr.HOKUYO_EXCERPT
+_SHARED = shared_data_dir(Path(__file__))
+REAL_BAGS = [pytest.param(EXCERPT, "checkpoint", id="committed-excerpt-eager"),
+             pytest.param(EXCERPT, "onnx", id="committed-excerpt-onnx"),
+             pytest.param(_SHARED / fr.REAL_HOKUYO if _SHARED else None, "checkpoint", id="shared-243-scans-eager",
+                          marks=pytest.mark.skipif(_SHARED is None, reason="no shared real data folder"))]
+#: The size the test model predicts at.
+SIZE = (48, 64)
+#: Images twice the model's size: the published camera is the rig's, resized.
+SCENE = fr.Scene(width=2 * SIZE[1], height=2 * SIZE[0])
+OPTICAL = "camera_color_optical_frame"
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An untrained 2-stage MSDPN with ref-d, predicting at :data:`SIZE`."""
+    return untrained_checkpoint(tmp_path_factory.mktemp("ckpt") / "msdpn.safetensors", SIZE)
+
+
+@pytest.fixture(scope="module")
+def weights(checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The checkpoint, and its ONNX file written by ``msdpn-bench export``, by ``--`` flag."""
+    onnx = tmp_path_factory.mktemp("onnx") / "msdpn.onnx"
+    res = CliRunner().invoke(bench_main, ["export", "--checkpoint", str(checkpoint), "--format", "onnx",
+                                          "--out", str(onnx)])
+    assert res.exit_code == 0, res.output
+    return {"checkpoint": checkpoint, "onnx": onnx}
+
+
+def real_bag(tmp: Path, real: Path) -> tuple[Path, Path, list[tuple[int, np.ndarray, np.ndarray]]]:
+    """The real recording's scans, each with an image 3 ms after it, and a rig file; returns the
+    bag, the rig and per frame ``(image stamp ns, rgb, ranges)``."""
+    scans = fr.bag_around_real_scans(tmp / "real.bag", real, SCENE)
+    first = scans[0]
+    cam = PinholeCamera(fx=80.0, fy=82.0, cx=63.5, cy=48.0, width=SCENE.width, height=SCENE.height)
+    laser = LaserSpec(first.angle_min, first.angle_increment, len(first.ranges), first.range_min, first.range_max)
+    write_rig(tmp / "rig.yaml", Rig(cam, RigidTransform.from_matrix(fr.laser_to_optical()), laser))
+    frames = [(s.header.stamp.sec * 1_000_000_000 + s.header.stamp.nanosec + 3_000_000, SCENE.rgb(i),
+               np.asarray(s.ranges, np.float32)) for i, s in enumerate(scans)]
+    return tmp / "real.bag", tmp / "rig.yaml", frames
+
+
+def predicted(weights: Path, rig: Path, frames: list[tuple[int, np.ndarray, np.ndarray]], tmp: Path,
+              kind: str = "checkpoint") -> dict[int, np.ndarray]:
+    """Single-frame ``predict``'s depth of each frame (image PNG + scan .npy + rig file), by
+    stamp, with ``weights`` a ``checkpoint`` or an ``onnx`` file."""
+    tmp.mkdir(exist_ok=True)
+    predictor = load_predictor(**{kind: weights})
+    out = {}
+    for stamp, rgb, ranges in frames:
+        image, scan = tmp / f"{stamp}.png", tmp / f"{stamp}.npy"
+        cv2.imwrite(str(image), rgb[:, :, ::-1])
+        np.save(scan, ranges)
+        out[stamp] = predict_sample(predictor, sample_from_files(predictor, image, scan, rig))
+    # the functions are the command's: its file for the first frame is the same depth
+    stamp = frames[0][0]
+    res = CliRunner().invoke(bench_main, ["predict", f"--{kind}", str(weights), "--image", str(tmp / f"{stamp}.png"),
+                                          "--scan", str(tmp / f"{stamp}.npy"), "--rig", str(rig), "--out", str(tmp / "cli")])
+    assert res.exit_code == 0, res.output
+    np.testing.assert_array_equal(np.load(tmp / "cli" / "depth_m.npy"), out[stamp])
+    return out
+
+
+def client_args(mode: str, bag: Path, out: Path, wait: list[str], frame_timeout: float) -> list[str]:
+    return [mode, "--bag", str(bag), "--out", str(out), "--image-topic", fr.COLOR_TOPIC,
+            "--frame-timeout", str(frame_timeout), *[a for t in wait for a in ("--wait", t)]]
+
+
+def play(env: dict[str, str], tmp: Path, node_args: list[str], mode: str, bag: Path, wait: list[str],
+         frame_timeout: float = 60.0) -> tuple[dict[str, np.ndarray], str, int]:
+    """Run the node, play ``bag`` into it; returns what it published, its output and exit code."""
+    log = tmp / "node.log"
+    with node(env, node_args, log) as proc:
+        res = client(env, client_args(mode, bag, tmp / "out.npz", wait, frame_timeout), timeout=900)
+        assert res.returncode == 0, res.stderr[-3000:] + log.read_text()[-3000:]
+    with np.load(tmp / "out.npz") as data:
+        return dict(data), log.read_text(), proc.returncode
+
+
+def counts(log: str) -> dict[str, int]:
+    """The node's closing line of counts (``images 24, scans 24, ...``)."""
+    (line,) = [x for x in log.splitlines() if x.startswith("msdpn-ros: images ")]
+    return {k: int(v) for k, v in re.findall(r"([a-z]+) (\d+)", line)}
+
+
+def check_published(data: dict[str, np.ndarray], want: dict[int, np.ndarray], camera: PinholeCamera) -> None:
+    """Every output has its image's stamp and frame; depth is REP 118 32FC1 and equals ``want``."""
+    stamps = data["depth_stamp"]
+    assert len(stamps) > 0 and set(stamps) <= set(want)
+    assert list(data["depth_frame_id"]) == [OPTICAL] * len(stamps)
+    assert list(data["depth_encoding"]) == ["32FC1"] * len(stamps)
+    assert (data["depth_size"] == SIZE).all() and (data["depth_step"] == 4 * SIZE[1]).all()
+    assert not data["depth_bigendian"].any()
+    for stamp, values in zip(stamps, data["depth_values"], strict=True):
+        np.testing.assert_allclose(values, want[stamp], rtol=0, atol=1e-4)
+    # ~camera_info: the predicted image's camera (the rig's, resized), no distortion
+    assert list(data["info_stamp"]) == list(stamps) and list(data["info_frame_id"]) == [OPTICAL] * len(stamps)
+    assert (data["info_size"] == SIZE).all()
+    np.testing.assert_allclose(data["info_K"], np.tile(camera.K.reshape(-1), (len(stamps), 1)), atol=1e-9)
+    np.testing.assert_allclose(data["info_P"].reshape(-1, 3, 4)[:, :, :3], data["info_K"].reshape(-1, 3, 3))
+    assert not data["info_P"].reshape(-1, 3, 4)[:, :, 3].any() and not data["info_D"].any()
+    assert list(data["info_distortion_model"]) == ["plumb_bob"] * len(stamps)
+
+
+@pytest.mark.parametrize(("real", "kind"), REAL_BAGS)
+def test_depth_of_a_real_recording_equals_predict(ros_master: dict[str, str], weights: dict[str, Path],
+                                                  tmp_path: Path, real: Path, kind: str) -> None:
+    bag, rig, frames = real_bag(tmp_path, real)
+    want = predicted(weights[kind], rig, frames, tmp_path / "predict", kind)
+    # flags and private parameters mixed: both are the node's parameters
+    data, log, code = play(ros_master, tmp_path, [f"--{kind}", str(weights[kind]), "--image-topic", fr.COLOR_TOPIC,
+                                                   "--scan-topic", "right_scan", f"_rig:={rig}", "_preview:=true",
+                                                   "_slop:=0.02"],
+                           "lockstep", bag, [fr.COLOR_TOPIC, "right_scan"])
+    assert code == 0, log
+    assert ("onnxruntime on CPUExecutionProvider" if kind == "onnx" else "pytorch on cpu") in log
+    sent = [f[0] for f in frames]
+    assert list(data["sent"]) == sent and list(data["depth_stamp"]) == sent  # every frame, in order
+    camera = load_predictor(**{kind: weights[kind]}).renderer(read_rig(rig), rig).camera
+    assert (camera.width, camera.height) == (SIZE[1], SIZE[0])
+    check_published(data, want, camera)
+    if kind == "onnx":  # and the two backends agree within the export's own check
+        eager = predicted(weights["checkpoint"], rig, frames[:3], tmp_path / "eager")
+        for stamp, depth in eager.items():
+            np.testing.assert_allclose(want[stamp], depth, rtol=0, atol=1e-3)
+    # ~preview: what predict writes beside its depth (RGB | scan | prediction), as JPEG
+    assert list(data["preview_stamp"]) == sent and list(data["preview_format"]) == ["jpeg"] * len(sent)
+    assert (data["preview_size"] == (TITLE_HEIGHT + SIZE[0], 3 * SIZE[1] + 2 * GAP)).all()
+    n = counts(log)
+    assert (n["images"], n["scans"], n["pairs"], n["published"]) == (len(sent),) * 4
+    assert n["stale"] == n["unpaired"] == n["uncalibrated"] == 0
+
+
+def test_rig_from_tf_static_and_camera_info(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
+    # a bag as a robot records it: CameraInfo beside the image, the tf tree on /tf_static
+    scene = fr.Scene(width=SCENE.width, height=SCENE.height, frames=6)
+    bag = fr.write_bag(tmp_path / "robot.bag", fr.BagSpec(fmt="ros1", depth=None, scene=scene))
+    # the rig composed by hand: K, the tf chain laser -> base_link -> camera, gravity = -z of base_link
+    laser = LaserSpec(scene.angle_min, scene.angle_increment, scene.beams, 0.02, 20.0)
+    rig = Rig(PinholeCamera.from_matrix(scene.K, scene.width, scene.height),
+              RigidTransform.from_matrix(fr.laser_to_optical()), laser, fr.base_to("laser")[:3, :3].T @ [0, 0, -1])
+    write_rig(tmp_path / "rig.yaml", rig)
+    # each image pairs with the scan 3 ms after it (the scans are 25 ms apart)
+    scan_times = scene.scan_times()
+    assert all(np.min(np.abs(scan_times - t)) == pytest.approx(0.003, abs=1e-6) for t in scene.image_times())
+    frames = [(int(round(t * 1e9)), scene.rgb(i), scene.wall_ranges()) for i, t in enumerate(scene.image_times())]
+    want = predicted(checkpoint, tmp_path / "rig.yaml", frames, tmp_path / "predict")
+    data, log, code = play(ros_master, tmp_path, ["--checkpoint", str(checkpoint), "--image-topic", fr.COLOR_TOPIC,
+                                                   "--scan-topic", fr.SCAN_TOPIC],
+                           "lockstep", bag, [fr.COLOR_TOPIC, fr.SCAN_TOPIC, fr.INFO_TOPIC], frame_timeout=10)
+    assert code == 0, log
+    assert f"rig from {fr.INFO_TOPIC} + /tf_static" in log
+    n = counts(log)
+    # the first image may be paired before its CameraInfo arrives (their topics race): it waits, counted
+    assert n["pairs"] == 6 and n["uncalibrated"] <= 1 and n["published"] == 6 - n["uncalibrated"]
+    assert list(data["depth_stamp"]) == [f[0] for f in frames][n["uncalibrated"]:]
+    check_published(data, want, load_predictor(checkpoint).renderer(rig, "rig").camera)
+
+
+def test_stale_pairs_are_dropped_and_counted(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
+    bag, rig, frames = real_bag(tmp_path, EXCERPT)
+    want = predicted(checkpoint, rig, frames, tmp_path / "predict")
+    # all 24 frames at once: far faster than the model
+    data, log, code = play(ros_master, tmp_path, ["--checkpoint", str(checkpoint), "--rig", str(rig),
+                                                   "--image-topic", fr.COLOR_TOPIC, "--scan-topic", "right_scan"],
+                           "burst", bag, [fr.COLOR_TOPIC, "right_scan"])
+    assert code == 0, log
+    n = counts(log)
+    stamps = list(data["depth_stamp"])
+    # every image has its scan: each is published or stale (superseded waiting, or in the queue)
+    assert n["images"] == len(frames) and n["published"] == len(stamps) and n["unpaired"] == 0, log
+    assert n["stale"] >= 1 and n["published"] + n["stale"] == len(frames), log
+    assert stamps == sorted(set(stamps))  # never an older frame after a newer one
+    assert stamps[-1] == frames[-1][0]  # the latest pair wins
+    assert re.search(r"dropped \d+ stale pairs so far .*last dropped image stamp \d+\.\d+", log)
+    check_published(data, want, load_predictor(checkpoint).renderer(read_rig(rig), rig).camera)
+
+
+def failing(env: dict[str, str], tmp: Path, node_args: list[str], bag: Path, wait: list[str]) -> str:
+    """Play ``bag`` into the node until it stops by itself with exit code 1; returns its output."""
+    log = tmp / "node.log"
+    with node(env, node_args, log) as proc, running_client(env, client_args("lockstep", bag, tmp / "out.npz", wait, 3),
+                                                           tmp / "client.log"):
+        assert proc.wait(120) == 1
+    return log.read_text()
+
+
+def _one_error_line(log: str, *needles: str) -> None:
+    lines = [x for x in log.splitlines() if x.startswith("error: ")]
+    assert len(lines) == 1 and "Traceback" not in log, log
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_bad_input_is_one_line(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
+    scene = fr.Scene(width=SCENE.width, height=SCENE.height, frames=2)
+    bag = fr.write_bag(tmp_path / "robot.bag", fr.BagSpec(fmt="ros1", depth=None, scene=scene))
+    base = ["--checkpoint", str(checkpoint), "--image-topic", fr.COLOR_TOPIC]
+    # a rig of another camera size than the images: the first pair says so
+    small = tmp_path / "small.yaml"
+    laser = LaserSpec(scene.angle_min, scene.angle_increment, scene.beams, 0.02, 20.0)
+    write_rig(small, Rig(PinholeCamera(40, 40, 31.5, 23.5, 64, 48), RigidTransform.identity(), laser))
+    _one_error_line(failing(ros_master, tmp_path, [*base, "--scan-topic", fr.SCAN_TOPIC, "--rig", str(small)], bag,
+                            [fr.COLOR_TOPIC, fr.SCAN_TOPIC]),
+                    f"{small} [camera]: camera is 64x48 but {fr.COLOR_TOPIC} images are {scene.width}x{scene.height}")
+    # a topic of another type than the node takes (listed by the master, or seen in its first message)
+    _one_error_line(failing(ros_master, tmp_path, [*base, "--scan-topic", fr.INFO_TOPIC, "--rig", str(small)], bag,
+                            [fr.COLOR_TOPIC, fr.INFO_TOPIC]),
+                    f"{fr.INFO_TOPIC} is a sensor_msgs/CameraInfo topic; msdpn-ros takes sensor_msgs/LaserScan "
+                    "there (--scan-topic)")
+    # parameters and files refused at start-up, before any message
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("msdpn_rig: 1\ncamera: [1, 2\n")
+    for k, (args, needles) in enumerate([
+        ([*base], ["no scan topic: pass --scan-topic T or _scan_topic:=T"]),
+        ([*base, "--scan-topic", fr.SCAN_TOPIC, "_slop:=soon"], ["slop must be seconds >= 0", "'soon'"]),
+        ([*base, "--scan-topic", fr.SCAN_TOPIC, "--rig", str(broken)], [str(broken)]),
+        (["--onnx", str(tmp_path / "none.onnx"), *base[2:], "--scan-topic", fr.SCAN_TOPIC],
+         [f"{tmp_path / 'none.onnx'}: no such ONNX file"]),
+    ]):
+        # a node of its own name each: private parameters stay on the parameter server after it
+        with node(ros_master, [*args, f"__name:=msdpn_ros_{k}"], tmp_path / "start.log") as proc:
+            assert proc.wait(120) == 1
+        _one_error_line((tmp_path / "start.log").read_text(), *needles)
