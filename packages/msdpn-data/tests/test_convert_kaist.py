@@ -108,7 +108,7 @@ def test_per_scene_rig_and_clear_errors(tmp_path: Path) -> None:
     # a calibration for another image size
     write_rig(office / "rig.yaml", rig(width=80))
     code, text = convert(str(src), "--out", out)
-    assert code == 1 and "office-02/rig.yaml [camera]: camera is 80x48 but" in text and "is 64x48" in text
+    assert code == 1 and "office-02/rig.yaml [camera]: camera is 48x80 but" in text and "is 48x64 (HxW)" in text
     (office / "rig.yaml").unlink()
     # a truncated .npy
     data = (office / "scans.npy").read_bytes()

@@ -29,8 +29,11 @@ DOCS = Path(__file__).resolve().parents[3] / "docs" / "store.md"
 
 #: Reads every dataset and attribute of an HDF5 store with h5py alone (and hdf5plugin when asked),
 #: into an .npz of arrays and a JSON of attributes; prints the msdpn modules it loaded (none).
+#: Those already there at start-up are not the reader's: msdpn-ros's .pth hook (standard library
+#: only) imports msdpn_ros.system in every interpreter of the venv.
 PLAIN_READER = r"""
 import json, sys
+at_start = set(sys.modules)
 import h5py, numpy as np
 if sys.argv[3] == "plugin":
     import hdf5plugin
@@ -52,7 +55,7 @@ with h5py.File(sys.argv[1], "r") as f:
 np.savez(sys.argv[2] + ".npz", **{k.replace("/", "|"): v for k, v in arrays.items()})
 with open(sys.argv[2] + ".json", "w") as fh:
     json.dump(attrs, fh)
-print(json.dumps({"msdpn": sorted(m for m in sys.modules if m.startswith("msdpn")),
+print(json.dumps({"msdpn": sorted(m for m in set(sys.modules) - at_start if m.startswith("msdpn")),
                   "hdf5plugin": "hdf5plugin" in sys.modules}))
 """
 

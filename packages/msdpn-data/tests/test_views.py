@@ -479,7 +479,7 @@ def test_kitti_crop_preset(tmp_path: Path) -> None:
         ({"split": "validation"}, "unknown split 'validation'"),
         ({"split": "val"}, "split 'val' is empty"),
         ({"input_method": "depth"}, "unknown input method 'depth'"),
-        ({"crop": (100, 0, 40, 160)}, "outside the 160x120 images of sequence 'A'"),
+        ({"crop": (100, 0, 40, 160)}, "outside the 120x160 (HxW) images of sequence 'A'"),
         ({"crop": "nyu"}, "unknown crop preset 'nyu'"),
         ({"size": (0, 10)}, "size must be two positive"),
     ],

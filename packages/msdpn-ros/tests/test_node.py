@@ -233,7 +233,7 @@ def test_bad_input_is_one_line(ros_master: dict[str, str], checkpoint: Path, tmp
     write_rig(small, Rig(PinholeCamera(40, 40, 31.5, 23.5, 64, 48), RigidTransform.identity(), laser))
     _one_error_line(failing(ros_master, tmp_path, [*base, "--scan-topic", fr.SCAN_TOPIC, "--rig", str(small)], bag,
                             [fr.COLOR_TOPIC, fr.SCAN_TOPIC]),
-                    f"{small} [camera]: camera is 64x48 but {fr.COLOR_TOPIC} images are {scene.width}x{scene.height}")
+                    f"{small} [camera]: camera is 48x64 but {fr.COLOR_TOPIC} images are {scene.height}x{scene.width} (HxW)")
     # a topic of another type than the node takes (listed by the master, or seen in its first message)
     _one_error_line(failing(ros_master, tmp_path, [*base, "--scan-topic", fr.INFO_TOPIC, "--rig", str(small)], bag,
                             [fr.COLOR_TOPIC, fr.INFO_TOPIC]),

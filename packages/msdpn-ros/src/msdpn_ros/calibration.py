@@ -43,8 +43,8 @@ def check_image_size(camera_size: tuple[int, int], image: tuple[int, int], where
         key: the key in ``where`` (``"camera"`` in a rig file).
     """
     if tuple(camera_size) != tuple(image):
-        raise CalibrationError(where, f"camera is {camera_size[0]}x{camera_size[1]} but {image_topic} "
-                               f"images are {image[0]}x{image[1]}", key=key)
+        raise CalibrationError(where, f"camera is {camera_size[1]}x{camera_size[0]} but {image_topic} "
+                               f"images are {image[1]}x{image[0]} (HxW)", key=key)
 
 
 class FileRig:
