@@ -14,6 +14,7 @@ from typing import Any
 
 import click
 from msdpn_data.cli.group import USER_ERRORS, error_line
+from msdpn_data.cli.options import topic_options
 
 from msdpn_ros.settings import DEFAULT_SLOP, NodeError
 
@@ -26,10 +27,7 @@ _FILE = click.Path(dir_okay=False, path_type=Path)
 @click.option("--rig", type=_FILE, default=None,
               help="A rig file (docs/rig-file.md); without it K comes from CameraInfo and the "
                    "laser-to-camera transform from /tf_static.")
-@click.option("--image-topic", default=None, help="sensor_msgs/Image or CompressedImage.")
-@click.option("--scan-topic", default=None, help="sensor_msgs/LaserScan.")
-@click.option("--camera-info-topic", default=None,
-              help="sensor_msgs/CameraInfo (default: camera_info beside the image topic).")
+@topic_options(default=None)
 @click.option("--slop", type=float, default=None,
               help=f"Seconds: the largest stamp difference of an image and its scan (default {DEFAULT_SLOP}).")
 @click.option("--device", default=None, help="Where the model runs: cpu (the default), cuda or auto.")

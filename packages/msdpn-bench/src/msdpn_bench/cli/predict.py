@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
+from msdpn_data.cli.options import topic_options
 
 from msdpn_bench.cli import options as opt
 
@@ -42,10 +43,7 @@ if TYPE_CHECKING:
 @click.option("--bag", "bags", multiple=True, type=click.Path(path_type=Path),
               help="A recording: a ROS 1 .bag, a ROS 2 bag folder or an .mcap file (repeatable: the "
                    ".bag files of one recording split over several).")
-@click.option("--image-topic", default=None, help="With --bag: the colour Image or CompressedImage topic.")
-@click.option("--scan-topic", default=None, help="With --bag: the LaserScan topic (default: the bag's only one).")
-@click.option("--camera-info-topic", default=None,
-              help="With --bag: the CameraInfo topic (default: beside the image topic).")
+@topic_options(prefix="With --bag: ")
 @click.option("--tolerance-ms", type=click.FloatRange(min=0.0), default=12.5, show_default=True,
               help="With --bag: the largest image-to-scan time difference; images without a scan that "
                    "close are skipped.")

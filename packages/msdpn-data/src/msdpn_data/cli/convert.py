@@ -19,6 +19,7 @@ from msdpn_data.cli.options import (
     parse_groups,
     split_option,
     store_options,
+    topic_options,
 )
 from msdpn_data.cli.resume import resume_command
 
@@ -137,11 +138,9 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
 @conversion_options
 @click.option("--preset", type=click.Choice(["realsense-hokuyo", "kaist"]), default=None,
               help="Topic names of a known rig (RealSense colour + aligned depth, Hokuyo /scan); flags override.")
-@click.option("--image-topic", default=None, help="Colour Image or CompressedImage topic.")
+@topic_options()
 @click.option("--depth-topic", default=None,
               help="Depth Image (16UC1 mm or 32FC1 m) aligned to the colour image; the ground truth.")
-@click.option("--scan-topic", default=None, help="LaserScan topic (default: the bag's only one).")
-@click.option("--camera-info-topic", default=None, help="CameraInfo topic (default: beside the image topic).")
 @click.option("--rig", type=click.Path(path_type=Path), default=None,
               help="msdpn rig file: intrinsics, extrinsics and gravity instead of CameraInfo and /tf_static.")
 @click.option("--camera-frame", default=None, help="Camera optical frame in /tf_static (default: the image's frame_id).")

@@ -112,3 +112,31 @@ def height_by_width(_ctx: click.Context, _param: click.Parameter, value: str | N
     if not sep or not h.isdigit() or not w.isdigit() or int(h) < 1 or int(w) < 1:
         raise click.BadParameter(f"{value!r}: expected HxW in pixels, height first, e.g. 228x304")
     return int(h), int(w)
+
+
+def topic_options(prefix: str = "", default: str | None = "the bag's only one") -> Callable[[Any], Any]:
+    """``--image-topic``, ``--scan-topic`` and ``--camera-info-topic``: the topics of a recording
+    (``msdpn-data convert rosbag``, ``msdpn-bench predict --bag``) or of a live rig
+    (``msdpn-ros``), each ``None`` when not given.
+
+    Args:
+        prefix: put before each help text (``"With --bag: "``).
+        default: what an unset image or scan topic becomes, for the help; ``None``: they are
+            required (a live rig's master may list many).
+    """
+    said = f" (default: {default})." if default else " (required)."
+
+    def text(help_: str) -> str:
+        return (prefix + help_)[0].upper() + (prefix + help_)[1:]
+    options = [
+        click.option("--image-topic", default=None, help=text(f"the colour Image or CompressedImage topic{said}")),
+        click.option("--scan-topic", default=None, help=text(f"the LaserScan topic{said}")),
+        click.option("--camera-info-topic", default=None,
+                     help=text("the CameraInfo topic (default: camera_info beside the image topic).")),
+    ]
+
+    def decorate(f: Any) -> Any:
+        for option in reversed(options):
+            f = option(f)
+        return f
+    return decorate
