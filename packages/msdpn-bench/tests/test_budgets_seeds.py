@@ -130,3 +130,13 @@ def test_reproduce_judges_every_claim_at_every_budget(tiny_store: Path, tmp_path
     texts = {x["text"] for x in claims}
     assert {"MSDPN beats cheng-cspn with proj-d on KITTI", "ref-d beats proj-d on every test date",
             "MSDPN has the fewest params and FLOPs"} <= texts
+
+
+
+def test_a_budget_of_a_run_set_in_steps_multiplies_its_steps(tiny_store: Path, tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["ablation", "--dataset", str(tiny_store), "--preset", "quick", "--table", "csfa",
+                                    "--rows", "1", "--out", str(tmp_path), "--set", "optim.steps=5",
+                                    "--budgets", "1,2", "--dry-run", "--json"])
+    assert res.exit_code == 0, res.output
+    [run] = json.loads(res.stdout)["runs"]
+    assert run["steps"] == 10 and run["budgets"] == [1.0, 2.0]

@@ -291,8 +291,10 @@ class Runner:
         return Run(cfg, tuple(trials), self.budgets, steps)
 
     def budget_samples(self, cfg: RunConfig) -> int:
-        """Budget 1 of ``cfg``: the samples it trains on, ``max_train_frames`` (at most the
-        frames the training split serves) times ``epochs``."""
+        """Budget 1 of ``cfg``: the samples it trains on, ``optim.steps`` batches, or else
+        ``max_train_frames`` (at most the frames the training split serves) times ``epochs``."""
+        if cfg.optim.steps is not None:
+            return cfg.optim.steps * cfg.optim.batch_size
         frames = self.dataset.served(cfg.data.train_split, cfg.data.include_flagged)[0]
         if cfg.data.max_train_frames is not None:
             frames = min(frames, cfg.data.max_train_frames)
