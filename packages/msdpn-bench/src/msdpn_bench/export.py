@@ -18,6 +18,7 @@ trained on and the ``depth_range`` its output is clamped to
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 import json
 import warnings
@@ -184,11 +185,24 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
         expected = wrapped(*check)
     got = run_exported(out, fmt, check)
     diff = float((got - expected).abs().max())
-    if not diff <= TOLERANCE:
+    allowed = TOLERANCE if diff <= TOLERANCE else TOLERANCE + 2 * _fp32_rounding(wrapped, check, expected)
+    if not diff <= allowed:
         shape = "x".join(map(str, check[0].shape))
-        raise ExportError(f"{out}: written, but at {shape} it differs from PyTorch by up to {diff:.3g} m: "
-                          "the model's forward depends on the input size in a way a trace cannot record")
+        raise ExportError(f"{out}: written, but at {shape} it differs from PyTorch by up to {diff:.3g} m "
+                          f"(more than {allowed:.3g} m, fp32's rounding included): the model's forward depends "
+                          "on the input size in a way a trace cannot record")
     return ExportResult(out, names, diff, tuple(check[0].shape))  # type: ignore[arg-type]
+
+
+def _fp32_rounding(wrapped: Exported, inputs: tuple[torch.Tensor, ...], fp32: torch.Tensor) -> float:
+    """How far PyTorch's own fp32 output is from the same forward in float64, metres: a
+    trained model's depth can move by millimetres with the order of a sum alone, and an exported
+    file, whose kernels sum in another order, is allowed as much (twice it, above
+    :data:`TOLERANCE`). A trace that recorded the wrong computation is off by far more."""
+    reference = copy.deepcopy(wrapped).double().eval()
+    with torch.no_grad():
+        exact = reference(*(t.double() for t in inputs))
+    return float((fp32.double() - exact).abs().max())
 
 
 def _export_onnx(wrapped: Exported, example: tuple[torch.Tensor, ...], names: tuple[str, ...],
