@@ -11,9 +11,12 @@ import pytest
 from msdpn_data.store import open_store
 from msdpn_data.testing import kitti_nclt as fx
 from msdpn_data.testing import resume as rc
+from msdpn_data.testing import sweeps
 from msdpn_data.testing.compare import moved_aside, tree_bytes
+from msdpn_data.testing.real import shared_data_dir
 
 SEQUENCES = {"00": 5, "01": 3, "02": 6, "11": 4}  # unequal: the workers end in another order
+_SHARED = shared_data_dir(Path(__file__))
 
 
 def convert(src: Path, out: Path, *args: str) -> subprocess.CompletedProcess:
@@ -72,3 +75,17 @@ def test_an_error_in_a_worker_is_one_line_and_leaves_no_store(src: Path, tmp_pat
     assert len(open_store(out)) == sum(SEQUENCES.values()) - 2
     if sequence == "02":  # 00 and 01 (7 frames) were converted before the error, and kept
         assert int(resumed.stdout.split("(resumed): ")[1].split()[0]) >= 7, resumed.stdout
+
+
+@pytest.mark.skipif(_SHARED is None, reason="no shared real data folder (../shared/data)")
+def test_workers_write_the_same_store_from_real_kitti_frames(tmp_path: Path) -> None:
+    # a worker rebuilds its drive's job with the slice height the main process estimated from
+    # the real Velodyne sweep and the image size from the PNG header: the same bytes
+    src = sweeps.real_kitti_drives(tmp_path / "src", _SHARED / sweeps.KITTI_SAMPLE, drives=2, frames=3)
+    runs, out = {}, tmp_path / "r.h5"
+    for workers in ("1", "2"):
+        done = convert(src.parent, out, "--workers", workers)
+        assert done.returncode == 0, done.stderr
+        runs[workers] = (tree_bytes(moved_aside(out)), done.stdout)
+    assert runs["2"] == runs["1"]
+
