@@ -125,14 +125,12 @@ def topic_options(prefix: str = "", default: str | None = "the bag's only one") 
             required (a live rig's master may list many).
     """
     said = f" (default: {default})." if default else " (required)."
-
-    def text(help_: str) -> str:
-        return (prefix + help_)[0].upper() + (prefix + help_)[1:]
+    the = f"{prefix}the" if prefix else "The"
     options = [
-        click.option("--image-topic", default=None, help=text(f"the colour Image or CompressedImage topic{said}")),
-        click.option("--scan-topic", default=None, help=text(f"the LaserScan topic{said}")),
+        click.option("--image-topic", default=None, help=f"{the} colour Image or CompressedImage topic{said}"),
+        click.option("--scan-topic", default=None, help=f"{the} LaserScan topic{said}"),
         click.option("--camera-info-topic", default=None,
-                     help=text("the CameraInfo topic (default: camera_info beside the image topic).")),
+                     help=f"{the} CameraInfo topic (default: camera_info beside the image topic)."),
     ]
 
     def decorate(f: Any) -> Any:
