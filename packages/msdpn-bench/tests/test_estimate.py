@@ -138,3 +138,41 @@ def test_past_the_budget_a_figure_is_scaled_from_the_reference_and_not_kept(
 
     with pytest.raises(MsdpnError, match="MSDPN_ESTIMATE_BUDGET='soon': expected seconds"):
         timing(build_config("quick", overrides=tiny), "eval")
+
+
+def test_a_run_replaces_a_figure_timed_on_a_busy_machine(tiny: list[str], tiny_store: Path, tmp_path: Path,
+                                                          cache: Path) -> None:
+    """Three timed steps can catch the machine busy (seen: a figure 15x a run's), and would stand
+    for good: the run that trains replaces its seconds per step by its own average."""
+    args = ["compare", "--dataset", str(tiny_store), "--preset", "quick", "--models", "example-unet",
+            "--input-methods", "proj-d", "--out", str(tmp_path / "out"), "--json",
+            *[a for s in [*tiny, "optim.steps=20"] for a in ("--set", s)]]
+    planned = CliRunner().invoke(main, [*args, "--dry-run"])
+    assert planned.exit_code == 0, planned.output
+    cfg = build_config("quick", overrides=[*tiny, "input_method=proj-d", "optim.steps=20"])
+    path = timing_file(timing_key(cfg, "train"))
+    saved = json.loads(path.read_text())
+    assert saved["from"] == "timed steps"
+    saved["seconds"]["step_s"] = 1000.0  # what a probe beside a busy job would have measured
+    path.write_text(json.dumps(saved))
+
+    trained = CliRunner().invoke(main, args)
+    assert trained.exit_code == 0, trained.output
+    learnt = json.loads(path.read_text())
+    assert learnt["from"] == "a run of 20 steps" and 0 < learnt["seconds"]["step_s"] < 10
+    assert learnt["seconds"]["save_s"] == saved["seconds"]["save_s"]  # a run's checkpoints are not timed apart
+    again = CliRunner().invoke(main, [*args, "--dry-run", "--out", str(tmp_path / "fresh")])
+    assert again.exit_code == 0 and "estimate:" not in again.stderr, again.output
+    assert json.loads(again.stdout)["runs"][0]["estimated_s"] < 1000
+
+
+def test_a_short_run_or_an_unmeasured_figure_is_left_as_it_is(tiny: list[str], cache: Path) -> None:
+    from msdpn_bench.estimate import RUN_STEPS, learn_from_run, timing
+
+    cfg = build_config("quick", overrides=tiny)
+    learn_from_run(cfg, 100, 5.0)
+    assert not timing_file(timing_key(cfg, "train")).exists()  # nothing to correct: the next plan times it
+    timing(cfg, "train")
+    before = timing_file(timing_key(cfg, "train")).read_text()
+    learn_from_run(cfg, RUN_STEPS - 1, 1e6)
+    assert timing_file(timing_key(cfg, "train")).read_text() == before

@@ -11,7 +11,10 @@ The figures are measured once per machine and kept in the msdpn cache folder
 :func:`timing_key`: everything that changes them (the CPU or GPU model, torch's version and
 threads, the model and its builder arguments, the input method, the size, the batch, the
 precision, the loader's and the step's settings). A plan measures only what no plan measured
-before, with one line on stderr each time; a second plan reads every figure back.
+before, with one line on stderr each time; a second plan reads every figure back. A run that
+trains replaces the seconds per step of its figure with its own average (:func:`learn_from_run`):
+a few timed steps can catch the machine busy, and a figure caught so would otherwise stand for
+good.
 
 Measuring has a budget: a process spends at most ``$MSDPN_ESTIMATE_BUDGET`` seconds
 (:data:`DEFAULT_BUDGET_S`) timing figures, so that the first dry run of the paper's runs on a CPU
@@ -56,6 +59,8 @@ TIMING_VERSION = 1
 #: Seconds a process may spend timing figures when ``$MSDPN_ESTIMATE_BUDGET`` does not say.
 DEFAULT_BUDGET_S = 120.0
 BUDGET_ENV = "MSDPN_ESTIMATE_BUDGET"
+#: Steps a run must have trained in one go before its average replaces a measured figure.
+RUN_STEPS = 20
 
 #: Seconds this process has spent timing figures, and the keys it scaled (each said once).
 _spent = 0.0
@@ -109,10 +114,9 @@ def timing(cfg: RunConfig, kind: str) -> dict[str, float]:
     global _spent
     key = timing_key(cfg, kind)
     path = timing_file(key)
-    with contextlib.suppress(FileNotFoundError, ValueError, KeyError, TypeError):
-        saved = json.loads(path.read_text())
-        if saved["key"] == json.loads(json.dumps(key, default=str)):
-            return {k: float(v) for k, v in saved["seconds"].items()}
+    saved = _read(path, key)
+    if saved is not None:
+        return saved
     what = f"{_label(cfg)} at {cfg.size[0]}x{cfg.size[1]}, batch {key['batch']}, {key['precision']}"
     reference = reference_config(cfg)
     if timing_key(reference, kind) != key:
@@ -131,12 +135,37 @@ def timing(cfg: RunConfig, kind: str) -> dict[str, float]:
     start = time.perf_counter()
     seconds = measure_train(cfg) if kind == "train" else measure_eval(cfg)
     _spent += time.perf_counter() - start
+    _write(path, key, seconds, "timed steps")
+    return seconds
+
+
+def learn_from_run(cfg: RunConfig, steps: int, seconds: float) -> None:
+    """Replace the seconds per step of ``cfg``'s cached training figure by a real run's
+    average, ``seconds`` over ``steps`` (at least :data:`RUN_STEPS`; fewer, or no figure
+    cached, leave the cache as it is: the next plan that needs one times it)."""
+    key = timing_key(cfg, "train")
+    path = timing_file(key)
+    saved = _read(path, key)
+    if saved is None or steps < RUN_STEPS or seconds <= 0:
+        return
+    _write(path, key, {**saved, "step_s": seconds / steps}, f"a run of {steps} steps")
+
+
+def _read(path: Path, key: dict[str, Any]) -> dict[str, float] | None:
+    """The figure kept in ``path`` if it is ``key``'s, else None (also when unreadable)."""
+    with contextlib.suppress(FileNotFoundError, ValueError, KeyError, TypeError):
+        saved = json.loads(path.read_text())
+        if saved["key"] == json.loads(json.dumps(key, default=str)):
+            return {k: float(v) for k, v in saved["seconds"].items()}
+    return None
+
+
+def _write(path: Path, key: dict[str, Any], seconds: dict[str, float], source: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps({"key": key, "seconds": seconds, "measured": date.today().isoformat()},
-                              indent=2, default=str) + "\n")
+    tmp.write_text(json.dumps({"key": key, "seconds": seconds, "measured": date.today().isoformat(),
+                               "from": source}, indent=2, default=str) + "\n")
     os.replace(tmp, path)  # a plan beside this one reads the whole file or none
-    return seconds
 
 
 def budget_s() -> float:

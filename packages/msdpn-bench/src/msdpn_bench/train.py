@@ -83,12 +83,14 @@ class TrainResult:
         epochs: epochs completed in total (including any before a resume).
         seconds: wall time of this invocation's training epochs.
         samples_per_s: training samples per second over those epochs (all processes).
+        steps: optimiser steps this invocation took.
     """
 
     checkpoint: Path
     epochs: int
     seconds: float
     samples_per_s: float
+    steps: int
 
 
 def seed_everything(seed: int) -> None:
@@ -389,7 +391,8 @@ class Trainer:
             self.ctx.barrier()
         if self._tb is not None:
             self._tb.close()
-        return TrainResult(self.out / LAST, self.epoch, seconds, seen / seconds if seconds else 0.0)
+        return TrainResult(self.out / LAST, self.epoch, seconds, seen / seconds if seconds else 0.0,
+                           seen // self.cfg.optim.batch_size)
 
     def close(self) -> None:
         """End the loader's workers and leave the process group :func:`setup` joined, if any."""

@@ -43,6 +43,7 @@ from msdpn_bench import __version__
 from msdpn_bench.checkpoint import checkpoint_meta
 from msdpn_bench.config import RunConfig
 from msdpn_bench.distributed import pick_device
+from msdpn_bench.estimate import learn_from_run, run_seconds
 from msdpn_bench.evaluate import EvalResult, evaluate
 from msdpn_bench.metrics import DepthMetrics
 from msdpn_bench.models import check_input_method
@@ -325,8 +326,9 @@ class Runner:
         else:
             self.echo(f"{what}: training into {trial.folder}")
         start = trial.init_from if not trial.checkpoint.is_file() else None
-        train(trial.config, self.dataset, trial.folder, resume=True, init_from=start, progress=self.progress,
-              keep_at=run.budget_steps)
+        result = train(trial.config, self.dataset, trial.folder, resume=True, init_from=start,
+                       progress=self.progress, keep_at=run.budget_steps)
+        learn_from_run(trial.config, result.steps, result.seconds)
         return False
 
     def evaluate(self, run: Run | Trial, *, dropout: DropoutConfig | None = None,
@@ -401,8 +403,6 @@ class Runner:
         (or steps, with budgets), training frames, seeds, how often it is evaluated and on which
         split, whether it is cached, and how long it would take here. Refuses a run whose
         evaluation split serves no frame, before anything trains."""
-        from msdpn_bench.estimate import run_seconds
-
         cfg = run.trials[0].config
         split = cfg.data.eval_split
         eval_frames, flagged = self.dataset.served(split, cfg.data.include_flagged)
