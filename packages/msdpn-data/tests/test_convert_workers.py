@@ -88,4 +88,3 @@ def test_workers_write_the_same_store_from_real_kitti_frames(tmp_path: Path) -> 
         assert done.returncode == 0, done.stderr
         runs[workers] = (tree_bytes(moved_aside(out)), done.stdout)
     assert runs["2"] == runs["1"]
-

@@ -143,12 +143,13 @@ def learn_from_run(cfg: RunConfig, steps: int, seconds: float) -> None:
     """Replace the seconds per step of ``cfg``'s cached training figure by a real run's
     average, ``seconds`` over ``steps`` (at least :data:`RUN_STEPS`; fewer, or no figure
     cached, leave the cache as it is: the next plan that needs one times it)."""
+    if steps < RUN_STEPS or seconds <= 0:
+        return
     key = timing_key(cfg, "train")
     path = timing_file(key)
     saved = _read(path, key)
-    if saved is None or steps < RUN_STEPS or seconds <= 0:
-        return
-    _write(path, key, {**saved, "step_s": seconds / steps}, f"a run of {steps} steps")
+    if saved is not None:
+        _write(path, key, {**saved, "step_s": seconds / steps}, f"a run of {steps} steps")
 
 
 def _read(path: Path, key: dict[str, Any]) -> dict[str, float] | None:
