@@ -17,8 +17,6 @@ import pytest
 from click.testing import CliRunner
 from msdpn_bench.checkpoint import load_checkpoint, save_checkpoint
 from msdpn_bench.cli import main
-from msdpn_bench.onnx_model import OnnxModelError
-from msdpn_bench.pipeline import Behind, ahead
 from msdpn_bench.predict import (
     DepthFrame,
     PredictError,
@@ -28,6 +26,8 @@ from msdpn_bench.predict import (
     predict_sample,
     sample_from_store,
 )
+from msdpn_bench.predict.onnx_runtime import OnnxModelError
+from msdpn_bench.predict.pipeline import Behind, ahead
 from msdpn_data.handle import DatasetHandle
 from msdpn_data.store import open_store
 

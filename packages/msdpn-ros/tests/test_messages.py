@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 import pytest
-from msdpn_bench import ros_output
+from msdpn_bench.predict import ros_messages as ros_output
 from msdpn_core.camera import PinholeCamera
 from msdpn_data.files import SourceFormatError
 from msdpn_ros.messages import decode_image, ros1_fields, stamp_ns

@@ -12,7 +12,7 @@ at opset :data:`OPSET`; both files carry a JSON description in ONNX ``metadata_p
 or the TorchScript extra file ``msdpn.json``: the model, its input method and inputs, the units,
 and everything rendering an input needs: the ``size`` and ``crop`` of the view the model was
 trained on and the ``depth_range`` its output is clamped to
-(``msdpn-bench predict --onnx`` renders from these alone, :mod:`msdpn_bench.onnx_model`).
+(``msdpn-bench predict --onnx`` renders from these alone, :mod:`msdpn_bench.predict.onnx_runtime`).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from torch import nn
 from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint, run_config
 from msdpn_bench.models import accepts_sparse, clamp_depth
-from msdpn_bench.onnx_model import onnx_session
+from msdpn_bench.predict.onnx_runtime import onnx_session
 
 FORMATS = ("onnx", "torchscript")
 OPSET = 17

@@ -2,7 +2,7 @@
 
 Decoding goes through msdpn-data's decoders (:mod:`msdpn_data.converters.ros_messages`, the ones
 ``convert rosbag`` uses), so an image or scan means the same to the node as to a conversion.
-The outputs' fields are :mod:`msdpn_bench.ros_output`'s, the ones ``predict --bag`` writes into
+The outputs' fields are :mod:`msdpn_bench.predict.ros_messages`'s, the ones ``predict --bag`` writes into
 an MCAP or a bag (REP 118 depth, its CameraInfo, the preview). rospy's (genpy's) messages differ
 from rosbags' in three ways handled here: ``uint8[]`` fields are ``bytes``, stamps are
 ``secs``/``nsecs`` and CameraInfo's matrices are ``D K R P``. No ROS import here.
@@ -52,7 +52,7 @@ def decode_image(msg: Any, where: str) -> np.ndarray:
 
 
 def ros1_fields(fields: dict[str, Any]) -> dict[str, Any]:
-    """The fields of :mod:`msdpn_bench.ros_output` (what ``predict --bag`` writes) for rospy's
+    """The fields of :mod:`msdpn_bench.predict.ros_messages` (what ``predict --bag`` writes) for rospy's
     ROS 1 classes: ``uint8[]`` as ``bytes``, CameraInfo's ``D K R P`` upper-case.
 
     Args:

@@ -20,8 +20,8 @@ from typing import Any
 
 import rospy
 import tf2_ros
-from msdpn_bench import ros_output
 from msdpn_bench.predict import Predictor, RigFrame, load_predictor, preview
+from msdpn_bench.predict import ros_messages as ros_output
 from msdpn_core.errors import MsdpnError
 from msdpn_data.converters.ros_messages import decode_scan
 from rospy.msg import AnyMsg

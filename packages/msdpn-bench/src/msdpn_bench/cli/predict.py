@@ -17,7 +17,7 @@ if TYPE_CHECKING:
     from msdpn_data.handle import DatasetHandle
 
     from msdpn_bench.predict import Predictor
-    from msdpn_bench.predict_sources import BagFrames, StoreFrames
+    from msdpn_bench.predict.sources import BagFrames, StoreFrames
 
 
 @click.command("predict")
@@ -76,7 +76,7 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
     from msdpn_core.calibration import read_rig
 
     from msdpn_bench import predict as p
-    from msdpn_bench import predict_sources as src
+    from msdpn_bench.predict import sources as src
 
     p.check_weights_source(checkpoint, model, weights, onnx)
     started = time.perf_counter()
@@ -140,7 +140,8 @@ def _predictor(w: dict[str, Any], native: Callable[[], tuple[int, int]], dataset
 def _stream(predictor: Predictor, source: BagFrames | StoreFrames, out: Path, npy: bool, progress: bool,
             started: float) -> None:
     """Many frames into an MCAP, a bag or a folder, and the summary beside them."""
-    from msdpn_bench import predict_run, predict_writers
+    from msdpn_bench.predict import run as predict_run
+    from msdpn_bench.predict import writers as predict_writers
 
     writer = predict_writers.open_writer(out, npy=npy, scale=predictor.depth_range)
     summary = predict_run.run(predictor, source, writer, progress=progress, echo=opt.echo_err,

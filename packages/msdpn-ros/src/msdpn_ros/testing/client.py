@@ -137,12 +137,12 @@ def wait_for(what: str, ready: Callable[[], bool], timeout: float = CONNECT_TIME
 
 def bare_forward(weights: Path) -> Callable[[], float]:
     """The model of a checkpoint (eager, under ``inference_mode``) or of an ``.onnx`` file
-    (onnxruntime, as :class:`~msdpn_bench.onnx_model.OnnxModel` runs it for the node) alone, on
+    (onnxruntime, as :class:`~msdpn_bench.predict.onnx_runtime.OnnxModel` runs it for the node) alone, on
     one input of its size: a call returns its seconds."""
     import torch
     from msdpn_bench.checkpoint import load_checkpoint
     from msdpn_bench.evaluate import model_from_checkpoint, run_config
-    from msdpn_bench.onnx_model import OnnxModel
+    from msdpn_bench.predict.onnx_runtime import OnnxModel
 
     if weights.suffix == ".onnx":
         model = OnnxModel(weights)

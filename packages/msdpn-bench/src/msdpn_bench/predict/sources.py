@@ -22,7 +22,7 @@ from msdpn_core.calibration import LaserSpec, Rig, read_rig
 from msdpn_data.converters import rosbag as rb
 from msdpn_data.handle import DatasetHandle
 
-from msdpn_bench.predict import PredictError, RigFrame
+from msdpn_bench.predict.predictor import PredictError, RigFrame
 
 
 @dataclass(frozen=True)

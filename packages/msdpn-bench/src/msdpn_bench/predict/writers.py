@@ -26,9 +26,9 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
-from msdpn_bench import ros_output as ro
-from msdpn_bench.predict import DepthFrame, PredictError, depth_to_png16, preview
-from msdpn_bench.predict_sources import BagInput
+from msdpn_bench.predict import ros_messages as ro
+from msdpn_bench.predict.predictor import DepthFrame, PredictError, depth_to_png16, preview
+from msdpn_bench.predict.sources import BagInput
 
 
 class StreamWriter(Protocol):

@@ -1,28 +1,4 @@
-"""Depth from a trained model: one frame, or a stream of frames (a recording, a live robot).
-
-The streaming API (docs/predict-export.md), which ``msdpn-bench predict --bag/--store`` and the
-``msdpn-ros`` node both use::
-
-    predictor = load_predictor(checkpoint=path)        # or onnx=path; device="cpu"|"cuda"|"auto"
-    for out in predictor.predict_stream(frames):       # frames: any iterable of RigFrame
-        out.depth, out.camera, out.timings             # (h, w) float32 m, its camera, seconds
-    one = predictor.predict_frame(frame)               # the same for one frame
-
-Every frame is rendered exactly as training and evaluation render it, by the same
-:class:`~msdpn_data.render.FrameRenderer` (crop, resize, proj-d, ref-d) the views use, so a
-robot's frame meets the model in the geometry it was trained on. Every beam is kept (no scan
-dropout). The prediction is at the model's input size, in the camera of the rendered sample.
-The eager PyTorch model and an ONNX file of ``msdpn-bench export`` (run with onnxruntime,
-:mod:`msdpn_bench.onnx_model`) are the same :class:`Predictor`; their depths agree within the
-export's own check (:data:`msdpn_bench.export.TOLERANCE`).
-
-Single-frame ``msdpn-bench predict`` writes (docs/predict-export.md):
-
-- ``depth_mm.png``: uint16 millimetres, 0 = no value, clipped at 65535 (65.535 m);
-- ``depth_m.npy``: ``(H, W)`` float32 metres;
-- ``preview.png``: RGB | laser scan | prediction | ground truth (when known), like the paper's Figs. 8 and 9;
-- ``prediction.json``: model, input method, size, the sample camera's intrinsics, units.
-"""
+"""The predictor: a trained model and the renderer of its input, on one frame or a stream."""
 
 from __future__ import annotations
 
@@ -53,8 +29,8 @@ from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
 from msdpn_bench.config import DataConfig, RunConfig
 from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint, run_config
 from msdpn_bench.models import accepts_sparse, card, clamp_depth, create, model_inputs
-from msdpn_bench.onnx_model import OnnxModel
-from msdpn_bench.pipeline import ahead
+from msdpn_bench.predict.onnx_runtime import OnnxModel
+from msdpn_bench.predict.pipeline import ahead
 from msdpn_bench.profile import default_input_method
 from msdpn_bench.report.plots import scan_overlay, side_by_side, write_rgb_png
 
@@ -139,7 +115,7 @@ class Predictor:
     """A model in eval mode and the configuration that renders its input.
 
     Attributes:
-        model: the network (an ``nn.Module``, or an :class:`~msdpn_bench.onnx_model.OnnxModel`:
+        model: the network (an ``nn.Module``, or an :class:`~msdpn_bench.predict.onnx_runtime.OnnxModel`:
             called the same way).
         config: size, crop and seed of the view (the checkpoint's, the ONNX file's metadata, or
             built for ``--weights``).

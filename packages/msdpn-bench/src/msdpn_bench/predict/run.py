@@ -2,7 +2,7 @@
 
 Three stages overlap: a thread reads and renders the next frames
 (:meth:`~msdpn_bench.predict.Predictor.predict_stream`), the calling thread runs the model, and
-another thread writes the finished frames (:class:`~msdpn_bench.pipeline.Behind`); each hands on
+another thread writes the finished frames (:class:`~msdpn_bench.predict.pipeline.Behind`); each hands on
 through a queue of two frames, so memory stays flat however long the recording is.
 
 SIGINT or SIGTERM stops the run after the frame in hand: what was written is finished (an MCAP
@@ -26,10 +26,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from msdpn_bench.pipeline import Behind
-from msdpn_bench.predict import DepthFrame, Predictor
-from msdpn_bench.predict_sources import BagFrames, StoreFrames
-from msdpn_bench.predict_writers import StreamWriter
+from msdpn_bench.predict.pipeline import Behind
+from msdpn_bench.predict.predictor import DepthFrame, Predictor
+from msdpn_bench.predict.sources import BagFrames, StoreFrames
+from msdpn_bench.predict.writers import StreamWriter
 
 #: Frames between two progress lines when there is no bar (a log file).
 LOG_EVERY = 100
