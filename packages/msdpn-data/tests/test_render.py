@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ import pytest
 import torch
 from msdpn_core.calibration import read_rig
 from msdpn_data.augment import jitter_colour
-from msdpn_data.render import DropoutConfig, FrameRenderer, ViewError, centre_crop
+from msdpn_data.render import DropoutConfig, FrameRenderer, RenderSpec, ViewError, centre_crop
 from msdpn_data.store import open_store
 from msdpn_data.testing.stores import make_store, rig, wall_scan
 from msdpn_data.views import AugmentConfig, DepthView
@@ -29,7 +30,7 @@ def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.mark.parametrize("augment", [None, AugmentConfig()])
 def test_a_renderer_on_arrays_equals_the_view_on_the_store(store: Path, method: str,
                                                            augment: AugmentConfig | None) -> None:
-    view = DepthView(store, "train", method, augment=augment, **SETTINGS)
+    view = DepthView(store, "train", input_method=method, augment=augment, **SETTINGS)
     view.set_epoch(2)
     s = open_store(store)
     for i in range(len(view)):
@@ -45,6 +46,52 @@ def test_a_renderer_on_arrays_equals_the_view_on_the_store(store: Path, method: 
                 assert torch.equal(got[key], value), (i, key)
         assert renderer.sample_geometry(frame.index, 2).camera == view.sample_geometry(frame.index, frame.sequence).camera
     s.close()
+
+
+def test_one_spec_renders_every_sequence_as_the_keywords_do(store: Path) -> None:
+    spec = RenderSpec(input_method="proj-d", size=[24, 32], crop=[2, 4, 40, 56], dropout=SETTINGS["dropout"], seed=5)
+    same = RenderSpec(input_method="proj-d", **SETTINGS)
+    assert (spec.size, spec.crop) == ((24, 32), (2, 4, 40, 56))  # tuples: compared and hashed by value
+    assert spec == same and hash(spec) == hash(same)
+    view = DepthView(store, "train", spec=spec)
+    names = list(open_store(store).sequences)
+    assert len(names) == 2 and view.spec is spec and all(view.renderer(n).spec is spec for n in names)
+    by_keywords = DepthView(store, "train", input_method="proj-d", **SETTINGS)
+    assert by_keywords.spec == spec
+    for i in range(len(view)):
+        got, want = view[i], by_keywords[i]
+        assert all(torch.equal(got[k], v) for k, v in want.items() if isinstance(v, torch.Tensor)), i
+
+
+@pytest.mark.parametrize(
+    "fields,message",
+    [
+        ({"input_method": "lidar"}, "unknown input method 'lidar'"),
+        ({"size": 24}, "size must be (height, width) or None"),
+        ({"size": (24, 0)}, "size must be two positive whole pixel counts"),
+        ({"crop": "nyu"}, "unknown crop preset 'nyu'"),
+        ({"crop": (0, 0, 2.5, 4)}, "crop must be whole pixels with positive size"),
+        ({"crop": 3}, "crop must be (top, left, height, width), 'kitti', 'centre' or None"),
+        ({"seed": -1}, "seed must be a non-negative integer"),
+        ({"dropout": 0.5}, "dropout must be a DropoutConfig, got float"),
+        ({"augment": True}, "augment must be an AugmentConfig or None, got bool"),
+    ],
+)
+def test_a_bad_spec_is_refused_when_it_is_made(fields: dict, message: str) -> None:
+    with pytest.raises(ViewError, match=re.escape(message)):
+        RenderSpec(**fields)
+    camera, laser_to_camera = rig((48, 64))
+    with pytest.raises(ViewError) as err:  # given as keywords, the error names where
+        FrameRenderer(camera, laser_to_camera, where="rig.yaml", **fields)
+    assert str(err.value).startswith("rig.yaml: ") and message in str(err.value)
+
+
+def test_a_spec_or_its_fields_not_both(store: Path) -> None:
+    with pytest.raises(ViewError, match=re.escape(f"{store}: give a spec or its fields (size), not both")):
+        DepthView(store, spec=RenderSpec(), size=(24, 32))
+    camera, laser_to_camera = rig((48, 64))
+    with pytest.raises(ViewError, match="rig.yaml: spec must be a RenderSpec, got dict"):
+        FrameRenderer(camera, laser_to_camera, spec={"size": (24, 32)}, where="rig.yaml")  # type: ignore[arg-type]
 
 
 def test_rgb_is_the_images_levels_and_jitter_rounds_back_to_them(store: Path) -> None:

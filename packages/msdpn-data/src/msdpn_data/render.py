@@ -1,10 +1,11 @@
 """Rendering one rig's frames into a model's inputs, with no store involved.
 
-A :class:`FrameRenderer` holds one rig (camera, laser-to-camera transform, gravity) and the
-render settings (input method, crop, size, scan dropout, augmentation). Every sample is
-produced in one camera geometry, the *sample geometry*: the rig's camera cropped
-(:meth:`PinholeCamera.crop`), resized (:meth:`PinholeCamera.resize`) and, for training, zoomed,
-rotated about the optical axis and mirrored (:mod:`msdpn_data.augment`):
+A :class:`FrameRenderer` holds one rig (camera, laser-to-camera transform, gravity) and a
+:class:`RenderSpec`, the render settings (input method, crop, size, scan dropout, augmentation,
+seed), checked once when the spec is made. Every sample is produced in one camera geometry, the
+*sample geometry*: the rig's camera cropped (:meth:`PinholeCamera.crop`), resized
+(:meth:`PinholeCamera.resize`) and, for training, zoomed, rotated about the optical axis and
+mirrored (:mod:`msdpn_data.augment`):
 
 - ``rgb``: the image resampled (area-averaged, then bilinear if augmented);
 - ``gt``: the ground truth resampled by nearest neighbour, never interpolated;
@@ -147,26 +148,92 @@ def centre_crop(height: int, width: int, size: tuple[int, int] | None) -> tuple[
     return (height - h) // 2, (width - w) // 2, h, w
 
 
-def check_render_options(where: Path | str, input_method: str, size: Any, dropout: Any, augment: Any,
-                         seed: Any) -> tuple[int, int] | None:
-    """Refuse render options no frame could use, naming ``where``; returns the checked size."""
-    if input_method not in INPUT_METHODS:
-        raise ViewError(f"{where}: unknown input method {input_method!r}; use one of {', '.join(INPUT_METHODS)}")
-    if int(seed) != seed or seed < 0:
-        raise ViewError(f"{where}: seed must be a non-negative integer, got {seed}")
-    if not isinstance(dropout, DropoutConfig):
-        raise ViewError(f"{where}: dropout must be a DropoutConfig, got {type(dropout).__name__}")
-    if augment is not None and not isinstance(augment, AugmentConfig):
-        raise ViewError(f"{where}: augment must be an AugmentConfig or None, got {type(augment).__name__}")
+@dataclass(frozen=True)
+class RenderSpec:
+    """What a view or renderer renders with, checked once when made.
+
+    Attributes:
+        input_method: ``"rgb"``, ``"proj-d"`` or ``"ref-d"``; decides ``sample["depth"]``.
+        size: output ``(H, W)`` pixels after the crop; ``None`` keeps the crop's (or image's).
+        crop: ``(top, left, height, width)`` in image pixels, applied before resizing;
+            ``"kitti"`` for sparse-to-dense's KITTI crop (:func:`kitti_crop`, use it with
+            ``size=(228, 912)`` or ``None``); ``"centre"`` for the largest centred box with the
+            output's aspect ratio (:func:`centre_crop`); ``None``: none. Whether a box fits is
+            checked against each rig's images.
+        dropout: scan dropout, deterministic per frame.
+        augment: training augmentation, or ``None`` (evaluation: samples never change).
+        seed: augmentation seed; frame ``i`` in epoch ``e`` draws from ``(seed, e, i)``.
+        ref_max_gap: ``max_gap`` of :func:`msdpn_core.reference.reference_depth`, metres.
+    """
+
+    input_method: InputMethod = "ref-d"
+    size: tuple[int, int] | None = (228, 304)
+    crop: tuple[int, int, int, int] | str | None = None
+    dropout: DropoutConfig = DropoutConfig()
+    augment: AugmentConfig | None = None
+    seed: int = 0
+    ref_max_gap: float = 0.3
+
+    def __post_init__(self) -> None:
+        if self.input_method not in INPUT_METHODS:
+            raise ViewError(f"unknown input method {self.input_method!r}; use one of {', '.join(INPUT_METHODS)}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise ViewError(f"seed must be a non-negative integer, got {self.seed}")
+        if not isinstance(self.dropout, DropoutConfig):
+            raise ViewError(f"dropout must be a DropoutConfig, got {type(self.dropout).__name__}")
+        if self.augment is not None and not isinstance(self.augment, AugmentConfig):
+            raise ViewError(f"augment must be an AugmentConfig or None, got {type(self.augment).__name__}")
+        # whole numbers as ints, sequences as tuples: a spec compares and hashes by value
+        object.__setattr__(self, "size", _check_size(self.size))
+        object.__setattr__(self, "crop", _check_crop(self.crop))
+        object.__setattr__(self, "seed", int(self.seed))
+        object.__setattr__(self, "ref_max_gap", float(self.ref_max_gap))
+
+    @classmethod
+    def given(cls, where: Path | str, spec: RenderSpec | None, options: dict[str, Any]) -> RenderSpec:
+        """``spec``, or else the spec made of its fields given as keywords (``options``), for a
+        view or renderer of ``where``: the ViewError of a bad option names ``where``."""
+        if spec is None:
+            try:
+                return cls(**options)
+            except ViewError as err:
+                raise ViewError(f"{where}: {err}") from None
+        if options:
+            raise ViewError(f"{where}: give a spec or its fields ({', '.join(options)}), not both")
+        if not isinstance(spec, RenderSpec):
+            raise ViewError(f"{where}: spec must be a RenderSpec, got {type(spec).__name__}")
+        return spec
+
+
+def _check_size(size: Any) -> tuple[int, int] | None:
+    """A spec's ``size`` as ``(H, W)`` ints, or ``None``."""
     if size is None:
         return None
     try:
         h, w = (int(s) for s in size)
     except (TypeError, ValueError):
-        raise ViewError(f"{where}: size must be (height, width) or None, got {size!r}") from None
+        raise ViewError(f"size must be (height, width) or None, got {size!r}") from None
     if h <= 0 or w <= 0 or (h, w) != tuple(size):
-        raise ViewError(f"{where}: size must be two positive whole pixel counts, got {size!r}")
+        raise ViewError(f"size must be two positive whole pixel counts, got {size!r}")
     return h, w
+
+
+def _check_crop(crop: Any) -> tuple[int, int, int, int] | str | None:
+    """A spec's ``crop`` as ``(top, left, height, width)`` ints, a preset's name, or ``None``;
+    whether a box fits each rig's images is checked when its renderer is made."""
+    if crop is None:
+        return None
+    if isinstance(crop, str):
+        if crop not in ("kitti", "centre"):
+            raise ViewError(f"unknown crop preset {crop!r}; use 'kitti', 'centre' or (top, left, height, width)")
+        return crop
+    try:
+        top, left, h, w = (int(c) for c in crop)
+    except (TypeError, ValueError):
+        raise ViewError(f"crop must be (top, left, height, width), 'kitti', 'centre' or None, got {crop!r}") from None
+    if (top, left, h, w) != tuple(crop) or h <= 0 or w <= 0:
+        raise ViewError(f"crop must be whole pixels with positive size, got {crop!r}")
+    return top, left, h, w
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,18 +268,11 @@ class FrameRenderer:
         camera: the rig's camera, the size of the images it will be given.
         laser_to_camera: laser-frame points to camera-frame points.
         gravity: ``(3,)`` unit vector pointing down, in the laser frame.
-        input_method: ``"rgb"``, ``"proj-d"`` or ``"ref-d"``; decides ``sample["depth"]``.
-        size: output ``(H, W)`` pixels after the crop; ``None`` keeps the crop's (or image's).
-        crop: ``(top, left, height, width)`` in image pixels, applied before resizing;
-            ``"kitti"`` for sparse-to-dense's KITTI crop (:func:`kitti_crop`); ``"centre"`` for
-            the largest centred box with the output's aspect ratio (:func:`centre_crop`);
-            ``None``: none.
-        dropout: scan dropout, deterministic per frame.
-        augment: training augmentation, or ``None`` (evaluation: samples never change).
-        seed: augmentation seed; frame ``i`` in epoch ``e`` draws from ``(seed, e, i)``.
-        ref_max_gap: ``max_gap`` of :func:`msdpn_core.reference.reference_depth`, metres.
+        spec: what the frames are rendered with (input method, size, crop, dropout, ...).
         where: named in error messages (a store's or rig file's path).
         name: the sequence (or frame) the rig belongs to, named in error messages.
+        **options: instead of ``spec``, its fields (``input_method="proj-d", size=None, ...``),
+            made into one :class:`RenderSpec`.
 
     A sample is a dict: ``rgb`` ``(3, H, W)`` uint8, 0-255 (the models take it divided by 255,
     in ``[0, 1]``); ``depth`` ``(1, H, W)`` float32 metres, the method's input (zeros for
@@ -226,24 +286,14 @@ class FrameRenderer:
         camera: PinholeCamera,
         laser_to_camera: RigidTransform,
         gravity: Sequence[float] | np.ndarray = (0.0, 0.0, -1.0),
+        spec: RenderSpec | None = None,
         *,
-        input_method: InputMethod = "ref-d",
-        size: tuple[int, int] | None = (228, 304),
-        crop: tuple[int, int, int, int] | str | None = None,
-        dropout: DropoutConfig = DropoutConfig(),
-        augment: AugmentConfig | None = None,
-        seed: int = 0,
-        ref_max_gap: float = 0.3,
         where: Path | str = "frame renderer",
         name: str = "",
+        **options: Any,
     ) -> None:
-        self.size = check_render_options(where, input_method, size, dropout, augment, seed)
-        self.input_method = input_method
-        self.dropout = dropout
-        self.augment = augment
-        self.seed = int(seed)
-        self.ref_max_gap = float(ref_max_gap)
-        self._geometry = self._rig_geometry(camera, laser_to_camera, gravity, crop, where, name)
+        self.spec = RenderSpec.given(where, spec, options)
+        self._geometry = self._rig_geometry(camera, laser_to_camera, gravity, where, name)
 
     @property
     def camera(self) -> PinholeCamera:
@@ -252,10 +302,11 @@ class FrameRenderer:
 
     def augmentation(self, frame_index: int, epoch: int = 0) -> Augmentation:
         """The augmentation frame ``frame_index`` gets in ``epoch`` (identity if none)."""
-        if self.augment is None:
+        spec = self.spec
+        if spec.augment is None:
             return _NO_AUGMENTATION
-        rng = np.random.default_rng([self.seed, int(epoch), int(frame_index)])
-        return draw_augmentation(self.augment, rng)
+        rng = np.random.default_rng([spec.seed, int(epoch), int(frame_index)])
+        return draw_augmentation(spec.augment, rng)
 
     def sample_geometry(self, frame_index: int, epoch: int = 0) -> SampleGeometry:
         """The camera, extrinsics and gravity frame ``frame_index`` is rendered in, in ``epoch``."""
@@ -294,7 +345,7 @@ class FrameRenderer:
         aug = self.augmentation(frame_index, epoch)
         if not aug.moves_geometry:
             return _Plan(aug, seq.base, seq.gt_map)
-        geo = augmented_geometry(seq.base, aug, divide_depth=self.augment.divide_depth_by_scale)
+        geo = augmented_geometry(seq.base, aug, divide_depth=self.spec.augment.divide_depth_by_scale)
         return _Plan(aug, geo, invert_affine(pixel_map(seq.source, geo.camera, geo.camera_map)))
 
     def _encode_scans(
@@ -302,6 +353,7 @@ class FrameRenderer:
     ) -> list[tuple[np.ndarray, np.ndarray | None]]:
         """``(proj-d, ref-d or None)`` of each frame, after dropout; one batched call per sample
         geometry."""
+        spec, dropout = self.spec, self.spec.dropout
         groups: dict[int, list[int]] = {}
         for k, plan in enumerate(plans):
             groups.setdefault(id(plan.geo), []).append(k)
@@ -310,14 +362,14 @@ class FrameRenderer:
             geo = plans[members[0]].geo
             batch, bridges = [], []
             for k in members:
-                scan, dropped = self.dropout.drop(scans[k], indices[k])
+                scan, dropped = dropout.drop(scans[k], indices[k])
                 if geo.mirrored:  # mirroring reverses the beams
                     scan, dropped = scan.mirrored(), dropped[::-1]
                 batch.append(scan)
-                bridges.append(dropped if self.dropout.bridge and self.dropout.keep_ratio < 1 else None)
-            if self.input_method == "ref-d":
+                bridges.append(dropped if dropout.bridge and dropout.keep_ratio < 1 else None)
+            if spec.input_method == "ref-d":
                 proj, ref = scan_depth_images_batch(
-                    batch, geo.camera, geo.laser_to_camera, gravity=geo.gravity, max_gap=self.ref_max_gap,
+                    batch, geo.camera, geo.laser_to_camera, gravity=geo.gravity, max_gap=spec.ref_max_gap,
                     bridges=bridges,
                 )
             else:
@@ -352,9 +404,10 @@ class FrameRenderer:
         proj_t = _depth_tensor(proj)
         # The input is the same tensor as proj_d or ref_d: collation copies it anyway, and a
         # clone would be a sixth of the sample's bytes again.
-        if self.input_method == "rgb":
+        method = self.spec.input_method
+        if method == "rgb":
             sample["depth"] = torch.zeros_like(proj_t)
-        elif self.input_method == "proj-d":
+        elif method == "proj-d":
             sample["depth"] = proj_t
         else:
             sample["depth"] = sample["ref_d"] = _depth_tensor(ref)
@@ -365,14 +418,15 @@ class FrameRenderer:
         return sample
 
     def _rig_geometry(self, source: PinholeCamera, laser_to_camera: RigidTransform,
-                      gravity: Sequence[float] | np.ndarray, crop: Any, where: Path | str, name: str) -> _Geometry:
-        box = _resolve_crop(crop, source, self.size, where, name)
+                      gravity: Sequence[float] | np.ndarray, where: Path | str, name: str) -> _Geometry:
+        size = self.spec.size
+        box = _resolve_crop(self.spec.crop, source, size, where, name)
         camera = source
         if box is not None:
             top, left, h, w = box
             camera = camera.crop(left, top, w, h)
-        if self.size is not None:
-            camera = camera.resize(self.size[1], self.size[0])
+        if size is not None:
+            camera = camera.resize(size[1], size[0])
         base = SampleGeometry(camera=camera, laser_to_camera=laser_to_camera,
                               gravity=np.asarray(gravity, dtype=np.float64))
         region, reduced = reduction(box or (0, 0, source.height, source.width), camera.size)
@@ -406,23 +460,16 @@ def _depth_tensor(depth: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32)[None])
 
 
-def _resolve_crop(crop: Any, camera: PinholeCamera, size: tuple[int, int] | None, where: Path | str,
-                  name: str) -> tuple[int, int, int, int] | None:
-    """The crop box for one rig's images, checked against their size."""
+def _resolve_crop(crop: tuple[int, int, int, int] | str | None, camera: PinholeCamera,
+                  size: tuple[int, int] | None, where: Path | str, name: str) -> tuple[int, int, int, int] | None:
+    """The crop box (a spec's checked crop) for one rig's images, checked against their size."""
+    if crop == "kitti":
+        return kitti_crop(camera.height, camera.width)
+    if crop == "centre":
+        return centre_crop(camera.height, camera.width, size)
     if crop is None:
         return None
-    if isinstance(crop, str):
-        if crop == "kitti":
-            return kitti_crop(camera.height, camera.width)
-        if crop == "centre":
-            return centre_crop(camera.height, camera.width, size)
-        raise ViewError(f"{where}: unknown crop preset {crop!r}; use 'kitti', 'centre' or (top, left, height, width)")
-    try:
-        top, left, h, w = (int(c) for c in crop)
-    except (TypeError, ValueError):
-        raise ViewError(f"{where}: crop must be (top, left, height, width), 'kitti', 'centre' or None, got {crop!r}") from None
-    if (top, left, h, w) != tuple(crop) or h <= 0 or w <= 0:
-        raise ViewError(f"{where}: crop must be whole pixels with positive size, got {crop!r}")
+    top, left, h, w = crop
     if top < 0 or left < 0 or top + h > camera.height or left + w > camera.width:
         of = f" of sequence {name!r}" if name else ""
         raise ViewError(

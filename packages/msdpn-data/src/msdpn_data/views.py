@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from msdpn_core.inputs import InputMethod
 from torch.utils.data import Dataset
 
 from msdpn_data.augment import Augmentation, AugmentConfig, SampleGeometry
@@ -27,13 +26,13 @@ from msdpn_data.render import (
     KITTI_CROP,
     DropoutConfig,
     FrameRenderer,
+    RenderSpec,
     ViewError,
-    check_render_options,
     kitti_crop,
 )
 from msdpn_data.store import Store
 
-__all__ = ["KITTI_CROP", "AugmentConfig", "DepthView", "DropoutConfig", "ViewError", "kitti_crop"]
+__all__ = ["KITTI_CROP", "AugmentConfig", "DepthView", "DropoutConfig", "RenderSpec", "ViewError", "kitti_crop"]
 
 
 class DepthView(Dataset):
@@ -44,19 +43,14 @@ class DepthView(Dataset):
             reads, as every other user of the handle does), an opened ``Store``, or a store path
             (HDF5 file or zarr directory), made a handle at once.
         split: the split to serve, e.g. ``"train"`` or ``"test"``.
-        input_method: ``"rgb"``, ``"proj-d"`` or ``"ref-d"``; decides ``sample["depth"]``.
-        size: output ``(H, W)`` pixels after the crop; ``None`` keeps the crop's (or image's)
-            size.
-        crop: ``(top, left, height, width)`` in stored-image pixels, applied before resizing;
-            ``"kitti"`` for sparse-to-dense's KITTI crop (:func:`kitti_crop`, use it with
-            ``size=(228, 912)`` or ``None``); ``"centre"`` for the largest centred box with the
-            output's aspect ratio; ``None`` for the whole image.
-        dropout: scan dropout, deterministic per frame.
-        augment: training augmentation, or ``None`` (evaluation: the samples never change).
-        seed: augmentation seed; frame ``i`` in epoch ``e`` draws from ``(seed, e, i)``.
-        ref_max_gap: ``max_gap`` of :func:`msdpn_core.reference.reference_depth`, metres.
+        spec: what the frames are rendered with (:class:`~msdpn_data.render.RenderSpec`: input
+            method, size, crop in stored-image pixels, dropout, augmentation, seed, ref-d's
+            ``max_gap``); every sequence's renderer shares it.
         include_flagged: keep the frames the store flags (too few valid beams); by default they
             are left out, with a warning that counts them.
+        **options: instead of ``spec``, its fields (``input_method="ref-d", size=(228, 304),
+            crop=None, dropout=..., augment=None, seed=0, ref_max_gap=0.3``), made into one spec;
+            a bad one raises a ViewError naming the store before it is read.
 
     ``view[i]`` is a dict: ``rgb`` ``(3, H, W)`` uint8, 0-255 (a model takes it divided by 255,
     in ``[0, 1]``, converted after the copy to its device); ``depth`` ``(1, H, W)`` float32
@@ -72,43 +66,31 @@ class DepthView(Dataset):
         self,
         path_or_store: DatasetHandle | Store | str | os.PathLike[str],
         split: str = "train",
-        input_method: InputMethod = "ref-d",
-        size: tuple[int, int] | None = (228, 304),
-        crop: tuple[int, int, int, int] | str | None = None,
-        dropout: DropoutConfig = DropoutConfig(),
-        augment: AugmentConfig | None = None,
-        seed: int = 0,
-        ref_max_gap: float = 0.3,
+        *,
+        spec: RenderSpec | None = None,
         include_flagged: bool = False,
+        **options: Any,
     ) -> None:
         self._own: DatasetHandle | None = None  # the handle made from a path, which the view closes
         if isinstance(path_or_store, str | os.PathLike):
             path_or_store = self._own = DatasetHandle(path_or_store)
         where = Path(getattr(path_or_store, "path", "<store>"))
         # before the store is opened: a bad option fails at once, whatever the store
-        self.size = check_render_options(where, input_method, size, dropout, augment, seed)
+        self.spec = RenderSpec.given(where, spec, options)
         if not isinstance(path_or_store, DatasetHandle | Store):
             raise ViewError(f"{where}: a view needs a store path or an opened Store (or a dataset handle), "
                             f"got {type(path_or_store).__name__}")
         store = path_or_store.store if isinstance(path_or_store, DatasetHandle) else path_or_store
         self.path = Path(store.path)
         self.split = split
-        self.input_method = input_method
-        self.dropout = dropout
-        self.augment = augment
-        self.seed = int(seed)
-        self.ref_max_gap = float(ref_max_gap)
         self._indices = _split_indices(store, split, self.path, include_flagged)
         #: Frames of the split left out because the store flags them (too few valid beams).
         self.left_out = int(np.count_nonzero(store.table.split == split)) - int(self._indices.size)
         used = np.unique(store.table.sequence_index[self._indices])
         names = list(store.sequences)
         self._renderers = {
-            names[s]: FrameRenderer(
-                info.camera, info.laser_to_camera, info.gravity, input_method=input_method, size=size,
-                crop=crop, dropout=dropout, augment=augment, seed=seed, ref_max_gap=ref_max_gap,
-                where=self.path, name=names[s],
-            )
+            names[s]: FrameRenderer(info.camera, info.laser_to_camera, info.gravity, self.spec, where=self.path,
+                                    name=names[s])
             for s in used for info in (store.sequences[names[s]],)
         }
         # A shared scalar, so that set_epoch reaches persistent DataLoader workers too.
