@@ -55,6 +55,37 @@ def test_dropout_settings_reach_the_views() -> None:
     assert (d.bridge, d.keep_ratio, d.mode) == (False, 0.5, "random")
 
 
+def test_the_run_renders_with_one_spec(tmp_path: Path) -> None:
+    import dataclasses
+    from types import SimpleNamespace
+
+    import torch
+    from msdpn_bench.data import dropout_config, render_spec, view
+    from msdpn_bench.predict.predictor import Predictor
+    from msdpn_data.handle import DatasetHandle
+    from msdpn_data.render import DropoutConfig
+    from msdpn_data.testing.stores import make_store, rig
+    from msdpn_data.views import AugmentConfig
+
+    cfg = build_config("paper", overrides=["input_method=proj-d", "data.size=[24, 32]", "data.crop=centre",
+                                           "data.keep_ratio=0.5", "seed=4"])
+    train, test = render_spec(cfg, train=True), render_spec(cfg, train=False)
+    assert (train.input_method, train.size, train.crop, train.seed) == ("proj-d", (24, 32), "centre", 4)
+    assert train.dropout == test.dropout == dropout_config(cfg) and train.dropout.keep_ratio == 0.5
+    assert train.augment == AugmentConfig() and test.augment is None
+    assert render_spec(build_config("quick"), train=True).augment is None  # quick does not augment
+    assert render_spec(cfg, train=False, dropout=DropoutConfig(keep_ratio=0.2)).dropout.keep_ratio == 0.2
+    handle = DatasetHandle(make_store(tmp_path / "s.h5", frames=4))
+    assert view(cfg, handle, "train", train=True).spec == train
+    assert view(cfg, handle, "test", train=False).spec == test
+    handle.close()
+    # predicting renders as the run evaluates, with every beam of the robot's scan kept
+    camera, laser_to_camera = rig((48, 64))
+    renderer = Predictor(torch.nn.Identity(), cfg, "x").renderer(
+        SimpleNamespace(camera=camera, laser_to_camera=laser_to_camera, gravity=(0.0, 0.0, -1.0)), "rig.yaml")
+    assert renderer.spec == dataclasses.replace(test, dropout=DropoutConfig(seed=4))
+
+
 def test_key_changes_with_training_settings_only() -> None:
     cfg = build_config("quick")
     ident = {"name": "synthetic", "frames": 8}

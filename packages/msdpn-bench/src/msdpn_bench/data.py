@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from msdpn_data.handle import DatasetHandle
-from msdpn_data.views import AugmentConfig, DepthView, DropoutConfig
+from msdpn_data.views import AugmentConfig, DepthView, DropoutConfig, RenderSpec
 
 from msdpn_bench.config import RunConfig
 
@@ -19,11 +19,18 @@ def dropout_config(cfg: RunConfig, keep_ratio: float | None = None) -> DropoutCo
                          bridge=d.dropout_bridge)
 
 
+def render_spec(cfg: RunConfig, *, train: bool, dropout: DropoutConfig | None = None) -> RenderSpec:
+    """What the run's frames are rendered with: its input method, size, crop and seed;
+    augmented if ``train`` and the run augments; ``dropout`` (default: the run's,
+    :func:`dropout_config`)."""
+    return RenderSpec(
+        input_method=cfg.input_method, size=cfg.size, crop=cfg.data.crop, dropout=dropout or dropout_config(cfg),
+        augment=AugmentConfig() if (train and cfg.data.augment) else None, seed=cfg.seed,
+    )
+
+
 def view(cfg: RunConfig, dataset: DatasetHandle, split: str, *, train: bool,
          dropout: DropoutConfig | None = None) -> DepthView:
     """The view of ``split`` the run trains (``train=True``: augmented) or evaluates on."""
-    return DepthView(
-        dataset, split=split, input_method=cfg.input_method, size=cfg.size, crop=cfg.data.crop,
-        dropout=dropout or dropout_config(cfg), augment=AugmentConfig() if (train and cfg.data.augment) else None,
-        seed=cfg.seed, include_flagged=cfg.data.include_flagged,
-    )
+    return DepthView(dataset, split=split, spec=render_spec(cfg, train=train, dropout=dropout),
+                     include_flagged=cfg.data.include_flagged)

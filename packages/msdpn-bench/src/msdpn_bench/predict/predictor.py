@@ -27,6 +27,7 @@ from torch import nn
 
 from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
 from msdpn_bench.config import DataConfig, RunConfig
+from msdpn_bench.data import render_spec
 from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint, run_config
 from msdpn_bench.models import accepts_sparse, card, clamp_depth, create, model_inputs
 from msdpn_bench.predict.onnx_runtime import OnnxModel
@@ -153,10 +154,8 @@ class Predictor:
     def renderer(self, rig: Rig | Any, where: Path | str, name: str = "") -> FrameRenderer:
         """A renderer of ``rig``'s frames (anything with ``camera``, ``laser_to_camera`` and
         ``gravity``) for this model: its size, crop and input method, every beam kept."""
-        cfg = self.config
-        return FrameRenderer(rig.camera, rig.laser_to_camera, rig.gravity, input_method=cfg.input_method,
-                             size=cfg.size, crop=cfg.data.crop, dropout=DropoutConfig(seed=cfg.seed),
-                             seed=cfg.seed, where=where, name=name)
+        spec = render_spec(self.config, train=False, dropout=DropoutConfig(seed=self.config.seed))
+        return FrameRenderer(rig.camera, rig.laser_to_camera, rig.gravity, spec, where=where, name=name)
 
     def render_frame(self, frame: RigFrame) -> Sample:
         """``frame`` rendered for this model (its rig's renderer is made once and kept)."""
