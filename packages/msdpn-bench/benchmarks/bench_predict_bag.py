@@ -43,7 +43,7 @@ from msdpn_bench.export import export
 from msdpn_bench.models import accepts_sparse, build_model, model_inputs
 from msdpn_bench.predict import load_predictor
 from msdpn_bench.predict.sources import BagFrames
-from msdpn_data.converters.rosbag import RosbagOptions
+from msdpn_data.ros.bag import RosbagOptions
 from msdpn_data.testing import bags as fr
 
 SIZE = (228, 304)

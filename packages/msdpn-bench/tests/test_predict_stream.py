@@ -286,7 +286,7 @@ def test_bad_input_is_one_line(checkpoint: Path, tiny_store: Path, tmp_path: Pat
     write_rig(rig, Rig(PinholeCamera(40, 40, 30, 22, 64, 48), RigidTransform.from_matrix(fr.laser_to_optical()),
                        LaserSpec(SCENE.angle_min, SCENE.angle_increment, SCENE.beams, 0.02, 20.0)))
     one_line_error(invoke(main, *ck, "--bag", str(good), "--rig", str(rig), "--out", str(out)),
-                   "rig.yaml", "camera is 64x48", "80x60")
+                   "rig.yaml [camera]: camera is 48x64 but", "images in good.bag are 60x80 (HxW)")
     assert not out.exists() and not (tmp_path / "o.mcap.partial").exists()
     # flags of two sources, bad ranges, an existing output, weights that are not an export
     one_line_error(invoke(main, *ck, "--bag", str(good), "--frame", "2", "--out", str(out)), "--frames A:B")

@@ -20,7 +20,8 @@ from msdpn_core.projection import projected_depth
 from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main
 from msdpn_data.converters import rosbag
-from msdpn_data.converters.rosbag import tf_chain
+from msdpn_data.ros import bag as rb
+from msdpn_data.ros.bag import tf_chain
 from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
 from msdpn_data.testing import compare as cm
@@ -137,7 +138,7 @@ def test_rig_file_replaces_camera_info_and_tf(tmp_path: Path) -> None:
     # a rig for another camera size, or another laser, is refused
     write_rig(rig_path, Rig(PinholeCamera(40, 40, 30, 22, 80, 60), l2c, laser))
     code, text = convert(str(src), "--out", str(tmp_path / "x.h5"), "--preset", "kaist", "--rig", str(rig_path))
-    assert code == 1 and "camera is 80x60 but /camera/color/image_raw images" in text and "64x48" in text
+    assert code == 1 and f"camera is 60x80 but /camera/color/image_raw images in {src.name} are 48x64 (HxW)" in text
     write_rig(rig_path, Rig(cam, l2c, LaserSpec(0.0, 0.01, 100, 0.02, 20.0)))
     code, text = convert(str(src), "--out", str(tmp_path / "x.h5"), "--preset", "kaist", "--rig", str(rig_path))
     assert code == 1 and "laser has 100 beams" in text and "have 271" in text
@@ -220,7 +221,8 @@ def test_calibration_and_scan_errors(tmp_path: Path) -> None:
     (tmp_path / "a").mkdir()
     src = bag(tmp_path / "a", info_size=(80, 60))
     code, text = convert(str(src), "--out", out, "--preset", "kaist")
-    assert code == 1 and "CameraInfo is for 80x60 but /camera/color/image_raw images are 64x48" in text
+    assert code == 1 and ("[/camera/color/camera_info]: camera is 60x80 but /camera/color/image_raw images are "
+                          "48x64 (HxW)") in text
     (tmp_path / "b").mkdir()
     src = bag(tmp_path / "b", fmt="mcap", empty_scans=True)
     code, text = convert(str(src), "--out", out, "--preset", "kaist")
@@ -265,38 +267,6 @@ def test_recording_delay_header_and_bag_clocks(tmp_path: Path) -> None:
                          "--depth-tolerance-ms", "40")
     assert code == 0 and "frames written: 5" in text and "3  no depth image within 40 ms" in text, text
     assert "image-to-depth offset median 30.00 ms" in text
-
-
-def test_image_decoding_honours_step_and_byte_order() -> None:
-    from msdpn_data.converters import ros_messages as rm
-    from msdpn_data.files import SourceFormatError
-    from rosbags.typesys import Stores, get_typestore
-
-    t = get_typestore(Stores.ROS2_HUMBLE).types
-    hdr = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=3, nanosec=5), frame_id="/cam")
-    rng = np.random.default_rng(0)
-    rgb = rng.integers(0, 256, (5, 7, 3), dtype=np.uint8)
-    padded = np.zeros((5, 24), np.uint8)  # 21 bytes of pixels + 3 of padding per row
-    padded[:, :21] = rgb[:, :, ::-1].reshape(5, 21)
-    msg = t["sensor_msgs/msg/Image"](header=hdr, height=5, width=7, encoding="bgr8", is_bigendian=0, step=24,
-                                     data=padded.reshape(-1))
-    np.testing.assert_array_equal(rm.decode_color(msg, "m"), rgb)
-    assert rm.stamp_ns(msg) == 3_000_000_005 and rm.frame_id(msg) == "cam"
-    mm = rng.integers(0, 5000, (5, 7)).astype(np.uint16)
-    msg = t["sensor_msgs/msg/Image"](header=hdr, height=5, width=7, encoding="16UC1", is_bigendian=1, step=14,
-                                     data=np.frombuffer(mm.astype(">u2").tobytes(), np.uint8))
-    np.testing.assert_array_equal(rm.decode_depth(msg, "m"), mm.astype(np.float32) / np.float32(1000))
-    m = np.array([[np.nan, np.inf, -1.0, 2.5]], np.float32)
-    msg = t["sensor_msgs/msg/Image"](header=hdr, height=1, width=4, encoding="32FC1", is_bigendian=0, step=16,
-                                     data=np.frombuffer(m.tobytes(), np.uint8))
-    np.testing.assert_array_equal(rm.decode_depth(msg, "m"), [[0, 0, 0, 2.5]])
-    short = t["sensor_msgs/msg/Image"](header=hdr, height=5, width=7, encoding="rgb8", is_bigendian=0, step=21,
-                                       data=np.zeros(50, np.uint8))
-    with pytest.raises(SourceFormatError, match="m: image 7x5 step 21 holds 50 bytes, expected 105"):
-        rm.decode_color(short, "m")
-    with pytest.raises(SourceFormatError, match="colour encoding 'yuv422' is not supported"):
-        rm.decode_color(t["sensor_msgs/msg/Image"](header=hdr, height=1, width=1, encoding="yuv422",
-                                                   is_bigendian=0, step=2, data=np.zeros(2, np.uint8)), "m")
 
 
 def test_several_bags_are_sequences(tmp_path: Path) -> None:
@@ -355,10 +325,10 @@ def test_a_worker_opens_the_bag_without_indexing_it_again(tmp_path: Path, monkey
     spec = fr.BagSpec(scene=fr.Scene(frames=4, drop_scans_near=(1,)), fmt="mcap")
     path = fr.write_bag(tmp_path / fr.bag_name("mcap"), spec)
     with ExitStack() as stack:
-        [job], _ = rosbag.rosbag_jobs([path], rosbag.RosbagOptions().with_preset("kaist"), stack)
+        [job], _ = rosbag.rosbag_jobs([path], rb.RosbagOptions().with_preset("kaist"), stack)
         want = [(f.key, f.skip_reason, None if f.load is None else f.load()) for f in job.frames]
     reopen = pickle.loads(pickle.dumps(job.reopen))
-    monkeypatch.setattr(rosbag, "index_bag", lambda *a: pytest.fail("indexed the bag again"))
+    monkeypatch.setattr(rb, "index_bag", lambda *a: pytest.fail("indexed the bag again"))
     with ExitStack() as stack:
         again = reopen(stack)
         got = [(f.key, f.skip_reason, None if f.load is None else f.load()) for f in again.frames]

@@ -20,23 +20,16 @@ from typing import Any
 
 import rospy
 import tf2_ros
-from msdpn_bench.predict import Predictor, RigFrame, load_predictor, preview
-from msdpn_bench.predict import ros_messages as ros_output
+from msdpn_bench.predict import Predictor, RigFrame, load_predictor
+from msdpn_bench.predict import ros_messages as ro
 from msdpn_core.errors import MsdpnError
-from msdpn_data.converters.ros_messages import decode_scan
+from msdpn_data.ros.messages import decode_color, decode_scan, ros1_type, stamp_ns
 from rospy.msg import AnyMsg
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import Header
 
 from msdpn_ros.calibration import FileRig, NotYet, TfRig
-from msdpn_ros.messages import (
-    CAMERA_INFO_TYPES,
-    IMAGE_TYPES,
-    SCAN_TYPES,
-    decode_image,
-    ros1_fields,
-    stamp_ns,
-)
+from msdpn_ros.messages import CAMERA_INFO_TYPES, IMAGE_TYPES, SCAN_TYPES, ros1_fields
 from msdpn_ros.pairing import LatestPair, Pair, PairCounts, StampPairer
 from msdpn_ros.settings import NodeError, NodeSettings, resolve
 
@@ -81,9 +74,11 @@ class DepthNode:
             self.topics[rospy.resolve_name(s.camera_info_topic)] = ("camera_info", CAMERA_INFO_TYPES,
                                                                     "--camera-info-topic")
         self.check_listed_types(rospy.get_published_topics())
-        self.depth_pub = rospy.Publisher("~depth", Image, queue_size=2)
-        self.info_pub = rospy.Publisher("~camera_info", CameraInfo, queue_size=2)
-        self.preview_pub = rospy.Publisher("~preview", CompressedImage, queue_size=2) if s.preview else None
+        # by the topic predict --bag writes the same message on
+        self.publishers = {ro.DEPTH_TOPIC: rospy.Publisher("~depth", Image, queue_size=2),
+                           ro.CAMERA_INFO_TOPIC: rospy.Publisher("~camera_info", CameraInfo, queue_size=2)}
+        if s.preview:
+            self.publishers[ro.PREVIEW_TOPIC] = rospy.Publisher("~preview", CompressedImage, queue_size=2)
         # no queue limit: rospy would drop the oldest messages unseen and uncounted; the callbacks
         # only decode and pair, and the pairing and the queue bound what is kept
         self._subscribers = [
@@ -127,7 +122,7 @@ class DepthNode:
             if role == "camera_info":
                 self.rig_source.camera_info = msg  # type: ignore[union-attr]
                 return
-            stamp = stamp_ns(msg.header) * 1e-9
+            stamp = stamp_ns(msg) * 1e-9
             if role == "image":
                 pair = self.pairer.add_image(stamp, msg)
                 pairs = [pair] if pair is not None else []
@@ -178,27 +173,20 @@ class DepthNode:
         """
         s = self.settings
         image = pair.image
-        rgb = decode_image(image, s.image_topic)
+        rgb = decode_color(image, s.image_topic)
         scan = decode_scan(pair.scan, s.scan_topic)
-        rig = self.rig_source.rig_for((rgb.shape[1], rgb.shape[0]), image.header.frame_id, scan,
-                                      pair.scan.header.frame_id)
+        rig = self.rig_source.rig_for(rgb.shape[:2], image.header.frame_id, scan, pair.scan.header.frame_id)
         out = self.predictor.predict_frame(RigFrame(
-            rgb=rgb, scan=scan, rig=rig, stamp=pair.image_stamp, stamp_ns=stamp_ns(image.header),
+            rgb=rgb, scan=scan, rig=rig, stamp=pair.image_stamp, stamp_ns=stamp_ns(image),
             frame_id=image.header.frame_id, index=index, name=self.rig_source.name))
-        fields = ros1_fields(ros_output.depth_image_fields(out.depth))
-        self.depth_pub.publish(Image(header=self._header(image), **fields))
-        self.counts.published += 1
-        fields = ros1_fields(ros_output.camera_info_fields(out.camera))
-        self.info_pub.publish(CameraInfo(header=self._header(image), **fields))
-        if self.preview_pub is not None:  # the picture predict --bag writes, on the training depth range
-            picture = preview(out.rendered, out.depth, self.predictor.depth_range)
-            fields = ros1_fields(ros_output.preview_fields(picture))
-            self.preview_pub.publish(CompressedImage(header=self._header(image), **fields))
-
-    @staticmethod
-    def _header(image: Any) -> Header:
-        """A header of the source image's stamp and frame (one per message: rospy sets seq)."""
-        return Header(stamp=image.header.stamp, frame_id=image.header.frame_id)
+        # the messages predict --bag writes; the preview on the training depth range
+        for m in ro.output_messages(out, self.predictor.depth_range, with_preview=ro.PREVIEW_TOPIC in self.publishers):
+            # a header each: rospy sets its seq
+            header = Header(stamp=rospy.Time(*divmod(m.stamp_ns, 1_000_000_000)), frame_id=m.frame_id)
+            message = MESSAGE_CLASSES[ros1_type(m.msgtype)](header=header, **ros1_fields(m.fields))
+            self.publishers[m.topic].publish(message)
+            if m.topic == ro.DEPTH_TOPIC:
+                self.counts.published += 1
 
     def _log_counts(self) -> None:
         c = self.counts

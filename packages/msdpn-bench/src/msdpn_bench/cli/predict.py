@@ -84,7 +84,7 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
                     "input_method": input_method, "args": args, "size": render_size, "device": device}
     if src.check_stream_source(bags, store, frame, frames, split, (image, scan, gt)):
         if bags:
-            from msdpn_data.converters.rosbag import RosbagOptions
+            from msdpn_data.ros.bag import RosbagOptions
 
             options = RosbagOptions(image_topic=image_topic, scan_topic=scan_topic,
                                     camera_info_topic=camera_info_topic, rig=rig.resolve() if rig else None,

@@ -1,9 +1,10 @@
 """A prediction as ROS messages: REP 118 depth, its CameraInfo, the preview, the inputs.
 
-The ``*_fields`` functions give a message's fields (but its header) as plain Python and numpy
-values, the same for every ROS client: ``rosbags``' types here, ``rospy``'s in a live node.
-:class:`RosTypes` builds and serialises them with ``rosbags``' ROS 1 (Noetic) or ROS 2 (Humble)
-types, for a ``.bag`` or an ``.mcap`` file.
+:func:`output_messages` gives a prediction's messages, each as its fields (but the header) in
+plain Python and numpy values, with the source image's stamp and frame: the same for every ROS
+client, ``rosbags``' types in ``predict --bag``'s files (:class:`RosTypes` builds and
+serialises them with ``rosbags``' ROS 1 (Noetic) or ROS 2 (Humble) types, for a ``.bag`` or an
+``.mcap`` file) and ``rospy``'s in the live node.
 
 - depth: ``sensor_msgs/Image`` ``32FC1``, metres, NaN where there is no value (REP 118);
 - camera info: ``sensor_msgs/CameraInfo`` of the depth image's camera (K after crop and
@@ -14,6 +15,8 @@ types, for a ``.bag`` or an ``.mcap`` file.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -21,6 +24,9 @@ import numpy as np
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.errors import MsdpnError
 from msdpn_core.scan import LaserScan
+from msdpn_data.ros.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, ros1_names, stamp_ns
+
+from msdpn_bench.predict.predictor import DepthFrame, preview
 
 DEPTH_TOPIC = "/msdpn/depth"
 CAMERA_INFO_TOPIC = "/msdpn/camera_info"
@@ -28,11 +34,6 @@ PREVIEW_TOPIC = "/msdpn/preview"
 #: Where a store's frames (which have no topics of their own) write their inputs.
 INPUT_IMAGE_TOPIC = "/msdpn/input/image"
 INPUT_SCAN_TOPIC = "/msdpn/input/scan"
-
-IMAGE = "sensor_msgs/msg/Image"
-COMPRESSED = "sensor_msgs/msg/CompressedImage"
-CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
-LASER_SCAN = "sensor_msgs/msg/LaserScan"
 #: JPEG quality of the preview.
 PREVIEW_QUALITY = 90
 
@@ -80,6 +81,44 @@ def preview_fields(rgb: np.ndarray) -> dict[str, Any]:
     return {"format": "jpeg", "data": buf.reshape(-1)}
 
 
+@dataclass(frozen=True)
+class OutputMessage:
+    """One message of a prediction.
+
+    Attributes:
+        topic: where ``predict --bag`` writes it (:data:`DEPTH_TOPIC`, :data:`CAMERA_INFO_TOPIC`,
+            :data:`PREVIEW_TOPIC`).
+        msgtype: its type.
+        stamp_ns: its header's stamp: the source image's, integer nanoseconds.
+        frame_id: its header's frame: the source image's.
+        fields: its fields but the header.
+    """
+
+    topic: str
+    msgtype: str
+    stamp_ns: int
+    frame_id: str
+    fields: dict[str, Any]
+
+
+def output_messages(out: DepthFrame, scale: tuple[float, float] | None, *,
+                    with_preview: bool = True) -> Iterator[OutputMessage]:
+    """The depth, its CameraInfo and (``with_preview``) the preview of a prediction, in that
+    order, each made when it is reached: a live node's depth goes out before the preview is drawn.
+
+    Args:
+        out: the prediction.
+        scale: the preview's colour range, metres (``None``: the frame's own).
+        with_preview: whether to give the preview too.
+    """
+    stamp, frame_id = out.frame.nanoseconds, out.frame.frame_id
+    yield OutputMessage(DEPTH_TOPIC, IMAGE, stamp, frame_id, depth_image_fields(out.depth))
+    yield OutputMessage(CAMERA_INFO_TOPIC, CAMERA_INFO, stamp, frame_id, camera_info_fields(out.camera))
+    if with_preview:
+        picture = preview(out.rendered, out.depth, scale)  # type: ignore[arg-type]
+        yield OutputMessage(PREVIEW_TOPIC, COMPRESSED_IMAGE, stamp, frame_id, preview_fields(picture))
+
+
 class RosTypes:
     """``rosbags``' message types of ROS 1 (Noetic) or ROS 2 (Humble): builds, re-types and
     serialises the messages of a prediction."""
@@ -107,15 +146,14 @@ class RosTypes:
             fields["roi"] = t["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
                                                                  do_rectify=False)
             if self.ros1:
-                fields = {(k.upper() if k in ("d", "k", "r", "p") else k): v for k, v in fields.items()}
+                fields = ros1_names(fields)
         return t[msgtype](header=header, **fields)
 
     def copy(self, msg: Any, msgtype: str) -> Any:
         """``msg`` (an Image, CompressedImage or LaserScan deserialised by ``rosbags`` from
         either ROS) as this ROS's message: the same fields and header stamp and frame."""
         names = [f.name for f in dataclasses.fields(self.types[msgtype]) if f.name != "header"]
-        s = msg.header.stamp
-        header = self.header(int(s.sec) * 1_000_000_000 + int(s.nanosec), str(msg.header.frame_id))
+        header = self.header(stamp_ns(msg), str(msg.header.frame_id))
         return self.make(msgtype, header, {n: getattr(msg, n) for n in names})
 
     def serialize(self, msg: Any, msgtype: str) -> bytes:

@@ -4,10 +4,10 @@ A source is an iterable of :class:`~msdpn_bench.predict.RigFrame` s, read lazily
 memory at a time), with what it knows about itself for the summary: ``total`` images,
 ``skipped`` frames (each with its reason) and ``describe()``.
 
-A recording is read as ``msdpn-data convert rosbag`` reads it (:mod:`msdpn_data.converters.rosbag`):
-the same topic auto-detection and flags, the same pairing of each image with the scan nearest
-in time, the rig from a rig file or from the bag's ``/tf_static`` and CameraInfo, and the same
-reasons for leaving an image out.
+A recording is read as ``msdpn-data convert rosbag`` reads it (:mod:`msdpn_data.ros.bag`): the
+same topic auto-detection and flags, the same pairing of each image with the scan nearest in
+time, the rig from a rig file or from the bag's ``/tf_static`` and CameraInfo, checked by the
+same rules (:mod:`msdpn_data.ros.rig`), and the same reasons for leaving an image out.
 """
 
 from __future__ import annotations
@@ -18,9 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from msdpn_core.calibration import LaserSpec, Rig, read_rig
-from msdpn_data.converters import rosbag as rb
+from msdpn_core.calibration import Rig, read_rig
 from msdpn_data.handle import DatasetHandle
+from msdpn_data.ros import bag as rb
+from msdpn_data.ros import messages as rm
+from msdpn_data.ros.rig import rig_from_tf
 
 from msdpn_bench.predict.predictor import PredictError, RigFrame
 
@@ -80,7 +82,7 @@ class BagFrames:
     Args:
         bags: the recording's paths.
         options: topics, rig file and pairing tolerance, as ``msdpn-data convert rosbag`` takes
-            them (:class:`~msdpn_data.converters.rosbag.RosbagOptions`).
+            them (:class:`~msdpn_data.ros.bag.RosbagOptions`).
         frames: ``(A, B)``: only images A to B-1 (``None``: from the first, to the last).
 
     Raises:
@@ -93,7 +95,7 @@ class BagFrames:
         self.files = files
         where = files[0]
         self.plan, self.notes = rb.plan_bag(files[0] if len(files) == 1 else files, options,
-                                            rb.sequence_name(where))
+                                            rb.bag_name(where))
         opts = self.plan.opts
         pairing = rb.pair_frames(self.plan)
         lo, hi = frames
@@ -115,7 +117,7 @@ class BagFrames:
         """The rig file's, or one made of the bag's geometry and the first scan's layout."""
         if self._rig is None:
             geo = self.plan.geometry
-            self._rig = Rig(geo.camera, geo.laser_to_camera, LaserSpec.from_scan(scan), np.array(geo.gravity))
+            self._rig = rig_from_tf(geo.camera, geo.laser_to_camera, geo.gravity, scan)
         return self._rig
 
     def __iter__(self) -> Iterator[RigFrame]:
@@ -123,7 +125,7 @@ class BagFrames:
         for pair, msgs in rb.read_pairs(self.plan, self.pairing):
             frame = rb.decode_pair(self.plan, pair, msgs)
             image, scan = msgs[0], msgs[1]
-            kind = "sensor_msgs/msg/Image" if hasattr(image, "encoding") else "sensor_msgs/msg/CompressedImage"
+            kind = rm.IMAGE if hasattr(image, "encoding") else rm.COMPRESSED_IMAGE
             yield RigFrame(rgb=frame.rgb, scan=frame.scan, rig=self._rig_for(frame.scan),
                            stamp=pair.time_ns * 1e-9, stamp_ns=pair.time_ns, frame_id=str(image.header.frame_id),
                            index=pair.index,

@@ -25,6 +25,7 @@ from typing import Any, Protocol
 
 import cv2
 import numpy as np
+from msdpn_data.ros import messages as rm
 
 from msdpn_bench.predict import ros_messages as ro
 from msdpn_bench.predict.predictor import DepthFrame, PredictError, depth_to_png16, preview
@@ -103,25 +104,20 @@ class RosBagWriter:
     def write(self, out: DepthFrame) -> None:
         """The frame's inputs, depth, camera info and preview."""
         t = self.types
-        frame = out.frame
+        frame, src = out.frame, out.frame.source
         stamp = frame.nanoseconds
-        header = t.header(stamp, frame.frame_id)
-        src = frame.source
         if isinstance(src, BagInput):
-            for topic, msgtype, msg in ((src.scan_topic, ro.LASER_SCAN, src.scan),
+            for topic, msgtype, msg in ((src.scan_topic, rm.LASER_SCAN, src.scan),
                                         (src.image_topic, src.image_type, src.image)):
                 copied = t.copy(msg, msgtype)
-                s = copied.header.stamp
-                self._put(topic, msgtype, int(s.sec) * 1_000_000_000 + int(s.nanosec) or stamp, copied)
+                self._put(topic, msgtype, rm.stamp_ns(copied) or stamp, copied)
         else:
-            self._put(ro.INPUT_SCAN_TOPIC, ro.LASER_SCAN, stamp,
-                      t.make(ro.LASER_SCAN, t.header(stamp, "laser"), ro.scan_fields(frame.scan)))
-            self._put(ro.INPUT_IMAGE_TOPIC, ro.IMAGE, stamp, t.make(ro.IMAGE, header, ro.rgb_image_fields(frame.rgb)))
-        self._put(ro.DEPTH_TOPIC, ro.IMAGE, stamp, t.make(ro.IMAGE, header, ro.depth_image_fields(out.depth)))
-        self._put(ro.CAMERA_INFO_TOPIC, ro.CAMERA_INFO, stamp,
-                  t.make(ro.CAMERA_INFO, header, ro.camera_info_fields(out.camera)))
-        self._put(ro.PREVIEW_TOPIC, ro.COMPRESSED, stamp,
-                  t.make(ro.COMPRESSED, header, ro.preview_fields(_preview(out, self.scale))))
+            self._put(ro.INPUT_SCAN_TOPIC, rm.LASER_SCAN, stamp,
+                      t.make(rm.LASER_SCAN, t.header(stamp, "laser"), ro.scan_fields(frame.scan)))
+            self._put(ro.INPUT_IMAGE_TOPIC, rm.IMAGE, stamp,
+                      t.make(rm.IMAGE, t.header(stamp, frame.frame_id), ro.rgb_image_fields(frame.rgb)))
+        for m in ro.output_messages(out, self.scale):
+            self._put(m.topic, m.msgtype, m.stamp_ns, t.make(m.msgtype, t.header(m.stamp_ns, m.frame_id), m.fields))
 
     def finish(self) -> None:
         """Close the file (its index and footer written) and give it its name."""

@@ -168,7 +168,8 @@ def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backen
     """ROS 1 .bag files, ROS 2 bag folders (sqlite3, mcap) or bare .mcap files into a store: one sequence per bag."""
     from contextlib import ExitStack
 
-    from msdpn_data.converters.rosbag import RosbagOptions, rosbag_jobs
+    from msdpn_data.converters.rosbag import rosbag_jobs
+    from msdpn_data.ros.bag import RosbagOptions
 
     opts = RosbagOptions(
         image_topic=image_topic, depth_topic=depth_topic, scan_topic=scan_topic,

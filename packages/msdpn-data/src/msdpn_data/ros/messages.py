@@ -1,8 +1,15 @@
-"""Decoding ROS messages (as deserialised by ``rosbags``) into numpy arrays and msdpn_core types.
+"""ROS messages into numpy arrays and msdpn_core types, whichever ROS and client wrote them.
 
-ROS 1 and ROS 2 spell some fields differently (``CameraInfo.K`` / ``.k``); both are accepted.
+A message may come as ``rosbags`` deserialises it (from a ROS 1 or a ROS 2 bag) or as rospy
+delivers it; the three ways they differ are handled here, so a message means the same to
+``convert rosbag``, ``predict --bag`` and the node:
+
+- ``uint8[]`` fields are numpy arrays (rosbags) or ``bytes`` (rospy);
+- stamps are ``sec``/``nanosec`` (rosbags, either ROS) or ``secs``/``nsecs`` (rospy);
+- CameraInfo's matrices are ROS 2's ``d k r p`` or ROS 1's ``D K R P`` (:data:`ROS1_NAMES`).
+
 Every decoder raises :class:`SourceFormatError` naming ``where`` (bag, topic, message) for a
-message it cannot use.
+message it cannot use. No ROS import here.
 """
 
 from __future__ import annotations
@@ -18,15 +25,40 @@ from msdpn_core.transform import RigidTransform, rotation_from_quaternion
 
 from msdpn_data.files import SourceFormatError
 
+#: The message types read and written, as ``rosbags`` names them for either ROS.
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
+LASER_SCAN = "sensor_msgs/msg/LaserScan"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+IMAGE_TYPES = (IMAGE, COMPRESSED_IMAGE)
+#: ROS 2's field names that ROS 1 spells otherwise (CameraInfo's matrices).
+ROS1_NAMES = {"d": "D", "k": "K", "r": "R", "p": "P"}
 #: Raw ``sensor_msgs/Image`` colour encodings -> channels (uint8), and depth encodings -> dtype.
 COLOR_ENCODINGS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1, "8UC3": 3}
 DEPTH_ENCODINGS = {"16UC1": np.uint16, "mono16": np.uint16, "32FC1": np.float32}
 
 
+def ros1_type(msgtype: str) -> str:
+    """A type as ROS 1 names it: ``sensor_msgs/msg/Image`` -> ``sensor_msgs/Image``."""
+    return msgtype.replace("/msg/", "/")
+
+
+def ros1_names(fields: dict[str, Any]) -> dict[str, Any]:
+    """``fields`` with ROS 2's names that ROS 1 spells otherwise renamed (``k`` -> ``K``)."""
+    return {ROS1_NAMES.get(k, k): v for k, v in fields.items()}
+
+
+def field(msg: Any, name: str) -> Any:
+    """The field ``name`` (ROS 2's spelling) of ``msg``, spelt either way."""
+    return getattr(msg, name) if hasattr(msg, name) else getattr(msg, ROS1_NAMES.get(name, name))
+
+
 def stamp_ns(msg: Any) -> int:
     """``header.stamp`` in integer nanoseconds (0 when the publisher left it unset)."""
     s = msg.header.stamp
-    return int(s.sec) * 1_000_000_000 + int(s.nanosec)
+    if hasattr(s, "nanosec"):
+        return int(s.sec) * 1_000_000_000 + int(s.nanosec)
+    return int(s.secs) * 1_000_000_000 + int(s.nsecs)  # rospy's (genpy's) Time
 
 
 def frame_id(msg: Any) -> str:
@@ -34,11 +66,11 @@ def frame_id(msg: Any) -> str:
     return str(msg.header.frame_id).lstrip("/")
 
 
-def _field(msg: Any, *names: str) -> Any:
-    for n in names:
-        if hasattr(msg, n):
-            return getattr(msg, n)
-    raise AttributeError(names[0])
+def _uint8(data: Any) -> np.ndarray:
+    """A ``uint8[]`` field as a flat uint8 array, without a copy (rospy gives ``bytes``)."""
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        return np.frombuffer(data, dtype=np.uint8)
+    return np.asarray(data, dtype=np.uint8)
 
 
 def _pixels(msg: Any, dtype: np.dtype, channels: int, where: str) -> np.ndarray:
@@ -46,7 +78,7 @@ def _pixels(msg: Any, dtype: np.dtype, channels: int, where: str) -> np.ndarray:
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     dt = np.dtype(dtype).newbyteorder(">" if msg.is_bigendian else "<")
     row = w * channels * dt.itemsize
-    data = np.asarray(msg.data, dtype=np.uint8)
+    data = _uint8(msg.data)
     if h == 0 or w == 0 or step < row or data.size < h * step:
         raise SourceFormatError(where, f"image {w}x{h} step {step} holds {data.size} bytes, "
                                 f"expected {h * max(step, row)}")
@@ -88,7 +120,7 @@ def decode_depth(msg: Any, where: str) -> np.ndarray:
 
 
 def _imdecode(msg: Any, flags: int, where: str, skip: int = 0) -> np.ndarray:
-    buf = np.asarray(msg.data, dtype=np.uint8)[skip:]
+    buf = _uint8(msg.data)[skip:]
     img = cv2.imdecode(buf, flags) if buf.size else None
     if img is None:
         raise SourceFormatError(where, f"CompressedImage (format {msg.format!r}) cannot be decoded")
@@ -107,7 +139,7 @@ def _decode_compressed_depth(msg: Any, where: str) -> np.ndarray:
         raise SourceFormatError(where, f"compressedDepth PNG is {raw.dtype} with {raw.ndim} dims, "
                                 f"expected 16-bit single channel")
     if fmt.startswith("32FC1"):
-        a, b = np.frombuffer(np.asarray(msg.data, dtype=np.uint8)[4:12].tobytes(), "<f4")
+        a, b = np.frombuffer(_uint8(msg.data)[4:12].tobytes(), "<f4")
         with np.errstate(divide="ignore"):
             return np.where(raw > 0, a / (raw.astype(np.float32) - b), 0.0).astype(np.float32)
     return raw.astype(np.float32) / np.float32(1000.0)
@@ -126,8 +158,8 @@ def decode_scan(msg: Any, where: str) -> LaserScan:
 def decode_camera_info(msg: Any, where: str) -> tuple[PinholeCamera, np.ndarray, str]:
     """A ``sensor_msgs/CameraInfo`` -> (intrinsics from ``K`` and the size, ``D``, model name)."""
     w, h = int(msg.width), int(msg.height)
-    k = np.asarray(_field(msg, "K", "k"), dtype=np.float64).reshape(3, 3)
-    d = np.asarray(_field(msg, "D", "d"), dtype=np.float64).reshape(-1)
+    k = np.asarray(field(msg, "k"), dtype=np.float64).reshape(3, 3)
+    d = np.asarray(field(msg, "d"), dtype=np.float64).reshape(-1)
     if w <= 0 or h <= 0 or not np.any(k):
         raise SourceFormatError(where, f"CameraInfo is uncalibrated (size {w}x{h}, K all zero: "
                                 f"{not np.any(k)}); calibrate the camera or give --rig")
@@ -138,13 +170,14 @@ def decode_camera_info(msg: Any, where: str) -> tuple[PinholeCamera, np.ndarray,
     return cam, d, str(msg.distortion_model)
 
 
-def decode_transforms(msg: Any) -> list[tuple[str, str, RigidTransform]]:
-    """A ``tf2_msgs/TFMessage`` -> ``(parent, child, T_parent_child)`` per transform, where
+def decode_transform(stamped: Any) -> tuple[str, str, RigidTransform]:
+    """A ``geometry_msgs/TransformStamped`` -> ``(parent, child, T_parent_child)``, where
     ``T_parent_child`` maps child-frame points into the parent frame (what tf publishes)."""
-    out = []
-    for ts in msg.transforms:
-        t, q = ts.transform.translation, ts.transform.rotation
-        rot = rotation_from_quaternion([q.x, q.y, q.z, q.w])
-        out.append((frame_id(ts), str(ts.child_frame_id).lstrip("/"),
-                    RigidTransform(rot, [t.x, t.y, t.z])))
-    return out
+    t, q = stamped.transform.translation, stamped.transform.rotation
+    rot = rotation_from_quaternion([q.x, q.y, q.z, q.w])
+    return frame_id(stamped), str(stamped.child_frame_id).lstrip("/"), RigidTransform(rot, [t.x, t.y, t.z])
+
+
+def decode_transforms(msg: Any) -> list[tuple[str, str, RigidTransform]]:
+    """A ``tf2_msgs/TFMessage`` -> :func:`decode_transform` of each of its transforms."""
+    return [decode_transform(ts) for ts in msg.transforms]
