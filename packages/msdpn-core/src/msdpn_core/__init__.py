@@ -2,7 +2,7 @@
 
 Where things live: ``camera`` (intrinsics), ``transform`` (SE(3)), ``scan`` (2D laser scans),
 ``projection`` (points to pixels, ``proj-d``), ``reference`` (``ref-d``), ``dropout`` (scan
-dropout), ``calibration`` (file readers and the msdpn rig file), ``inputs`` (the input-method
+dropout), ``lines`` (N lines of a multi-line LiDAR, each peer's recipe), ``calibration`` (file readers and the msdpn rig file), ``inputs`` (the input-method
 names), ``errors`` (the user-facing error types, a full disk among them) and ``atomic``
 (replacing a file in one step).
 
