@@ -41,7 +41,7 @@ def run_conversion(writer: StoreWriter, jobs: Iterable[SequenceJob], *, progress
     for job in jobs:  # all first: the store's sequence order, whichever worker ends first
         writer.add_sequence(
             job.name, camera=job.camera, laser_to_camera=job.laser_to_camera,
-            gravity=job.gravity, provenance=job.provenance,
+            gravity=job.gravity, provenance=job.provenance, lidar=job.lidar,
         )
     summary = ConversionSummary(skips=writer.skips, sequences={job.name: SequenceCounts() for job in jobs})
     bar = tqdm(total=sum(len(job.frames) for job in jobs), unit="frame",

@@ -33,11 +33,15 @@ class SkipFrame(Exception):
 @dataclass(frozen=True)
 class Frame:
     """One converted frame: ``rgb`` ``(H, W, 3)`` uint8, ``depth`` ``(H, W)`` float32 metres
-    (0 = none), the 2D ``scan``."""
+    (0 = none), the 2D ``scan``; in a sequence with a multi-line LiDAR its depth image
+    ``lidar_depth`` ``(H, W)`` float32 metres and, where known, its pixels' rings ``lidar_ring``
+    ``(H, W)`` uint8."""
 
     rgb: np.ndarray
     depth: np.ndarray
     scan: LaserScan
+    lidar_depth: np.ndarray | None = None
+    lidar_ring: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -62,6 +66,8 @@ class SequenceJob:
     frames: Sequence[FrameJob]
     gravity: tuple[float, float, float] = (0.0, 0.0, -1.0)
     provenance: dict[str, Any] = field(default_factory=dict)
+    #: The sequence's multi-line LiDAR, the store's ``lidar`` attribute (docs/store.md), or ``None``.
+    lidar: dict[str, Any] | None = None
     #: Builds this job again in a worker process, opening its own sources (``stack`` closes
     #: them): picklable, a ``functools.partial`` of a module-level function. Needed for workers.
     reopen: Callable[[ExitStack], SequenceJob] | None = None

@@ -64,7 +64,8 @@ def convert_sequence(job: SequenceJob, stager: SequenceStager, emit: Callable[[C
                 continue
             check_frame_size(frame, job.camera, f"{name}/{item.key}")
             staged = stager.add_frame(key=item.key, rgb=frame.rgb, depth=frame.depth, scan=frame.scan,
-                                      timestamp=item.timestamp, split=job.split)
+                                      timestamp=item.timestamp, split=job.split,
+                                      lidar_depth=frame.lidar_depth, lidar_ring=frame.lidar_ring)
             emit(FrameWritten(name))
             if staged is not None:
                 emit(BatchStaged(name, staged))

@@ -8,7 +8,7 @@ from __future__ import annotations
 import contextlib
 import shutil
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,9 @@ class FrameBlock:
         split: ``k`` split names.
         key: ``k`` frame keys.
         checksum: ``(k, 4)`` uint32 (see ``schema.frame_checksum``).
+        lidar_depth: ``(k, H, W)`` millimetres (or chunks) of a sequence with a LiDAR, else ``None``.
+        lidar_ring: ``(k, H, W)`` uint8 (or chunks) where its rings are known, else ``None``.
+        lidar_checksum: ``(k,)`` uint32 (see ``schema.lidar_checksum``) with ``lidar_depth``.
     """
 
     rgb: np.ndarray | EncodedFrames
@@ -45,9 +48,21 @@ class FrameBlock:
     split: list[str]
     key: list[str]
     checksum: np.ndarray
+    lidar_depth: np.ndarray | EncodedFrames | None = None
+    lidar_ring: np.ndarray | EncodedFrames | None = None
+    lidar_checksum: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.key)
+
+    def part(self, s: slice) -> FrameBlock:
+        """Frames ``s`` of the block."""
+        return FrameBlock(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name)[s]
+                             for f in fields(self)})
+
+
+#: The FrameBlock fields a sequence without a LiDAR leaves ``None``.
+LIDAR_FIELDS = ("lidar_depth", "lidar_ring", "lidar_checksum")
 
 
 @dataclass
@@ -166,8 +181,7 @@ def _reblock(blocks: Iterator[FrameBlock], beams: int) -> Iterator[FrameBlock]:
     for block in blocks:
         padded = np.full((len(block), beams), np.nan, np.float32)
         padded[:, : block.ranges.shape[1]] = block.ranges
-        pending.append(FrameBlock(block.rgb, block.depth, padded, block.beams, block.params,
-                                  block.timestamp, block.split, block.key, block.checksum))
+        pending.append(replace(block, ranges=padded))
         count += len(block)
         while count >= WRITE_FRAMES:
             head, pending = _split(_concat(pending), WRITE_FRAMES)
@@ -180,26 +194,23 @@ def _reblock(blocks: Iterator[FrameBlock], beams: int) -> Iterator[FrameBlock]:
 def _concat(blocks: list[FrameBlock]) -> FrameBlock:
     if len(blocks) == 1:
         return blocks[0]
-    arrays = {f: _join([getattr(b, f) for b in blocks])
-              for f in ("rgb", "depth", "ranges", "beams", "params", "timestamp", "checksum")}
+    arrays = {f.name: _join([getattr(b, f.name) for b in blocks])
+              for f in fields(FrameBlock) if f.name not in ("split", "key")}
     return FrameBlock(**arrays, split=[x for b in blocks for x in b.split],
                       key=[x for b in blocks for x in b.key])
 
 
 def _join(parts: list[Any]) -> Any:
+    if parts[0] is None:  # a sequence without a LiDAR
+        return None
     if isinstance(parts[0], EncodedFrames):  # a plan gives one kind or the other
         return EncodedFrames([c for p in parts for c in p.chunks])
     return np.concatenate(parts)
 
 
 def _split(block: FrameBlock, k: int) -> tuple[FrameBlock, list[FrameBlock]]:
-    def part(s: slice) -> FrameBlock:
-        return FrameBlock(block.rgb[s], block.depth[s], block.ranges[s], block.beams[s],
-                          block.params[s], block.timestamp[s], block.split[s], block.key[s],
-                          block.checksum[s])
-
-    rest = part(slice(k, None))
-    return part(slice(0, k)), ([rest] if len(rest) else [])
+    rest = block.part(slice(k, None))
+    return block.part(slice(0, k)), ([rest] if len(rest) else [])
 
 
 def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: str,
@@ -211,6 +222,15 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
     rgb = out.create_array(f"{g}/rgb", (n, h, w, 3), "uint8", per_frame=True)
     depth = out.create_array(f"{g}/depth", (n, h, w), depth_dtype, per_frame=True)
     ranges = out.create_array(f"{g}/scan_ranges", (n, b), "float32", per_frame=True)
+    lidar = plan.attrs.get(schema.LIDAR)
+    lidar_arrays = {}
+    if lidar is not None:
+        lidar_arrays["lidar_depth"] = out.create_array(f"{g}/{schema.LIDAR_DEPTH}", (n, h, w), depth_dtype,
+                                                       per_frame=True)
+        if lidar["rings"]:
+            lidar_arrays["lidar_ring"] = out.create_array(f"{g}/{schema.LIDAR_RING}", (n, h, w), "uint8",
+                                                          per_frame=True)
+    lidar_checksum = np.zeros(n, np.uint32)
     beams = np.zeros(n, np.int32)
     params = np.zeros((n, 4), np.float64)
     stamps = np.zeros(n, np.float64)
@@ -226,6 +246,10 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
         rgb[s] = block.rgb
         depth[s] = block.depth
         ranges[s] = block.ranges
+        for name, array in lidar_arrays.items():
+            array[s] = getattr(block, name)
+        if lidar is not None:
+            lidar_checksum[s] = block.lidar_checksum
         beams[s], params[s], stamps[s], checksum[s] = block.beams, block.params, block.timestamp, block.checksum
         valid[s] = schema.valid_beams(block.ranges, block.beams, block.params)
         keys.extend(block.key)
@@ -240,6 +264,8 @@ def _write_sequence(out: backends.WriteHandle, plan: SequencePlan, depth_dtype: 
         "key_offsets": offsets, "key_utf8": np.frombuffer(b"".join(encoded), np.uint8),
         "checksum": checksum, schema.FLAGS: schema.frame_flags(valid, min_valid_beams),
     }
+    if lidar is not None:
+        meta[schema.LIDAR_CHECKSUM] = lidar_checksum
     for name, value in meta.items():
         arr = out.create_array(f"{g}/{name}", value.shape, value.dtype.name, per_frame=False)
         arr[...] = value

@@ -23,7 +23,7 @@ from msdpn_core.errors import writing
 from msdpn_core.scan import LaserScan
 
 from msdpn_data.store import schema, sidecar
-from msdpn_data.store.assemble import FrameBlock
+from msdpn_data.store.assemble import LIDAR_FIELDS, FrameBlock
 from msdpn_data.store.errors import StoreError
 
 #: A batch is written once it holds this many bytes of images, whatever ``batch_frames`` says.
@@ -53,11 +53,13 @@ class SequenceStager:
         batch_frames: frames per batch.
         known: keys of the frames the store already holds (adding one again is refused).
         complete: the store is complete: adding any frame is refused.
+        lidar: the sequence's ``lidar`` attribute (``schema.LIDAR_KEYS``): every frame then has
+            a LiDAR depth image, and its rings where ``lidar["rings"]``; ``None``: no frame has.
     """
 
     def __init__(self, store: Path, sequence: str, *, size: tuple[int, int],
                  depth_encoding: dict[str, Any], batch_frames: int, known: set[str],
-                 complete: bool = False) -> None:
+                 complete: bool = False, lidar: dict[str, Any] | None = None) -> None:
         self.store = store
         self.sequence = sequence
         self.size = size
@@ -65,6 +67,7 @@ class SequenceStager:
         self.batch_frames = batch_frames
         self.known = set(known)
         self.complete = complete
+        self.lidar = lidar
         self._buffer: list[dict[str, Any]] = []
         self._bytes = 0
 
@@ -73,7 +76,8 @@ class SequenceStager:
         return key in self.known
 
     def add_frame(self, *, key: str, rgb: np.ndarray, depth: np.ndarray, scan: LaserScan,
-                  timestamp: float, split: str) -> StagedBatch | None:
+                  timestamp: float, split: str, lidar_depth: np.ndarray | None = None,
+                  lidar_ring: np.ndarray | None = None) -> StagedBatch | None:
         """Check and buffer one frame (arguments as :meth:`StoreWriter.add_frame`); returns the
         staged batch when the buffer filled up, else ``None``."""
         where = f"{self.store}: frame {self.sequence}/{key}"
@@ -102,16 +106,40 @@ class SequenceStager:
         depth_mm = schema.encode_depth(depth, self.depth_encoding, where)
         params = schema.scan_params(scan)
         rgb = np.array(rgb, order="C")  # a copy: the caller may reuse its buffer before we write
-        self._buffer.append({
+        frame = {
             "rgb": rgb, "depth": depth_mm, "ranges": scan.ranges,
             "params": params, "timestamp": float(timestamp), "split": split, "key": key,
             "checksum": schema.frame_checksum(rgb, depth_mm, scan.ranges, params, float(timestamp), split, key),
-        })
+        }
+        frame |= self._lidar(where, lidar_depth, lidar_ring)
+        self._buffer.append(frame)
         self.known.add(key)
         self._bytes += rgb.nbytes + depth_mm.nbytes
         if len(self._buffer) >= self.batch_frames or self._bytes >= BUFFER_BYTES:
             return self.flush()
         return None
+
+    def _lidar(self, where: str, depth: np.ndarray | None, ring: np.ndarray | None) -> dict[str, Any]:
+        """A frame's LiDAR fields, checked against the sequence's ``lidar`` attribute."""
+        if self.lidar is None:
+            if depth is not None or ring is not None:
+                raise StoreError(f"{where}: lidar_depth given, but the sequence was added without lidar")
+            return {}
+        rings = self.lidar["rings"]
+        if depth is None or (ring is None) == rings:
+            need = "lidar_depth and lidar_ring" if rings else "lidar_depth and no lidar_ring"
+            raise StoreError(f"{where}: the sequence's lidar (rings: {str(rings).lower()}) needs {need}")
+        depth = np.asarray(depth)
+        if depth.shape != self.size or not np.issubdtype(depth.dtype, np.floating):
+            raise StoreError(f"{where}: lidar_depth is {depth.dtype} {depth.shape}, expected float "
+                             f"{self.size} metres")
+        mm = schema.encode_depth(depth, self.depth_encoding, f"{where}: lidar_depth")
+        if ring is not None:
+            ring = np.array(ring, order="C")
+            if ring.dtype != np.uint8 or ring.shape != self.size:
+                raise StoreError(f"{where}: lidar_ring is {ring.dtype} {ring.shape}, expected uint8 {self.size}")
+        self._bytes += mm.nbytes + (0 if ring is None else ring.nbytes)
+        return {"lidar_depth": mm, "lidar_ring": ring, "lidar_checksum": schema.lidar_checksum(mm, ring)}
 
     def flush(self) -> StagedBatch | None:
         """Write the buffered frames as one batch file (fsynced); ``None`` if there are none.
@@ -147,4 +175,6 @@ def stack_block(frames: list[dict[str, Any]]) -> FrameBlock:
         split=[f["split"] for f in frames],
         key=[f["key"] for f in frames],
         checksum=np.stack([f["checksum"] for f in frames]),
+        **{name: None if frames[0].get(name) is None else np.stack([f[name] for f in frames])
+           for name in LIDAR_FIELDS},
     )

@@ -86,9 +86,12 @@ def store_plan(store: Store, name: str) -> SequencePlan:
         # through the Store, so that a damaged chunk is a StoreError naming the frame
         return np.stack([store._frame_array(group, array, j, first + j) for j in range(a, b)])
 
+    lidar = info.lidar
+    lidar_arrays = [] if lidar is None else ["lidar_depth"] + (["lidar_ring"] if lidar["rings"] else [])
+
     def blocks() -> Iterator[FrameBlock]:
         beams, params = store.scan_meta(name)
-        checksum = store.checksums(name)
+        checksum, lidar_checksum = store.checksums(name), store.lidar_checksums(name)
         for a in range(0, n, _BLOCK):
             b = min(n, a + _BLOCK)
             idx = range(first + a, first + b)
@@ -98,6 +101,8 @@ def store_plan(store: Store, name: str) -> SequencePlan:
                 timestamp=store.table.timestamp[first + a: first + b],
                 split=[store.table.split[i] for i in idx], key=[store.table.key[i] for i in idx],
                 checksum=checksum[a:b],
+                **{f: frames(f, a, b) for f in lidar_arrays},
+                lidar_checksum=None if lidar_checksum is None else lidar_checksum[a:b],
             )
 
     return SequencePlan(name=name, attrs={k: v for k, v in attrs.items() if k != "num_frames"},

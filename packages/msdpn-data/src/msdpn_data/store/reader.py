@@ -25,7 +25,7 @@ from msdpn_data.store.errors import StoreError, StoreIncompleteError
 
 #: Fields :meth:`Store.read` can return.
 FIELDS = ("rgb", "depth", "depth_mm", "scan", "camera", "laser_to_camera", "gravity", "timestamp",
-          "split", "key", "sequence", "index")
+          "split", "key", "sequence", "index", "lidar_depth", "lidar_ring")
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,6 +41,10 @@ class Frame:
         gravity: ``(3,)`` unit vector in the laser frame, pointing down.
         timestamp: seconds.
         sequence, split, key: names; ``index``: position in the store.
+        lidar_depth: ``(H, W)`` float32 metres, the multi-line LiDAR's depth image (0 = no point),
+            in a sequence with a LiDAR (``SequenceInfo.lidar``), else ``None``.
+        lidar_ring: ``(H, W)`` uint8, each pixel's ring (``msdpn_core.lines.NO_RING``: none), where
+            the LiDAR's rings are known, else ``None``.
     """
 
     index: int
@@ -54,6 +58,8 @@ class Frame:
     camera: PinholeCamera
     laser_to_camera: RigidTransform
     gravity: np.ndarray
+    lidar_depth: np.ndarray | None = None
+    lidar_ring: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,6 +81,7 @@ class _SeqMeta:
     beams: np.ndarray  # (n,) int32
     params: np.ndarray  # (n, 4) float64
     checksum: np.ndarray  # (n, 4) uint32
+    lidar_checksum: np.ndarray | None  # (n,) uint32 where the sequence has a LiDAR
 
 
 class Store:
@@ -124,7 +131,8 @@ class Store:
             try:
                 attrs = h.attrs(group)
                 info = schema.SequenceInfo.from_attrs(name, attrs)
-                arrays = {a: h.read(f"{group}/{a}") for a in schema.META_ARRAYS}
+                meta = schema.META_ARRAYS + ((schema.LIDAR_CHECKSUM,) if info.lidar is not None else ())
+                arrays = {a: h.read(f"{group}/{a}") for a in meta}
             except (KeyError, TypeError, ValueError, OSError) as exc:
                 raise StoreError(f"{where}: missing or unreadable ({one_line(exc, with_type=True)})") from None
             n = info.num_frames
@@ -132,7 +140,8 @@ class Store:
             self.sequences[name] = info
             off, raw = arrays["key_offsets"], arrays["key_utf8"].tobytes()
             keys.extend(raw[off[i]:off[i + 1]].decode() for i in range(n))
-            self._meta.append(_SeqMeta(group, arrays["scan_beams"], arrays["scan_params"], arrays["checksum"]))
+            self._meta.append(_SeqMeta(group, arrays["scan_beams"], arrays["scan_params"], arrays["checksum"],
+                                       arrays.get(schema.LIDAR_CHECKSUM)))
             seq_idx.append(np.full(n, s, np.int32))
             local.append(np.arange(n, dtype=np.int64))
             stamps.append(arrays["timestamp"])
@@ -163,7 +172,13 @@ class Store:
         for a, shape in expect.items():
             if arrays[a].shape != shape:
                 raise StoreError(f"{where}: {a} has shape {arrays[a].shape}, expected {shape}")
-        for a, shape in (("rgb", (n, H, W, 3)), ("depth", (n, H, W))):
+        if info.lidar is not None and arrays[schema.LIDAR_CHECKSUM].shape != (n,):
+            raise StoreError(f"{where}: {schema.LIDAR_CHECKSUM} has shape {arrays[schema.LIDAR_CHECKSUM].shape}, "
+                             f"expected {(n,)}")
+        images = [("rgb", (n, H, W, 3)), ("depth", (n, H, W))]
+        if info.lidar is not None:
+            images += [(schema.LIDAR_DEPTH, (n, H, W))] + ([(schema.LIDAR_RING, (n, H, W))] if info.lidar["rings"] else [])
+        for a, shape in images:
             if not h.has(f"{group}/{a}") or h.shape(f"{group}/{a}") != shape:
                 got = h.shape(f"{group}/{a}") if h.has(f"{group}/{a}") else "missing"
                 raise StoreError(f"{where}: {a} is {got}, expected {shape}")
@@ -265,9 +280,18 @@ class Store:
                 out[f] = info.name
             elif f == "index":
                 out[f] = i
+            elif f in ("lidar_depth", "lidar_ring"):
+                out[f] = self._lidar(meta.group, info, f, j, i)
             else:
                 raise KeyError(f"unknown frame field {f!r}; known: {', '.join(FIELDS)}")
         return out
+
+    def _lidar(self, group: str, info: schema.SequenceInfo, name: str, j: int, i: int) -> np.ndarray | None:
+        """Frame ``i``'s LiDAR depth (metres) or rings, ``None`` where its sequence has none."""
+        if info.lidar is None or (name == schema.LIDAR_RING and not info.lidar["rings"]):
+            return None
+        array = self._frame_array(group, name, j, i)
+        return decode_depth(array) if name == schema.LIDAR_DEPTH else array
 
     def _frame_array(self, group: str, name: str, j: int, i: int) -> np.ndarray:
         try:
@@ -294,6 +318,10 @@ class Store:
     def checksums(self, sequence: str) -> np.ndarray:
         """``(n, 4)`` uint32 checksums stored for ``sequence`` (``schema.CHECKSUM_PARTS``)."""
         return self._meta[list(self.sequences).index(sequence)].checksum
+
+    def lidar_checksums(self, sequence: str) -> np.ndarray | None:
+        """``(n,)`` uint32 LiDAR checksums stored for ``sequence``, ``None`` without a LiDAR."""
+        return self._meta[list(self.sequences).index(sequence)].lidar_checksum
 
     def scan_meta(self, sequence: str) -> tuple[np.ndarray, np.ndarray]:
         """``(n,)`` beam counts and ``(n, 4)`` scan parameters of ``sequence``."""

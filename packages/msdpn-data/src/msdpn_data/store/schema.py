@@ -41,6 +41,18 @@ ROOT_ATTRS = (
     "command", "options", MIN_VALID_BEAMS, "sequences", "splits", "summary", "writer", "complete",
 )
 SEQUENCE_ATTRS = ("camera", "laser_to_camera", "gravity", "provenance", "num_frames")
+#: Optional sequence attribute: the sequence's frames also hold a multi-line LiDAR's depth image,
+#: its keys are :data:`LIDAR_KEYS` (docs/store.md, "A multi-line LiDAR").
+LIDAR = "lidar"
+LIDAR_KEYS = ("lasers", "rings", "lidar_to_camera", "slice", "source")
+#: How a sequence with a LiDAR derived its 2D scan: the true ring nearest the slice plane, or the
+#: LiDAR's pixels back-projected and binned by pitch.
+LIDAR_SLICES = ("rings", "pitch-bins")
+#: Per-frame arrays of such a sequence: the depth image (the store's depth encoding) and, where
+#: ``rings`` is true, each pixel's ring (uint8; ``msdpn_core.lines.NO_RING`` where none).
+LIDAR_DEPTH, LIDAR_RING = "lidar_depth", "lidar_ring"
+#: Its per-frame metadata array: ``(n,)`` uint32 CRC-32 of the depth integers, then the rings.
+LIDAR_CHECKSUM = "lidar_checksum"
 
 
 def canonical_json(value: Any) -> str:
@@ -169,6 +181,29 @@ def frame_checksum(
     )
 
 
+def check_lidar(value: Any, where: str) -> dict[str, Any] | None:
+    """A sequence's ``lidar`` attribute (:data:`LIDAR_KEYS`) as JSON, or ``None``; else StoreError."""
+    if value is None:
+        return None
+    if not isinstance(value, dict) or sorted(value) != sorted(LIDAR_KEYS):
+        raise StoreError(f"{where}: lidar must be a mapping of {', '.join(LIDAR_KEYS)}, got {value!r}")
+    lasers, matrix = value["lasers"], value["lidar_to_camera"]
+    if not isinstance(lasers, int) or not 1 <= lasers < 255:
+        raise StoreError(f"{where}: lidar lasers must be an integer 1..254, got {lasers!r}")
+    if not isinstance(value["rings"], bool) or value["slice"] not in LIDAR_SLICES:
+        raise StoreError(f"{where}: lidar rings must be true or false and slice one of "
+                         f"{', '.join(LIDAR_SLICES)}, got {value['rings']!r}, {value['slice']!r}")
+    if matrix is not None:
+        matrix = transform_to_json(matrix if isinstance(matrix, RigidTransform)
+                                   else transform_from_json(matrix))
+    return normalise_json(value | {"lidar_to_camera": matrix}, f"{where}: lidar")
+
+
+def lidar_checksum(depth_mm: np.ndarray, ring: np.ndarray | None) -> np.uint32:
+    """CRC-32 of one frame's LiDAR: its depth integers, then its ring bytes (if any)."""
+    return np.uint32(_crc(depth_mm) if ring is None else _crc(depth_mm, ring))
+
+
 @dataclass(frozen=True)
 class SequenceInfo:
     """What the store holds about one sequence (the attributes of its group)."""
@@ -179,6 +214,14 @@ class SequenceInfo:
     gravity: tuple[float, float, float]
     provenance: dict[str, Any]
     num_frames: int
+    #: The ``lidar`` attribute (:data:`LIDAR_KEYS`), ``None`` for a sequence without a LiDAR.
+    lidar: dict[str, Any] | None = None
+
+    @property
+    def lidar_to_camera(self) -> RigidTransform | None:
+        """The LiDAR's extrinsics, where the sequence has a LiDAR and they are known."""
+        matrix = (self.lidar or {}).get("lidar_to_camera")
+        return None if matrix is None else transform_from_json(matrix)
 
     @classmethod
     def from_attrs(cls, name: str, attrs: dict[str, Any]) -> SequenceInfo:
@@ -189,6 +232,7 @@ class SequenceInfo:
             gravity=tuple(float(g) for g in attrs["gravity"]),  # type: ignore[arg-type]
             provenance=attrs["provenance"],
             num_frames=int(attrs["num_frames"]),
+            lidar=attrs.get(LIDAR),
         )
 
 

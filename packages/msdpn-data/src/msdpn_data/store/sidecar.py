@@ -106,11 +106,13 @@ def write_batch_file(tmp: Path, sequence: str, block: FrameBlock) -> None:
     the sidecar) and fsync it, ready for :func:`commit_batch`."""
     with h5py.File(tmp, "w") as f:
         write_attrs(f, {"sequence": sequence, "key": block.key, "split": block.split})
-        for name in ("rgb", "depth", "ranges"):
+        for name in ("rgb", "depth", "ranges", "lidar_depth", "lidar_ring"):
             a = getattr(block, name)
-            create_frame_dataset(f, name, a.shape, a.dtype)[:] = a
-        for name in ("beams", "params", "timestamp", "checksum"):
-            f.create_dataset(name, data=getattr(block, name))
+            if a is not None:
+                create_frame_dataset(f, name, a.shape, a.dtype)[:] = a
+        for name in ("beams", "params", "timestamp", "checksum", "lidar_checksum"):
+            if getattr(block, name) is not None:
+                f.create_dataset(name, data=getattr(block, name))
     fsync_file(tmp)  # here, so that workers wait for their own disk writes
 
 
@@ -159,4 +161,7 @@ def read_batch(index: BatchIndex) -> FrameBlock:
             beams=f["beams"][()],
             params=f["params"][()], timestamp=f["timestamp"][()], split=index.split,
             key=index.key, checksum=f["checksum"][()],
+            lidar_depth=read_encoded(f["lidar_depth"]) if "lidar_depth" in f else None,
+            lidar_ring=read_encoded(f["lidar_ring"]) if "lidar_ring" in f else None,
+            lidar_checksum=f["lidar_checksum"][()] if "lidar_checksum" in f else None,
         )

@@ -52,7 +52,11 @@ def _check_sequence(store: Store, name: str) -> list[str]:
     h = store._reader()
     group, p = f"sequences/{name}", []
     depth_dtype = np.dtype(store.attrs_all["depth_encoding"]["dtype"])
-    for array, dtype in (("rgb", np.dtype(np.uint8)), ("depth", depth_dtype), ("scan_ranges", np.dtype(np.float32))):
+    lidar = store.sequences[name].lidar
+    arrays = [("rgb", np.dtype(np.uint8)), ("depth", depth_dtype), ("scan_ranges", np.dtype(np.float32))]
+    if lidar is not None:
+        arrays += [(schema.LIDAR_DEPTH, depth_dtype)] + ([(schema.LIDAR_RING, np.dtype(np.uint8))] if lidar["rings"] else [])
+    for array, dtype in arrays:
         got = h.dtype(f"{group}/{array}")
         if got != dtype:
             p.append(f"sequence {name}: {array} is {got}, expected {dtype}")
@@ -65,6 +69,7 @@ def _check_sequence(store: Store, name: str) -> list[str]:
     if len(set(keys)) != len(keys):
         p.append(f"sequence {name}: duplicate frame keys")
     stored = store.checksums(name)
+    stored_lidar = store.lidar_checksums(name)
     threshold = store.attrs["min_valid_beams"]
     for j, i in enumerate(idx):
         where = f"frame {i} ({name}/{keys[j]})"
@@ -80,6 +85,13 @@ def _check_sequence(store: Store, name: str) -> list[str]:
         got = schema.frame_checksum(rgb, mm, ranges, params[j],
                                     float(store.table.timestamp[i]), store.table.split[i], keys[j])
         bad = [part for part, a, b in zip(schema.CHECKSUM_PARTS, stored[j], got, strict=True) if a != b]
+        if stored_lidar is not None:
+            try:
+                ring = h.frame(f"{group}/{schema.LIDAR_RING}", j) if lidar["rings"] else None
+                if schema.lidar_checksum(h.frame(f"{group}/{schema.LIDAR_DEPTH}", j), ring) != stored_lidar[j]:
+                    bad.append("lidar")
+            except Exception as exc:  # a damaged chunk
+                p.append(f"{where}: lidar unreadable: {one_line(exc)}")
         if bad:
             p.append(f"{where}: checksum mismatch in {', '.join(bad)}")
         valid = schema.valid_beams(ranges[None], beams[j:j + 1], params[j:j + 1])  # flags follow from the scan

@@ -185,7 +185,8 @@ class StoreWriter:
         if partial.exists():  # killed after the final rename, before the clean-up
             shutil.rmtree(partial)
         sequences = [
-            {"name": name, **_sequence_json(info.camera, info.laser_to_camera, info.gravity, info.provenance)}
+            {"name": name, **_sequence_json(info.camera, info.laser_to_camera, info.gravity, info.provenance,
+                                            info.lidar)}
             for name, info in store.sequences.items()
         ]
         return cls(path, settings, sequences, complete=store)
@@ -244,6 +245,7 @@ class StoreWriter:
         laser_to_camera: RigidTransform,
         gravity: tuple[float, float, float] = (0.0, 0.0, -1.0),
         provenance: dict[str, Any],
+        lidar: dict[str, Any] | None = None,
     ) -> None:
         """Declare a sequence (idempotent for the same values; a resumed run repeats it).
 
@@ -253,6 +255,8 @@ class StoreWriter:
             laser_to_camera: maps laser-frame points into the camera frame, metres.
             gravity: unit vector in the laser frame pointing down.
             provenance: JSON: source paths, tool version, options.
+            lidar: the frames also hold a multi-line LiDAR's depth image: ``schema.LIDAR_KEYS``
+                (docs/store.md, "A multi-line LiDAR"); ``None``: they do not.
         """
         self._check_open()
         schema.check_name(name, f"{self.path}: sequence name")
@@ -263,12 +267,13 @@ class StoreWriter:
         entry = {"name": name, **_sequence_json(
             camera, laser_to_camera, schema.check_gravity(gravity, f"{self.path}: sequence {name}"),
             schema.normalise_json(provenance, f"{self.path}: sequence {name}: provenance"),
+            schema.check_lidar(lidar, f"{self.path}: sequence {name}"),
         )}
         known = self._sequences.get(name)
         if known is not None:
             if schema.canonical_json(known.entry) != schema.canonical_json(entry):
-                changed = [k for k in entry
-                           if schema.canonical_json(entry[k]) != schema.canonical_json(known.entry.get(k))]
+                changed = [k for k in [*entry, *(k for k in known.entry if k not in entry)]
+                           if schema.canonical_json(entry.get(k)) != schema.canonical_json(known.entry.get(k))]
                 raise StoreError(
                     f"{self.path}: sequence {name} was added before with another "
                     f"{', '.join(changed)}; a resumed conversion must repeat the same values"
@@ -295,6 +300,8 @@ class StoreWriter:
         scan: LaserScan,
         timestamp: float,
         split: str,
+        lidar_depth: np.ndarray | None = None,
+        lidar_ring: np.ndarray | None = None,
     ) -> None:
         """Append one frame.
 
@@ -306,6 +313,8 @@ class StoreWriter:
             scan: the raw 2D scan.
             timestamp: seconds.
             split: e.g. ``"train"``, ``"val"``, ``"test"``.
+            lidar_depth: ``(H, W)`` metres, the LiDAR's depth image, in a sequence with ``lidar``.
+            lidar_ring: ``(H, W)`` uint8, its pixels' rings, where that ``lidar`` has ``rings``.
         """
         self._check_open()
         if sequence not in self._sequences:
@@ -317,7 +326,8 @@ class StoreWriter:
         stager = self._buffer.stagers.get(sequence)
         if stager is None:
             stager = self._buffer.stagers[sequence] = self.stager(sequence)
-        staged = stager.add_frame(key=key, rgb=rgb, depth=depth, scan=scan, timestamp=timestamp, split=split)
+        staged = stager.add_frame(key=key, rgb=rgb, depth=depth, scan=scan, timestamp=timestamp, split=split,
+                                  lidar_depth=lidar_depth, lidar_ring=lidar_ring)
         self._buffer.sequence = sequence
         self._sequences[sequence].keys.add(key)
         self._written += 1
@@ -335,7 +345,7 @@ class StoreWriter:
         return SequenceStager(self.path, sequence, size=(cam["height"], cam["width"]),
                               depth_encoding=self.settings.depth_encoding,
                               batch_frames=self.settings.batch_frames, known=seq.keys,
-                              complete=self._complete is not None)
+                              complete=self._complete is not None, lidar=seq.entry.get(schema.LIDAR))
 
     def commit(self, staged: StagedBatch) -> None:
         """Commit a batch that a :meth:`stager`'s stager wrote. The batches of a sequence must be
@@ -476,10 +486,11 @@ class StoreWriter:
 
 
 def _sequence_json(camera: PinholeCamera, laser_to_camera: RigidTransform, gravity: Any,
-                   provenance: Any) -> dict[str, Any]:
+                   provenance: Any, lidar: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A sequence's attributes (``lidar`` only where it has one: other stores are as before)."""
     return {
         "camera": schema.camera_to_json(camera),
         "laser_to_camera": schema.transform_to_json(laser_to_camera),
         "gravity": [float(g) for g in gravity],
         "provenance": provenance,
-    }
+    } | ({} if lidar is None else {schema.LIDAR: lidar})

@@ -41,7 +41,13 @@ def content(path: Path) -> dict[str, object]:
     read through its backend: the same for the same store in either backend."""
     from msdpn_data.store import open_store
     from msdpn_data.store.backends import open_reader
-    from msdpn_data.store.schema import FRAME_ARRAYS, META_ARRAYS
+    from msdpn_data.store.schema import (
+        FRAME_ARRAYS,
+        LIDAR_CHECKSUM,
+        LIDAR_DEPTH,
+        LIDAR_RING,
+        META_ARRAYS,
+    )
 
     with open_store(path) as store:
         h = open_reader(path, store.backend)
@@ -50,7 +56,8 @@ def content(path: Path) -> dict[str, object]:
             for name in store.sequences:
                 g = f"sequences/{name}"
                 out[g] = h.attrs(g)
-                for a in (*FRAME_ARRAYS, *META_ARRAYS):
+                lidar = [a for a in (LIDAR_DEPTH, LIDAR_RING, LIDAR_CHECKSUM) if h.has(f"{g}/{a}")]
+                for a in (*FRAME_ARRAYS, *META_ARRAYS, *lidar):
                     out[f"{g}/{a}"] = h.read(f"{g}/{a}")
         finally:
             h.close()
