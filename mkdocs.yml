@@ -74,6 +74,7 @@ nav:
   - Datasets:
       - Synthetic: datasets/synthetic.md
       - KITTI: datasets/kitti.md
+      - KITTI depth completion: datasets/kitti-dc.md
       - NCLT: datasets/nclt.md
       - KAIST RGBD-scan: datasets/kaist.md
       - ROS bags: datasets/rosbag.md

@@ -9,7 +9,7 @@
   into the cache folder (``$MSDPN_CACHE``, default ``~/.cache/msdpn``), under a file name keyed
   by the generator configuration's hash and the generator version, and reused afterwards; an
   interrupted generation resumes on the next use (the store writer keeps its partial work);
-- ``kitti``, ``nclt``, ``kaist`` are ``<data root>/<name>.h5``, where the data root is the
+- ``kitti``, ``kitti-dc``, ``nclt``, ``kaist`` are ``<data root>/<name>.h5``, where the data root is the
   argument, else ``$MSDPN_DATA_ROOT``, else ``~/msdpn-data``; they are converted once by the
   user with ``msdpn-data convert``.
 
@@ -42,6 +42,8 @@ SYNTHETIC_PRESETS: dict[str, SynthConfig] = {
 REAL_DATASETS: dict[str, tuple[str, str]] = {
     "kitti": ("KITTI odometry / raw, 2D scans sliced from the Velodyne",
               "msdpn-data convert kitti SOURCE --out {path}"),
+    "kitti-dc": ("KITTI depth completion benchmark, annotated ground truth, velodyne_raw and 2D slices",
+                 "msdpn-data convert kitti-dc SOURCE --out {path}"),
     "nclt": ("NCLT (Michigan North Campus), Ladybug3 camera + Hokuyo 2D laser",
              "msdpn-data convert nclt SOURCE --out {path}"),
     "kaist": ("KAIST RGBD-scan, RealSense D435i + Hokuyo UST-20LX",

@@ -18,7 +18,7 @@ from msdpn_core.camera import size_text
 from msdpn_core.errors import MsdpnError, one_line
 from msdpn_core.scan import LaserScan
 
-from msdpn_data.depth_encoding import decode_depth
+from msdpn_data.depth_encoding import decode_depth, decode_kitti_depth
 
 
 class SourceFileError(MsdpnError):
@@ -60,9 +60,10 @@ def require_dir(path: Path, what: str) -> Path:
     return Path(path)
 
 
-def _check_size(path: Path, shape: tuple[int, ...], size: tuple[int, int] | None, what: str) -> None:
+def _check_size(path: Path, shape: tuple[int, ...], size: tuple[int, int] | None, what: str,
+                against: str = "the rig camera") -> None:
     if size is not None and shape[:2] != tuple(size):
-        raise SourceFormatError(path, f"{what} is {size_text(shape[:2])}, but the rig camera is "
+        raise SourceFormatError(path, f"{what} is {size_text(shape[:2])}, but {against} is "
                                 f"{size_text(size)} (HxW)")
 
 
@@ -113,16 +114,36 @@ def read_depth_png(path: Path, size: tuple[int, int] | None = None) -> np.ndarra
         path: the PNG.
         size: the ``(H, W)`` it must have (the rig camera's), or ``None``.
     """
-    path = require_file(path, "depth image")
+    img = _read_uint16(path, "depth", "in millimetres")
+    _check_size(path, img.shape, size, "depth")
+    return decode_depth(img)
+
+
+def read_kitti_depth_png(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
+    """A KITTI depth completion PNG (``groundtruth``, ``velodyne_raw``) as ``(H, W)`` float32
+    metres: 16-bit, depth = value / 256 m, 0 = none.
+
+    Args:
+        path: the PNG.
+        size: the ``(H, W)`` it must have (its image's), or ``None``.
+    """
+    img = _read_uint16(path, "KITTI depth", "of 1/256 m")
+    _check_size(path, img.shape, size, "KITTI depth", "its image")
+    return decode_kitti_depth(img)
+
+
+def _read_uint16(path: Path, what: str, unit: str) -> np.ndarray:
+    """A 16-bit single-channel PNG's values, checked, else one :class:`SourceFormatError`."""
+    path = require_file(path, f"{what} image")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise SourceFormatError(path, "not a readable image (truncated?)")
     if img.dtype != np.uint16 or img.ndim != 2:
         channels = 1 if img.ndim == 2 else img.shape[2]
-        raise SourceFormatError(path, f"depth must be a 16-bit single-channel PNG in millimetres, got "
-                                f"{img.dtype} with {channels} channel{'s' * (channels != 1)}")
-    _check_size(path, img.shape, size, "depth")
-    return decode_depth(img)
+        bits = f"{img.dtype.itemsize * 8}-bit"
+        raise SourceFormatError(path, f"{what} must be a 16-bit single-channel PNG {unit}, got "
+                                f"{bits} {img.dtype} with {channels} channel{'s' * (channels != 1)}")
+    return img
 
 
 def read_scan_file(path: Path, laser: LaserSpec) -> LaserScan:

@@ -17,6 +17,7 @@ from msdpn_data.cli.options import (
     conversion_options,
     item_list,
     parse_groups,
+    slice_options,
     split_option,
     store_options,
     topic_options,
@@ -62,15 +63,7 @@ def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_fram
 @click.option("--sequences", default=None, metavar="LIST",
               help="Sequences (odometry: 00-10,13) or drives (raw: 2011_09_26_drive_0001) to convert; default all.")
 @split_option
-@click.option("--slice-elevation", type=float, default=0.0, show_default=True,
-              help="Elevation (deg) of the 2D slice plane: the Velodyne ring nearest it becomes the scan.")
-@click.option("--slice-height", type=float, default=None, metavar="M",
-              help="Height (m) the rings' elevations are seen from and the laser frame is raised to; "
-                   "default: each laser's own firing height, estimated.")
-@click.option("--scan-resolution", type=click.FloatRange(min=0.01, max=10.0), default=0.25, show_default=True,
-              help="Angular resolution (deg) of the simulated 2D scan.")
-@click.option("--scan-fov", type=click.FloatRange(min=1.0, max=360.0), default=360.0, show_default=True,
-              help="Field of view (deg) of the simulated 2D scan, centred straight ahead.")
+@slice_options
 @click.pass_context
 def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | None, batch_frames: int,
                   progress: bool | None, workers: int, min_valid_beams: int, layout: str,
@@ -91,6 +84,37 @@ def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | No
                workers=workers, min_valid_beams=min_valid_beams,
                dataset=f"kitti-{found}", depth_units="m", depth_range=DEPTH_RANGE,
                options=opts.as_options(found), jobs=jobs)
+
+
+@command.command("kitti-dc")
+@click.argument("source", type=click.Path(path_type=Path))
+@store_options
+@conversion_options
+@click.option("--splits", default=None, metavar="LIST",
+              help="The benchmark's splits to convert (train,val,val_selection_cropped); default every one found.")
+@click.option("--raw", type=click.Path(path_type=Path), default=None, metavar="DIR",
+              help="Folder of the raw drives (DATE/calib_*.txt, DATE/DATE_drive_NNNN_sync/); default SOURCE.")
+@click.option("--sequences", default=None, metavar="LIST",
+              help="Sequences to convert, by store name (2011_09_26_drive_0001); default all.")
+@slice_options
+@click.pass_context
+def kitti_dc_command(ctx: click.Context, source: Path, out: Path, backend: str | None, batch_frames: int,
+                     progress: bool | None, workers: int, min_valid_beams: int, splits: str | None,
+                     raw: Path | None, sequences: str | None, slice_elevation: float, slice_height: float | None,
+                     scan_resolution: float, scan_fov: float) -> None:
+    """KITTI depth completion (data_depth_annotated + data_depth_velodyne, depth_selection) into a store."""
+    from msdpn_data.converters.kitti_dc import DEPTH_RANGE, KittiDcOptions, kitti_dc_jobs
+    from msdpn_data.converters.velodyne import SliceConfig
+
+    opts = KittiDcOptions(
+        splits=item_list(splits, "--splits"), raw=raw, sequences=item_list(sequences, "--sequences"),
+        slice=SliceConfig(elevation_deg=slice_elevation, height=slice_height, resolution_deg=scan_resolution,
+                          fov_deg=scan_fov),
+    )
+    found, jobs = kitti_dc_jobs(source, opts)
+    write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
+               workers=workers, min_valid_beams=min_valid_beams, dataset="kitti-dc", depth_units="m",
+               depth_range=DEPTH_RANGE, options=opts.as_options(found), jobs=jobs)
 
 
 @command.command("nclt")

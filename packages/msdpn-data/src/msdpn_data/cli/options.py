@@ -54,8 +54,26 @@ def _start_workers(ctx: click.Context, _param: click.Parameter, value: int) -> i
     if value > 1 and not ctx.resilient_parsing:
         from msdpn_data.converters.workers import start_early
 
-        start_early(f"msdpn_data.converters.{ctx.info_name}")  # the subcommand names its converter
+        # the subcommand names its converter (kitti-dc: kitti_dc)
+        start_early(f"msdpn_data.converters.{ctx.info_name.replace('-', '_')}")
     return value
+
+
+def slice_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """How a 2D scan is cut from a Velodyne (``SliceConfig``): its plane, height and layout."""
+    for option in reversed([
+        click.option("--slice-elevation", type=float, default=0.0, show_default=True,
+                     help="Elevation (deg) of the 2D slice plane: the Velodyne ring nearest it becomes the scan."),
+        click.option("--slice-height", type=float, default=None, metavar="M",
+                     help="Height (m) the rings' elevations are seen from and the laser frame is raised to; "
+                          "default: each laser's own firing height, estimated."),
+        click.option("--scan-resolution", type=click.FloatRange(min=0.01, max=10.0), default=0.25,
+                     show_default=True, help="Angular resolution (deg) of the simulated 2D scan."),
+        click.option("--scan-fov", type=click.FloatRange(min=1.0, max=360.0), default=360.0, show_default=True,
+                     help="Field of view (deg) of the simulated 2D scan, centred straight ahead."),
+    ]):
+        fn = option(fn)
+    return fn
 
 
 def split_option(fn: Callable[..., Any]) -> Callable[..., Any]:

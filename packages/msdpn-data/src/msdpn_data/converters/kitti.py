@@ -205,7 +205,7 @@ def _read_times(path: Path, count: int) -> np.ndarray:
     return times[:count]
 
 
-def _read_raw_times(path: Path, count: int) -> np.ndarray:
+def read_raw_times(path: Path, count: int) -> np.ndarray:
     """Raw ``timestamps.txt``: ``YYYY-MM-DD HH:MM:SS.fffffffff`` per line -> seconds (UTC)."""
     lines = [s.strip() for s in path.read_text().splitlines() if s.strip()]
     try:
@@ -242,7 +242,7 @@ def raw_jobs(source: Path, options: KittiOptions, known: Mapping[str, float] | N
         images = sorted(image_dir.glob("*.png"))
         if not images:
             raise MissingSourceError(image_dir, "no .png images")
-        times = _read_raw_times(require_file(drive / "image_02" / "timestamps.txt", "image_02/timestamps.txt"),
+        times = read_raw_times(require_file(drive / "image_02" / "timestamps.txt", "image_02/timestamps.txt"),
                                 len(images))
         calib = read_kitti_raw_calibration(cc, vc)
         camera = _camera(calib, images[0])
