@@ -67,6 +67,19 @@ def test_train_evaluate_and_their_errors(tiny: list[str], tiny_store: Path, tmp_
     assert sorted(data["by_sequence"]) == ["seq-0", "seq-1"]
     res = runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(ckpt), "--per-image"])
     assert res.exit_code == 0 and "images mode, RMSE in m" in res.stdout and "seq-1" in res.stdout
+    res = runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(ckpt), "--json",
+                               "--metrics", "bands,edges"])
+    assert res.exit_code == 0, res.output
+    overall = json.loads(res.stdout)["overall"]
+    assert list(overall["bands"]) == ["far_above", "near_above", "line", "near_below", "far_below"]
+    assert sum(b["pixels"] for b in overall["bands"].values()) == overall["pixels"]  # every frame has a laser row
+    assert set(overall["edges"]) == {"eps_acc", "eps_comp", "units", "images"}
+    assert "bands" not in data["overall"] and "edges" not in data["overall"]  # opt-in only
+    res = runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(ckpt),
+                               "--metrics", "bands,edges"])
+    assert res.exit_code == 0 and "near_below" in res.stdout and "eps_acc" in res.stdout
+    one_line_error(runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(ckpt),
+                                        "--metrics", "bands,corners"]), "unknown metrics corners", "bands, edges")
 
     foreign = tmp_path / "weights.safetensors"
     save_file({"w": torch.zeros(1)}, str(foreign))

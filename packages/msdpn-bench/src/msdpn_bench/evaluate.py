@@ -3,7 +3,8 @@
 The checkpoint fixes the model, its input method and the view (size, crop, dropout); the store
 fixes the reporting unit (its ``depth_units``). Metrics are pooled over every valid pixel of the
 split by default (the paper's formula), or averaged over images with ``mode="images"``, overall
-and per sequence (NCLT's per-date figures).
+and per sequence (NCLT's per-date figures). ``metrics=("bands", "edges")`` adds the error by
+the rows' distance from the laser's line and iBims-1's depth-boundary errors (docs/concepts/metrics.md).
 """
 
 from __future__ import annotations
@@ -22,10 +23,11 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from msdpn_bench import data as bench_data
+from msdpn_bench.bands import BAND_NAMES, laser_rows
 from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
 from msdpn_bench.config import RunConfig
 from msdpn_bench.distributed import pick_device
-from msdpn_bench.metrics import DepthMetrics, MetricAccumulator, Mode
+from msdpn_bench.metrics import DepthMetrics, MetricAccumulator, Mode, check_extras
 from msdpn_bench.models import accepts_sparse, clamp_depth, create, model_inputs
 
 
@@ -85,6 +87,17 @@ class EvalResult:
         for name, m in rows:
             lines.append(f"{name:<{width}}  {m.rmse:>10.{digits}f}  {m.rel:>7.4f}  {m.delta1:>6.2f}  "
                          f"{m.delta2:>6.2f}  {m.delta3:>6.2f}  {m.images:>6d}")
+        if self.overall.bands is not None:
+            lines += ["", f"by rows' distance from the laser's row (RMSE in {self.units}; line +-5 %, "
+                      "near 5-20 %, far > 20 % of the height)",
+                      f"{'band':<10}  {'RMSE':>10}  {'REL':>7}  {'pixels':>9}  {'images':>6}"]
+            for band in BAND_NAMES:
+                b = self.overall.bands[band]
+                lines.append(f"{band:<10}  {b.rmse:>10.{digits}f}  {b.rel:>7.4f}  {b.pixels:>9d}  {b.images:>6d}")
+        if self.overall.edges is not None:
+            e = self.overall.edges
+            lines += ["", f"depth boundaries (iBims-1): eps_acc {e.acc:.2f} px, eps_comp {e.comp:.2f} px "
+                      f"over {e.images} images with ground-truth edges"]
         return "\n".join(lines) + "\n"
 
 
@@ -112,7 +125,7 @@ def depth_range_of(ckpt: Checkpoint) -> tuple[float, float] | None:
 def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, units: str,
                    depth_range: tuple[float, float] | None = None, batch_size: int = 8,
                    device: torch.device | str = "cpu", num_workers: int = 0,
-                   progress: bool = False) -> MetricAccumulator:
+                   progress: bool = False, extras: tuple[str, ...] = ()) -> MetricAccumulator:
     """Run ``model`` over a view and accumulate the metrics (per image and sequence).
 
     Args:
@@ -121,10 +134,12 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
         input_method: the model's input method.
         units: the RMSE unit, the store's ``depth_units``.
         depth_range: predictions are clamped to it (:func:`~msdpn_bench.models.clamp_depth`).
+        extras: metric groups to add (``msdpn_bench.metrics.EXTRA_METRICS``); the bands take each
+            frame's laser row from its ``proj_d``.
     """
     device = torch.device(device)
     model.to(device).eval()
-    acc = MetricAccumulator(units)
+    acc = MetricAccumulator(units, extras)
     keep_freed_memory()  # the forward's buffers are reused, not faulted in again (msdpn_data.loading)
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=num_workers,
                         worker_init_fn=prepare_loader_process, pin_memory=device.type == "cuda")
@@ -132,13 +147,15 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
     for batch in tqdm(loader, desc="evaluate", unit="batch", leave=False, disable=not progress):
         args, kwargs, targets = model_inputs(batch, input_method, device, sparse=sparse)
         pred = clamp_depth(model(*args, **kwargs).float(), depth_range)
-        acc.update(pred, targets["gt"], targets["mask"], sequences=list(batch["meta"]["sequence"]))
+        acc.update(pred, targets["gt"], targets["mask"], sequences=list(batch["meta"]["sequence"]),
+                   laser_row=laser_rows(batch["proj_d"]) if "bands" in extras else None)
     return acc
 
 
 def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | None = None,
              mode: Mode | None = None, batch_size: int | None = None, device: str = "auto",
-             dropout: DropoutConfig | None = None, progress: bool = True) -> EvalResult:
+             dropout: DropoutConfig | None = None, progress: bool = True,
+             metrics: tuple[str, ...] = ()) -> EvalResult:
     """Evaluate ``checkpoint`` on ``split`` (default: the run's ``data.eval_split``).
 
     Args:
@@ -146,6 +163,7 @@ def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | Non
         dataset: the dataset (:func:`msdpn_data.catalog.open_dataset`).
         mode: ``"pixels"`` (pooled, the paper) or ``"images"``; default: the run's ``eval.mode``.
         dropout: evaluate with another scan dropout than the run's (the dropout study).
+        metrics: metric groups to add: ``"bands"``, ``"edges"`` (``msdpn_bench.metrics.EXTRA_METRICS``).
     """
     ckpt = load_checkpoint(checkpoint)
     cfg = run_config(ckpt)
@@ -157,7 +175,8 @@ def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | Non
     dev = pick_device(device)
     acc = evaluate_model(model, view, ckpt.input_method, units=data.depth_units,
                          depth_range=depth_range_of(ckpt),
-                         batch_size=batch_size or cfg.eval.batch_size, device=dev, progress=progress)
+                         batch_size=batch_size or cfg.eval.batch_size, device=dev, progress=progress,
+                         extras=check_extras(metrics))
     mode = mode or cfg.eval.mode
     return EvalResult(acc.result(mode), acc.by_sequence(mode), data.name, split,
                       data.depth_units, ckpt.model, ckpt.input_method, str(checkpoint),

@@ -11,17 +11,24 @@ the paper's formulas evaluated over all valid pixels at once, independent of bat
 with N the number of valid pixels of the split (``mode="pixels"``, the default). With
 ``mode="images"`` each image's metrics are computed first and then averaged over images.
 A prediction ``<= 0`` is never within a delta threshold (its ratio is undefined).
+
+Two groups are added on request (:data:`EXTRA_METRICS`, ``--metrics bands,edges``): RMSE and REL
+by the rows' distance from the laser's line (:mod:`msdpn_bench.bands`) and iBims-1's
+depth-boundary errors (:mod:`msdpn_bench.edges`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
 import torch
 from msdpn_core.errors import MsdpnError
+
+from msdpn_bench.bands import BAND_NAMES, BandMetrics, band_metrics, band_sums
+from msdpn_bench.edges import EdgeMetrics, edge_errors, edge_metrics
 
 #: Factor from metres to each reporting unit.
 UNIT_SCALE: dict[str, float] = {"m": 1.0, "mm": 1000.0}
@@ -32,6 +39,8 @@ DELTA_THRESHOLDS: tuple[float, float, float] = (1.25, 1.25**2, 1.25**3)
 Mode = Literal["pixels", "images"]
 #: The metrics a mean over seeds averages (and gives a spread of).
 SPREAD_KEYS = ("rmse", "rel", "delta1", "delta2", "delta3")
+#: The metric groups an evaluation adds on request (``--metrics``).
+EXTRA_METRICS = ("bands", "edges")
 
 # Column order of the per-image sums.
 _N, _SE, _REL, _D1, _D2, _D3 = range(6)
@@ -62,6 +71,10 @@ class DepthMetrics:
     mode: str
     #: The seeds' own metrics, in seed order, when these are their mean (:meth:`mean_of`).
     seeds: tuple[DepthMetrics, ...] = ()
+    #: RMSE and REL per band of rows (:data:`~msdpn_bench.bands.BAND_NAMES`), when asked for.
+    bands: dict[str, BandMetrics] | None = None
+    #: iBims-1's depth-boundary errors, when asked for.
+    edges: EdgeMetrics | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """The metrics as a JSON-ready dict, units stated (``rmse_units``, ``delta_units``); a
@@ -75,13 +88,19 @@ class DepthMetrics:
         if self.seeds:
             d["std"] = {key: self.std(key) for key in SPREAD_KEYS}
             d["seeds"] = [m.as_dict() for m in self.seeds]
+        if self.bands is not None:
+            d["bands"] = {name: band.as_dict() for name, band in self.bands.items()}
+        if self.edges is not None:
+            d["edges"] = self.edges.as_dict()
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> DepthMetrics:
         """The metrics :meth:`as_dict` wrote."""
+        bands = {name: BandMetrics.from_dict(b) for name, b in d["bands"].items()} if "bands" in d else None
         return cls(d["rmse"], d["rel"], d["delta1"], d["delta2"], d["delta3"], d["pixels"], d["images"],
-                   d["rmse_units"], d["mode"], tuple(cls.from_dict(m) for m in d.get("seeds", ())))
+                   d["rmse_units"], d["mode"], tuple(cls.from_dict(m) for m in d.get("seeds", ())),
+                   bands, EdgeMetrics.from_dict(d["edges"]) if "edges" in d else None)
 
     @classmethod
     def mean_of(cls, per_seed: Sequence[DepthMetrics]) -> DepthMetrics:
@@ -90,8 +109,18 @@ class DepthMetrics:
             return per_seed[0]
         first = per_seed[0]
         means = {key: float(np.mean([getattr(m, key) for m in per_seed])) for key in SPREAD_KEYS}
+        bands = edges = None
+        if all(m.bands is not None for m in per_seed):
+            bands = {name: BandMetrics(float(np.mean([m.bands[name].rmse for m in per_seed])),  # type: ignore[index]
+                                       float(np.mean([m.bands[name].rel for m in per_seed])),  # type: ignore[index]
+                                       band.pixels, band.images)
+                     for name, band in first.bands.items()}  # type: ignore[union-attr]
+        if all(m.edges is not None for m in per_seed):
+            edges = EdgeMetrics(float(np.mean([m.edges.acc for m in per_seed])),  # type: ignore[union-attr]
+                                float(np.mean([m.edges.comp for m in per_seed])),  # type: ignore[union-attr]
+                                first.edges.images)  # type: ignore[union-attr]
         return cls(**means, pixels=first.pixels, images=first.images, units=first.units, mode=first.mode,
-                   seeds=tuple(per_seed))
+                   seeds=tuple(per_seed), bands=bands, edges=edges)
 
     def std(self, key: str) -> float:
         """The sample standard deviation of metric ``key`` over the seeds (0 for one seed)."""
@@ -168,28 +197,47 @@ def metrics_from_sums(sums: np.ndarray, units: str = "m", mode: Mode = "pixels")
     )
 
 
+def check_extras(names: Sequence[str]) -> tuple[str, ...]:
+    """``names`` if each is one of :data:`EXTRA_METRICS`, else :class:`MsdpnError`."""
+    unknown = [n for n in names if n not in EXTRA_METRICS]
+    if unknown:
+        raise MsdpnError(f"unknown metrics {', '.join(unknown)}; --metrics takes {', '.join(EXTRA_METRICS)}")
+    return tuple(names)
+
+
 class MetricAccumulator:
     """Collects per-image sums over a split, then reports overall and per-sequence metrics.
 
-    Memory is six float64 numbers per image, so a whole split costs nothing to keep; the
-    result does not depend on batch size or order.
+    Memory is six float64 numbers per image (and 15 for the bands, 2 for the edges), so a whole
+    split costs nothing to keep; the result does not depend on batch size or order.
 
     Args:
         units: the reporting unit of RMSE (the store's ``depth_units``): ``"m"`` or ``"mm"``.
+        extras: the metric groups to add (:data:`EXTRA_METRICS`).
     """
 
-    def __init__(self, units: str = "m") -> None:
+    def __init__(self, units: str = "m", extras: Sequence[str] = ()) -> None:
         self.units = check_units(units)
+        self.extras = check_extras(extras)
         self._sums: list[np.ndarray] = []
+        self._bands: list[np.ndarray] = []
+        self._edges: list[np.ndarray] = []
         self._sequences: list[str] = []
 
     def update(self, pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
-               sequences: list[str] | None = None) -> None:
-        """Add a batch: ``pred`` and ``gt`` ``(B, 1, H, W)`` metres, ``sequences`` B names."""
+               sequences: list[str] | None = None, laser_row: np.ndarray | None = None) -> None:
+        """Add a batch: ``pred`` and ``gt`` ``(B, 1, H, W)`` metres, ``sequences`` B names, and
+        with the ``bands`` extra each image's laser row ``(B,)`` (:func:`msdpn_bench.bands.laser_rows`)."""
         sums = image_sums(pred, gt, mask)
         names = list(sequences) if sequences is not None else [""] * len(sums)
         if len(names) != len(sums):
             raise MsdpnError(f"{len(names)} sequence names for a batch of {len(sums)} images")
+        if "bands" in self.extras:
+            if laser_row is None or len(laser_row) != len(sums):
+                raise MsdpnError("the bands metrics need each image's laser row")
+            self._bands.append(band_sums(pred, gt, mask, np.asarray(laser_row, np.float64)))
+        if "edges" in self.extras:
+            self._edges.append(edge_errors(pred, gt, mask))
         self._sums.append(sums)
         self._sequences.extend(names)
 
@@ -200,13 +248,20 @@ class MetricAccumulator:
 
     def result(self, mode: Mode = "pixels") -> DepthMetrics:
         """Metrics over every image added."""
-        return metrics_from_sums(self.sums, self.units, mode)
+        return self._metrics(np.ones(len(self._sequences), bool), mode)
 
     def by_sequence(self, mode: Mode = "pixels") -> dict[str, DepthMetrics]:
         """Metrics per sequence (e.g. NCLT's test dates, the paper's Fig. 6), in name order."""
-        sums = self.sums
         names = np.asarray(self._sequences)
-        return {
-            str(name): metrics_from_sums(sums[names == name], self.units, mode)
-            for name in sorted(set(self._sequences))
-        }
+        return {str(name): self._metrics(names == name, mode) for name in sorted(set(self._sequences))}
+
+    def _metrics(self, images: np.ndarray, mode: Mode) -> DepthMetrics:
+        """The metrics of the images ``images`` ``(K,)`` bool selects, extras included."""
+        metrics = metrics_from_sums(self.sums[images], self.units, mode)
+        if "bands" in self.extras:
+            sums = np.concatenate(self._bands) if self._bands else np.zeros((0, len(BAND_NAMES), 3))
+            metrics = replace(metrics, bands=band_metrics(sums[images], UNIT_SCALE[self.units], mode))
+        if "edges" in self.extras:
+            errors = np.concatenate(self._edges) if self._edges else np.zeros((0, 2))
+            metrics = replace(metrics, edges=edge_metrics(errors[images]))
+        return metrics

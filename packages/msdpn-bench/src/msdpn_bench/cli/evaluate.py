@@ -17,6 +17,9 @@ from msdpn_bench.cli import options as opt
 @click.option("--per-image", is_flag=True, help="Average per-image metrics instead of pooling all pixels.")
 @click.option("--batch-size", type=int, default=None, help="Evaluation batch size.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
+@click.option("--metrics", "extras", default=None, metavar="LIST",
+              help="Add metric groups: bands (RMSE and REL by rows' distance from the laser's row), "
+                   "edges (iBims-1's depth-boundary errors); e.g. bands,edges.")
 @click.option("--device", default="auto", show_default=True)
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Draw RMSE and delta1 per sequence as a PNG (default on NCLT, whose sequences are its "
@@ -24,8 +27,10 @@ from msdpn_bench.cli import options as opt
 @opt.progress_option
 @opt.data_root_option
 def command(dataset: str, checkpoint: Path, split: str | None, per_image: bool, batch_size: int | None,
-            as_json: bool, device: str, plot: Path | None, progress: bool, data_root: Path | None) -> None:
-    """RMSE, REL and delta1-3 of a checkpoint, overall and per sequence; units stated."""
+            as_json: bool, extras: str | None, device: str, plot: Path | None, progress: bool,
+            data_root: Path | None) -> None:
+    """RMSE, REL and delta1-3 of a checkpoint, overall and per sequence; units stated (and, with
+    --metrics, the error by distance from the laser's row and at depth boundaries)."""
 
     from msdpn_bench.evaluate import evaluate
     from msdpn_bench.protocols import NCLT, protocol_for
@@ -33,7 +38,8 @@ def command(dataset: str, checkpoint: Path, split: str | None, per_image: bool, 
 
     handle = opt.dataset(dataset, data_root)
     result = evaluate(checkpoint, handle, split=split, mode="images" if per_image else "pixels",
-                      batch_size=batch_size, device=device, progress=progress)
+                      batch_size=batch_size, device=device, progress=progress,
+                      metrics=tuple(m.strip() for m in (extras or "").split(",") if m.strip()))
     click.echo(result.to_json() if as_json else result.to_text(), nl=False)
     if plot is None and protocol_for(handle.name) is NCLT:
         plot = checkpoint.parent / f"{result.split}-per-date.png"
