@@ -15,7 +15,7 @@ import torch
 from click.testing import CliRunner
 from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.cli import main
-from msdpn_bench.report.plots import GAP, TITLE_HEIGHT
+from msdpn_bench.pictures import GAP, TITLE_HEIGHT
 from msdpn_core.calibration import LaserSpec, Rig, write_rig
 from msdpn_data.store import open_store
 from safetensors.torch import save_file

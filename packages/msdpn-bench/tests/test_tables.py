@@ -7,7 +7,8 @@ import io
 import json
 
 from msdpn_bench.metrics import DepthMetrics
-from msdpn_bench.report.tables import ComparisonTable, ResultRow, format_count
+from msdpn_bench.profile import format_count
+from msdpn_bench.report.tables import ComparisonTable, ResultRow
 
 
 def _row(inp: str, method: str, rmse: float, d1: float, params: int = 47_378_624) -> ResultRow:

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main as bench_main
+from msdpn_bench.pictures import GAP, TITLE_HEIGHT
 from msdpn_bench.predict import load_predictor, predict_sample, sample_from_files
-from msdpn_bench.report.plots import GAP, TITLE_HEIGHT
 from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform

@@ -7,6 +7,7 @@ weights and computes nothing; the counts come from torch's FlopCounterMode
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -17,7 +18,6 @@ from msdpn_core.camera import size_text
 from msdpn_models.profile import executed_macs, profile_model
 
 from msdpn_bench.models import card, check_input_size, create
-from msdpn_bench.report.tables import format_count
 
 #: Input method profiled by default: the paper's Table III counts the 4-channel (laser) models.
 PREFERRED_METHODS: tuple[str, ...] = ("proj-d", "ref-d", "rgb")
@@ -98,6 +98,16 @@ def profile_many(names: list[str] | None = None, input_size: tuple[int, int] = (
     for name in names:  # every name known before the first is profiled
         card(name)
     return [profile(n, input_size, input_method, args) for n in names]
+
+
+def format_count(value: float | None, digits: int = 1) -> str:
+    """``47378624 -> "47.4M"``, ``30.05e9 -> "30.0G"``; ``None`` -> ``"-"``."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    for factor, suffix in ((1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "K")):
+        if abs(value) >= factor:
+            return f"{value / factor:.{digits}f}{suffix}"
+    return f"{value:.0f}"
 
 
 def profile_table(rows: list[ModelProfile]) -> str:

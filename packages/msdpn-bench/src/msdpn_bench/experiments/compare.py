@@ -24,12 +24,12 @@ from msdpn_bench.experiments import registry
 from msdpn_bench.experiments.core import Echo, Measured, Plan, flagged_note, seeds_note
 from msdpn_bench.experiments.registry import Context
 from msdpn_bench.models import describe
+from msdpn_bench.pictures import comparison_grid, scan_overlay, write_rgb_png
 from msdpn_bench.predict import Predictor, predict_depth
 from msdpn_bench.profile import profile
 from msdpn_bench.protocols import Protocol
 from msdpn_bench.report.beside import beside_the_paper
 from msdpn_bench.report.claims import AGREES, DISAGREES, NOT_RUN, Claim, beats, not_run, row_metrics
-from msdpn_bench.report.plots import comparison_grid, scan_overlay, write_rgb_png
 from msdpn_bench.report.tables import (
     LOSS_LABELS,
     ComparisonTable,

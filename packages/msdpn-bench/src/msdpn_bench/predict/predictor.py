@@ -29,10 +29,10 @@ from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
 from msdpn_bench.config import DataConfig, RunConfig
 from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint, run_config
 from msdpn_bench.models import accepts_sparse, card, clamp_depth, create, model_inputs
+from msdpn_bench.pictures import scan_overlay, side_by_side, write_rgb_png
 from msdpn_bench.predict.onnx_runtime import OnnxModel
 from msdpn_bench.predict.pipeline import ahead
 from msdpn_bench.profile import default_input_method
-from msdpn_bench.report.plots import scan_overlay, side_by_side, write_rgb_png
 
 #: The files :func:`write_outputs` writes.
 OUTPUTS = ("depth_mm.png", "depth_m.npy", "preview.png", "prediction.json")

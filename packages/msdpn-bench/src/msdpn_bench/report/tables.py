@@ -20,19 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from msdpn_bench.metrics import SPREAD_KEYS, DepthMetrics
+from msdpn_bench.profile import format_count
 
 #: How the paper writes each input method.
 INPUT_LABELS: dict[str, str] = {"rgb": "RGB", "proj-d": "RGB+proj-d", "ref-d": "RGB+ref-d"}
-
-
-def format_count(value: float | None, digits: int = 1) -> str:
-    """``47378624 -> "47.4M"``, ``30.05e9 -> "30.0G"``; ``None`` -> ``"-"``."""
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "-"
-    for factor, suffix in ((1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "K")):
-        if abs(value) >= factor:
-            return f"{value / factor:.{digits}f}{suffix}"
-    return f"{value:.0f}"
 
 
 @dataclass(frozen=True)
