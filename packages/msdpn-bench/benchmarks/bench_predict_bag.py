@@ -36,13 +36,12 @@ import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
-from msdpn_bench.checkpoint import save_checkpoint
 from msdpn_bench.cli import main
-from msdpn_bench.config import build_config
 from msdpn_bench.export import export
-from msdpn_bench.models import accepts_sparse, build_model, model_inputs
+from msdpn_bench.models import accepts_sparse, model_inputs
 from msdpn_bench.predict import load_predictor
 from msdpn_bench.predict.sources import BagFrames
+from msdpn_bench.testing import untrained_checkpoint
 from msdpn_data.converters.rosbag import RosbagOptions
 from msdpn_data.testing import bags as fr
 
@@ -74,13 +73,8 @@ def setup(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
     measuring = _measuring(request)
     size, frames, stages = (SIZE, FRAMES, 2) if measuring else ((32, 32), 2, 1)
     root = tmp_path_factory.mktemp("predict-bag")
-    cfg = build_config("paper", overrides=["model=msdpn", f"model_args.msdpn.stages={stages}", "input_method=ref-d",
-                                           f"data.size=[{size[0]}, {size[1]}]", "weights=null"])
-    torch.manual_seed(0)
-    model = build_model(cfg).eval()
-    ckpt = save_checkpoint(root / "msdpn.safetensors", model_state=model.state_dict(),
-                           meta={"model": "msdpn", "model_args": {"stages": stages}, "input_method": "ref-d",
-                                 "config": cfg.to_dict(), "preset": "paper", "depth_range": [0.1, 10.0]})
+    ckpt = untrained_checkpoint(root / "msdpn.safetensors", model="msdpn", input_method="ref-d", size=size,
+                                model_args={"stages": stages}, depth_range=(0.1, 10.0), preset="paper")
     onnx = export(ckpt, "onnx", root / "msdpn.onnx").path
     scene = (fr.Scene(width=640, height=480, beams=1081, frames=frames, fx_scale=0.95) if measuring
              else fr.Scene(frames=frames))

@@ -13,11 +13,10 @@ import onnxruntime as ort
 import pytest
 import torch
 from click.testing import CliRunner
-from msdpn_bench.checkpoint import load_checkpoint, save_checkpoint
+from msdpn_bench.checkpoint import load_checkpoint, restore
 from msdpn_bench.cli import main
-from msdpn_bench.config import build_config
-from msdpn_bench.evaluate import model_from_checkpoint
 from msdpn_bench.export import _sparse_mode, example_inputs
+from msdpn_bench.testing import untrained_checkpoint
 from msdpn_models import hookimpl
 from msdpn_models.registry import PluginSource, default_registry
 
@@ -25,7 +24,7 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def _reference(checkpoint: Path, inputs: tuple[torch.Tensor, ...]) -> np.ndarray:
-    model = model_from_checkpoint(load_checkpoint(checkpoint), checkpoint).eval()
+    model = restore(checkpoint).model
     with torch.no_grad():
         return model(*inputs).numpy()
 
@@ -106,10 +105,8 @@ class _FrozenPlugin:
 def test_an_export_that_does_not_generalise_is_refused(tmp_path: Path) -> None:
     default_registry().register_plugin(_FrozenPlugin(), PluginSource("frozen = test", "test-frozen", "0"))
     try:
-        cfg = build_config("quick", overrides=["model=size-frozen", "input_method=ref-d", "data.size=[48, 64]"])
-        ckpt = save_checkpoint(tmp_path / "frozen.safetensors", model_state=_SizeFrozen().state_dict(),
-                               meta={"model": "size-frozen", "model_args": {}, "input_method": "ref-d",
-                                     "config": cfg.to_dict(), "preset": "quick"})
+        ckpt = untrained_checkpoint(tmp_path / "frozen.safetensors", model="size-frozen", input_method="ref-d",
+                                    size=(48, 64), depth_range=None)
         res = CliRunner().invoke(main, ["export", "--checkpoint", str(ckpt), "--format", "torchscript",
                                         "--out", str(tmp_path / "frozen.pt")])
     finally:

@@ -27,11 +27,11 @@ import numpy as np
 import pytest
 import torch
 from msdpn_bench.export import export
+from msdpn_bench.testing import untrained_checkpoint
 from msdpn_core.calibration import LaserSpec, Rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
 from msdpn_data.testing import bags as fr
-from msdpn_ros.testing.models import untrained_checkpoint
 from msdpn_ros.testing.processes import client, node, ros_unavailable, roscore
 
 NO_ROS = ros_unavailable()
@@ -45,7 +45,8 @@ SMOKE = ((48, 64), (96, 128), 2, 1)
 @pytest.mark.parametrize("kind", ["checkpoint", "onnx"], ids=["eager", "onnx"])
 def test_node_latency_against_the_bare_forward(benchmark, tmp_path: Path, kind: str) -> None:  # noqa: ANN001
     size, (height, width), frames, warmup = MEASURED if benchmark.enabled else SMOKE
-    weights = untrained_checkpoint(tmp_path / "msdpn.safetensors", size, stages=2)
+    weights = untrained_checkpoint(tmp_path / "msdpn.safetensors", input_method="ref-d", size=size,
+                                   model_args={"stages": 2})
     if kind == "onnx":
         pytest.importorskip("onnxruntime")
         weights = export(weights, "onnx", tmp_path / "msdpn.onnx").path

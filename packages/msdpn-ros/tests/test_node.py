@@ -18,12 +18,12 @@ from click.testing import CliRunner
 from msdpn_bench.cli import main as bench_main
 from msdpn_bench.pictures import GAP, TITLE_HEIGHT
 from msdpn_bench.predict import load_predictor, predict_sample, sample_from_files
+from msdpn_bench.testing import untrained_checkpoint
 from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
 from msdpn_data.testing import bags as fr
 from msdpn_data.testing.real import shared_data_dir
-from msdpn_ros.testing.models import untrained_checkpoint
 from msdpn_ros.testing.processes import client, node, running_client
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -45,7 +45,8 @@ OPTICAL = "camera_color_optical_frame"
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """An untrained 2-stage MSDPN with ref-d, predicting at :data:`SIZE`."""
-    return untrained_checkpoint(tmp_path_factory.mktemp("ckpt") / "msdpn.safetensors", SIZE)
+    return untrained_checkpoint(tmp_path_factory.mktemp("ckpt") / "msdpn.safetensors", input_method="ref-d",
+                                size=SIZE, model_args={"stages": 2})
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,11 @@ Python and NumPy RNG states, and whether the run is complete. Files are written 
 name in the same folder, flushed to disk and moved into place with ``os.replace``
 (:func:`msdpn_core.atomic.atomic_write`), so a killed run, or one whose disk filled up, leaves
 either the previous checkpoint or the new one, never a torn file nor a temporary one.
+
+:func:`run_meta` is the one writer of a run's metadata (``msdpn-bench train`` and
+:func:`msdpn_bench.testing.untrained_checkpoint` both call it) and :func:`restore` the one reader
+that turns a checkpoint back into a model: evaluation, export, predict and the comparisons'
+pictures all restore through it.
 """
 
 from __future__ import annotations
@@ -25,6 +30,10 @@ from msdpn_core.atomic import atomic_write
 from msdpn_core.errors import DiskFullError, MsdpnError, one_line
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
+from torch import nn
+
+from msdpn_bench.config import RunConfig
+from msdpn_bench.models import create
 
 FORMAT = "msdpn-checkpoint"
 VERSION = 1
@@ -269,3 +278,88 @@ def _read(path: Path, with_tensors: bool) -> tuple[dict[str, Any], dict[str, tor
         raise CheckpointError(f"{path}: unsupported checkpoint format {meta.get('format')!r} "
                               f"version {meta.get('version')!r}")
     return meta, tensors
+
+
+# ---- a run's metadata, and a model restored from it ---------------------------------------
+
+def model_meta(cfg: RunConfig) -> dict[str, Any]:
+    """What a run's model is built as, in a checkpoint's metadata keys: ``model``,
+    ``model_args`` and ``input_method`` (what :func:`load_model_state`'s messages compare)."""
+    return {"model": cfg.model, "model_args": cfg.builder_args, "input_method": cfg.input_method}
+
+
+def run_meta(cfg: RunConfig, dataset: dict[str, Any] | None, depth_range: tuple[float, float] | None, *,
+             epoch: int = 0, step: int = 0, seconds: float = 0.0, complete: bool = False,
+             world_size: int = 1) -> dict[str, Any]:
+    """The metadata of a checkpoint of a run of ``cfg`` (its loss resolved) after ``step``
+    optimiser steps: the model, its configuration, what it was trained on and how far.
+
+    Args:
+        cfg: the run's configuration.
+        dataset: the training store's identity (:attr:`msdpn_data.handle.DatasetHandle.identity`);
+            ``None`` for weights trained on no store.
+        depth_range: metres, the training data's valid range, which inference clamps
+            predictions to (:func:`restore`).
+        epoch: epochs completed.
+        step: optimiser steps taken.
+        seconds: training wall time so far.
+        complete: whether the run reached its last step.
+        world_size: processes the run trained on.
+    """
+    return {
+        **model_meta(cfg), "loss": cfg.loss_kind, "preset": cfg.preset,
+        "config": cfg.to_dict(), "dataset": dataset,
+        "epoch": epoch, "step": step, "samples": step * cfg.optim.batch_size,
+        "train_seconds": round(seconds, 3), "complete": complete,
+        "world_size": world_size, "torch": torch.__version__,
+        "depth_range": list(depth_range) if depth_range is not None else None,
+    }
+
+
+@dataclass(frozen=True)
+class Restored:
+    """A trained model as its checkpoint describes it (:func:`restore`).
+
+    Attributes:
+        model: the network rebuilt from the checkpoint's model name, input method and builder
+            arguments, its weights loaded, in eval mode, on the CPU.
+        config: the run's configuration: the view the model was trained on (size, crop, seed).
+        input_method: ``"rgb"``, ``"proj-d"`` or ``"ref-d"``, what the model takes.
+        depth_range: metres, the training dataset's valid range, which inference clamps
+            predictions to (:func:`~msdpn_bench.models.clamp_depth`); ``None`` for a checkpoint
+            that records none: clamped at 0 only.
+        meta: the checkpoint's metadata (``model_args``, ``epoch``, ``step``...).
+        path: the checkpoint file.
+    """
+
+    model: nn.Module
+    config: RunConfig
+    input_method: str
+    depth_range: tuple[float, float] | None
+    meta: dict[str, Any]
+    path: Path
+
+    @property
+    def name(self) -> str:
+        """The model's registry name."""
+        return str(self.meta["model"])
+
+
+def restore(path: str | Path) -> Restored:
+    """The model of a checkpoint written by ``msdpn-bench train`` (or :func:`run_meta`'s
+    other callers), with its configuration, input method and depth range: the one place a
+    checkpoint becomes a model.
+
+    Raises:
+        CheckpointError: the file is not a checkpoint, records no run configuration, or its
+            weights do not fit the model it names.
+    """
+    ckpt = load_checkpoint(path)
+    if "config" not in ckpt.meta:
+        raise CheckpointError(f"{path}: records no run configuration (not written by msdpn-bench train)")
+    config = RunConfig.from_json(json.dumps(ckpt.meta["config"]), ckpt.meta.get("preset", "paper"))
+    model = create(ckpt.model, ckpt.input_method, ckpt.meta.get("model_args", {}))
+    load_model_state(model, ckpt, path)
+    saved = ckpt.meta.get("depth_range")
+    depth_range = (float(saved[0]), float(saved[1])) if saved else None
+    return Restored(model.eval(), config, ckpt.input_method, depth_range, ckpt.meta, Path(path))

@@ -22,11 +22,10 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from msdpn_bench import data as bench_data
-from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
-from msdpn_bench.config import RunConfig
+from msdpn_bench.checkpoint import restore
 from msdpn_bench.distributed import pick_device
 from msdpn_bench.metrics import DepthMetrics, MetricAccumulator, Mode
-from msdpn_bench.models import accepts_sparse, clamp_depth, create, model_inputs
+from msdpn_bench.models import accepts_sparse, clamp_depth, model_inputs
 
 
 @dataclass(frozen=True)
@@ -88,26 +87,6 @@ class EvalResult:
         return "\n".join(lines) + "\n"
 
 
-def model_from_checkpoint(ckpt: Checkpoint, path: str | Path) -> nn.Module:
-    """A model rebuilt from the checkpoint's name, input method and builder arguments."""
-    model = create(ckpt.model, ckpt.input_method, ckpt.meta.get("model_args", {}))
-    load_model_state(model, ckpt, path)
-    return model
-
-
-def run_config(ckpt: Checkpoint) -> RunConfig:
-    """The configuration the checkpoint was trained with."""
-    return RunConfig.from_json(json.dumps(ckpt.meta["config"]), ckpt.meta.get("preset", "paper"))
-
-
-def depth_range_of(ckpt: Checkpoint) -> tuple[float, float] | None:
-    """The valid depth range (metres) of the dataset ``ckpt`` was trained on, which inference
-    clamps predictions to (:func:`~msdpn_bench.models.clamp_depth`); ``None`` for a checkpoint
-    that does not record one (not written by ``msdpn-bench train``): clamped at 0 only."""
-    saved = ckpt.meta.get("depth_range")
-    return (float(saved[0]), float(saved[1])) if saved else None
-
-
 @torch.inference_mode()
 def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, units: str,
                    depth_range: tuple[float, float] | None = None, batch_size: int = 8,
@@ -147,19 +126,18 @@ def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | Non
         mode: ``"pixels"`` (pooled, the paper) or ``"images"``; default: the run's ``eval.mode``.
         dropout: evaluate with another scan dropout than the run's (the dropout study).
     """
-    ckpt = load_checkpoint(checkpoint)
-    cfg = run_config(ckpt)
+    restored = restore(checkpoint)
+    cfg = restored.config
     data = dataset
     split = split or cfg.data.eval_split
     dropout = dropout or bench_data.dropout_config(cfg)
     view = bench_data.view(cfg, data, split, train=False, dropout=dropout)
-    model = model_from_checkpoint(ckpt, checkpoint)
     dev = pick_device(device)
-    acc = evaluate_model(model, view, ckpt.input_method, units=data.depth_units,
-                         depth_range=depth_range_of(ckpt),
+    acc = evaluate_model(restored.model, view, restored.input_method, units=data.depth_units,
+                         depth_range=restored.depth_range,
                          batch_size=batch_size or cfg.eval.batch_size, device=dev, progress=progress)
     mode = mode or cfg.eval.mode
     return EvalResult(acc.result(mode), acc.by_sequence(mode), data.name, split,
-                      data.depth_units, ckpt.model, ckpt.input_method, str(checkpoint),
+                      data.depth_units, restored.name, restored.input_method, str(checkpoint),
                       {"frames": len(view), "flagged_left_out": view.left_out, "keep_ratio": dropout.keep_ratio,
-                       "input_size": list(cfg.size), "epochs": ckpt.meta.get("epoch")})
+                       "input_size": list(cfg.size), "epochs": restored.meta.get("epoch")})

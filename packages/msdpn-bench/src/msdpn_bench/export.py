@@ -32,8 +32,7 @@ from msdpn_core.atomic import atomic_write
 from msdpn_core.errors import MsdpnError
 from torch import nn
 
-from msdpn_bench.checkpoint import load_checkpoint
-from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint, run_config
+from msdpn_bench.checkpoint import restore
 from msdpn_bench.models import accepts_sparse, clamp_depth
 from msdpn_bench.predict.onnx_runtime import onnx_session
 
@@ -133,22 +132,20 @@ def _quiet_tracing() -> Iterator[None]:
 
 def prepare(checkpoint: str | Path) -> tuple[Exported, tuple[str, ...], dict[str, Any], tuple[int, int]]:
     """The wrapped model, its input names, the metadata to store and the training size."""
-    ckpt = load_checkpoint(checkpoint)
-    cfg = run_config(ckpt)
-    model = model_from_checkpoint(ckpt, checkpoint).eval()
-    method = ckpt.input_method
+    restored = restore(checkpoint)
+    cfg, model, method = restored.config, restored.model, restored.input_method
     size = cfg.size
     mode = _sparse_mode(model, method, size)
     names = ("rgb",) + (() if method == "rgb" else ("depth",)) + (("sparse",) if mode == "input" else ())
-    depth_range = depth_range_of(ckpt)
+    depth_range = restored.depth_range
     crop = cfg.data.crop
-    meta = {"model": ckpt.model, "model_args": ckpt.meta.get("model_args", {}), "input_method": method,
+    meta = {"model": restored.name, "model_args": restored.meta.get("model_args", {}), "input_method": method,
             "inputs": list(names), "output": "prediction", "units": "metres", "rgb_range": [0, 1],
             "depth_range": list(depth_range) if depth_range else None,
             # what rendering an input needs: the training view's resize (H, W) and its crop
             # ((top, left, height, width) in image pixels, "kitti", "centre" or null) before it
             "size": list(size), "crop": list(crop) if isinstance(crop, tuple) else crop,
-            "trained_size": list(size), "checkpoint": str(checkpoint), "epoch": ckpt.meta.get("epoch")}
+            "trained_size": list(size), "checkpoint": str(checkpoint), "epoch": restored.meta.get("epoch")}
     return Exported(model, method, mode, depth_range), names, meta, size
 
 

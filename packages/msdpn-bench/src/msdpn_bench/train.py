@@ -51,8 +51,10 @@ from msdpn_bench.checkpoint import (
     CheckpointError,
     load_checkpoint,
     load_model_state,
+    model_meta,
     restore_rng,
     rng_state,
+    run_meta,
     save_checkpoint,
 )
 from msdpn_bench.config import RunConfig
@@ -190,7 +192,7 @@ class Trainer:
         if init_from is not None:
             ckpt = load_checkpoint(init_from)
             ckpt.check_matches(init_from, cfg.model, cfg.input_method)
-            load_model_state(model, ckpt, init_from, built=_built(cfg))
+            load_model_state(model, ckpt, init_from, built=model_meta(cfg))
         self.channels_last = device.type == "cuda" if cfg.channels_last == "auto" else bool(cfg.channels_last)
         model.to(device)
         if self.channels_last:
@@ -237,7 +239,7 @@ class Trainer:
         if saved.training_identity() != self.cfg.training_identity():
             raise CheckpointError(f"{path}: this run folder was trained with another configuration; "
                                   "use a new --out folder, or the same settings to resume")
-        load_model_state(self.model, ckpt, path, built=_built(self.cfg))
+        load_model_state(self.model, ckpt, path, built=model_meta(self.cfg))
         self.optimizer.load_state_dict(ckpt.optimizer_state())
         self.scheduler.load_state_dict(ckpt.meta["scheduler"])
         if ckpt.meta.get("scaler"):
@@ -255,14 +257,8 @@ class Trainer:
         return self.cfg.optim.steps or self.cfg.optim.epochs * self.sampler.steps_per_epoch
 
     def _meta(self, seconds: float) -> dict[str, Any]:
-        return {
-            **_built(self.cfg), "loss": self.cfg.loss_kind, "preset": self.cfg.preset,
-            "config": self.cfg.to_dict(), "dataset": self.dataset.identity,
-            "epoch": self.epoch, "step": self.step, "samples": self.step * self.cfg.optim.batch_size,
-            "train_seconds": round(seconds, 3), "complete": self.step >= self.total_steps,
-            "world_size": self.ctx.world_size, "torch": torch.__version__,
-            "depth_range": list(self.dataset.depth_range),  # what inference clamps predictions to
-        }
+        return run_meta(self.cfg, self.dataset.identity, self.dataset.depth_range, epoch=self.epoch, step=self.step,
+                        seconds=seconds, complete=self.step >= self.total_steps, world_size=self.ctx.world_size)
 
     def save(self) -> Path:
         """Write ``last.safetensors`` for the steps done so far (main process only)."""
@@ -409,11 +405,6 @@ class Trainer:
         if self.echo:
             tqdm.write(f"epoch {record['epoch']}: loss {record['loss']:.4f}, lr {record['lr']:.2e}, "
                        f"{record['samples_per_s']:.1f} samples/s", file=sys.stderr)
-
-
-def _built(cfg: RunConfig) -> dict[str, Any]:
-    """What a run's model is built as, in a checkpoint's metadata keys (for messages)."""
-    return {"model": cfg.model, "model_args": cfg.builder_args, "input_method": cfg.input_method}
 
 
 def _mean_over_processes(value: float, ctx: DistContext) -> float:

@@ -17,15 +17,13 @@ from msdpn_data.handle import DatasetHandle
 
 from msdpn_bench import data as bench_data
 from msdpn_bench import paper
-from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.config import RunConfig
-from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint
 from msdpn_bench.experiments import registry
 from msdpn_bench.experiments.core import Echo, Measured, Plan, flagged_note, seeds_note
 from msdpn_bench.experiments.registry import Context
 from msdpn_bench.models import describe
 from msdpn_bench.pictures import comparison_grid, scan_overlay, write_rgb_png
-from msdpn_bench.predict import Predictor, predict_depth
+from msdpn_bench.predict import predict_depth, predictor_from_checkpoint
 from msdpn_bench.profile import profile
 from msdpn_bench.protocols import Protocol
 from msdpn_bench.report.beside import beside_the_paper
@@ -168,9 +166,7 @@ def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: in
     picks = np.unique(np.linspace(0, len(first) - 1, min(frames, len(first))).round().astype(int))
     predictions = []
     for run in runs:
-        ckpt = load_checkpoint(run.checkpoint)
-        predictor = Predictor(model_from_checkpoint(ckpt, run.checkpoint).eval(), run.config, str(run.checkpoint),
-                              depth_range_of(ckpt))
+        predictor = predictor_from_checkpoint(run.checkpoint)
         view = bench_data.view(run.config, dataset, run.config.data.eval_split, train=False)
         predictions.append([predict_depth(predictor, view[int(i)]) for i in picks])
     rows = []

@@ -25,9 +25,8 @@ from msdpn_data.handle import DatasetHandle
 from msdpn_data.render import DropoutConfig, FrameRenderer
 from torch import nn
 
-from msdpn_bench.checkpoint import Checkpoint, load_checkpoint, load_model_state
+from msdpn_bench.checkpoint import Checkpoint, load_model_state, restore
 from msdpn_bench.config import DataConfig, RunConfig
-from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint, run_config
 from msdpn_bench.models import accepts_sparse, card, clamp_depth, create, model_inputs
 from msdpn_bench.pictures import scan_overlay, side_by_side, write_rgb_png
 from msdpn_bench.predict.onnx_runtime import OnnxModel
@@ -270,11 +269,11 @@ def load_predictor(checkpoint: str | Path | None = None, onnx: str | Path | None
 
 def predictor_from_checkpoint(path: str | Path, size: tuple[int, int] | None = None) -> Predictor:
     """The model of an ``msdpn-bench train`` checkpoint, rendering at its training size (or ``size``)."""
-    ckpt = load_checkpoint(path)
-    cfg = run_config(ckpt)
+    restored = restore(path)
+    cfg = restored.config
     if size is not None:
         cfg = cfg.replace(data=dataclasses.replace(cfg.data, size=tuple(size)))
-    return Predictor(model_from_checkpoint(ckpt, path).eval(), cfg, str(path), depth_range_of(ckpt))
+    return Predictor(restored.model, cfg, str(path), restored.depth_range)
 
 
 def predictor_from_weights(name: str, weights: str | Path, input_method: str | None,

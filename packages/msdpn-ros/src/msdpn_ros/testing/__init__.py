@@ -1,2 +1,3 @@
 """Helpers of msdpn-ros's tests and benchmark: a real roscore on a free port, the node and a
-client as real processes, and checkpoints of untrained models. Imported by tests only."""
+client as real processes (checkpoints of untrained models: :mod:`msdpn_bench.testing`).
+Imported by tests only."""

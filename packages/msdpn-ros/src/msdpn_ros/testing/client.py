@@ -140,17 +140,16 @@ def bare_forward(weights: Path) -> Callable[[], float]:
     (onnxruntime, as :class:`~msdpn_bench.predict.onnx_runtime.OnnxModel` runs it for the node) alone, on
     one input of its size: a call returns its seconds."""
     import torch
-    from msdpn_bench.checkpoint import load_checkpoint
-    from msdpn_bench.evaluate import model_from_checkpoint, run_config
+    from msdpn_bench.checkpoint import restore
     from msdpn_bench.predict.onnx_runtime import OnnxModel
 
     if weights.suffix == ".onnx":
         model = OnnxModel(weights)
         (h, w), rgb_only = model.meta["size"], model.meta["input_method"] == "rgb"
     else:
-        ckpt = load_checkpoint(weights)
-        model = model_from_checkpoint(ckpt, weights).eval()
-        (h, w), rgb_only = run_config(ckpt).size, ckpt.input_method == "rgb"
+        restored = restore(weights)
+        model = restored.model
+        (h, w), rgb_only = restored.config.size, restored.input_method == "rgb"
     gen = torch.Generator().manual_seed(0)
     rgb, depth = torch.rand(1, 3, h, w, generator=gen), 0.5 + 10 * torch.rand(1, 1, h, w, generator=gen)
     inputs = (rgb,) if rgb_only else (rgb, depth)
