@@ -23,11 +23,10 @@ from msdpn_bench.predict import (
     Predictor,
     RigFrame,
     load_predictor,
-    predict_sample,
-    sample_from_store,
 )
 from msdpn_bench.predict.onnx_runtime import OnnxModelError
 from msdpn_bench.predict.pipeline import Behind, ahead
+from msdpn_bench.predict.sources import frame_from_store
 from msdpn_data.handle import DatasetHandle
 from msdpn_data.store import open_store
 
@@ -53,11 +52,11 @@ def test_stream_and_frame_give_single_frame_predict(checkpoint: Path, tiny_store
     for out in outs:
         assert isinstance(out, DepthFrame) and out.depth.dtype == np.float32 and out.depth.shape == (48, 64)
         assert set(out.timings) == {"read", "render", "model"} and all(v >= 0 for v in out.timings.values())
-        # what single-frame predict computes for the same store frame
-        want = predict_sample(predictor, sample_from_store(predictor, dataset, out.frame.index))
-        assert np.array_equal(out.depth, want)
-        assert np.array_equal(predictor.predict_frame(out.frame).depth, want)
-        assert out.camera == sample_from_store(predictor, dataset, out.frame.index).camera
+        # what single-frame predict computes for the same store frame (with its ground truth)
+        single = predictor.predict_frame(frame_from_store(dataset, out.frame.index))
+        assert np.array_equal(out.depth, single.depth)
+        assert np.array_equal(predictor.predict_frame(out.frame).depth, single.depth)
+        assert out.camera == single.camera
         lo, hi = predictor.depth_range
         assert lo <= out.depth.min() and out.depth.max() <= hi
 
@@ -182,5 +181,5 @@ def test_an_export_without_render_metadata_is_refused(cropped: tuple[Path, Path]
     onnx.save(proto, str(tmp_path / "old.onnx"))
     with pytest.raises(OnnxModelError, match="old.onnx: its metadata lacks size, crop"):
         load_predictor(onnx=tmp_path / "old.onnx")
-    with pytest.raises(PredictError, match="either --checkpoint or --onnx"):
+    with pytest.raises(PredictError, match="either checkpoint= or onnx="):
         load_predictor()

@@ -23,7 +23,7 @@ import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.pictures import GAP, TITLE_HEIGHT
-from msdpn_bench.predict import depth_to_png16
+from msdpn_bench.predict.outputs import depth_to_png16
 from msdpn_core.calibration import LaserSpec, Rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform

@@ -17,7 +17,8 @@ import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main as bench_main
 from msdpn_bench.pictures import GAP, TITLE_HEIGHT
-from msdpn_bench.predict import load_predictor, predict_sample, sample_from_files
+from msdpn_bench.predict import load_predictor
+from msdpn_bench.predict.sources import frame_from_files
 from msdpn_bench.testing import untrained_checkpoint
 from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
 from msdpn_core.camera import PinholeCamera
@@ -83,7 +84,7 @@ def predicted(weights: Path, rig: Path, frames: list[tuple[int, np.ndarray, np.n
         image, scan = tmp / f"{stamp}.png", tmp / f"{stamp}.npy"
         cv2.imwrite(str(image), rgb[:, :, ::-1])
         np.save(scan, ranges)
-        out[stamp] = predict_sample(predictor, sample_from_files(predictor, image, scan, rig))
+        out[stamp] = predictor.predict_frame(frame_from_files(image, scan, rig)).depth
     # the functions are the command's: its file for the first frame is the same depth
     stamp = frames[0][0]
     res = CliRunner().invoke(bench_main, ["predict", f"--{kind}", str(weights), "--image", str(tmp / f"{stamp}.png"),

@@ -4,11 +4,12 @@ recording, a range or split of a store)."""
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
+from msdpn_core.errors import MsdpnError
 from msdpn_data.cli.options import topic_options
 
 from msdpn_bench.cli import options as opt
@@ -73,64 +74,57 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
     """Dense depth for one frame (16-bit PNG in mm, .npy in m, a side-by-side picture), or for
     every frame of a recording or a store (MCAP, ROS 1 bag or a folder, and a summary)."""
 
-    from msdpn_core.calibration import read_rig
-
-    from msdpn_bench import predict as p
     from msdpn_bench.predict import sources as src
+    from msdpn_bench.predict.outputs import write_outputs
 
-    p.check_weights_source(checkpoint, model, weights, onnx)
+    check_weights_source(checkpoint, model, weights, onnx)
     started = time.perf_counter()
     weights_from = {"checkpoint": checkpoint, "onnx": onnx, "model": model, "weights": weights,
                     "input_method": input_method, "args": args, "size": render_size, "device": device}
-    if src.check_stream_source(bags, store, frame, frames, split, (image, scan, gt)):
+    if check_stream_source(bags, store, frame, frames, split, (image, scan, gt)):
         if bags:
             from msdpn_data.converters.rosbag import RosbagOptions
 
             options = RosbagOptions(image_topic=image_topic, scan_topic=scan_topic,
                                     camera_info_topic=camera_info_topic, rig=rig.resolve() if rig else None,
                                     tolerance=tolerance_ms / 1e3)
-            source = src.BagFrames(bags, options, src.parse_frames(frames) if frames else (None, None))
+            source = src.BagFrames(bags, options, parse_frames(frames) if frames else (None, None))
             dataset = None
         else:
             if rig is not None:
-                raise p.PredictError("--rig is for --bag and --image (a store holds its rig)")
+                raise MsdpnError("--rig is for --bag and --image (a store holds its rig)")
             dataset = opt.dataset(store, data_root)
-            source = src.StoreFrames(dataset, src.parse_frames(frames) if frames else None, split)
-        predictor = _predictor(weights_from, lambda: source.camera_size, dataset)
+            source = src.StoreFrames(dataset, parse_frames(frames) if frames else None, split)
+        predictor = _predictor(weights_from, source.camera_size, dataset)
         if render_size is not None and not stretch and predictor.config.data.crop is None:
             opt.check_aspect_of_size(source.camera_size, render_size)
         _stream(predictor, source, out, npy, progress, started)
         return
-    p.check_frame_source(image, scan, rig, gt, store, frame)
+    check_frame_source(image, scan, rig, gt, store, frame)
     dataset = opt.dataset(store, data_root) if store is not None else None
-    predictor = _predictor(weights_from, lambda: p.native_size(dataset, frame, rig), dataset)
-    if dataset is not None:
-        sample = p.sample_from_store(predictor, dataset, frame)
-    else:
-        sample = p.sample_from_files(predictor, image, scan, rig, gt)
+    one = src.frame_from_store(dataset, frame) if dataset is not None else src.frame_from_files(image, scan, rig, gt)
+    predictor = _predictor(weights_from, one.rig.camera.size, dataset)
+    result = predictor.predict_frame(one)
     if render_size is not None and not stretch:
-        source = dataset.store[frame].camera if dataset is not None else read_rig(rig).camera
-        opt.check_aspect(source, sample.camera)
-    depth = p.predict_sample(predictor, sample)
-    paths = p.write_outputs(out, predictor, sample, depth)
-    click.echo(f"{sample.name}: depth {depth.shape[0]}x{depth.shape[1]}, "
+        opt.check_aspect(one.rig.camera, result.camera)
+    depth = result.depth
+    paths = write_outputs(out, predictor, result)
+    click.echo(f"{one.name}: depth {depth.shape[0]}x{depth.shape[1]}, "
                f"{float(depth.min()):.3f}..{float(depth.max()):.3f} m; wrote {', '.join(map(str, paths))}")
 
 
-def _predictor(w: dict[str, Any], native: Callable[[], tuple[int, int]], dataset: DatasetHandle | None) -> Predictor:
-    """The predictor of ``--checkpoint``, ``--onnx`` or ``--model`` with ``--weights`` (rendering
-    at the frames' own size ``native()`` unless ``--size`` says otherwise); bare weights, which
-    record no depth range, are clamped to the store's."""
-    from msdpn_bench import predict as p
+def _predictor(w: dict[str, Any], native: tuple[int, int], dataset: DatasetHandle | None) -> Predictor:
+    """The predictor of ``--checkpoint``, ``--onnx`` or ``--model`` with ``--weights`` (bare
+    weights render at the frames' own size ``native`` unless ``--size`` says otherwise); bare
+    weights, which record no depth range, are clamped to the store's."""
     from msdpn_bench.models import check_input_size
+    from msdpn_bench.predict.loading import load_predictor, predictor_from_weights
 
     if w["model"] is None:
-        predictor = p.load_predictor(w["checkpoint"], w["onnx"], device=w["device"], size=w["size"])
+        predictor = load_predictor(w["checkpoint"], w["onnx"], device=w["device"], size=w["size"])
     else:
-        predictor = p.predictor_from_weights(w["model"], w["weights"], w["input_method"], w["size"],
-                                             opt.model_args(w["args"]), default_size=native())
-        predictor.device = p.resolve_device(w["device"])
-        predictor.model.to(predictor.device)
+        predictor = predictor_from_weights(w["model"], w["weights"], w["input_method"], w["size"],
+                                           opt.model_args(w["args"]), default_size=native, device=w["device"])
     check_input_size(predictor.config.model, predictor.config.size, "--size" if w["size"] else "the render size")
     if predictor.depth_range is None and dataset is not None:
         predictor.depth_range = dataset.depth_range
@@ -151,3 +145,67 @@ def _stream(predictor: Predictor, source: BagFrames | StoreFrames, out: Path, np
     code = predict_run.exit_code(summary)
     if code:
         raise SystemExit(code)
+
+
+# ---- which flags go together ---------------------------------------------------------------
+
+def check_weights_source(checkpoint: Path | None, model: str | None, weights: Path | None,
+                         onnx: Path | None = None) -> None:
+    """Exactly one of ``--checkpoint``, ``--onnx``, or ``--model`` with ``--weights``."""
+    if onnx is not None and (checkpoint is not None or model is not None or weights is not None):
+        raise MsdpnError("pass either --onnx or --checkpoint (or --model with --weights), not both")
+    if onnx is not None:
+        return
+    if checkpoint is not None and (model is not None or weights is not None):
+        raise MsdpnError("pass either --checkpoint or --model with --weights, not both")
+    if checkpoint is None and (model is None or weights is None):
+        raise MsdpnError("pass --checkpoint CKPT, --onnx FILE, or --model NAME with --weights PATH")
+
+
+def check_frame_source(image: Path | None, scan: Path | None, rig: Path | None, gt: Path | None,
+                       store: str | None, frame: int | None) -> None:
+    """Either ``--image``, ``--scan`` and ``--rig`` (and maybe ``--gt``), or ``--store`` and ``--frame``."""
+    files = (image, scan, rig)
+    if store is not None or frame is not None:
+        if store is None or frame is None or any(f is not None for f in (*files, gt)):
+            raise MsdpnError("pass --store with --frame (or with --frames A:B or --split NAME for many "
+                             "frames), or --image, --scan and --rig (and --gt)")
+    elif any(f is None for f in files):
+        raise MsdpnError("pass --image, --scan and --rig (or --store and --frame; --bag or --store with "
+                         "--frames for many frames)")
+
+
+def check_stream_source(bags: Sequence[Path], store: str | None, frame: int | None, frames: str | None,
+                        split: str | None, files: Sequence[Path | None]) -> bool:
+    """True when the flags ask for many frames: ``--bag`` (with ``--frames``), or ``--store``
+    with ``--frames`` or ``--split``; refuses flags of the other sources mixed in (``files``:
+    ``--image``, ``--scan``, ``--gt``)."""
+    if not bags and frames is None and split is None:
+        return False
+    if bags and store is not None:
+        raise MsdpnError("pass either --bag or --store, not both")
+    if frame is not None:
+        raise MsdpnError("--frame picks one frame of a store; for many frames pass --frames A:B")
+    if any(f is not None for f in files):
+        raise MsdpnError("--image, --scan and --gt give one frame; --bag and --store with --frames give many")
+    if bags and split is not None:
+        raise MsdpnError("--split picks frames of a store; a recording takes --frames A:B")
+    if store is not None and frames is not None and split is not None:
+        raise MsdpnError("pass --frames A:B or --split NAME with --store, not both")
+    if not bags and store is None:
+        raise MsdpnError("--frames and --split need a source: --bag PATH or --store NAME|PATH")
+    return True
+
+
+def parse_frames(text: str) -> tuple[int | None, int | None]:
+    """``"A:B"`` -> ``(A, B)``: frames A to B-1; either may be left out (``":100"``, ``"50:"``)."""
+    start, sep, stop = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        bounds = tuple(int(v) if v.strip() else None for v in (start, stop))
+    except ValueError:
+        raise MsdpnError(f"--frames {text!r}: expected A:B (frames A to B-1; e.g. 0:100, :100 or 50:)") from None
+    if any(b is not None and b < 0 for b in bounds):
+        raise MsdpnError(f"--frames {text!r}: frame numbers start at 0")
+    return bounds  # type: ignore[return-value]

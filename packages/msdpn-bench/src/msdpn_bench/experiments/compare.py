@@ -23,7 +23,7 @@ from msdpn_bench.experiments.core import Echo, Measured, Plan, flagged_note, see
 from msdpn_bench.experiments.registry import Context
 from msdpn_bench.models import describe
 from msdpn_bench.pictures import comparison_grid, scan_overlay, write_rgb_png
-from msdpn_bench.predict import predict_depth, predictor_from_checkpoint
+from msdpn_bench.predict import load_predictor
 from msdpn_bench.profile import profile
 from msdpn_bench.protocols import Protocol
 from msdpn_bench.report.beside import beside_the_paper
@@ -166,9 +166,9 @@ def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: in
     picks = np.unique(np.linspace(0, len(first) - 1, min(frames, len(first))).round().astype(int))
     predictions = []
     for run in runs:
-        predictor = predictor_from_checkpoint(run.checkpoint)
+        predictor = load_predictor(checkpoint=run.checkpoint)
         view = bench_data.view(run.config, dataset, run.config.data.eval_split, train=False)
-        predictions.append([predict_depth(predictor, view[int(i)]) for i in picks])
+        predictions.append([predictor.predict_sample(view[int(i)]) for i in picks])
     rows = []
     for k, i in enumerate(picks):
         sample = first[int(i)]

@@ -1,7 +1,7 @@
 """Depth from a trained model: one frame, or a stream of frames (a recording, a live robot).
 
-The streaming API (docs/predict-export.md), which ``msdpn-bench predict --bag/--store`` and the
-``msdpn-ros`` node both use::
+The streaming API (docs/predict-export.md), which ``msdpn-bench predict`` (one frame, or
+``--bag``/``--store`` many) and the ``msdpn-ros`` node all use::
 
     predictor = load_predictor(checkpoint=path)        # or onnx=path; device="cpu"|"cuda"|"auto"
     for out in predictor.predict_stream(frames):       # frames: any iterable of RigFrame
@@ -16,40 +16,16 @@ The eager PyTorch model and an ONNX file of ``msdpn-bench export`` (run with onn
 :mod:`msdpn_bench.predict.onnx_runtime`) are the same :class:`Predictor`; their depths agree within the
 export's own check (:data:`msdpn_bench.export.TOLERANCE`).
 
-Single-frame ``msdpn-bench predict`` writes (docs/predict-export.md):
-
-- ``depth_mm.png``: uint16 millimetres, 0 = no value, clipped at 65535 (65.535 m);
-- ``depth_m.npy``: ``(H, W)`` float32 metres;
-- ``preview.png``: RGB | laser scan | prediction | ground truth (when known), like the paper's Figs. 8 and 9;
-- ``prediction.json``: model, input method, size, the sample camera's intrinsics, units.
+The modules: :mod:`~msdpn_bench.predict.frames` (``RigFrame``, ``DepthFrame``),
+:mod:`~msdpn_bench.predict.predictor` (``Predictor``), :mod:`~msdpn_bench.predict.loading`
+(``load_predictor`` and the other ways to make one), :mod:`~msdpn_bench.predict.sources` (files,
+a store, a recording), :mod:`~msdpn_bench.predict.outputs` (single-frame files, the preview),
+:mod:`~msdpn_bench.predict.writers` and :mod:`~msdpn_bench.predict.run` (many frames).
 """
 
-from msdpn_bench.predict.predictor import (
-    OUTPUTS,
-    DepthFrame,
-    PredictError,
-    Predictor,
-    RigFrame,
-    Sample,
-    check_frame_source,
-    check_weights_source,
-    depth_to_png16,
-    load_predictor,
-    native_size,
-    predict_depth,
-    predict_sample,
-    predictor_from_checkpoint,
-    predictor_from_weights,
-    preview,
-    resolve_device,
-    sample_from_files,
-    sample_from_store,
-    write_outputs,
-)
+from msdpn_bench.predict.frames import DepthFrame, PredictError, RigFrame
+from msdpn_bench.predict.loading import load_predictor
+from msdpn_bench.predict.outputs import preview
+from msdpn_bench.predict.predictor import Predictor
 
-__all__ = [
-    "OUTPUTS", "DepthFrame", "PredictError", "Predictor", "RigFrame", "Sample", "check_frame_source",
-    "check_weights_source", "depth_to_png16", "load_predictor", "native_size", "predict_depth",
-    "predict_sample", "predictor_from_checkpoint", "predictor_from_weights", "preview", "resolve_device",
-    "sample_from_files", "sample_from_store", "write_outputs",
-]
+__all__ = ["DepthFrame", "PredictError", "Predictor", "RigFrame", "load_predictor", "preview"]

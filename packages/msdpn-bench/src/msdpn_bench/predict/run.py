@@ -26,8 +26,9 @@ from typing import Any
 import cv2
 import numpy as np
 
+from msdpn_bench.predict.frames import DepthFrame
 from msdpn_bench.predict.pipeline import Behind
-from msdpn_bench.predict.predictor import DepthFrame, Predictor
+from msdpn_bench.predict.predictor import Predictor
 from msdpn_bench.predict.sources import BagFrames, StoreFrames
 from msdpn_bench.predict.writers import StreamWriter
 

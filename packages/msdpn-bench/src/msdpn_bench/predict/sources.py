@@ -1,8 +1,10 @@
-"""Where ``msdpn-bench predict`` takes many frames from: a recording (ROS bags) or a store.
+"""Where ``msdpn-bench predict`` takes frames from: files, a store, or a recording (ROS bags).
 
-A source is an iterable of :class:`~msdpn_bench.predict.RigFrame` s, read lazily (one frame in
-memory at a time), with what it knows about itself for the summary: ``total`` images,
-``skipped`` frames (each with its reason) and ``describe()``.
+One frame is a :class:`~msdpn_bench.predict.frames.RigFrame`, like every frame of a stream:
+:func:`frame_from_files` (an image, a scan and a rig file) and :func:`frame_from_store` (a store
+frame with its sequence's rig and ground truth). Many frames are an iterable of them, read
+lazily (one frame in memory at a time), with what it knows about itself for the summary:
+``total`` images, ``skipped`` frames (each with its reason) and ``describe()``.
 
 A recording is read as ``msdpn-data convert rosbag`` reads it (:mod:`msdpn_data.converters.rosbag`):
 the same topic auto-detection and flags, the same pairing of each image with the scan nearest
@@ -20,9 +22,33 @@ from typing import Any
 import numpy as np
 from msdpn_core.calibration import LaserSpec, Rig, read_rig
 from msdpn_data.converters import rosbag as rb
+from msdpn_data.files import read_color_image, read_depth_png, read_scan_file
 from msdpn_data.handle import DatasetHandle
 
-from msdpn_bench.predict.predictor import PredictError, RigFrame
+from msdpn_bench.predict.frames import PredictError, RigFrame
+
+
+def frame_from_files(image: str | Path, scan: str | Path, rig: str | Path, gt: str | Path | None = None) -> RigFrame:
+    """An image, its scan and the rig file (docs/rig-file.md), and optionally a 16-bit
+    millimetre ground-truth PNG: one frame (the formats: :mod:`msdpn_data.files`)."""
+    calibration: Rig = read_rig(rig)
+    size = calibration.camera.size
+    return RigFrame(rgb=read_color_image(Path(image), size), scan=read_scan_file(Path(scan), calibration.laser),
+                    rig=calibration, name=f"{image} + {scan}",
+                    gt=read_depth_png(Path(gt), size) if gt is not None else None)
+
+
+def frame_from_store(dataset: DatasetHandle, index: int) -> RigFrame:
+    """Frame ``index`` of a store (as ``msdpn-data info`` counts them), with its sequence's rig
+    and its ground truth."""
+    store, path = dataset.store, dataset.path
+    if not 0 <= index < len(store):
+        raise PredictError(f"{path}: frame {index} out of range; the store has {len(store)} "
+                           f"frames (0..{len(store) - 1})")
+    item = store[index]
+    return RigFrame(rgb=item.rgb, scan=item.scan, rig=store.sequences[item.sequence],
+                    stamp=float(item.timestamp), frame_id="camera", index=int(item.index),
+                    name=f"{path} frame {int(item.index)} ({item.sequence}/{item.key})", gt=item.depth)
 
 
 @dataclass(frozen=True)
@@ -57,20 +83,6 @@ class BagInput:
     image_topic: str
     scan_topic: str
     image_type: str
-
-
-def parse_frames(text: str) -> tuple[int | None, int | None]:
-    """``"A:B"`` -> ``(A, B)``: frames A to B-1; either may be left out (``":100"``, ``"50:"``)."""
-    start, sep, stop = text.partition(":")
-    try:
-        if not sep:
-            raise ValueError
-        bounds = tuple(int(v) if v.strip() else None for v in (start, stop))
-    except ValueError:
-        raise PredictError(f"--frames {text!r}: expected A:B (frames A to B-1; e.g. 0:100, :100 or 50:)") from None
-    if any(b is not None and b < 0 for b in bounds):
-        raise PredictError(f"--frames {text!r}: frame numbers start at 0")
-    return bounds  # type: ignore[return-value]
 
 
 class BagFrames:
@@ -179,12 +191,8 @@ class StoreFrames:
         self.total = int(self.indices.size)
 
     def __iter__(self) -> Iterator[RigFrame]:
-        store, path = self.dataset.store, self.dataset.path
         for i in self.indices:
-            item = store[int(i)]
-            yield RigFrame(rgb=item.rgb, scan=item.scan, rig=store.sequences[item.sequence],
-                           stamp=float(item.timestamp), frame_id="camera", index=int(item.index),
-                           name=f"{path} frame {int(item.index)} ({item.sequence}/{item.key})", gt=item.depth)
+            yield frame_from_store(self.dataset, int(i))
 
     @property
     def camera_size(self) -> tuple[int, int]:
@@ -196,25 +204,3 @@ class StoreFrames:
         lo, hi = self.frames or (None, None)
         return {"kind": "store", "path": str(self.dataset.path), "dataset": self.dataset.name,
                 "split": self.split, "frames": None if self.split else f"{'' if lo is None else lo}:{'' if hi is None else hi}"}
-
-
-def check_stream_source(bags: Sequence[Path], store: str | None, frame: int | None, frames: str | None,
-                        split: str | None, files: Sequence[Path | None]) -> bool:
-    """True when the flags ask for many frames: ``--bag`` (with ``--frames``), or ``--store``
-    with ``--frames`` or ``--split``; refuses flags of the other sources mixed in (``files``:
-    ``--image``, ``--scan``, ``--gt``)."""
-    if not bags and frames is None and split is None:
-        return False
-    if bags and store is not None:
-        raise PredictError("pass either --bag or --store, not both")
-    if frame is not None:
-        raise PredictError("--frame picks one frame of a store; for many frames pass --frames A:B")
-    if any(f is not None for f in files):
-        raise PredictError("--image, --scan and --gt give one frame; --bag and --store with --frames give many")
-    if bags and split is not None:
-        raise PredictError("--split picks frames of a store; a recording takes --frames A:B")
-    if store is not None and frames is not None and split is not None:
-        raise PredictError("pass --frames A:B or --split NAME with --store, not both")
-    if not bags and store is None:
-        raise PredictError("--frames and --split need a source: --bag PATH or --store NAME|PATH")
-    return True

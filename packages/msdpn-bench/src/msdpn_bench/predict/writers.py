@@ -27,7 +27,8 @@ import cv2
 import numpy as np
 
 from msdpn_bench.predict import ros_messages as ro
-from msdpn_bench.predict.predictor import DepthFrame, PredictError, depth_to_png16, preview
+from msdpn_bench.predict.frames import DepthFrame, PredictError
+from msdpn_bench.predict.outputs import depth_to_png16, preview
 from msdpn_bench.predict.sources import BagInput
 
 

@@ -1,0 +1,69 @@
+"""What single-frame ``msdpn-bench predict`` writes, and the pictures every output shares.
+
+- ``depth_mm.png``: uint16 millimetres, 0 = no value, clipped at 65535 (65.535 m);
+- ``depth_m.npy``: ``(H, W)`` float32 metres;
+- ``preview.png``: RGB | laser scan | prediction | ground truth (when known), like the paper's
+  Figs. 8 and 9;
+- ``prediction.json``: model, input method, size, the sample camera's intrinsics, units.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+from msdpn_data.colour import colourise_depth, depth_range
+
+from msdpn_bench.pictures import scan_overlay, side_by_side, write_rgb_png
+from msdpn_bench.predict.frames import DepthFrame, PredictError, Sample
+from msdpn_bench.predict.predictor import Predictor
+
+#: The files :func:`write_outputs` writes.
+OUTPUTS = ("depth_mm.png", "depth_m.npy", "preview.png", "prediction.json")
+
+
+def depth_to_png16(depth: np.ndarray) -> np.ndarray:
+    """``(H, W)`` metres -> uint16 millimetres; no value (<= 0, NaN) -> 0; clipped at 65535."""
+    d = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float64)
+    return np.clip(np.rint(d * 1000.0), 0, 65535).astype(np.uint16)
+
+
+def preview(sample: Sample, depth: np.ndarray, scale: tuple[float, float] | None = None) -> np.ndarray:
+    """RGB | laser scan over the image | prediction | ground truth (if any), one colour range:
+    ``scale`` (metres; a stream's, the same for every frame) or the frame's own (that of the
+    ground truth if any, else of the prediction)."""
+    s = sample.sample
+    rgb = np.ascontiguousarray(s["rgb"].numpy().transpose(1, 2, 0))  # (H, W, 3) uint8
+    gt = s["gt"][0].numpy() if sample.has_gt else None
+    lo, hi = scale or depth_range(gt, depth)
+    panels = [rgb, scan_overlay(rgb, s["proj_d"][0].numpy(), lo, hi), colourise_depth(depth, lo, hi)]
+    titles = ["RGB", "Laser scan", "Prediction"]
+    if gt is not None:
+        panels.append(colourise_depth(gt, lo, hi))
+        titles.append("Ground truth")
+    return side_by_side(panels, titles)
+
+
+def write_outputs(out: str | Path, predictor: Predictor, result: DepthFrame) -> list[Path]:
+    """Write :data:`OUTPUTS` of ``result`` (:meth:`Predictor.predict_frame`'s) into ``out``;
+    returns their paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / name for name in OUTPUTS]
+    depth = result.depth
+    if not cv2.imwrite(str(paths[0]), depth_to_png16(depth)):
+        raise PredictError(f"{paths[0]}: could not write the PNG")
+    np.save(paths[1], depth.astype(np.float32))
+    write_rgb_png(paths[2], preview(result.rendered, depth))  # type: ignore[arg-type]
+    cam = result.camera
+    paths[3].write_text(json.dumps({
+        "frame": result.frame.name, "model": predictor.config.model, "input_method": predictor.input_method,
+        "weights": predictor.source, "size": [int(depth.shape[0]), int(depth.shape[1])],
+        "camera": {"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "skew": cam.skew,
+                   "width": cam.width, "height": cam.height},
+        "depth_mm.png": "uint16 millimetres, 0 = no value, clipped at 65535",
+        "depth_m.npy": "float32 metres",
+    }, indent=2) + "\n")
+    return paths
