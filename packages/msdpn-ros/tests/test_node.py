@@ -16,14 +16,15 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main as bench_main
-from msdpn_bench.predict import load_predictor, predict_sample, sample_from_files
-from msdpn_bench.report.plots import GAP, TITLE_HEIGHT
+from msdpn_bench.pictures import GAP, TITLE_HEIGHT
+from msdpn_bench.predict import load_predictor
+from msdpn_bench.predict.sources import frame_from_files
+from msdpn_bench.testing import untrained_checkpoint
 from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
 from msdpn_data.testing import bags as fr
 from msdpn_data.testing.real import shared_data_dir
-from msdpn_ros.testing.models import untrained_checkpoint
 from msdpn_ros.testing.processes import client, node, running_client
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -45,7 +46,8 @@ OPTICAL = "camera_color_optical_frame"
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """An untrained 2-stage MSDPN with ref-d, predicting at :data:`SIZE`."""
-    return untrained_checkpoint(tmp_path_factory.mktemp("ckpt") / "msdpn.safetensors", SIZE)
+    return untrained_checkpoint(tmp_path_factory.mktemp("ckpt") / "msdpn.safetensors", input_method="ref-d",
+                                size=SIZE, model_args={"stages": 2})
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +84,7 @@ def predicted(weights: Path, rig: Path, frames: list[tuple[int, np.ndarray, np.n
         image, scan = tmp / f"{stamp}.png", tmp / f"{stamp}.npy"
         cv2.imwrite(str(image), rgb[:, :, ::-1])
         np.save(scan, ranges)
-        out[stamp] = predict_sample(predictor, sample_from_files(predictor, image, scan, rig))
+        out[stamp] = predictor.predict_frame(frame_from_files(image, scan, rig)).depth
     # the functions are the command's: its file for the first frame is the same depth
     stamp = frames[0][0]
     res = CliRunner().invoke(bench_main, ["predict", f"--{kind}", str(weights), "--image", str(tmp / f"{stamp}.png"),

@@ -26,7 +26,8 @@ from msdpn_core.errors import MsdpnError
 from msdpn_core.scan import LaserScan
 from msdpn_data.ros.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, ros1_names, stamp_ns
 
-from msdpn_bench.predict.predictor import DepthFrame, preview
+from msdpn_bench.predict.frames import DepthFrame
+from msdpn_bench.predict.outputs import preview
 
 DEPTH_TOPIC = "/msdpn/depth"
 CAMERA_INFO_TOPIC = "/msdpn/camera_info"
