@@ -103,12 +103,12 @@ def test_reproduce_quick_on_a_tiny_store(tiny_store: Path, tmp_path: Path) -> No
 
 def test_an_experiment_evaluates_a_checkpoint_once(tiny_store: Path, tmp_path: Path) -> None:
     from msdpn_bench.config import build_config
-    from msdpn_bench.experiments.core import Runner
+    from msdpn_bench.experiments.runner import Runner
     from msdpn_data.catalog import open_dataset
     from msdpn_data.views import DropoutConfig
 
     exp = Runner(open_dataset(tiny_store), tmp_path, progress=False, echo=lambda _: None, device="cpu")
-    run = exp.plan(build_config("quick", overrides=list(TINY)))
+    run = exp.plan_run(build_config("quick", overrides=list(TINY)))
     exp.train(run, "tiny")
     first = exp.evaluate(run)
     [kept] = (run.folder / "evaluations").iterdir()

@@ -142,7 +142,7 @@ def _budgets(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
     return tuple(found)
 
 
-#: ``--budgets 1,4,10``: learning curves (see :mod:`msdpn_bench.experiments.core`).
+#: ``--budgets 1,4,10``: learning curves (see :mod:`msdpn_bench.experiments.runner`).
 budgets_option = click.option(
     "--budgets", default=None, callback=_budgets, metavar="B1,B2,...",
     help="Learning curves: train each row once, to the largest of these multiples of the preset's "
@@ -158,7 +158,7 @@ seeds_option = click.option(
 
 def echo_plan(entries: list[dict[str, Any]], as_json: bool) -> None:
     """Print a ``--dry-run`` plan: ``{"runs": [...]}`` as JSON, or a table."""
-    from msdpn_bench.experiments.core import format_plan
+    from msdpn_bench.experiments.runner import format_plan
 
     click.echo(json.dumps({"runs": entries}, indent=2) if as_json else format_plan(entries))
 

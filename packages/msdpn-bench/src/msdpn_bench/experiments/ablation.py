@@ -22,8 +22,9 @@ from msdpn_data.handle import DatasetHandle
 
 from msdpn_bench.config import RunConfig
 from msdpn_bench.experiments import registry
-from msdpn_bench.experiments.core import Echo, Measured, Plan, flagged_note, seeds_note
+from msdpn_bench.experiments.plan import Measured, Plan, flagged_note, seeds_note
 from msdpn_bench.experiments.registry import Context
+from msdpn_bench.experiments.runner import Echo
 from msdpn_bench.models import card
 from msdpn_bench.paper import PaperRow
 from msdpn_bench.report.beside import beside_the_paper
@@ -143,7 +144,7 @@ class Ablation(registry.Experiment):
         return f"ablation-{self.name}"
 
     def plan(self, ctx: Context) -> Plan:
-        return Plan.each_once([(v.name, ctx.runner.plan(v.config(ctx.base))) for v in self.chosen()])
+        return Plan.each_once([(v.name, ctx.runner.plan_run(v.config(ctx.base))) for v in self.chosen()])
 
     def value(self, ctx: Context, measured: Sequence[Measured]) -> AblationTable:
         chosen = self.chosen()

@@ -21,8 +21,9 @@ from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.config import RunConfig
 from msdpn_bench.evaluate import depth_range_of, model_from_checkpoint
 from msdpn_bench.experiments import registry
-from msdpn_bench.experiments.core import Echo, Measured, Plan, flagged_note, seeds_note
+from msdpn_bench.experiments.plan import Measured, Plan, flagged_note, seeds_note
 from msdpn_bench.experiments.registry import Context
+from msdpn_bench.experiments.runner import Echo
 from msdpn_bench.models import describe
 from msdpn_bench.predict import Predictor, predict_depth
 from msdpn_bench.profile import profile
@@ -80,7 +81,7 @@ class Comparison(registry.Experiment):
         return rows
 
     def plan(self, ctx: Context) -> Plan:
-        runs = [ctx.runner.plan(ctx.base.for_run(m, method), init_from=ctx.start_of(m, method))
+        runs = [ctx.runner.plan_run(ctx.base.for_run(m, method), init_from=ctx.start_of(m, method))
                 for m, method in self.rows(ctx)]
         return Plan.each_once([(f"{r.model} {r.input_method}", r) for r in runs])
 

@@ -11,7 +11,7 @@ from msdpn_core.inputs import LASER_INPUT_METHODS
 
 from msdpn_bench.evaluate import EvalResult
 from msdpn_bench.experiments import registry
-from msdpn_bench.experiments.core import Measured, Plan
+from msdpn_bench.experiments.plan import Measured, Plan
 from msdpn_bench.experiments.registry import Context
 from msdpn_bench.report.claims import AGREES, DISAGREES, Claim, beats, not_run
 from msdpn_bench.report.plots import plot_per_sequence
@@ -64,7 +64,7 @@ class Dates(registry.Experiment):
     stem = "dates"
 
     def plan(self, ctx: Context) -> Plan:
-        runs = [ctx.runner.plan(ctx.base.for_run("msdpn", method), init_from=ctx.start_of("msdpn", method))
+        runs = [ctx.runner.plan_run(ctx.base.for_run("msdpn", method), init_from=ctx.start_of("msdpn", method))
                 for method in LASER_INPUT_METHODS]
         return Plan.each_once([(f"msdpn {r.input_method}", r) for r in runs])
 

@@ -5,8 +5,8 @@ An experiment is an :class:`Experiment` registered with :func:`register`. It say
 - on which protocols it applies (:mod:`msdpn_bench.protocols`: ``"indoor"``, ``"kitti"``,
   ``"nclt"``) and what it is called there (``"Table III"``, ``"Table IV"``);
 - which runs and evaluations it needs (:meth:`Experiment.plan`, a
-  :class:`~msdpn_bench.experiments.core.Plan`), which the
-  :class:`~msdpn_bench.experiments.core.Runner` trains or reuses and evaluates;
+  :class:`~msdpn_bench.experiments.plan.Plan`), which the
+  :class:`~msdpn_bench.experiments.runner.Runner` trains or reuses and evaluates;
 - how the measurements become its rows (:meth:`Experiment.value`) and its files
   (:meth:`Experiment.write`, through :mod:`msdpn_bench.report`), and its section of
   ``report.md`` (:meth:`Experiment.section`);
@@ -33,7 +33,8 @@ from msdpn_core.errors import MsdpnError
 from msdpn_data.handle import DatasetHandle
 
 from msdpn_bench.config import RunConfig
-from msdpn_bench.experiments.core import Echo, Measured, Plan, Runner
+from msdpn_bench.experiments.plan import Measured, Plan
+from msdpn_bench.experiments.runner import Echo, Runner
 from msdpn_bench.protocols import Protocol, protocol_for
 from msdpn_bench.report.claims import Claim, not_run, over_budgets
 from msdpn_bench.report.curves import CurvePoint, write_curves
@@ -45,8 +46,8 @@ class ExperimentError(MsdpnError, ValueError):
 
 @dataclass(frozen=True)
 class Context:
-    """What an experiment runs in: the base configuration, the dataset, its protocol, and the
-    runner that trains, evaluates and writes (with its seeds and budgets).
+    """What an experiment runs in: the base configuration, the runner that trains, evaluates and
+    writes (with its dataset, seeds and budgets), and the dataset's protocol.
 
     Attributes:
         retrain: the scan study trains one model per point instead of evaluating one model at
@@ -56,14 +57,15 @@ class Context:
     """
 
     base: RunConfig
-    dataset: DatasetHandle
     runner: Runner
+    protocol: Protocol
     retrain: bool = False
     init_from: Mapping[tuple[str, str], Path] | None = None
 
     @property
-    def protocol(self) -> Protocol:
-        return protocol_for(self.dataset.name)
+    def dataset(self) -> DatasetHandle:
+        """The dataset every run trains and is evaluated on: the runner's."""
+        return self.runner.dataset
 
     def start_of(self, model: str, input_method: str) -> Path | None:
         """The checkpoint a run of ``model`` with ``input_method`` starts from, if any."""
@@ -176,10 +178,10 @@ def context(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache: 
             retrain: bool = False, progress: bool = True, echo: Echo = print, device: str = "auto", seeds: int = 1,
             budgets: Sequence[float] = (), init_from: Mapping[tuple[str, str], Path] | None = None) -> Context:
     """The context of an experiment writing into ``out`` with its runs in ``cache``, each row
-    trained with ``seeds`` seeds and evaluated at ``budgets`` (:class:`~msdpn_bench.experiments.core.Runner`)."""
+    trained with ``seeds`` seeds and evaluated at ``budgets`` (:class:`~msdpn_bench.experiments.runner.Runner`)."""
     runner = Runner(dataset, out, cache=cache, progress=progress, echo=echo, device=device, seeds=seeds,
                     budgets=budgets)
-    return Context(base, dataset, runner, retrain, init_from)
+    return Context(base, runner, protocol_for(dataset.name), retrain, init_from)
 
 
 def run(experiment: Experiment, ctx: Context, *, curves_prefix: str = "") -> Outcome:

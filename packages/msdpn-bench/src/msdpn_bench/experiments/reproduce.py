@@ -24,8 +24,8 @@ from msdpn_data.handle import DatasetHandle
 
 from msdpn_bench.config import RunConfig, build_config
 from msdpn_bench.experiments import registry
-from msdpn_bench.experiments.core import Echo, Runner
 from msdpn_bench.experiments.registry import Context, Experiment, Outcome
+from msdpn_bench.experiments.runner import Echo, Runner
 from msdpn_bench.protocols import KITTI
 from msdpn_bench.report import claims as c
 
@@ -139,7 +139,7 @@ def kitti_starts(preset: str, config_file: Path | None, overrides: Sequence[str]
     runner = Runner(kitti, cache.parent, cache=cache)
     starts = {}
     for method in LASER_INPUT_METHODS:
-        run = runner.plan(cfg.for_run("msdpn", method))
+        run = runner.plan_run(cfg.for_run("msdpn", method))
         if run.is_complete():
             starts[("msdpn", method)] = run.checkpoint
     return starts

@@ -41,8 +41,9 @@ from msdpn_data.handle import DatasetHandle
 from msdpn_bench.config import RunConfig
 from msdpn_bench.data import dropout_config
 from msdpn_bench.experiments import registry
-from msdpn_bench.experiments.core import Echo, Evaluation, Measured, Plan, Run
+from msdpn_bench.experiments.plan import Evaluation, Measured, Plan, Run
 from msdpn_bench.experiments.registry import Context
+from msdpn_bench.experiments.runner import Echo
 from msdpn_bench.report.plots import plot_sweep
 from msdpn_bench.report.points import SweepPoint, curve_name, write_points
 
@@ -175,11 +176,11 @@ class Sweep(registry.Experiment):
         runs: dict[Path, tuple[str, Run]] = {}
         evaluations = []
         for method in self.input_methods:
-            trained_once = runner.plan(base.for_run(name, method))
+            trained_once = runner.plan_run(base.for_run(name, method))
             for point in points:
                 for bridge in readings(method, point):
                     kept = base.data.dropout_bridge if bridge is None else bridge
-                    run = runner.plan(point.config(trained_once.config, kept)) if ctx.retrain else trained_once
+                    run = runner.plan_run(point.config(trained_once.config, kept)) if ctx.retrain else trained_once
                     runs.setdefault(run.folder, (_describe(run, base), run))
                     dropout = dropout_config(point.config(run.config, kept))
                     label = f"{curve_name(method, bridge)} {_point_label(point, self.mode)}"

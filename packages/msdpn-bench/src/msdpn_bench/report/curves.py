@@ -2,7 +2,7 @@
 ``curves.json`` and ``curves.png`` (RMSE against training samples, one line per row, log x).
 
 A point of a curve is one run seen at that many samples, with that run's schedule
-(:mod:`msdpn_bench.experiments.core`); with several seeds its metrics are their mean, and the
+(:mod:`msdpn_bench.experiments.runner`); with several seeds its metrics are their mean, and the
 JSON keeps each seed's.
 """
 

@@ -1,5 +1,5 @@
 """The loop every table and figure shares: a plan of runs and evaluations, then train or reuse,
-evaluate, profile; with several seeds per row and at several training budgets if asked.
+profile, evaluate; with several seeds per row and at several training budgets if asked.
 
 A :class:`Runner` is one dataset, one output folder and one run cache. Each run trains into
 ``<cache>/<model>-<input method>-<key>``, where ``key`` hashes the run's training settings and
@@ -8,7 +8,8 @@ a folder whose checkpoint is complete is reused as it is, a partial one is resum
 command that shares a cache (``compare``, ``ablation``, ``sweep-dropout``, ``reproduce``) trains a
 given run once, and evaluates it once per scan dropout (:meth:`Runner.evaluate` keeps each
 result in the run's folder). An experiment (:mod:`msdpn_bench.experiments.registry`) only says
-which runs and evaluations make its table or figure: a :class:`Plan`, which
+which runs and evaluations make its table or figure: a
+:class:`~msdpn_bench.experiments.plan.Plan`, whose runs :meth:`Runner.plan_run` makes and which
 :meth:`Runner.measure` carries out.
 
 - **Seeds** (``seeds=N``): every row trains N times, seeds ``seed``, ``seed + 1``, ...; each seed
@@ -30,7 +31,6 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -45,195 +45,12 @@ from msdpn_bench.config import RunConfig
 from msdpn_bench.distributed import pick_device
 from msdpn_bench.estimate import learn_from_run, run_seconds
 from msdpn_bench.evaluate import EvalResult, evaluate
-from msdpn_bench.metrics import DepthMetrics
+from msdpn_bench.experiments.plan import Evaluation, Measured, Plan, Point, Run, Trial
 from msdpn_bench.models import check_input_method
-from msdpn_bench.profile import ModelProfile, profile
-from msdpn_bench.train import LAST, kept_checkpoint, train
+from msdpn_bench.profile import profile
+from msdpn_bench.train import kept_checkpoint, train
 
 Echo = Callable[[str], None]
-
-
-@dataclass(frozen=True)
-class Trial:
-    """One training run of a row: one seed, in its own folder, from scratch or ImageNet or from
-    ``init_from``."""
-
-    config: RunConfig
-    folder: Path
-    init_from: Path | None = None
-
-    @property
-    def checkpoint(self) -> Path:
-        """The run's ``last.safetensors``."""
-        return self.folder / LAST
-
-    def trained_steps(self) -> int:
-        """Steps its ``last.safetensors`` holds (0 when it has none)."""
-        return int(checkpoint_meta(self.checkpoint)["step"]) if self.checkpoint.is_file() else 0
-
-
-@dataclass(frozen=True)
-class Run:
-    """A row's training: one trial per seed, each evaluated after its training, or at each
-    budget's step when there are budgets.
-
-    Attributes:
-        config: the row's configuration as the experiment planned it (its first seed's).
-        trials: one per seed, in seed order.
-        budgets: the budgets (multiples of ``config``'s training samples), ascending; ``()``:
-            each trial trains ``config``'s epochs and is evaluated once.
-        budget_steps: the step each budget ends at.
-    """
-
-    config: RunConfig
-    trials: tuple[Trial, ...]
-    budgets: tuple[float, ...] = ()
-    budget_steps: tuple[int, ...] = ()
-
-    @property
-    def model(self) -> str:
-        return self.config.model
-
-    @property
-    def input_method(self) -> str:
-        return self.config.input_method
-
-    @property
-    def folder(self) -> Path:
-        """The first seed's folder."""
-        return self.trials[0].folder
-
-    @property
-    def checkpoint(self) -> Path:
-        """The first seed's checkpoint at the largest budget (its ``last.safetensors`` without
-        budgets): what a picture of the row shows."""
-        return self.checkpoint_of(self.trials[0], self.budget_steps[-1] if self.budgets else None)
-
-    def checkpoint_of(self, trial: Trial, steps: int | None) -> Path:
-        """``trial``'s weights at ``steps`` (``None``: its ``last.safetensors``)."""
-        return trial.checkpoint if steps is None else kept_checkpoint(trial.folder, steps)
-
-    def is_complete(self) -> bool:
-        """True when every trial holds what the row is evaluated with."""
-        if self.budgets:
-            return all(kept_checkpoint(t.folder, n).is_file() for t in self.trials for n in self.budget_steps)
-        return all(t.checkpoint.is_file() and bool(checkpoint_meta(t.checkpoint).get("complete"))
-                   for t in self.trials)
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """One measurement a table or figure needs: ``run`` evaluated on its evaluation split, with
-    the run's own scan dropout or ``dropout``; ``name`` is what its progress line says, and
-    ``about`` whatever the experiment wants to know of it when it writes (a sweep's point)."""
-
-    name: str
-    run: Run
-    dropout: DropoutConfig | None = None
-    about: Any = None
-
-
-@dataclass(frozen=True)
-class Plan:
-    """What an experiment needs: the runs, each with the name its progress line and the
-    ``--dry-run`` plan show, and the evaluations of those runs, in the order they are wanted."""
-
-    runs: list[tuple[str, Run]]
-    evaluations: list[Evaluation]
-
-    @classmethod
-    def each_once(cls, named: Sequence[tuple[str, Run]]) -> Plan:
-        """Every run evaluated once, as it was trained: a table's rows."""
-        return cls(list(named), [Evaluation(name, run) for name, run in named])
-
-    def __add__(self, other: Plan) -> Plan:
-        return Plan(self.runs + other.runs, self.evaluations + other.evaluations)
-
-
-@dataclass(frozen=True)
-class Point:
-    """One evaluation of one seed at one budget: where on the curve, and what it measured.
-
-    Attributes:
-        budget: the budget (``None`` without budgets).
-        seed: the trial's seed.
-        steps, samples: how far the trial had trained (samples = steps x batch).
-        train_s: its training wall time to that step, seconds (summed over resumes).
-        result: the evaluation.
-    """
-
-    budget: float | None
-    seed: int
-    steps: int
-    samples: int
-    train_s: float
-    result: EvalResult
-
-
-@dataclass(frozen=True)
-class Measured:
-    """An evaluation after :meth:`Runner.measure`: every seed at every budget (:attr:`points`),
-    and :attr:`result`, their mean over seeds at the largest budget (or at :meth:`at`'s).
-
-    Attributes:
-        timing: ``train_s`` and ``evaluate_s`` (seconds of this invocation) and ``cached``.
-    """
-
-    evaluation: Evaluation
-    points: tuple[Point, ...]
-    profile: ModelProfile
-    timing: dict[str, Any] = field(default_factory=dict)
-    budget: float | None = None
-
-    @property
-    def run(self) -> Run:
-        return self.evaluation.run
-
-    @property
-    def budgets(self) -> list[float | None]:
-        """The budgets measured, ascending (``[None]`` without budgets)."""
-        return list(dict.fromkeys(p.budget for p in self.points))
-
-    def at(self, budget: float | None) -> Measured:
-        """This measurement with :attr:`result` at ``budget``."""
-        return dataclasses.replace(self, budget=budget)
-
-    @property
-    def result(self) -> EvalResult:
-        """The mean over seeds at :attr:`budget` (default: the largest measured)."""
-        budget = self.budget if self.budget is not None else self.budgets[-1]
-        return mean_result([p.result for p in self.points if p.budget == budget])
-
-    def log(self, **extra: Any) -> dict[str, Any]:
-        """The run's entry in the experiment's ``*runs.json``."""
-        return {"model": self.run.model, "input_method": self.run.input_method,
-                "model_args": self.run.config.builder_args, "folder": str(self.run.folder),
-                "seeds": [t.config.seed for t in self.run.trials], **self.timing, **extra,
-                "metrics": self.result.overall.as_dict()}
-
-
-def flagged_note(measured: Sequence[Measured]) -> str:
-    """``"; 3 frames flagged for too few valid beams left out"`` when evaluation left some out
-    (``data.include_flagged`` keeps them)."""
-    left = max((int(m.result.info.get("flagged_left_out", 0)) for m in measured), default=0)
-    return f"; {left} frames flagged for too few valid beams left out" if left else ""
-
-
-def seeds_note(measured: Sequence[Measured]) -> str:
-    """``", mean ± std of 3 seeds"`` when the rows are means over seeds."""
-    seeds = max((len(m.run.trials) for m in measured), default=1)
-    return f", mean ± std of {seeds} seeds" if seeds > 1 else ""
-
-
-def mean_result(results: Sequence[EvalResult]) -> EvalResult:
-    """Several seeds' results of one evaluation as one: every metric their mean (with each
-    seed's own kept, :meth:`DepthMetrics.mean_of`), overall and per sequence."""
-    if len(results) == 1:
-        return results[0]
-    first = results[0]
-    by_sequence = {name: DepthMetrics.mean_of([r.by_sequence[name] for r in results]) for name in first.by_sequence}
-    return dataclasses.replace(first, overall=DepthMetrics.mean_of([r.overall for r in results]),
-                               by_sequence=by_sequence, info={**first.info, "seeds": len(results)})
 
 
 class Runner:
@@ -265,7 +82,7 @@ class Runner:
         self.seeds, self.budgets = seeds, tuple(sorted(set(budgets)))
         self._started, self._cpu_started = time.perf_counter(), time.process_time()
 
-    def plan(self, cfg: RunConfig, *, init_from: Path | None = None) -> Run:
+    def plan_run(self, cfg: RunConfig, *, init_from: Path | None = None) -> Run:
         """The run of ``cfg`` (its loss resolved for its model), with this runner's seeds and
         budgets, starting from ``init_from``'s weights if given; refuses a model that is not
         registered or does not take the configured input method, and an evaluation split that
@@ -296,10 +113,13 @@ class Runner:
         ``max_train_frames`` (at most the frames the training split serves) times ``epochs``."""
         if cfg.optim.steps is not None:
             return cfg.optim.steps * cfg.optim.batch_size
-        frames = self.dataset.served(cfg.data.train_split, cfg.data.include_flagged)[0]
-        if cfg.data.max_train_frames is not None:
-            frames = min(frames, cfg.data.max_train_frames)
-        return frames * cfg.optim.epochs
+        return self._train_frames(cfg) * cfg.optim.epochs
+
+    def _train_frames(self, cfg: RunConfig) -> int:
+        """The frames an epoch of ``cfg`` trains on: those its training split serves, at most
+        ``data.max_train_frames``."""
+        served = self.dataset.served(cfg.data.train_split, cfg.data.include_flagged)[0]
+        return served if cfg.data.max_train_frames is None else min(served, cfg.data.max_train_frames)
 
     def train(self, run: Run, what: str) -> bool:
         """Make sure every trial of ``run`` is trained: reuse, resume, extend or train it. True
@@ -318,7 +138,7 @@ class Runner:
                 raise MsdpnError(f"{trial.folder}: trained to step {trial.trained_steps()}, but the weights at "
                                  f"step(s) {', '.join(map(str, missing))} were not kept; ask for budgets it "
                                  f"kept, or use another --cache")
-        if Run(run.config, (trial,), run.budgets, run.budget_steps).is_complete():
+        if run.is_trained(trial):
             self.echo(f"{what}: reusing {trial.folder}")
             return True
         if final is not None and trial.trained_steps():
@@ -401,14 +221,11 @@ class Runner:
     def plan_entry(self, run: Run, name: str, evaluations: int = 1) -> dict[str, Any]:
         """What ``--dry-run`` shows of a run: the model, its arguments, input method, loss, epochs
         (or steps, with budgets), training frames, seeds, how often it is evaluated and on which
-        split, whether it is cached, and how long it would take here. Refuses a run whose
-        evaluation split serves no frame, before anything trains."""
+        split, whether it is cached, and how long it would take here."""
         cfg = run.trials[0].config
         split = cfg.data.eval_split
         eval_frames, flagged = self.dataset.served(split, cfg.data.include_flagged)
-        frames = self.dataset.served(cfg.data.train_split, cfg.data.include_flagged)[0]
-        if cfg.data.max_train_frames is not None:
-            frames = min(frames, cfg.data.max_train_frames)
+        frames = self._train_frames(cfg)
         cached = run.is_complete()
         steps_per_epoch = max(1, frames // cfg.optim.batch_size)
         epochs = (cfg.optim.steps or 0) / steps_per_epoch if cfg.optim.steps else cfg.optim.epochs
