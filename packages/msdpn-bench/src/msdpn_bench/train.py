@@ -55,7 +55,7 @@ from msdpn_bench.checkpoint import (
     rng_state,
     save_checkpoint,
 )
-from msdpn_bench.config import RunConfig
+from msdpn_bench.config import OptimConfig, RunConfig
 from msdpn_bench.distributed import DistContext, GlobalBatchSampler, setup
 from msdpn_bench.models import (
     accepts_sparse,
@@ -134,6 +134,68 @@ def amp_mode(mode: str, device: torch.device) -> tuple[torch.dtype | None, bool]
     return torch.float16, True
 
 
+def optimizer_and_schedule(model: nn.Module, o: OptimConfig) -> tuple[torch.optim.Optimizer,
+                                                                   torch.optim.lr_scheduler.LRScheduler]:
+    """The optimiser of ``model``'s parameters and its learning-rate schedule, as the paper
+    trains: Adam (``o.lr``, ``o.betas``, ``o.weight_decay``), its learning rate multiplied by
+    ``o.lr_decay`` at the end of every epoch (:meth:`Trainer.run` steps the schedule once per
+    epoch)."""
+    # foreach: one kernel per tensor list instead of one per parameter (about 3% of a CPU step)
+    optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, betas=o.betas, weight_decay=o.weight_decay,
+                                 foreach=True)
+    return optimizer, torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=o.lr_decay)
+
+
+class RunLog:
+    """A run's log, called with each epoch's record (main process only): a line of
+    ``metrics.jsonl``, the TensorBoard scalars when TensorBoard is installed, and a line on
+    stderr if ``echo``.
+
+    Args:
+        folder: the run folder.
+        epoch: the epochs done so far (those its checkpoint holds).
+        resumed: a resumed run keeps the log lines of its ``epoch`` epochs and drops any after
+            them; a new one starts an empty log.
+        echo: print each epoch's line to stderr.
+    """
+
+    def __init__(self, folder: Path, epoch: int, *, resumed: bool, echo: bool) -> None:
+        self.path, self.tensorboard, self.echo = folder / "metrics.jsonl", folder / "tensorboard", echo
+        if resumed:
+            _truncate_log(self.path, epoch)
+        else:
+            _replace_text(self.path, "")
+        self._tb = _tensorboard(self.tensorboard, epoch)
+
+    def __call__(self, record: dict[str, Any]) -> None:
+        """Log one epoch: ``epoch``, ``step``, ``loss``, ``lr``, ``samples_per_s``, ``seconds``."""
+        _append_line(self.path, json.dumps(record))
+        if self._tb is not None:
+            with writing(self.tensorboard):
+                for key in ("loss", "lr", "samples_per_s"):
+                    self._tb.add_scalar(f"train/{key}", record[key], record["epoch"])
+                self._tb.flush()  # a killed run keeps the epochs it logged
+        if self.echo:
+            tqdm.write(f"epoch {record['epoch']}: loss {record['loss']:.4f}, lr {record['lr']:.2e}, "
+                       f"{record['samples_per_s']:.1f} samples/s", file=sys.stderr)
+
+    def close(self) -> None:
+        """Close the TensorBoard writer, if any."""
+        if self._tb is not None:
+            self._tb.close()
+
+
+def _tensorboard(folder: Path, epoch: int) -> Any:
+    """A TensorBoard writer into ``folder`` (``None`` without TensorBoard, which is optional)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    # On a resume, purge_step hides what a killed run logged after its last checkpoint, so
+    # that each epoch appears once.
+    return SummaryWriter(str(folder), purge_step=epoch + 1 if epoch else None)
+
+
 class Trainer:
     """One training run; :meth:`run` trains the remaining epochs.
 
@@ -153,7 +215,7 @@ class Trainer:
                  init_from: str | Path | None = None, progress: bool = True, echo: bool = True,
                  keep_at: Sequence[int] = ()) -> None:
         cfg = cfg.resolved()
-        self.cfg, self.out, self.progress, self.echo = cfg, Path(out), progress, echo
+        self.cfg, self.out, self.progress = cfg, Path(out), progress
         self.keep_at = frozenset(keep_at)
         self.ctx: DistContext = setup(cfg.device)
         self.dataset = dataset
@@ -162,10 +224,42 @@ class Trainer:
         torch.backends.cudnn.benchmark = not cfg.deterministic
         torch.backends.cudnn.deterministic = cfg.deterministic
         seed_everything(self.seed + self.ctx.rank)
-
-        device = self.ctx.device
         keep_freed_memory()  # the step's buffers are reused, not faulted in again (msdpn_data.loading)
+
         model = build_model(cfg)  # first: a bad model name fails before any data is read
+        self._set_up_data()
+        resuming = resume and (self.out / LAST).is_file()
+        self._set_up_model(model, init_from, new=init_from is None and not resuming, echo=echo)
+        self.optimizer, self.scheduler = optimizer_and_schedule(self.model, cfg.optim)
+        self.amp_dtype, scale = amp_mode(cfg.amp, self.ctx.device)
+        self.scaler = torch.amp.GradScaler("cuda", enabled=scale)
+        self.loss_fn = make_loss(cfg)
+
+        self.epoch, self.step = 0, 0
+        # a stopped epoch's loss so far (sum, steps) and the training seconds of every invocation
+        self._partial: tuple[float, int] = (0.0, 0)
+        self.train_seconds = 0.0
+        if resuming:
+            self._resume(self.out / LAST)
+        elif self.ctx.is_main:
+            self.out.mkdir(parents=True, exist_ok=True)
+        if self.ctx.is_main:
+            _replace_text(self.out / "config.json", json.dumps(
+                {"preset": cfg.preset, "config": cfg.to_dict(), "dataset": self.dataset.identity},
+                indent=2, default=str) + "\n")
+        self.net = self._network()
+        self._train_loader: DataLoader | None = None
+        #: called after every epoch, on the main process only
+        self.log = RunLog(self.out, self.epoch, resumed=resuming, echo=echo) if self.ctx.is_main else None
+
+    # -- setting up ------------------------------------------------------------------------
+
+    def _set_up_data(self) -> None:
+        """``view`` (the training split, augmented), ``train_set`` (its seeded subset of
+        ``data.max_train_frames``), ``sampler`` (this process's share of each global batch) and
+        the loader's ``loader_generator``; refuses a split of less than one batch, and a batch
+        that does not split into the processes' micro-batches."""
+        cfg = self.cfg
         split = cfg.data.train_split
         view = bench_data.view(cfg, self.dataset, split, train=True)
         self.view = view
@@ -182,9 +276,13 @@ class Trainer:
                                           self.ctx.rank, self.ctx.world_size)
         self.loader_generator = torch.Generator().manual_seed(self.seed + self.ctx.rank)
 
+    def _set_up_model(self, model: nn.Module, init_from: str | Path | None, *, new: bool, echo: bool) -> None:
+        """``model`` with its starting weights (ImageNet's encoders for a ``new`` run, or
+        ``init_from``'s; a resumed run's come in :meth:`_resume`), on the device, channels-last
+        if asked; and ``sparse``, whether it takes the projected hits."""
+        cfg, device = self.cfg, self.ctx.device
         # ImageNet starts a new run only: a resumed or fine-tuned one overwrites the encoders
-        starting = init_from is None and not (resume and (self.out / LAST).is_file())
-        if cfg.weights and starting and not load_backbone_weights(model, cfg.weights) and self.ctx.is_main and echo:
+        if cfg.weights and new and not load_backbone_weights(model, cfg.weights) and self.ctx.is_main and echo:
             tqdm.write(f"{cfg.model} has no ResNet encoder: it starts from its own initialisation, "
                        "not from ImageNet", file=sys.stderr)
         if init_from is not None:
@@ -197,36 +295,19 @@ class Trainer:
             model.to(memory_format=torch.channels_last)
         self.model = model
         self.sparse = accepts_sparse(model)
-        # foreach: one kernel per tensor list instead of one per parameter (about 3% of a CPU step)
-        self.optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, betas=o.betas, weight_decay=o.weight_decay,
-                                          foreach=True)
-        self.scheduler = torch.optim.lr_scheduler.ExponentialLR(self.optimizer, gamma=o.lr_decay)
-        self.amp_dtype, scale = amp_mode(cfg.amp, device)
-        self.scaler = torch.amp.GradScaler("cuda", enabled=scale)
-        self.loss_fn = make_loss(cfg)
-        self.epoch, self.step = 0, 0
-        # a stopped epoch's loss so far (sum, steps) and the training seconds of every invocation
-        self._partial: tuple[float, int] = (0.0, 0)
-        self.train_seconds = 0.0
-        if resume and (self.out / LAST).is_file():
-            self._resume(self.out / LAST)
-        elif self.ctx.is_main:
-            self.out.mkdir(parents=True, exist_ok=True)
-            _replace_text(self.out / "metrics.jsonl", "")
-        if self.ctx.is_main:
-            _replace_text(self.out / "config.json", json.dumps(
-                {"preset": cfg.preset, "config": cfg.to_dict(), "dataset": self.dataset.identity},
-                indent=2, default=str) + "\n")
-        self.net: nn.Module = model
+
+    def _network(self) -> nn.Module:
+        """The model as the steps call it: under DDP across processes (BatchNorm synchronised on
+        CUDA, which makes ``model`` the converted module), compiled if ``compile``."""
+        net: nn.Module = self.model
         if self.ctx.distributed:
+            device = self.ctx.device
             if device.type == "cuda":
-                model = nn.SyncBatchNorm.convert_sync_batchnorm(model)
-                self.model = model
-            self.net = DistributedDataParallel(model, device_ids=[device] if device.type == "cuda" else None)
-        if cfg.compile:  # the network only: checkpoints keep the plain module's names
-            self.net = torch.compile(self.net, dynamic=False)  # every batch has the same shape
-        self._train_loader: DataLoader | None = None
-        self._tb = self._tensorboard()
+                self.model = net = nn.SyncBatchNorm.convert_sync_batchnorm(self.model)
+            net = DistributedDataParallel(net, device_ids=[device] if device.type == "cuda" else None)
+        if self.cfg.compile:  # the network only: checkpoints keep the plain module's names
+            net = torch.compile(net, dynamic=False)  # every batch has the same shape
+        return net
 
     # -- state -----------------------------------------------------------------------------
 
@@ -246,8 +327,6 @@ class Trainer:
         self._partial = (float(ckpt.meta["epoch_loss"][0]), int(ckpt.meta["epoch_loss"][1]))
         self.train_seconds = float(ckpt.meta["train_seconds"])
         restore_rng(ckpt, self.loader_generator)
-        if self.ctx.is_main:
-            _truncate_log(self.out / "metrics.jsonl", self.epoch)
 
     @property
     def total_steps(self) -> int:
@@ -276,17 +355,6 @@ class Trainer:
         """Write the weights at this step to :func:`kept_checkpoint` (main process only)."""
         return save_checkpoint(kept_checkpoint(self.out, self.step), model_state=self.model.state_dict(),
                                meta=self._meta(seconds))
-
-    def _tensorboard(self) -> Any:
-        if not self.ctx.is_main:
-            return None
-        try:
-            from torch.utils.tensorboard import SummaryWriter
-        except ImportError:  # tensorboard is optional
-            return None
-        # On a resume, purge_step hides what a killed run logged after its last checkpoint, so
-        # that each epoch appears once.
-        return SummaryWriter(str(self.out / "tensorboard"), purge_step=self.epoch + 1 if self.epoch else None)
 
     # -- training --------------------------------------------------------------------------
 
@@ -384,13 +452,14 @@ class Trainer:
             self.scheduler.step()
             self.epoch += 1
             self._partial = (0.0, 0)
+            if self.log is not None:
+                self.log({"epoch": self.epoch, "step": self.step, "loss": loss, "lr": lr,
+                          "samples_per_s": samples / elapsed, "seconds": elapsed})
             if self.ctx.is_main:
-                self._log({"epoch": self.epoch, "step": self.step, "loss": loss, "lr": lr,
-                           "samples_per_s": samples / elapsed, "seconds": elapsed})
                 self.save()
             self.ctx.barrier()
-        if self._tb is not None:
-            self._tb.close()
+        if self.log is not None:
+            self.log.close()
         return TrainResult(self.out / LAST, self.epoch, seconds, seen / seconds if seconds else 0.0,
                            seen // self.cfg.optim.batch_size)
 
@@ -398,17 +467,6 @@ class Trainer:
         """End the loader's workers and leave the process group :func:`setup` joined, if any."""
         self._train_loader = None  # its workers end with it
         self.ctx.close()
-
-    def _log(self, record: dict[str, Any]) -> None:
-        _append_line(self.out / "metrics.jsonl", json.dumps(record))
-        if self._tb is not None:
-            with writing(self.out / "tensorboard"):
-                for key in ("loss", "lr", "samples_per_s"):
-                    self._tb.add_scalar(f"train/{key}", record[key], record["epoch"])
-                self._tb.flush()  # a killed run keeps the epochs it logged
-        if self.echo:
-            tqdm.write(f"epoch {record['epoch']}: loss {record['loss']:.4f}, lr {record['lr']:.2e}, "
-                       f"{record['samples_per_s']:.1f} samples/s", file=sys.stderr)
 
 
 def _built(cfg: RunConfig) -> dict[str, Any]:
