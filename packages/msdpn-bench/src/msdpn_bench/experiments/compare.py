@@ -19,8 +19,9 @@ from msdpn_bench import data as bench_data
 from msdpn_bench import paper
 from msdpn_bench.config import RunConfig
 from msdpn_bench.experiments import registry
-from msdpn_bench.experiments.core import Echo, Measured, Plan, flagged_note, seeds_note
+from msdpn_bench.experiments.plan import Measured, Plan, flagged_note, seeds_note
 from msdpn_bench.experiments.registry import Context
+from msdpn_bench.experiments.runner import Echo
 from msdpn_bench.models import describe
 from msdpn_bench.pictures import comparison_grid, scan_overlay, write_rgb_png
 from msdpn_bench.predict import load_predictor
@@ -78,7 +79,7 @@ class Comparison(registry.Experiment):
         return rows
 
     def plan(self, ctx: Context) -> Plan:
-        runs = [ctx.runner.plan(ctx.base.for_run(m, method), init_from=ctx.start_of(m, method))
+        runs = [ctx.runner.plan_run(ctx.base.for_run(m, method), init_from=ctx.start_of(m, method))
                 for m, method in self.rows(ctx)]
         return Plan.each_once([(f"{r.model} {r.input_method}", r) for r in runs])
 
