@@ -19,7 +19,7 @@ from pathlib import Path
 import msdpn_models
 from click.testing import CliRunner
 from msdpn_bench.cli import main as bench_cli
-from msdpn_bench.profile import format_count
+from msdpn_bench.model_cost import format_count
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "models" / "profile.md"

@@ -38,9 +38,9 @@ import torch
 from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.export import export
-from msdpn_bench.models import accepts_sparse, model_inputs
 from msdpn_bench.predict import load_predictor
 from msdpn_bench.predict.sources import BagFrames
+from msdpn_bench.run_models import accepts_sparse, model_inputs
 from msdpn_bench.testing import untrained_checkpoint
 from msdpn_data.ros.bag import RosbagOptions
 from msdpn_data.testing import bags as fr

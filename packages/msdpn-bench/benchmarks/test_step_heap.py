@@ -40,8 +40,8 @@ def child(keep: bool, size: tuple[int, int], batch: int, steps: int) -> dict[str
     import torch
     from msdpn_data.loading import keep_freed_memory
     from msdpn_models import create_model
+    from msdpn_models.complexity import executed_macs
     from msdpn_models.losses import masked_l1
-    from msdpn_models.profile import executed_macs
 
     kept = keep_freed_memory() if keep else False
     torch.manual_seed(0)

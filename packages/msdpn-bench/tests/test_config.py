@@ -47,7 +47,7 @@ def test_bad_keys_and_values_are_named(tmp_path: Path) -> None:
 
 
 def test_dropout_settings_reach_the_views() -> None:
-    from msdpn_bench.data import dropout_config
+    from msdpn_bench.run_views import dropout_config
 
     assert dropout_config(build_config("paper")).bridge is True
     cfg = build_config("paper", overrides=["data.dropout_bridge=false", "data.keep_ratio=0.5"])
@@ -60,8 +60,8 @@ def test_the_run_renders_with_one_spec(tmp_path: Path) -> None:
     from types import SimpleNamespace
 
     import torch
-    from msdpn_bench.data import dropout_config, render_spec, view
     from msdpn_bench.predict.predictor import Predictor
+    from msdpn_bench.run_views import dropout_config, render_spec, view
     from msdpn_data.handle import DatasetHandle
     from msdpn_data.render import DropoutConfig
     from msdpn_data.testing.stores import make_store, rig

@@ -113,7 +113,7 @@ def test_a_second_dry_run_measures_nothing(tiny: list[str], tiny_store: Path, tm
 def test_past_the_budget_a_figure_is_scaled_from_the_reference_and_not_kept(
         tiny: list[str], cache: Path, monkeypatch: pytest.MonkeyPatch, capfd: pytest.CaptureFixture) -> None:
     from msdpn_bench.estimate import reference_config, timing
-    from msdpn_bench.profile import executed, profile
+    from msdpn_bench.model_cost import executed, profile
 
     cfg = build_config("quick", overrides=[*tiny, "input_method=proj-d"])
     monkeypatch.setenv("MSDPN_ESTIMATE_BUDGET", "0")

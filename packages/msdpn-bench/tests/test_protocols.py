@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from msdpn_bench.checkpoint import load_checkpoint, save_checkpoint
 from msdpn_bench.cli import main
 from msdpn_bench.export import run_exported
-from msdpn_bench.models import clamp_depth
+from msdpn_bench.run_models import clamp_depth
 from msdpn_data.testing.stores import make_store
 
 pytestmark = pytest.mark.usefixtures("one_thread")

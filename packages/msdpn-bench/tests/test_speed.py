@@ -11,7 +11,7 @@ import json
 import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main
-from msdpn_bench.profile import executed, profile
+from msdpn_bench.model_cost import executed, profile
 from msdpn_bench.speed import cpu_name, precision_verdict
 
 SMALL = ["--model", "example-unet", "--size", "32x32", "--batch", "2", "--iters", "1", "--set", "data.num_workers=0"]

@@ -7,7 +7,7 @@ import io
 import json
 
 from msdpn_bench.metrics import DepthMetrics
-from msdpn_bench.profile import format_count
+from msdpn_bench.model_cost import format_count
 from msdpn_bench.report.tables import ComparisonTable, ResultRow
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 import torch
 from msdpn_bench.config import build_config
-from msdpn_bench.models import model_inputs
+from msdpn_bench.run_models import model_inputs
 from msdpn_bench.train import PREFETCH_FACTOR, Trainer, amp_mode
 from msdpn_core.errors import MsdpnError
 from msdpn_data.catalog import open_dataset

@@ -12,7 +12,7 @@ import torch
 from click.testing import CliRunner
 from msdpn_bench import train as bench_train
 from msdpn_bench.cli import main
-from msdpn_bench.models import BenchModelError, create, load_backbone_weights
+from msdpn_bench.run_models import BenchModelError, create, load_backbone_weights
 from msdpn_models.blocks.resnet import ResNetEncoder
 from msdpn_models.pretrained import IMAGENET_URLS
 

@@ -14,7 +14,7 @@ from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main
 from msdpn_data.cli.options import expand_items, parse_groups
 from msdpn_data.converters.executor import run_conversion
-from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob, SkipFrame
+from msdpn_data.converters.jobs import FrameJob, SequenceJob, SkipFrame, SourceFrame
 from msdpn_data.converters.matching import match_nearest
 from msdpn_data.converters.summary import ConversionSummary
 from msdpn_data.store import StoreWriter, open_store
@@ -49,10 +49,10 @@ def _job(name: str, n: int) -> SequenceJob:
     scan = LaserScan(np.array([1.0, 2.0], np.float32), -0.1, 0.1)
 
     def loader(i: int):  # noqa: ANN202
-        def load() -> Frame:
+        def load() -> SourceFrame:
             if i == 2:
                 raise SkipFrame("image unreadable")
-            return Frame(np.full((6, 8, 3), i, np.uint8), np.full((6, 8), 1.5, np.float32), scan)
+            return SourceFrame(np.full((6, 8, 3), i, np.uint8), np.full((6, 8), 1.5, np.float32), scan)
         return load
 
     frames = [FrameJob(f"{i:03d}", float(i), loader(i)) for i in range(n)]

@@ -27,8 +27,8 @@ import pytest
 import torch
 from msdpn_data.loading import keep_freed_memory
 from msdpn_models.architectures import BUILTIN_MODELS
+from msdpn_models.complexity import executed_macs
 from msdpn_models.losses import masked_l1
-from msdpn_models.profile import executed_macs
 
 SIZE, BATCH = (228, 304), 4
 SMOKE_SIZE, SMOKE_BATCH = (64, 80), 2

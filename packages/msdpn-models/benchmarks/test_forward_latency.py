@@ -22,7 +22,7 @@ from __future__ import annotations
 import pytest
 import torch
 from msdpn_models.architectures import BUILTIN_MODELS
-from msdpn_models.profile import executed_macs, profile_model
+from msdpn_models.complexity import executed_macs, profile_model
 
 SIZE = (228, 304)
 BUILDERS = {name: builder for name, builder, _ in BUILTIN_MODELS}

@@ -33,7 +33,7 @@ from safetensors.torch import save_file
 from torch import nn
 
 from msdpn_bench.config import RunConfig
-from msdpn_bench.models import create
+from msdpn_bench.run_models import create
 
 FORMAT = "msdpn-checkpoint"
 VERSION = 1
@@ -326,7 +326,7 @@ class Restored:
         config: the run's configuration: the view the model was trained on (size, crop, seed).
         input_method: ``"rgb"``, ``"proj-d"`` or ``"ref-d"``, what the model takes.
         depth_range: metres, the training dataset's valid range, which inference clamps
-            predictions to (:func:`~msdpn_bench.models.clamp_depth`); ``None`` for a checkpoint
+            predictions to (:func:`~msdpn_bench.run_models.clamp_depth`); ``None`` for a checkpoint
             that records none: clamped at 0 only.
         meta: the checkpoint's metadata (``model_args``, ``epoch``, ``step``...).
         path: the checkpoint file.

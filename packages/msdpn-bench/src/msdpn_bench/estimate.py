@@ -195,9 +195,9 @@ def reference_config(cfg: RunConfig) -> RunConfig:
 
 def _scaled_from(seconds: dict[str, float], reference: RunConfig, cfg: RunConfig, kind: str) -> dict[str, float]:
     """``reference``'s figure ``seconds`` scaled to ``cfg``: steps and batches by the executed
-    multiply-accumulates of a batch (:func:`msdpn_bench.profile.executed`), the checkpoint's
+    multiply-accumulates of a batch (:func:`msdpn_bench.model_cost.executed`), the checkpoint's
     writing by the parameters."""
-    from msdpn_bench.profile import executed, profile
+    from msdpn_bench.model_cost import executed, profile
 
     def work(c: RunConfig) -> float:
         batch = c.optim.batch_size if kind == "train" else c.eval.batch_size
@@ -233,16 +233,16 @@ def measure_eval(cfg: RunConfig) -> dict[str, float]:
     evaluation view (the first batch untimed; the median of the rest, as :func:`measure_train`)."""
     from torch.utils.data import DataLoader
 
-    from msdpn_bench import data as bench_data
+    from msdpn_bench import run_views
     from msdpn_bench.evaluate import evaluate_model
-    from msdpn_bench.models import build_model
+    from msdpn_bench.run_models import build_model
     from msdpn_bench.speed import scratch_dataset
 
     size = cfg.eval.batch_size
     model, device = build_model(cfg), pick_device(cfg.device)
     with scratch_dataset(cfg.size, size * (1 + TIMED), split="test") as handle:
         # no crop: the scratch frames are the input size already
-        view = bench_data.view(cfg.replace(data=dataclasses.replace(cfg.data, crop=None)), handle, "test", train=False)
+        view = run_views.view(cfg.replace(data=dataclasses.replace(cfg.data, crop=None)), handle, "test", train=False)
         batches = DataLoader(range(len(view)), batch_size=size)  # index batches: one evaluation each
 
         def evaluate(indices: torch.Tensor) -> None:
@@ -291,6 +291,6 @@ def _timed(items: Any, step: Any, device: torch.device) -> list[float]:
 
 
 def _label(cfg: RunConfig) -> str:
-    from msdpn_bench.models import describe
+    from msdpn_bench.run_models import describe
 
     return f"{describe(cfg.model, cfg.builder_args)} {cfg.input_method}"

@@ -22,12 +22,12 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
-from msdpn_bench import data as bench_data
+from msdpn_bench import run_views
 from msdpn_bench.bands import BAND_NAMES, laser_rows
 from msdpn_bench.checkpoint import restore
 from msdpn_bench.distributed import pick_device
 from msdpn_bench.metrics import DepthMetrics, MetricAccumulator, Mode, check_extras
-from msdpn_bench.models import accepts_sparse, clamp_depth, model_inputs
+from msdpn_bench.run_models import accepts_sparse, clamp_depth, model_inputs
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
         dataset: a :class:`~msdpn_data.views.DepthView` (or a subset of one).
         input_method: the model's input method.
         units: the RMSE unit, the store's ``depth_units``.
-        depth_range: predictions are clamped to it (:func:`~msdpn_bench.models.clamp_depth`).
+        depth_range: predictions are clamped to it (:func:`~msdpn_bench.run_models.clamp_depth`).
         extras: metric groups to add (``msdpn_bench.metrics.EXTRA_METRICS``); the bands take each
             frame's laser row from its ``proj_d``.
     """
@@ -148,8 +148,8 @@ def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | Non
     cfg = restored.config
     data = dataset
     split = split or cfg.data.eval_split
-    dropout = dropout or bench_data.dropout_config(cfg)
-    view = bench_data.view(cfg, data, split, train=False, dropout=dropout)
+    dropout = dropout or run_views.dropout_config(cfg)
+    view = run_views.view(cfg, data, split, train=False, dropout=dropout)
     dev = pick_device(device)
     acc = evaluate_model(restored.model, view, restored.input_method, units=data.depth_units,
                          depth_range=restored.depth_range,

@@ -5,7 +5,7 @@ The exported graph takes the tensors the model takes in evaluation, by position:
 or ref-d image; absent for rgb models); and ``sparse`` ``(B, 1, H, W)`` metres (the projected
 hits) only when the model uses it and it differs from ``depth`` (e.g. cheng-cspn with ref-d).
 It returns ``prediction`` ``(B, 1, H, W)`` float32 metres, clamped to the valid depth range of the
-training data as every msdpn-bench output is (:func:`~msdpn_bench.models.clamp_depth`; the range
+training data as every msdpn-bench output is (:func:`~msdpn_bench.run_models.clamp_depth`; the range
 is in the metadata). Batch, height and width are dynamic in
 both formats. ONNX uses the TorchScript-based exporter (``dynamo=False``, no onnxscript needed)
 at opset :data:`OPSET`; both files carry a JSON description in ONNX ``metadata_props["msdpn"]``
@@ -33,8 +33,8 @@ from msdpn_core.errors import MsdpnError
 from torch import nn
 
 from msdpn_bench.checkpoint import restore
-from msdpn_bench.models import accepts_sparse, clamp_depth
 from msdpn_bench.predict.onnx_runtime import onnx_session
+from msdpn_bench.run_models import accepts_sparse, clamp_depth
 
 FORMATS = ("onnx", "torchscript")
 OPSET = 17

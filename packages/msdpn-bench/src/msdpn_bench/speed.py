@@ -13,7 +13,7 @@ Adam, the model's loss):
   timed from its first batch, so the loader's head start does not count;
 - **loader**: that DataLoader alone, one epoch;
 - the device's matmul rate in the precision the step autocasts to (:func:`matmul_rate`), and
-  each figure's share of it: executed MACs per sample (:func:`msdpn_bench.profile.executed`)
+  each figure's share of it: executed MACs per sample (:func:`msdpn_bench.model_cost.executed`)
   times samples/s, three times that for a step (the forward, the input gradients and the weight
   gradients), over the rate;
 - with a reduced precision (``amp=bf16``), the training step in fp32 as well, and a plain
@@ -42,8 +42,8 @@ from msdpn_core.camera import size_text
 from torch.utils.data import default_collate
 
 from msdpn_bench.config import RunConfig
-from msdpn_bench.models import model_inputs
-from msdpn_bench.profile import default_input_method, executed, profile
+from msdpn_bench.model_cost import executed, profile
+from msdpn_bench.run_models import default_input_method, model_inputs
 
 if TYPE_CHECKING:
     from msdpn_data.handle import DatasetHandle
@@ -62,7 +62,7 @@ class SpeedRow:
         model, input_method, device, batch, input_size: what was measured, where; ``input_size``
             is ``(H, W)`` pixels.
         precision: ``"fp32"``, ``"bf16"`` or ``"fp16"``: what the forward and the step autocast to.
-        macs: the paper's count of one forward pass per sample (:func:`~msdpn_bench.profile.profile`).
+        macs: the paper's count of one forward pass per sample (:func:`~msdpn_bench.model_cost.profile`).
         executed_macs: the MACs one forward pass executes per sample (un-pooled zeros skipped).
         forward_samples_per_s: inference-mode forward passes.
         train_samples_per_s: training steps on a batch already on the device.
@@ -273,7 +273,7 @@ def precision_verdict(row: SpeedRow) -> str | None:
 def measure_many(names: list[str] | None = None, **options: Any) -> Iterator[SpeedRow]:
     """:func:`measure_speed` for ``names`` (default: every registered model), in turn; every
     name is looked up before the first is measured."""
-    from msdpn_bench.models import card
+    from msdpn_bench.run_models import card
 
     names = names or msdpn_models.list_models()
     for name in names:

@@ -16,7 +16,7 @@ share further into chunks whose gradients accumulate before the step.
 
 Built for a GPU: the loader's workers persist across epochs and prefetch, batches arrive in
 pinned memory and are copied without blocking (RGB as uint8, a quarter of float's bytes,
-normalised on the device: :func:`~msdpn_bench.models.model_inputs`); autocast in bf16 where the
+normalised on the device: :func:`~msdpn_bench.run_models.model_inputs`); autocast in bf16 where the
 GPU has it (:func:`amp_mode`), channels-last tensors on CUDA, ``torch.compile`` on request;
 and a step never waits for the device: losses add up on it and are read every
 :data:`PROGRESS_EVERY` steps for the progress bar and once at the end of each epoch.
@@ -46,7 +46,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Dataset, Subset
 from tqdm import tqdm
 
-from msdpn_bench import data as bench_data
+from msdpn_bench import run_views
 from msdpn_bench.checkpoint import (
     CheckpointError,
     load_checkpoint,
@@ -59,7 +59,7 @@ from msdpn_bench.checkpoint import (
 )
 from msdpn_bench.config import OptimConfig, RunConfig
 from msdpn_bench.distributed import DistContext, GlobalBatchSampler, setup
-from msdpn_bench.models import (
+from msdpn_bench.run_models import (
     accepts_sparse,
     build_model,
     load_backbone_weights,
@@ -263,7 +263,7 @@ class Trainer:
         that does not split into the processes' micro-batches."""
         cfg = self.cfg
         split = cfg.data.train_split
-        view = bench_data.view(cfg, self.dataset, split, train=True)
+        view = run_views.view(cfg, self.dataset, split, train=True)
         self.view = view
         self.train_set = train_subset(view, cfg.data.max_train_frames, self.seed)
         o = cfg.optim

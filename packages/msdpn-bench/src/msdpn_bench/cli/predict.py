@@ -117,8 +117,8 @@ def _predictor(w: dict[str, Any], native: tuple[int, int], dataset: DatasetHandl
     """The predictor of ``--checkpoint``, ``--onnx`` or ``--model`` with ``--weights`` (bare
     weights render at the frames' own size ``native`` unless ``--size`` says otherwise); bare
     weights, which record no depth range, are clamped to the store's."""
-    from msdpn_bench.models import check_input_size
     from msdpn_bench.predict.loading import load_predictor, predictor_from_weights
+    from msdpn_bench.run_models import check_input_size
 
     if w["model"] is None:
         predictor = load_predictor(w["checkpoint"], w["onnx"], device=w["device"], size=w["size"])

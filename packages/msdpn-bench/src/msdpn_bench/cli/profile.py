@@ -52,7 +52,7 @@ def command(models: list[str] | None, input_size: tuple[int, int], input_method:
                                       ("--set", overrides)) if value]
     if given:
         raise MsdpnError(f"{', '.join(given)}: only with --speed")
-    from msdpn_bench.profile import profile_many, profile_table
+    from msdpn_bench.model_cost import profile_many, profile_table
 
     rows = profile_many(models, input_size, input_method, opt.model_args(args))
     if as_json:

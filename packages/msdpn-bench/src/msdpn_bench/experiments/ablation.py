@@ -25,7 +25,6 @@ from msdpn_bench.experiments import registry
 from msdpn_bench.experiments.plan import Measured, Plan, flagged_note, seeds_note
 from msdpn_bench.experiments.registry import Context
 from msdpn_bench.experiments.runner import Echo
-from msdpn_bench.models import card
 from msdpn_bench.paper import PaperRow
 from msdpn_bench.report.beside import beside_the_paper
 from msdpn_bench.report.claims import Claim
@@ -36,6 +35,7 @@ from msdpn_bench.report.tables import (
     table_files,
     write_table,
 )
+from msdpn_bench.run_models import card
 
 MODEL = "msdpn"
 

@@ -15,17 +15,15 @@ from msdpn_core.inputs import LASER_INPUT_METHODS
 from msdpn_data.colour import colourise_depth, depth_range
 from msdpn_data.handle import DatasetHandle
 
-from msdpn_bench import data as bench_data
-from msdpn_bench import paper
+from msdpn_bench import paper, run_views
 from msdpn_bench.config import RunConfig
 from msdpn_bench.experiments import registry
 from msdpn_bench.experiments.plan import Measured, Plan, flagged_note, seeds_note
 from msdpn_bench.experiments.registry import Context
 from msdpn_bench.experiments.runner import Echo
-from msdpn_bench.models import describe
+from msdpn_bench.model_cost import profile
 from msdpn_bench.pictures import comparison_grid, scan_overlay, write_rgb_png
 from msdpn_bench.predict import load_predictor
-from msdpn_bench.profile import profile
 from msdpn_bench.protocols import Protocol
 from msdpn_bench.report.beside import beside_the_paper
 from msdpn_bench.report.claims import AGREES, DISAGREES, NOT_RUN, Claim, beats, not_run, row_metrics
@@ -36,6 +34,7 @@ from msdpn_bench.report.tables import (
     table_files,
     write_table,
 )
+from msdpn_bench.run_models import describe
 
 STEM = "comparison"
 #: The qualitative comparison, like the paper's Figs. 8 and 9.
@@ -163,12 +162,12 @@ def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: in
     over the split: RGB with the scan over it, the ground truth and every row's prediction, on
     one colour scale per frame (the ground truth's)."""
     runs = [m.run for m in measured]
-    first = bench_data.view(runs[0].config, dataset, runs[0].config.data.eval_split, train=False)
+    first = run_views.view(runs[0].config, dataset, runs[0].config.data.eval_split, train=False)
     picks = np.unique(np.linspace(0, len(first) - 1, min(frames, len(first))).round().astype(int))
     predictions = []
     for run in runs:
         predictor = load_predictor(checkpoint=run.checkpoint)
-        view = bench_data.view(run.config, dataset, run.config.data.eval_split, train=False)
+        view = run_views.view(run.config, dataset, run.config.data.eval_split, train=False)
         predictions.append([predictor.predict_sample(view[int(i)]) for i in picks])
     rows = []
     for k, i in enumerate(picks):

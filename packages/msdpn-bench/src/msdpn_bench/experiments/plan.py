@@ -21,7 +21,7 @@ from msdpn_bench.checkpoint import checkpoint_meta
 from msdpn_bench.config import RunConfig
 from msdpn_bench.evaluate import EvalResult
 from msdpn_bench.metrics import DepthMetrics
-from msdpn_bench.profile import ModelProfile
+from msdpn_bench.model_cost import ModelProfile
 from msdpn_bench.train import LAST, kept_checkpoint
 
 

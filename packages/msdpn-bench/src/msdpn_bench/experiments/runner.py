@@ -46,8 +46,8 @@ from msdpn_bench.distributed import pick_device
 from msdpn_bench.estimate import learn_from_run, run_seconds
 from msdpn_bench.evaluate import EvalResult, evaluate
 from msdpn_bench.experiments.plan import Evaluation, Measured, Plan, Point, Run, Trial
-from msdpn_bench.models import check_input_method
-from msdpn_bench.profile import profile
+from msdpn_bench.model_cost import profile
+from msdpn_bench.run_models import check_input_method
 from msdpn_bench.train import kept_checkpoint, train
 
 Echo = Callable[[str], None]

@@ -39,13 +39,13 @@ from msdpn_core.inputs import INPUT_METHODS, LASER_INPUT_METHODS
 from msdpn_data.handle import DatasetHandle
 
 from msdpn_bench.config import RunConfig
-from msdpn_bench.data import dropout_config
 from msdpn_bench.experiments import registry
 from msdpn_bench.experiments.plan import Evaluation, Measured, Plan, Run
 from msdpn_bench.experiments.registry import Context
 from msdpn_bench.experiments.runner import Echo
 from msdpn_bench.report.plots import plot_sweep
 from msdpn_bench.report.points import SweepPoint, curve_name, write_points
+from msdpn_bench.run_views import dropout_config
 
 Mode = Literal["dropout", "resolution"]
 MODES: tuple[str, ...] = ("dropout", "resolution")

@@ -15,11 +15,10 @@ from safetensors import SafetensorError, safe_open
 
 from msdpn_bench.checkpoint import Checkpoint, load_model_state, restore
 from msdpn_bench.config import DataConfig, RunConfig
-from msdpn_bench.models import card, create
 from msdpn_bench.predict.frames import PredictError
 from msdpn_bench.predict.onnx_runtime import OnnxModel
 from msdpn_bench.predict.predictor import Predictor
-from msdpn_bench.profile import default_input_method
+from msdpn_bench.run_models import card, create, default_input_method
 
 
 def resolve_device(device: str | torch.device) -> torch.device:

@@ -15,11 +15,11 @@ from msdpn_data.render import DropoutConfig, FrameRenderer
 from torch import nn
 
 from msdpn_bench.config import RunConfig
-from msdpn_bench.data import render_spec
-from msdpn_bench.models import accepts_sparse, clamp_depth, model_inputs
 from msdpn_bench.predict.frames import DepthFrame, PredictError, RigFrame, Sample
 from msdpn_bench.predict.onnx_runtime import OnnxModel
 from msdpn_bench.predict.pipeline import ahead
+from msdpn_bench.run_models import accepts_sparse, clamp_depth, model_inputs
+from msdpn_bench.run_views import render_spec
 
 #: Frames :meth:`Predictor.predict_stream` renders ahead of the model.
 RENDER_AHEAD = 2
@@ -38,7 +38,7 @@ class Predictor:
             built for ``--weights``).
         source: the checkpoint, weights or ONNX file.
         depth_range: metres, what predictions are clamped to (the training dataset's; ``None``:
-            unknown, clamped at 0 only; :func:`~msdpn_bench.models.clamp_depth`).
+            unknown, clamped at 0 only; :func:`~msdpn_bench.run_models.clamp_depth`).
         device: where the model's inputs are made and an eager model runs (an ONNX model's
             inputs are made on the CPU; onnxruntime's provider decides where it runs).
     """

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from msdpn_bench.metrics import SPREAD_KEYS, DepthMetrics
-from msdpn_bench.profile import format_count
+from msdpn_bench.model_cost import format_count
 
 #: How the paper writes each input method.
 INPUT_LABELS: dict[str, str] = {"rgb": "RGB", "proj-d": "RGB+proj-d", "ref-d": "RGB+ref-d"}

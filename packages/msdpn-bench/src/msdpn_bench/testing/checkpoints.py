@@ -9,8 +9,7 @@ import torch
 
 from msdpn_bench.checkpoint import run_meta, save_checkpoint
 from msdpn_bench.config import build_config
-from msdpn_bench.models import build_model
-from msdpn_bench.profile import default_input_method
+from msdpn_bench.run_models import build_model, default_input_method
 
 
 def untrained_checkpoint(path: str | Path, *, model: str = "msdpn", input_method: str | None = None,

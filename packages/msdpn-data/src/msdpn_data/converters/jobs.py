@@ -31,7 +31,7 @@ class SkipFrame(Exception):
 
 
 @dataclass(frozen=True)
-class Frame:
+class SourceFrame:
     """One converted frame: ``rgb`` ``(H, W, 3)`` uint8, ``depth`` ``(H, W)`` float32 metres
     (0 = none), the 2D ``scan``; in a sequence with a multi-line LiDAR its depth image
     ``lidar_depth`` ``(H, W)`` float32 metres and, where known, its pixels' rings ``lidar_ring``
@@ -51,7 +51,7 @@ class FrameJob:
 
     key: str
     timestamp: float
-    load: Callable[[], Frame] | None = None
+    load: Callable[[], SourceFrame] | None = None
     skip_reason: str | None = None
 
 

@@ -26,7 +26,7 @@ from msdpn_core.calibration import Rig, read_rig
 from msdpn_core.camera import size_text
 from msdpn_core.errors import CalibrationError
 
-from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
+from msdpn_data.converters.jobs import FrameJob, SequenceJob, SourceFrame
 from msdpn_data.converters.matching import match_nearest
 from msdpn_data.files import (
     EmptyScanError,
@@ -160,8 +160,8 @@ def _image_file(rgb_dir: Path, name: str) -> Path:
 
 
 def _loader(image: Path, depth: Path, ranges: np.ndarray, rig: Rig, rig_path: Path,
-            depth_range: tuple[float, float]) -> Callable[[], Frame]:
-    def load() -> Frame:
+            depth_range: tuple[float, float]) -> Callable[[], SourceFrame]:
+    def load() -> SourceFrame:
         rgb = read_color_image(image)
         d = read_depth_png(depth)
         cam = rig.camera
@@ -170,7 +170,7 @@ def _loader(image: Path, depth: Path, ranges: np.ndarray, rig: Rig, rig_path: Pa
                 raise CalibrationError(path, f"image is {size_text(shape)} but the rig's camera "
                                        f"({rig_path}) is {size_text(cam.size)} (HxW)")
         d[(d < depth_range[0]) | (d > depth_range[1])] = 0.0
-        return Frame(rgb, d, rig.laser.scan(ranges))
+        return SourceFrame(rgb, d, rig.laser.scan(ranges))
 
     return load
 

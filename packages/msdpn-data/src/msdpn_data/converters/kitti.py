@@ -25,7 +25,7 @@ from msdpn_core.errors import CalibrationError
 from msdpn_core.projection import depth_image, project_points
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
+from msdpn_data.converters.jobs import FrameJob, SequenceJob, SourceFrame
 from msdpn_data.converters.velodyne import (
     SliceConfig,
     estimate_ring_height,
@@ -90,8 +90,8 @@ def project_cloud(points: np.ndarray, camera: PinholeCamera, velo_to_camera: Rig
 
 
 def _loader(image: Path, scan: Path, camera: PinholeCamera, velo_to_camera: RigidTransform,
-            config: SliceConfig) -> Callable[[], Frame]:
-    def load() -> Frame:
+            config: SliceConfig) -> Callable[[], SourceFrame]:
+    def load() -> SourceFrame:
         rgb = read_color_image(image)
         if rgb.shape[:2] != camera.size:
             raise CalibrationError(
@@ -100,7 +100,7 @@ def _loader(image: Path, scan: Path, camera: PinholeCamera, velo_to_camera: Rigi
             )
         cloud = read_kitti_velodyne(scan)
         depth = project_cloud(cloud, camera, velo_to_camera)
-        return Frame(rgb, depth, simulate_scan(cloud, config, height=config.height, source=scan))
+        return SourceFrame(rgb, depth, simulate_scan(cloud, config, height=config.height, source=scan))
 
     return load
 

@@ -29,7 +29,7 @@ from msdpn_core.camera import PinholeCamera, size_text
 from msdpn_core.errors import CalibrationError
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
+from msdpn_data.converters.jobs import FrameJob, SequenceJob, SourceFrame
 from msdpn_data.converters.kitti import DEPTH_RANGE, read_raw_times
 from msdpn_data.converters.velodyne import (
     SliceConfig,
@@ -297,10 +297,10 @@ def _job(seq: _Sequence, config: SliceConfig, known_height: float | None) -> Seq
 
 
 def _loader(files: _Files, seq: _Sequence, laser_to_camera: RigidTransform, config: SliceConfig,
-            rings: bool) -> Callable[[], Frame]:
+            rings: bool) -> Callable[[], SourceFrame]:
     camera = seq.camera
 
-    def load() -> Frame:
+    def load() -> SourceFrame:
         rgb = read_color_image(files.image)
         if rgb.shape[:2] != camera.size:
             raise CalibrationError(files.image, f"image is {size_text(rgb.shape[:2])}, the sequence's first "
@@ -308,11 +308,11 @@ def _loader(files: _Files, seq: _Sequence, laser_to_camera: RigidTransform, conf
         gt = read_kitti_depth_png(files.gt, camera.size)
         lidar = read_kitti_depth_png(files.lidar, camera.size)
         if not rings:
-            return Frame(rgb, gt, pitch_slice(lidar, camera, laser_to_camera, config), lidar)
+            return SourceFrame(rgb, gt, pitch_slice(lidar, camera, laser_to_camera, config), lidar)
         cloud = finite_points(read_kitti_velodyne(files.scan), files.scan)  # type: ignore[arg-type]
         raw_depth, raw_ring = projected_rings(cloud, find_rings(cloud, config, files.scan), camera,
                                               seq.velo_to_camera)  # type: ignore[arg-type]
         scan = simulate_scan(cloud, config, height=config.height, source=files.scan)
-        return Frame(rgb, gt, scan, lidar, ring_image(lidar, raw_depth, raw_ring))
+        return SourceFrame(rgb, gt, scan, lidar, ring_image(lidar, raw_depth, raw_ring))
 
     return load

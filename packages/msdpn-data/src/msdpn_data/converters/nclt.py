@@ -30,7 +30,7 @@ from msdpn_core.projection import depth_image, project_points
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
+from msdpn_data.converters.jobs import FrameJob, SequenceJob, SourceFrame
 from msdpn_data.converters.matching import match_nearest
 from msdpn_data.converters.velodyne import read_nclt_velodyne
 from msdpn_data.files import (
@@ -352,8 +352,8 @@ def velodyne_frame_note(date: str, cloud: Path, raw_scan: np.ndarray, laser: Hok
     return text
 
 
-def _loader(image: Path, cloud: Path, raw_scan: np.ndarray, geo: NcltGeometry) -> Callable[[], Frame]:
-    def load() -> Frame:
+def _loader(image: Path, cloud: Path, raw_scan: np.ndarray, geo: NcltGeometry) -> Callable[[], SourceFrame]:
+    def load() -> SourceFrame:
         rgb = read_color_image(image)
         h, w = geo.maps[0].shape
         if rgb.shape[:2] != (h, w):
@@ -361,7 +361,7 @@ def _loader(image: Path, cloud: Path, raw_scan: np.ndarray, geo: NcltGeometry) -
                                    f"map and calibration are for {size_text((h, w))} (HxW)")
         rgb = rotate_image(undistort(rgb, geo.maps), geo.rotation)
         points, _ = read_nclt_velodyne(cloud)
-        return Frame(rgb, project_cloud(points, geo), hokuyo_scan(np.asarray(raw_scan), geo.laser))
+        return SourceFrame(rgb, project_cloud(points, geo), hokuyo_scan(np.asarray(raw_scan), geo.laser))
 
     return load
 

@@ -13,7 +13,7 @@ import functools
 from contextlib import ExitStack
 from pathlib import Path
 
-from msdpn_data.converters.jobs import Frame, FrameJob, SequenceJob
+from msdpn_data.converters.jobs import FrameJob, SequenceJob, SourceFrame
 from msdpn_data.ros.bag import (
     BagPair,
     BagPlan,
@@ -42,7 +42,7 @@ def open_bag_job(plan: BagPlan, stack: ExitStack) -> SequenceJob:
                        provenance=plan.provenance, reopen=functools.partial(open_bag_job, plan))
 
 
-def _load(plan: BagPlan, stream: BagStream, pair: BagPair) -> Frame:
+def _load(plan: BagPlan, stream: BagStream, pair: BagPair) -> SourceFrame:
     return decode_pair(plan, pair, stream.fetch(pair.index, list(pair.wanted)))
 
 

@@ -21,7 +21,7 @@ from msdpn_data.converters.events import (
     FrameSkipped,
     FrameWritten,
 )
-from msdpn_data.converters.jobs import Frame, SequenceJob, SkipFrame
+from msdpn_data.converters.jobs import SequenceJob, SkipFrame, SourceFrame
 
 if TYPE_CHECKING:
     from msdpn_data.store.batching import SequenceStager
@@ -75,7 +75,7 @@ def convert_sequence(job: SequenceJob, stager: SequenceStager, emit: Callable[[C
     stage_rest()
 
 
-def check_frame_size(frame: Frame, camera: PinholeCamera, where: str) -> None:
+def check_frame_size(frame: SourceFrame, camera: PinholeCamera, where: str) -> None:
     """Refuse a frame whose image size differs from the sequence's camera."""
     if frame.rgb.shape[:2] != camera.size or frame.depth.shape != camera.size:
         raise CalibrationError(

@@ -29,7 +29,7 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.errors import CalibrationError, GeometryError, MsdpnError
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.converters.jobs import Frame
+from msdpn_data.converters.jobs import SourceFrame
 from msdpn_data.converters.matching import match_nearest
 from msdpn_data.files import (
     EmptyScanError,
@@ -611,7 +611,7 @@ def read_pairs(plan: BagPlan, pairing: BagPairing | None = None) -> Iterator[tup
         stream.close()
 
 
-def decode_pair(plan: BagPlan, pair: BagPair, msgs: list[Any]) -> Frame:
+def decode_pair(plan: BagPlan, pair: BagPair, msgs: list[Any]) -> SourceFrame:
     """The frame of a paired image: its colour image, scan and depth (zeros without a depth
     topic, and outside ``opts.depth_range``), checked against the plan's camera."""
     camera, opts, path = plan.geometry.camera, plan.opts, plan.where
@@ -632,4 +632,4 @@ def decode_pair(plan: BagPlan, pair: BagPair, msgs: list[Any]) -> Frame:
         depth[(depth < lo) | (depth > hi)] = 0.0
     else:
         depth = np.zeros(camera.size, dtype=np.float32)
-    return Frame(rgb, depth, scan)
+    return SourceFrame(rgb, depth, scan)

@@ -5,7 +5,7 @@ Both start with a convolution of a 2x un-pooled map, three quarters of which are
 transposed convolution: the same function (up to float summation order) in a quarter of the
 multiply-accumulates. Inside :func:`reference_unpool` it runs as written (un-pool, then a dense
 convolution), which is the computation the papers' FLOPs count;
-:func:`msdpn_models.profile.profile_model` counts that.
+:func:`msdpn_models.complexity.profile_model` counts that.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 from msdpn_models.architectures import BUILTIN_MODELS
-from msdpn_models.profile import Profile, profile_model
+from msdpn_models.complexity import Profile, profile_model
 
 BUILDERS = {name: builder for name, builder, _ in BUILTIN_MODELS}
 CARDS = {name: card for name, _, card in BUILTIN_MODELS}

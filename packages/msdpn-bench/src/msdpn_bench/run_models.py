@@ -23,6 +23,8 @@ from torch.nn.parallel import DistributedDataParallel
 
 from msdpn_bench.config import RunConfig
 
+#: Input method a model is used with by default, the first its card lists.
+PREFERRED_METHODS: tuple[str, ...] = ("proj-d", "ref-d", "rgb")
 #: ``loss(net, args, kwargs, batch) -> scalar``: runs the network and compares with ``batch``.
 LossFn = Callable[[nn.Module, tuple, dict, dict], torch.Tensor]
 
@@ -47,6 +49,13 @@ def card(name: str) -> ModelCard:
     """The model card of registered model ``name``."""
     with registry_errors():
         return msdpn_models.get_card(name)
+
+
+def default_input_method(name: str) -> str:
+    """The first of proj-d, ref-d, rgb that the model's card lists (what profiling and bare
+    weights default to: the paper's Table III counts the 4-channel, laser models)."""
+    methods = card(name).input_methods
+    return next(m for m in PREFERRED_METHODS if m in methods)
 
 
 def check_input_method(name: str, input_method: str) -> None:

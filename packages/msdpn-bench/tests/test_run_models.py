@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from msdpn_bench.models import BenchModelError, accepts_sparse, create, load_backbone_weights
+from msdpn_bench.run_models import BenchModelError, accepts_sparse, create, load_backbone_weights
 from msdpn_models.blocks.resnet import ResNetEncoder
 
 
@@ -43,7 +43,7 @@ def test_registry_errors_are_user_errors() -> None:
 
 def test_liao_loss_uses_the_bin_head_and_l1_the_reference() -> None:
     from msdpn_bench.config import build_config
-    from msdpn_bench.models import make_loss, model_inputs
+    from msdpn_bench.run_models import make_loss, model_inputs
 
     torch.manual_seed(0)
     batch = {"rgb": torch.rand(2, 3, 32, 32), "depth": torch.full((2, 1, 32, 32), 2.0),
@@ -62,7 +62,7 @@ def test_liao_loss_uses_the_bin_head_and_l1_the_reference() -> None:
 @pytest.mark.parametrize("kind", ["l1", "liao"])
 def test_every_stage_supervised_adds_each_stages_l1(kind: str) -> None:
     from msdpn_bench.config import build_config
-    from msdpn_bench.models import make_loss, model_inputs
+    from msdpn_bench.run_models import make_loss, model_inputs
     from msdpn_models.losses import residual_l1
 
     torch.manual_seed(0)

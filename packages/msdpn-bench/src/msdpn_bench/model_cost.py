@@ -2,7 +2,7 @@
 
 Models are built on the ``meta`` device, so profiling even the ResNet-50 baselines allocates no
 weights and computes nothing; the counts come from torch's FlopCounterMode
-(:func:`msdpn_models.profile.profile_model`).
+(:func:`msdpn_models.complexity.profile_model`).
 """
 
 from __future__ import annotations
@@ -15,12 +15,9 @@ from typing import Any
 import msdpn_models
 import torch
 from msdpn_core.camera import size_text
-from msdpn_models.profile import executed_macs, profile_model
+from msdpn_models.complexity import executed_macs, profile_model
 
-from msdpn_bench.models import card, check_input_size, create
-
-#: Input method profiled by default: the paper's Table III counts the 4-channel (laser) models.
-PREFERRED_METHODS: tuple[str, ...] = ("proj-d", "ref-d", "rgb")
+from msdpn_bench.run_models import card, check_input_size, create, default_input_method
 
 
 @dataclass(frozen=True)
@@ -40,12 +37,6 @@ class ModelProfile:
                 "input_size": list(self.input_size)}
 
 
-def default_input_method(name: str) -> str:
-    """The first of proj-d, ref-d, rgb that the model's card lists."""
-    methods = card(name).input_methods
-    return next(m for m in PREFERRED_METHODS if m in methods)
-
-
 def profile(name: str, input_size: tuple[int, int] = (228, 304), input_method: str | None = None,
             args: dict[str, Any] | None = None) -> ModelProfile:
     """Profile one registered model at ``input_size`` ``(H, W)`` pixels, batch 1."""
@@ -58,7 +49,7 @@ def profile(name: str, input_size: tuple[int, int] = (228, 304), input_method: s
 def executed(name: str, input_size: tuple[int, int] = (228, 304), input_method: str | None = None,
              args: dict[str, Any] | None = None) -> int:
     """The MACs one forward pass of a registered model executes at batch 1, the zeros of
-    un-pooled maps skipped (:func:`msdpn_models.profile.executed_macs`): the work a device's
+    un-pooled maps skipped (:func:`msdpn_models.complexity.executed_macs`): the work a device's
     speed is compared with (``msdpn-bench profile --speed``), where :func:`profile` counts the
     paper's way."""
     method = input_method or default_input_method(name)
