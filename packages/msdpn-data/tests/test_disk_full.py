@@ -21,10 +21,13 @@ from msdpn_data.store.hdf5 import read_attrs
 from msdpn_data.store.info import disk_size
 from msdpn_data.store.sidecar import BATCH_GLOB, partial_dir
 from msdpn_data.testing import kitti_nclt as fx
+from msdpn_data.testing import sweeps
 from msdpn_data.testing.compare import assert_same, content, moved_aside, tree_bytes
 from msdpn_data.testing.disk import SmallDisk
+from msdpn_data.testing.real import shared_data_dir
 
 CLI = [sys.executable, "-m", "msdpn_data.cli"]
+_SHARED = shared_data_dir(Path(__file__))
 
 
 def one_line(done: object, *needles: str) -> str:
@@ -125,3 +128,37 @@ def test_copy_and_merge_leave_nothing_on_a_full_disk(small_disk: SmallDisk, kitt
         assert_same(content(out), content(kitti_parts[0]))
     else:
         assert len(open_store(out)) == sum(len(open_store(p)) for p in kitti_parts)
+
+
+@pytest.mark.skipif(_SHARED is None, reason="no shared real data folder (../shared/data)")
+@pytest.mark.parametrize("room", [
+    0.5,  # the first batch's frames fit, its last HDF5 metadata does not (was h5py tracebacks, then SIGSEGV)
+    0.8,  # the batches fit, the store being assembled does not
+])
+def test_a_full_disk_during_a_real_kitti_conversion_exits_with_one_line(
+        small_disk: SmallDisk, tmp_path: Path, room: float) -> None:
+    if not small_disk.tmpfs:
+        pytest.skip("needs a tmpfs (root): a file-size limit fails writes before HDF5 buffers them")
+    src = sweeps.real_kitti_drives(tmp_path / "src", _SHARED / sweeps.KITTI_SAMPLE, drives=2, frames=3)
+    args = ["convert", "kitti", str(src.parent), "--no-progress", "--layout", "raw"]
+    clean = tmp_path / "clean.h5"
+    done = small_disk.run([*CLI, *args, "--out", str(clean)])
+    assert done.returncode == 0, done.stderr
+
+    out = small_disk.path / "store.h5"
+    small_disk.fill(int(room * disk_size(clean)))
+    failed = small_disk.run([*CLI, *args, "--out", str(out)])
+    assert failed.returncode == 1, f"exit {failed.returncode}: {failed.stderr}"  # a status, not a signal
+    (line,) = failed.stderr.splitlines()  # that one line and nothing else: no h5py traceback
+    assert line.startswith("error: ") and "no space left on the device" in line, line
+    # the resume names the options given, not every default
+    resume = shlex.split(line.split("resume with: ", 1)[1])
+    assert resume == ["msdpn-data", *args[:3], "--out", str(out), "--no-progress", "--layout", "raw"], line
+
+    small_disk.free()
+    resumed = small_disk.run([*CLI, *resume[1:]])
+    assert resumed.returncode == 0, resumed.stderr
+    resumed_store = moved_aside(out)
+    again = small_disk.run([*CLI, *args, "--out", str(out)])  # a clean conversion at the same path
+    assert again.returncode == 0, again.stderr
+    assert tree_bytes(resumed_store) == tree_bytes(out)

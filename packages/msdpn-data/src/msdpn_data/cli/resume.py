@@ -6,6 +6,7 @@ import shlex
 from typing import Any
 
 import click
+from click.core import ParameterSource
 
 #: Parameters of the commands that change how, not what, they write: the command the store
 #: records leaves them out, so that ``--workers 2`` writes the same store as ``--workers 1``.
@@ -16,8 +17,10 @@ def resume_command(ctx: click.Context, **overrides: Any) -> str:
     """The shell command that re-runs this click invocation (shown to resume a store), with the
     parameters in ``overrides`` given those values instead (``None`` leaves one out).
 
-    The program is spelled as its root group is named (``msdpn-data``), however it was started
-    (``python -m ...``).
+    It names the options the user gave (and the overrides), not those left at their defaults:
+    the command a user reads in a message is the one they typed, and re-running it gives the
+    same defaults. The program is spelled as its root group is named (``msdpn-data``), however it
+    was started (``python -m ...``).
     """
     names, c = [], ctx
     while c.parent is not None:
@@ -30,6 +33,8 @@ def resume_command(ctx: click.Context, **overrides: Any) -> str:
             parts += [str(v) for v in (value if param.nargs != 1 else [value])]
             continue
         if value is None or value == () or param.name in NOT_RECORDED:
+            continue
+        if param.name not in overrides and ctx.get_parameter_source(param.name) is ParameterSource.DEFAULT:
             continue
         flag = max(param.opts, key=len)
         if getattr(param, "is_flag", False):

@@ -35,6 +35,8 @@ from msdpn_data.store.schema import canonical_json
 
 MANIFEST = "manifest.json"
 BATCH_GLOB = "batch-*.h5"
+#: Bytes a batch file being made in memory grows by.
+BLOCK_SIZE = 4 << 20
 
 
 def partial_dir(path: Path) -> Path:
@@ -103,14 +105,25 @@ def held(directory: Path, batches: list[BatchIndex]) -> str:
 
 def write_batch_file(tmp: Path, sequence: str, block: FrameBlock) -> None:
     """Write one block of frames of ``sequence`` as a batch file at ``tmp`` (a ``*.tmp`` name in
-    the sidecar) and fsync it, ready for :func:`commit_batch`."""
-    with h5py.File(tmp, "w") as f:
+    the sidecar) and fsync it, ready for :func:`commit_batch`.
+
+    The file is made in memory (HDF5's core driver) and written out in one plain write: a full
+    disk is then an ``OSError`` of that write, and HDF5 holds no half-written file that it would
+    try to flush again as its objects are freed (h5py's "Exception ignored" tracebacks, then a
+    segmentation fault at exit). A batch holds at most
+    :data:`~msdpn_data.store.batching.BUFFER_BYTES` of frames, so the memory it takes is bounded.
+    """
+    with h5py.File(tmp.name, "w", driver="core", backing_store=False, block_size=BLOCK_SIZE) as f:
         write_attrs(f, {"sequence": sequence, "key": block.key, "split": block.split})
         for name in ("rgb", "depth", "ranges"):
             a = getattr(block, name)
             create_frame_dataset(f, name, a.shape, a.dtype)[:] = a
         for name in ("beams", "params", "timestamp", "checksum"):
             f.create_dataset(name, data=getattr(block, name))
+        f.flush()
+        image = f.id.get_file_image()
+    with open(tmp, "wb") as out:
+        out.write(image)
     fsync_file(tmp)  # here, so that workers wait for their own disk writes
 
 
