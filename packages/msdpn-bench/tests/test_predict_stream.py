@@ -329,3 +329,29 @@ def test_a_signal_finishes_the_mcap(checkpoint: Path, tmp_path: Path, sig: signa
     topics = read_bag(out)  # finished: rosbags reads its index, every frame that was written
     assert len(topics["/msdpn/depth"]) == len(topics["/msdpn/camera_info"]) == written
     assert not (tmp_path / "long.mcap.partial").exists()
+
+
+def test_a_cut_mcap_predicts_its_complete_frames(checkpoint: Path, tmp_path: Path) -> None:
+    # a robot's recording cut off mid-write: no summary, no footer; 0.3 MB frames, a few chunks
+    scene = fr.Scene(width=320, height=240, frames=12)
+    bag = fr.write_bag(tmp_path / "robot.mcap", fr.BagSpec(fmt="mcap-file", depth=None, scene=scene))
+    res = invoke(main, "predict", "--checkpoint", str(checkpoint), "--bag", str(bag), "--out",
+                 str(tmp_path / "whole.mcap"), "--no-progress")
+    assert res.exit_code == 0, res.output
+    whole = [depth_of(m) for _, m, _ in read_bag(tmp_path / "whole.mcap")["/msdpn/depth"]]
+    data = bag.read_bytes()
+    bag.write_bytes(data[: len(data) * 6 // 10])
+    res = invoke(main, "predict", "--checkpoint", str(checkpoint), "--bag", str(bag), "--out",
+                 str(tmp_path / "cut.mcap"), "--no-progress")
+    assert res.exit_code == 0, res.output  # the frames written are good
+    (line,) = [x for x in res.stderr.splitlines() if "cut off mid-write" in x]
+    assert line.startswith(f"{bag}: ") and "complete messages, up to its last complete chunk" in line, line
+    got = [depth_of(m) for _, m, _ in read_bag(tmp_path / "cut.mcap")["/msdpn/depth"]]
+    assert 0 < len(got) < len(whole) and f"wrote {len(got)} frames" in res.stdout
+    for a, b in zip(got, whole, strict=False):  # the uncut recording's first frames
+        assert np.array_equal(a, b)
+    res = invoke(main, "predict", "--checkpoint", str(checkpoint), "--bag", str(bag), "--out",
+                 str(tmp_path / "strict.mcap"), "--no-progress", "--strict")
+    assert res.exit_code == 1 and len(res.output.strip().splitlines()) == 1, res.output
+    assert "cut short or damaged" in res.output and "--strict refuses it" in res.output
+    assert not (tmp_path / "strict.mcap").exists()

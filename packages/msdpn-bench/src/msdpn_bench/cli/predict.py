@@ -47,6 +47,8 @@ if TYPE_CHECKING:
 @click.option("--tolerance-ms", type=click.FloatRange(min=0.0), default=12.5, show_default=True,
               help="With --bag: the largest image-to-scan time difference; images without a scan that "
                    "close are skipped.")
+@click.option("--strict", is_flag=True,
+              help="With --bag: refuse an MCAP cut off mid-write instead of reading its complete messages.")
 @click.option("--store", default=None, help="Instead of files: a store path or dataset name ...")
 @click.option("--frame", type=int, default=None, help="... and a frame index in it.")
 @click.option("--frames", default=None, metavar="A:B",
@@ -67,7 +69,8 @@ if TYPE_CHECKING:
 def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weights: Path | None,
             input_method: str | None, args: tuple[str, ...], image: Path | None, scan: Path | None,
             rig: Path | None, gt: Path | None, bags: tuple[Path, ...], image_topic: str | None,
-            scan_topic: str | None, camera_info_topic: str | None, tolerance_ms: float, store: str | None,
+            scan_topic: str | None, camera_info_topic: str | None, tolerance_ms: float, strict: bool,
+            store: str | None,
             frame: int | None, frames: str | None, split: str | None, render_size: tuple[int, int] | None,
             stretch: bool, out: Path, npy: bool, device: str, progress: bool, data_root: Path | None) -> None:
     """Dense depth for one frame (16-bit PNG in mm, .npy in m, a side-by-side picture), or for
@@ -89,7 +92,9 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
             options = RosbagOptions(image_topic=image_topic, scan_topic=scan_topic,
                                     camera_info_topic=camera_info_topic, rig=rig.resolve() if rig else None,
                                     tolerance=tolerance_ms / 1e3)
-            source = src.BagFrames(bags, options, src.parse_frames(frames) if frames else (None, None))
+            source = src.BagFrames(bags, options, src.parse_frames(frames) if frames else (None, None), strict)
+            if source.plan.cut is not None:
+                opt.echo_err(source.plan.cut)
             dataset = None
         else:
             if rig is not None:

@@ -84,18 +84,20 @@ class BagFrames:
         options: topics, rig file and pairing tolerance, as ``msdpn-data convert rosbag`` takes
             them (:class:`~msdpn_data.ros.bag.RosbagOptions`).
         frames: ``(A, B)``: only images A to B-1 (``None``: from the first, to the last).
+        strict: refuse an MCAP cut off mid-write (else its complete messages are read, and
+            ``plan.cut`` says so in one line).
 
     Raises:
         PredictError: no image of the recording pairs with a scan.
     """
 
     def __init__(self, bags: Sequence[Path], options: rb.RosbagOptions,
-                 frames: tuple[int | None, int | None] = (None, None)) -> None:
+                 frames: tuple[int | None, int | None] = (None, None), strict: bool = False) -> None:
         files = rb.bag_files(tuple(bags))
         self.files = files
         where = files[0]
         self.plan, self.notes = rb.plan_bag(files[0] if len(files) == 1 else files, options,
-                                            rb.bag_name(where))
+                                            rb.bag_name(where), strict=strict)
         opts = self.plan.opts
         pairing = rb.pair_frames(self.plan)
         lo, hi = frames

@@ -157,6 +157,8 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
 @click.option("--depth-min", type=float, default=0.1, show_default=True, help="Valid ground truth from (m).")
 @click.option("--depth-max", type=float, default=10.0, show_default=True, help="Valid ground truth up to (m).")
 @click.option("--dataset", "dataset_name", default="rosbag", show_default=True, help="Dataset name in the store.")
+@click.option("--strict", is_flag=True,
+              help="Refuse an MCAP cut off mid-write instead of converting its complete messages.")
 @click.pass_context
 def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backend: str | None, batch_frames: int,
                    progress: bool | None, workers: int, min_valid_beams: int, preset: str | None,
@@ -164,7 +166,7 @@ def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backen
                    camera_info_topic: str | None, rig: Path | None, camera_frame: str | None,
                    laser_frame: str | None, base_frame: str, tolerance_ms: float,
                    depth_tolerance_ms: float | None, clock: str, split: str, depth_min: float,
-                   depth_max: float, dataset_name: str) -> None:
+                   depth_max: float, dataset_name: str, strict: bool) -> None:
     """ROS 1 .bag files, ROS 2 bag folders (sqlite3, mcap) or bare .mcap files into a store: one sequence per bag."""
     from contextlib import ExitStack
 
@@ -179,7 +181,7 @@ def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backen
         split=split, depth_range=(depth_min, depth_max),
     ).with_preset(preset)
     with ExitStack() as stack:
-        jobs, notes = rosbag_jobs(list(bags), opts, stack)
+        jobs, notes = rosbag_jobs(list(bags), opts, stack, strict=strict)
         write_jobs(ctx, out=out, backend=backend, batch_frames=batch_frames, progress=progress,
                    workers=workers, min_valid_beams=min_valid_beams,
                    dataset=dataset_name, depth_units="mm", depth_range=opts.depth_range,

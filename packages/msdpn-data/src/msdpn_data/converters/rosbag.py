@@ -46,9 +46,11 @@ def _load(plan: BagPlan, stream: BagStream, pair: BagPair) -> Frame:
     return decode_pair(plan, pair, stream.fetch(pair.index, list(pair.wanted)))
 
 
-def rosbag_jobs(bags: list[Path], opts: RosbagOptions, stack: ExitStack) -> tuple[list[SequenceJob], list[str]]:
+def rosbag_jobs(bags: list[Path], opts: RosbagOptions, stack: ExitStack, *,
+                strict: bool = False) -> tuple[list[SequenceJob], list[str]]:
     """One job per bag (the sequence named after the bag: :func:`~msdpn_data.ros.bag.bag_name`),
-    and notes for the summary."""
+    and notes for the summary; an MCAP cut off mid-write gives its complete messages (``strict``:
+    refused)."""
     paths = [bag_path(Path(b)).resolve() for b in bags]
     names = [bag_name(p) for p in paths]
     dup = next((n for n in names if names.count(n) > 1), None)
@@ -56,7 +58,7 @@ def rosbag_jobs(bags: list[Path], opts: RosbagOptions, stack: ExitStack) -> tupl
         raise RosbagError(dup, "two bags give the same sequence name; rename one")
     jobs, notes = [], []
     for path, name in zip(paths, names, strict=True):
-        plan, n = plan_bag(path, opts, name)
+        plan, n = plan_bag(path, opts, name, strict=strict)
         job = open_bag_job(plan, stack)
         jobs.append(job)
         notes += n

@@ -8,8 +8,9 @@ first CameraInfo, ``/tf_static``); :func:`plan_bag` checks it, takes the rig fro
 and to scans. :func:`pair_frames` says which messages each image needs, or why it is skipped,
 and :func:`read_pairs` streams them in a second pass (:class:`BagStream`), so a bag of any
 length is read in bounded memory. A bag given as a tuple of files is one recording split over
-them (``rosbag record --split``), read as one time-ordered stream. See docs/datasets/rosbag.md
-for every choice.
+them (``rosbag record --split``), read as one time-ordered stream. An MCAP cut off mid-write
+is read up to its last complete chunk (:mod:`msdpn_data.ros.cut_mcap`). See
+docs/datasets/rosbag.md for every choice.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from msdpn_data.files import (
 )
 from msdpn_data.ros import messages as rm
 from msdpn_data.ros import rig as rr
+from msdpn_data.ros.cut_mcap import CutMcapReader, cut_files
 
 #: Topic names of common rigs; explicit flags override them.
 REALSENSE_HOKUYO = {
@@ -198,10 +200,24 @@ def open_reader(bag: BagSource) -> Any:
     if len(files) > 1:  # open each alone first, so that an error names the file it is in
         for path in files:
             open_reader(path).close()
+    cut = cut_files(files[0]) if len(files) == 1 else None
     with bag_errors(files[0]):
-        reader = AnyReader(list(files), default_typestore=get_typestore(Stores.LATEST))
+        reader = CutMcapReader(cut) if cut else AnyReader(list(files), default_typestore=get_typestore(Stores.LATEST))
         reader.open()
     return reader
+
+
+def _cut_line(path: Path, reader: CutMcapReader, strict: bool) -> str:
+    """The one line saying that the MCAP at ``path`` was cut off and how many of its messages
+    were read; with ``strict``, or when no chunk of it is complete, the error that refuses it."""
+    n = reader.message_count
+    if strict or not n:
+        kept = (f"--strict refuses it; without --strict its {n} complete messages are read"
+                if n else "no chunk of it is complete")
+        raise TruncatedFileError(path, f"a storage file of the bag is cut short or damaged (no MCAP summary or "
+                                 f"footer: a recording that stopped mid-write, or a copy that stopped early); "
+                                 f"{kept}; re-copy it, or rebuild it with `mcap recover`")
+    return f"{path}: cut off mid-write (no MCAP summary or footer): read its {n} complete messages, up to its last complete chunk"
 
 
 def bag_name(path: Path) -> str:
@@ -238,6 +254,7 @@ class BagIndex:
     streams: dict[str, TopicIndex]  # role ("image", "depth", "scan") -> index
     camera_info: Any = None
     transforms: list[tuple[str, str, RigidTransform]] = field(default_factory=list)
+    cut: str | None = None  # the line saying the recording was cut off, and how much was read
 
 
 def _require_topic(path: Path, topics: dict[str, str], topic: str | None, types: tuple[str, ...],
@@ -257,11 +274,13 @@ def _require_topic(path: Path, topics: dict[str, str], topic: str | None, types:
     return topic
 
 
-def index_bag(bag: BagSource, opts: RosbagOptions) -> tuple[BagIndex, RosbagOptions]:
-    """Pass 1 over the chosen topics; returns the index and the options with topics resolved."""
+def index_bag(bag: BagSource, opts: RosbagOptions, *, strict: bool = False) -> tuple[BagIndex, RosbagOptions]:
+    """Pass 1 over the chosen topics; returns the index and the options with topics resolved.
+    An MCAP cut off mid-write is read up to its last complete chunk (``strict``: refused)."""
     reader = open_reader(bag)
     path = _first(bag)
     try:
+        cut = _cut_line(path, reader, strict) if isinstance(reader, CutMcapReader) else None
         with bag_errors(path):
             if not reader.message_count:
                 raise RosbagError(path, "the bag holds no messages: an empty recording (was "
@@ -288,7 +307,7 @@ def index_bag(bag: BagSource, opts: RosbagOptions) -> tuple[BagIndex, RosbagOpti
             roles = {image: "image", scan: "scan", **({depth: "depth"} if depth else {})}
             if depth == image:
                 raise RosbagError(path, f"--image-topic and --depth-topic are both {image}")
-            idx = BagIndex(path, topics, {r: TopicIndex(t, topics[t]) for t, r in roles.items()})
+            idx = BagIndex(path, topics, {r: TopicIndex(t, topics[t]) for t, r in roles.items()}, cut=cut)
             wanted = set(roles) | ({info} if info else set()) | {TF_STATIC}
             conns = [c for c in reader.connections if c.topic in wanted]
             for conn, t_bag, raw in reader.messages(connections=conns):
@@ -478,6 +497,8 @@ class BagPlan:
             matched to each image (-1: none within the tolerance; ``depth_i`` None without depth).
         beams: the beams of each scan message.
         provenance: what the store records of the conversion.
+        cut: the line saying that the recording was cut off mid-write and how many of its
+            messages were read (``None``: it was not).
     """
 
     path: BagSource
@@ -489,6 +510,7 @@ class BagPlan:
     depth_i: np.ndarray | None
     beams: list[int]
     provenance: dict[str, Any]
+    cut: str | None = None
 
     @property
     def where(self) -> Path:
@@ -496,10 +518,11 @@ class BagPlan:
         return _first(self.path)
 
 
-def plan_bag(path: BagSource, opts: RosbagOptions, name: str) -> tuple[BagPlan, list[str]]:
+def plan_bag(path: BagSource, opts: RosbagOptions, name: str, *, strict: bool = False) -> tuple[BagPlan, list[str]]:
     """Index the bag at ``path``, check it and match every image with a scan (and a depth
-    image); returns the plan and notes for the user."""
-    idx, opts = index_bag(path, opts)
+    image); returns the plan and notes for the user (first, where the recording was cut off,
+    the line saying so). ``strict`` refuses a cut recording."""
+    idx, opts = index_bag(path, opts, strict=strict)
     where = idx.path
     image, scan = idx.streams["image"], idx.streams["scan"]
     for s in idx.streams.values():
@@ -508,7 +531,7 @@ def plan_bag(path: BagSource, opts: RosbagOptions, name: str) -> tuple[BagPlan, 
     if not scan.times or not any(scan.beams):
         raise EmptyScanError(f"{where} [{scan.topic}]", "no scan with any beam: the laser topic is empty")
     geo = bag_geometry(idx, opts)
-    notes = list(geo.notes)
+    notes = [idx.cut] * (idx.cut is not None) + list(geo.notes)
     t_img = image.array()
     t_scan = scan.array()
     scan_i = match_nearest(t_img * 1e-9, t_scan * 1e-9, opts.tolerance)
@@ -524,7 +547,7 @@ def plan_bag(path: BagSource, opts: RosbagOptions, name: str) -> tuple[BagPlan, 
     prov = {"dataset": "rosbag", "sources": sources, "image_topic": image.topic,
             "depth_topic": depth.topic if depth else None, "scan_topic": scan.topic,
             "camera_info_topic": opts.camera_info_topic, "clock": opts.clock, **geo.provenance}
-    return BagPlan(path, name, opts, geo, t_img.tolist(), scan_i, depth_i, list(scan.beams), prov), notes
+    return BagPlan(path, name, opts, geo, t_img.tolist(), scan_i, depth_i, list(scan.beams), prov, idx.cut), notes
 
 
 @dataclass(frozen=True)
