@@ -23,8 +23,11 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
 from msdpn_data.testing import bags as fr
 from msdpn_data.testing.real import shared_data_dir
+from msdpn_ros.health import REASONS
+from msdpn_ros.testing import bad_messages as bm
 from msdpn_ros.testing.models import untrained_checkpoint
 from msdpn_ros.testing.processes import client, node, running_client
+from rosbags.highlevel import AnyReader
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -92,8 +95,9 @@ def predicted(weights: Path, rig: Path, frames: list[tuple[int, np.ndarray, np.n
     return out
 
 
-def client_args(mode: str, bag: Path, out: Path, wait: list[str], frame_timeout: float) -> list[str]:
-    return [mode, "--bag", str(bag), "--out", str(out), "--image-topic", fr.COLOR_TOPIC,
+def client_args(mode: str, bag: Path, out: Path, wait: list[str], frame_timeout: float,
+                image_topic: str = fr.COLOR_TOPIC) -> list[str]:
+    return [mode, "--bag", str(bag), "--out", str(out), "--image-topic", image_topic,
             "--frame-timeout", str(frame_timeout), *[a for t in wait for a in ("--wait", t)]]
 
 
@@ -227,13 +231,10 @@ def test_bad_input_is_one_line(ros_master: dict[str, str], checkpoint: Path, tmp
     scene = fr.Scene(width=SCENE.width, height=SCENE.height, frames=2)
     bag = fr.write_bag(tmp_path / "robot.bag", fr.BagSpec(fmt="ros1", depth=None, scene=scene))
     base = ["--checkpoint", str(checkpoint), "--image-topic", fr.COLOR_TOPIC]
-    # a rig of another camera size than the images: the first pair says so
+    # (images of another size than the rig's camera are bad frames, skipped: see below)
     small = tmp_path / "small.yaml"
     laser = LaserSpec(scene.angle_min, scene.angle_increment, scene.beams, 0.02, 20.0)
     write_rig(small, Rig(PinholeCamera(40, 40, 31.5, 23.5, 64, 48), RigidTransform.identity(), laser))
-    _one_error_line(failing(ros_master, tmp_path, [*base, "--scan-topic", fr.SCAN_TOPIC, "--rig", str(small)], bag,
-                            [fr.COLOR_TOPIC, fr.SCAN_TOPIC]),
-                    f"{small} [camera]: camera is 48x64 but {fr.COLOR_TOPIC} images are {scene.height}x{scene.width} (HxW)")
     # a topic of another type than the node takes (listed by the master, or seen in its first message)
     _one_error_line(failing(ros_master, tmp_path, [*base, "--scan-topic", fr.INFO_TOPIC, "--rig", str(small)], bag,
                             [fr.COLOR_TOPIC, fr.INFO_TOPIC]),
@@ -245,6 +246,7 @@ def test_bad_input_is_one_line(ros_master: dict[str, str], checkpoint: Path, tmp
     for k, (args, needles) in enumerate([
         ([*base], ["no scan topic: pass --scan-topic T or _scan_topic:=T"]),
         ([*base, "--scan-topic", fr.SCAN_TOPIC, "_slop:=soon"], ["slop must be seconds >= 0", "'soon'"]),
+        ([*base, "--scan-topic", fr.SCAN_TOPIC, "_max_failures:=-1"], ["max_failures must be a whole number >= 1"]),
         ([*base, "--scan-topic", fr.SCAN_TOPIC, "--rig", str(broken)], [str(broken)]),
         (["--onnx", str(tmp_path / "none.onnx"), *base[2:], "--scan-topic", fr.SCAN_TOPIC],
          [f"{tmp_path / 'none.onnx'}: no such ONNX file"]),
@@ -253,3 +255,86 @@ def test_bad_input_is_one_line(ros_master: dict[str, str], checkpoint: Path, tmp
         with node(ros_master, [*args, f"__name:=msdpn_ros_{k}"], tmp_path / "start.log") as proc:
             assert proc.wait(120) == 1
         _one_error_line((tmp_path / "start.log").read_text(), *needles)
+
+
+def bag_depths(weights: Path, rig: Path, bag: Path, image_topic: str, tmp: Path) -> dict[int, np.ndarray]:
+    """``msdpn-bench predict --bag``'s depth of each frame of ``bag``, by image stamp (ns)."""
+    out = tmp / "predicted.mcap"
+    res = CliRunner().invoke(bench_main, ["predict", "--checkpoint", str(weights), "--bag", str(bag), "--rig", str(rig),
+                                          "--image-topic", image_topic, "--scan-topic", "right_scan", "--out", str(out),
+                                          "--no-progress"])
+    assert res.exit_code == 0, res.output
+    depths = {}
+    with AnyReader([out]) as reader:
+        for conn, _, raw in reader.messages([c for c in reader.connections if c.topic == "/msdpn/depth"]):
+            m = reader.deserialize(raw, conn.msgtype)
+            depths[m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec] = np.frombuffer(
+                np.asarray(m.data, np.uint8).tobytes(), "<f4").reshape(m.height, m.width)
+    return depths
+
+
+@pytest.mark.parametrize("compressed", [False, True], ids=["raw-images", "compressed-images"])
+def test_bad_messages_are_skipped_counted_and_on_diagnostics(ros_master: dict[str, str], checkpoint: Path,
+                                                             tmp_path: Path, compressed: bool) -> None:
+    # good frames, then each bad message, then a scan with no returns, one with no beams, good frames
+    bags = bm.robot_bags(tmp_path, EXCERPT, SCENE, compressed)
+    _, rig, _ = real_bag(tmp_path, EXCERPT)
+    want = bag_depths(checkpoint, rig, bags.reference, bags.image_topic, tmp_path)
+    assert sorted(want) == bags.published
+    log, out = tmp_path / "node.log", tmp_path / "out.npz"
+    with node(ros_master, ["--checkpoint", str(checkpoint), "--image-topic", bags.image_topic,
+                           "--scan-topic", "right_scan", "--rig", str(rig)], log) as proc:
+        res = client(ros_master, client_args("lockstep", bags.played, out, [bags.image_topic, "right_scan"], 60,
+                                             bags.image_topic), timeout=900)
+        assert res.returncode == 0, res.stderr[-3000:] + log.read_text()[-3000:]
+        assert proc.poll() is None, log.read_text()  # still up after every bad message
+    text = log.read_text()
+    assert proc.returncode == 0 and "Traceback" not in text and "error: " not in text, text
+    with np.load(out) as data:
+        data = dict(data)
+    # every frame after the bad ones published, as predict --bag predicts it
+    assert list(data["depth_stamp"]) == bags.published, text
+    for stamp, values in zip(data["depth_stamp"], data["depth_values"], strict=True):
+        np.testing.assert_allclose(values, want[stamp], rtol=0, atol=1e-4)
+    # each reason logged once (the second scan layout within the few seconds is only counted)
+    for reason in bags.skipped:
+        assert re.search(rf"skipped 1 frame so far for {reason} on \S+: ", text), (reason, text)
+    assert "skipped 2 frames so far" not in text
+    if not compressed:  # the line names the rig file and the topic, as the rig's rules say it
+        small = f"{SCENE.height // 2}x{SCENE.width // 2}"
+        assert f"{rig} [camera]: camera is {SCENE.height}x{SCENE.width} but {fr.COLOR_TOPIC} images are {small}" in text
+        assert "stamp backwards on /camera/color/image_raw: stamp " in text
+        assert "unsupported encoding on /camera/color/image_raw: colour encoding '16UC1' is not supported" in text
+    # /diagnostics: WARN while frames failed, OK after; the skip counts, by reason
+    diagnostics = dict(zip(data["diagnostics_keys"], data["diagnostics_values"], strict=True))
+    assert diagnostics["published"] == str(len(bags.published))
+    for reason in REASONS:
+        assert diagnostics[f"skipped {reason}"] == str(bags.skipped.get(reason, 0)), reason
+    for key in ("stale", "unpaired", "uncalibrated"):
+        assert diagnostics[key] == "0"
+    assert float(diagnostics["last latency ms"]) > 0 and float(diagnostics["rate Hz"]) >= 0
+    levels = list(data["diagnostics_level"])
+    assert 1 in levels and levels[-1] == 0, levels
+    # the counts at exit add the skipped frames by reason
+    n = counts(text)
+    assert n["published"] == len(bags.published) and n["skipped"] == sum(bags.skipped.values()), text
+    assert f"skipped {sum(bags.skipped.values())} (" in text
+
+
+def test_max_failures_stops_the_node_and_missing_diagnostics_are_said_once(
+        ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
+    bags = bm.robot_bags(tmp_path, EXCERPT, SCENE)
+    _, rig, _ = real_bag(tmp_path, EXCERPT)
+    # diagnostic_msgs not installed: a package of that name that does not import, first on the path
+    hidden = tmp_path / "hidden" / "diagnostic_msgs"
+    hidden.mkdir(parents=True)
+    (hidden / "__init__.py").write_text("raise ImportError('not installed (hidden by the test)')\n")
+    text = failing(ros_master | {"PYTHONPATH": str(hidden.parent)}, tmp_path,
+                   ["--checkpoint", str(checkpoint), "--image-topic", fr.COLOR_TOPIC, "--scan-topic", "right_scan",
+                    "--rig", str(rig), "--max-failures", "2"], bags.played, [fr.COLOR_TOPIC, "right_scan"])
+    # the two bad images after the three good ones: the second of them stops the node
+    _one_error_line(text, "2 frames in a row failed (--max-failures 2); the last: /camera/color/image_raw: "
+                    "short image data")
+    assert text.count("publishes no /diagnostics: diagnostic_msgs does not import") == 1, text
+    n = counts(text)
+    assert n["published"] == 3 and n["skipped"] == 2, text

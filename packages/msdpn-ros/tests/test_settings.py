@@ -53,3 +53,13 @@ def test_refusals(given: dict[str, Any], message: str) -> None:
     with pytest.raises(NodeError) as info:
         resolve({}, params(given))
     assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_max_failures_is_off_by_default_and_a_whole_number() -> None:
+    base = {"checkpoint": Path("c.safetensors"), **TOPICS}
+    assert resolve(base, params({})).max_failures is None
+    assert resolve(base, params({"max_failures": 3})).max_failures == 3
+    assert resolve(base | {"max_failures": 2}, params({"max_failures": 3})).max_failures == 2
+    for bad in (0, -1, "many", True, 1.5):
+        with pytest.raises(NodeError, match="max_failures must be a whole number >= 1"):
+            resolve(base, params({"max_failures": bad}))

@@ -1,9 +1,10 @@
 """``msdpn-ros``: the node's command line (docs/ros-node.md).
 
 Every flag is also a private ROS parameter (``--rig FILE`` or ``_rig:=FILE``); arguments with
-``:=`` (parameters and remappings) go to rospy. A user error (a bad rig or checkpoint, a topic
-of the wrong type, images of another size than the camera) is printed as one line
-``error: ...`` with exit code 1, as ``msdpn-data`` and ``msdpn-bench`` print theirs.
+``:=`` (parameters and remappings) go to rospy. A configuration error (a rig file that does
+not parse, an unreadable checkpoint, a topic of the wrong type, a model that cannot run on the
+device) is printed as one line ``error: ...`` with exit code 1, as ``msdpn-data`` and
+``msdpn-bench`` print theirs; a bad message is skipped (:mod:`msdpn_ros.health`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ _FILE = click.Path(dir_okay=False, path_type=Path)
 @click.option("--preview/--no-preview", default=None, help="Also publish ~preview (CompressedImage).")
 @click.option("--base-frame", default=None,
               help="The tf frame whose -z is down, for ref-d's gravity (default base_link).")
+@click.option("--max-failures", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Stop after N frames in a row fail (default: never; a bad message is skipped).")
 def command(**flags: Any) -> None:
     """Publish MSDPN depth (~depth, ~camera_info, ~preview) from a camera and a 2D laser.
 

@@ -39,6 +39,8 @@ class NodeSettings:
             takes it.
         preview: publish ``~preview`` too.
         base_frame: the tf frame whose ``-z`` is down (gravity for ``ref-d``), when in tf.
+        max_failures: stop after this many frames in a row fail (``None``: never; a bad message
+            is skipped, and the node goes on with the next).
     """
 
     checkpoint: Path | None
@@ -51,6 +53,7 @@ class NodeSettings:
     device: str = "cpu"
     preview: bool = False
     base_frame: str = "base_link"
+    max_failures: int | None = None
 
 
 def camera_info_beside(image_topic: str) -> str:
@@ -104,4 +107,10 @@ def resolve(flags: Mapping[str, Any], param: Callable[[str], Any]) -> NodeSettin
         out["preview"] = raw["preview"]
     if raw["base_frame"] is not None:
         out["base_frame"] = str(raw["base_frame"]).lstrip("/")
+    if raw["max_failures"] is not None:
+        text = str(raw["max_failures"])
+        if isinstance(raw["max_failures"], bool) or not text.isdigit() or int(text) < 1:
+            raise NodeError(f"max_failures must be a whole number >= 1 (--max-failures / _max_failures:=), "
+                            f"got {raw['max_failures']!r}")
+        out["max_failures"] = int(text)
     return NodeSettings(**out)

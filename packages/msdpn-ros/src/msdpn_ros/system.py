@@ -23,7 +23,7 @@ from types import ModuleType
 #: Where Debian's ``python3-*`` packages are installed.
 DEBIAN_DIST_PACKAGES = "/usr/lib/python3/dist-packages"
 #: The command that installs what msdpn-ros needs from Debian (as root).
-APT_INSTALL = "apt-get update && apt-get install -y ros-core python3-rospy python3-sensor-msgs python3-tf2-ros"
+APT_INSTALL = "apt-get update && apt-get install -y ros-core python3-rospy python3-sensor-msgs python3-tf2-ros python3-diagnostic-msgs"
 #: What the node imports from Debian.
 ROS_MODULES = ("rospy", "sensor_msgs.msg", "tf2_ros")
 

@@ -8,8 +8,9 @@ delivers it; the three ways they differ are handled here, so a message means the
 - stamps are ``sec``/``nanosec`` (rosbags, either ROS) or ``secs``/``nsecs`` (rospy);
 - CameraInfo's matrices are ROS 2's ``d k r p`` or ROS 1's ``D K R P`` (:data:`ROS1_NAMES`).
 
-Every decoder raises :class:`SourceFormatError` naming ``where`` (bag, topic, message) for a
-message it cannot use. No ROS import here.
+Every decoder raises a :class:`MessageError` (a :class:`SourceFormatError`) naming ``where``
+(bag, topic, message) for a message it cannot use; its ``reason`` says why in a few words, by
+which the node counts the frames it skips. No ROS import here.
 """
 
 from __future__ import annotations
@@ -36,6 +37,30 @@ ROS1_NAMES = {"d": "D", "k": "K", "r": "R", "p": "P"}
 #: Raw ``sensor_msgs/Image`` colour encodings -> channels (uint8), and depth encodings -> dtype.
 COLOR_ENCODINGS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1, "8UC3": 3}
 DEPTH_ENCODINGS = {"16UC1": np.uint16, "mono16": np.uint16, "32FC1": np.float32}
+
+
+class MessageError(SourceFormatError):
+    """A message that cannot be used; :attr:`reason` says why in a few words."""
+
+    reason = "bad message"
+
+
+class UnsupportedEncoding(MessageError):
+    """An Image in an encoding that is not decoded."""
+
+    reason = "unsupported encoding"
+
+
+class ShortImageData(MessageError):
+    """An Image whose data is shorter than ``step x height`` (or whose ``step`` is too small)."""
+
+    reason = "short image data"
+
+
+class UndecodableImage(MessageError):
+    """A CompressedImage that does not decode."""
+
+    reason = "undecodable image"
 
 
 def ros1_type(msgtype: str) -> str:
@@ -80,7 +105,7 @@ def _pixels(msg: Any, dtype: np.dtype, channels: int, where: str) -> np.ndarray:
     row = w * channels * dt.itemsize
     data = _uint8(msg.data)
     if h == 0 or w == 0 or step < row or data.size < h * step:
-        raise SourceFormatError(where, f"image {w}x{h} step {step} holds {data.size} bytes, "
+        raise ShortImageData(where, f"image {w}x{h} step {step} holds {data.size} bytes, "
                                 f"expected {h * max(step, row)}")
     rows = data[: h * step].reshape(h, step)[:, :row]
     return np.ascontiguousarray(rows).view(dt).reshape(h, w, channels).astype(dt.newbyteorder("="))
@@ -93,7 +118,7 @@ def decode_color(msg: Any, where: str) -> np.ndarray:
         return np.ascontiguousarray(img[:, :, ::-1])
     enc = str(msg.encoding)
     if enc not in COLOR_ENCODINGS:
-        raise SourceFormatError(where, f"colour encoding {enc!r} is not supported; expected one of "
+        raise UnsupportedEncoding(where, f"colour encoding {enc!r} is not supported; expected one of "
                                 f"{', '.join(COLOR_ENCODINGS)}")
     px = _pixels(msg, np.uint8, COLOR_ENCODINGS[enc], where)
     if px.shape[2] == 1:
@@ -111,7 +136,7 @@ def decode_depth(msg: Any, where: str) -> np.ndarray:
     else:
         enc = str(msg.encoding)
         if enc not in DEPTH_ENCODINGS:
-            raise SourceFormatError(where, f"depth encoding {enc!r} is not supported; expected 16UC1 "
+            raise UnsupportedEncoding(where, f"depth encoding {enc!r} is not supported; expected 16UC1 "
                                     f"(millimetres) or 32FC1 (metres)")
         px = _pixels(msg, DEPTH_ENCODINGS[enc], 1, where)[:, :, 0]
         depth = px.astype(np.float32) / np.float32(1000.0) if px.dtype == np.uint16 else px
@@ -123,7 +148,7 @@ def _imdecode(msg: Any, flags: int, where: str, skip: int = 0) -> np.ndarray:
     buf = _uint8(msg.data)[skip:]
     img = cv2.imdecode(buf, flags) if buf.size else None
     if img is None:
-        raise SourceFormatError(where, f"CompressedImage (format {msg.format!r}) cannot be decoded")
+        raise UndecodableImage(where, f"CompressedImage (format {msg.format!r}) cannot be decoded")
     return img
 
 
@@ -152,7 +177,7 @@ def decode_scan(msg: Any, where: str) -> LaserScan:
         return LaserScan(ranges, float(msg.angle_min), float(msg.angle_increment),
                          float(msg.range_min), float(msg.range_max))
     except GeometryError as exc:
-        raise SourceFormatError(where, f"LaserScan: {exc}") from None
+        raise MessageError(where, f"LaserScan: {exc}") from None
 
 
 def decode_camera_info(msg: Any, where: str) -> tuple[PinholeCamera, np.ndarray, str]:

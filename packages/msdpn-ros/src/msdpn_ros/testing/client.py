@@ -5,16 +5,17 @@ environment (:mod:`msdpn_ros.testing.processes`). Messages are published byte fo
 holds them (deserialised with the ROS 1 classes, re-serialised by rospy), on the bag's topics,
 ``/tf_static`` latched as a robot's static broadcaster latches it. Modes:
 
-- ``lockstep``: before each image, wait for the last image's depth (or ``--frame-timeout``), so
-  the node never has a stale pair;
+- ``lockstep``: before each image, wait for the last image's outcome: its depth, or one more
+  frame skipped on ``/diagnostics`` (or ``--frame-timeout``), so the node never has a stale pair;
 - ``burst``: publish everything at once, then wait for the last image's depth;
 - ``latency``: publish the bag's first scan and image again and again, stamped now, each after
   the last one's depth came back; between two frames time the model's bare forward
   (``--bare CKPT|FILE.onnx``) on the same machine and load.
 
 ``OUT.npz`` holds every ``~depth``, ``~camera_info`` and ``~preview`` received (stamps in ns,
-frames, encodings, sizes, values), the stamps of the images sent, and for ``latency`` the
-latencies (receipt of the depth minus the image's stamp) and the bare forward times, seconds.
+frames, encodings, sizes, values), the levels of the ``/diagnostics`` statuses received and the
+values of the last one, the stamps of the images sent, and for ``latency`` the latencies
+(receipt of the depth minus the image's stamp) and the bare forward times, seconds.
 """
 
 from __future__ import annotations
@@ -54,9 +55,15 @@ class Recorder:
         self.depth: list[dict[str, Any]] = []
         self.info: list[dict[str, Any]] = []
         self.preview: list[dict[str, Any]] = []
+        self.diagnostics: list[dict[str, Any]] = []
         self.subscribers = [rospy.Subscriber(f"{node}/depth", Image, self._on_depth, queue_size=None),
                             rospy.Subscriber(f"{node}/camera_info", CameraInfo, self._on_info, queue_size=None),
                             rospy.Subscriber(f"{node}/preview", CompressedImage, self._on_preview, queue_size=None)]
+        try:
+            from diagnostic_msgs.msg import DiagnosticArray
+        except ImportError:  # the node publishes none either
+            return
+        self.subscribers.append(rospy.Subscriber("/diagnostics", DiagnosticArray, self._on_diagnostics, queue_size=None))
 
     @staticmethod
     def _head(msg: Any) -> dict[str, Any]:
@@ -83,12 +90,30 @@ class Recorder:
                                                    "size": (-1, -1) if img is None else img.shape[:2]})
             self.cond.notify_all()
 
-    def wait_depth(self, stamp: int, timeout: float) -> float | None:
+    def _on_diagnostics(self, msg: Any) -> None:
+        with self.cond:
+            for st in msg.status:
+                self.diagnostics.append({"level": int.from_bytes(st.level, "little") if isinstance(st.level, bytes)
+                                         else int(st.level), "values": {kv.key: kv.value for kv in st.values},
+                                         "received": time.time()})
+            self.cond.notify_all()
+
+    def skipped(self) -> int:
+        """The frames the node's last ``/diagnostics`` status says it skipped (0 before any)."""
+        with self.cond:
+            values = self.diagnostics[-1]["values"] if self.diagnostics else {}
+        return sum(int(v) for k, v in values.items() if k.startswith("skipped "))
+
+    def wait_depth(self, stamp: int, timeout: float, skipped: int | None = None) -> float | None:
         """Wait for the depth of image ``stamp`` (ns); returns when it came (``time.time()``) or
-        ``None`` if it did not within ``timeout`` seconds (or a later image's came first)."""
+        ``None`` if it did not within ``timeout`` seconds (or a later image's came first, or
+        ``/diagnostics`` counts more skipped frames than ``skipped``)."""
         deadline = time.monotonic() + timeout
         with self.cond:
             while True:
+                if skipped is not None and self.diagnostics and sum(
+                        int(v) for k, v in self.diagnostics[-1]["values"].items() if k.startswith("skipped ")) > skipped:
+                    return None
                 for d in reversed(self.depth):
                     if d["stamp"] == stamp:
                         return d["received"]
@@ -116,6 +141,9 @@ class Recorder:
         out["info_D"] = np.array([i["D"] for i in self.info], np.float64) if self.info else np.zeros((0, 5))
         out["info_distortion_model"] = np.array([i["distortion_model"] for i in self.info], str)
         out["preview_format"] = np.array([p["format"] for p in self.preview], str)
+        out["diagnostics_level"] = np.array([d["level"] for d in self.diagnostics], np.int64)
+        last = self.diagnostics[-1]["values"] if self.diagnostics else {}
+        out["diagnostics_keys"], out["diagnostics_values"] = np.array(list(last), str), np.array(list(last.values()), str)
         return out
 
 
@@ -215,15 +243,21 @@ def main() -> None:
             if i >= args.warmup:
                 latencies.append(got - now.to_sec())
     else:
+        skipped = 0
         for topic, msg in decoded:
             if topic == args.image_topic:
                 if args.mode == "lockstep" and sent:  # the scan after an image may be its pair
-                    recorder.wait_depth(sent[-1], args.frame_timeout)
+                    recorder.wait_depth(sent[-1], args.frame_timeout, skipped)
+                    skipped = recorder.skipped()
                 sent.append(msg.header.stamp.to_nsec())
             pubs[topic].publish(msg)
         if sent:
-            recorder.wait_depth(sent[-1], args.frame_timeout)
+            recorder.wait_depth(sent[-1], args.frame_timeout, skipped)
+    done = time.time()
     time.sleep(SETTLE)
+    if recorder.diagnostics:  # the counts after the last frame
+        with recorder.cond:
+            recorder.cond.wait_for(lambda: recorder.diagnostics[-1]["received"] > done, timeout=3 * SETTLE)
     rospy.signal_shutdown("done")
     with recorder.cond:
         arrays = recorder.arrays()
