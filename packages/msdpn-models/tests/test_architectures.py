@@ -186,6 +186,33 @@ def test_msdpn_stages_have_their_own_stems() -> None:
     assert len(model.csfa) == 3
 
 
+@pytest.mark.parametrize(("stage_input", "method", "stems"), [
+    ("map", "ref-d", [4, 1, 1]), ("features", "ref-d", [4, 64, 64]), ("rgbd+map", "ref-d", [4, 5, 5]),
+    ("rgbd+map", "rgb", [3, 4, 4])])
+def test_msdpn_stage_input_is_what_stage_two_sees(stage_input: str, method: str, stems: list[int]) -> None:
+    torch.manual_seed(0)
+    model = MSDPN(input_method=method, stages=3, stage_input=stage_input).eval()
+    assert [s.encoder.conv1.in_channels for s in model.stages] == stems
+    rgb, depth = inputs(2, 33, 41)
+    depth = depth if method != "rgb" else None
+    with torch.no_grad():
+        # stage 2 by hand, on the input stage_input names, with stage 1's CSFA terms
+        x = (rgb - model.rgb_mean) / model.rgb_std
+        x = x if depth is None else torch.cat((x, depth), 1)
+        enc, dec = model.stages[0](x)
+        pred = model.heads[0](unpool(dec[0], (33, 41)))
+        given = {"map": pred, "features": unpool(dec[0], (33, 41)), "rgbd+map": torch.cat((x, pred), 1)}[stage_input]
+        second = model.heads[1](unpool(model.stages[1](given, model.csfa[0](enc[:4], dec))[1][0], (33, 41)))
+        stages = model(rgb, depth, return_stages=True)
+    reference = depth if method == "ref-d" else 0.0
+    assert len(stages) == 3 and torch.allclose(stages[1], second + reference, atol=1e-4)
+    model.train()
+    model(rgb, depth).abs().mean().backward()  # every stem is on the path to the output
+    assert all(s.encoder.conv1.weight.grad.abs().sum() > 0 for s in model.stages)
+    with pytest.raises(ValueError, match="stage_input must be one of"):
+        MSDPN(stage_input="image")
+
+
 def test_cheng_cspn_reimposes_the_sparse_hits() -> None:
     torch.manual_seed(0)
     rgb, proj = inputs(1, 33, 41)

@@ -156,6 +156,15 @@ def test_every_registered_model_passes_check_model(name: str) -> None:
                     config=LIGHT_CONFIG.get(name), torchscript=exported, onnx=exported)
 
 
+@pytest.mark.parametrize(("stage_input", "unused"), [("features", ["heads.0.weight"]), ("rgbd+map", [])])
+def test_msdpn_passes_check_model_with_each_stage_input(stage_input: str, unused: list[str]) -> None:
+    # the default, "map", is the registered model's own check above; with "features" stage 2
+    # takes what stage 1's head reads, so that head only serves loss.stages="all"
+    assert msdpn_models.get_card("msdpn").defaults["stage_input"] == "map"
+    check_model("msdpn", input_methods=["ref-d"], sizes=((37, 53), (29, 43)), batch=1,
+                config={"stage_input": stage_input}, unused_parameters=unused)
+
+
 # --- the card's takes_sparse, stage_outputs and input_sizes against what the model does ----------
 
 def _card(**fields) -> msdpn_models.ModelCard:

@@ -36,7 +36,9 @@ _MSDPN_CARD = ModelCard(
     paper_macs=30.0e9,
     stage_outputs=True,
     notes=(
-        "stage n > 1 takes stage n-1's raw 1-channel head output (the residual for ref-d)",
+        "stage n > 1 takes stage n-1's raw 1-channel head output (the residual for ref-d); "
+        "stage_input='features' gives it stage n-1's last decoder feature map instead, "
+        "'rgbd+map' the network's input with that output (docs/models/msdpn.md)",
         "CSFA sites: the stem output before max-pooling, layer1, layer2, layer3 outputs; "
         "the aggregated feature is what the next stage's CSFA and the decoder skips see",
         "decoder outputs are cropped (top-left) to the encoder feature's size",
