@@ -104,3 +104,24 @@ def test_the_loss_is_resolved_for_each_run_and_hashed() -> None:
         base.key(ident)
     # a checkpoint's configuration carries the resolved loss: no registry needed to read it back
     assert json.loads(base.for_run("liao", "ref-d").to_json())["loss"]["kind"] == "liao"
+
+
+def test_the_schedule_is_checked_and_keys_from_before_it_stay() -> None:
+    # the probe of issue 35 (Table II's 2-conv, seed 1) as the release before optim.schedule keyed
+    # it, on the synthetic set: its cached run is found again
+    synthetic = {"dataset": "synthetic", "frames": 2200, "splits": ["test", "train"], "content": "1e585c74de2893fb",
+                 "min_valid_beams": 0, "flags": "2b63efc11f049529"}
+    probe = build_config("quick", overrides=["seed=1", "data.max_train_frames=2000", "optim.epochs=4",
+                                             "model_args.msdpn={}"]).for_run("msdpn", "ref-d")
+    assert probe.key(synthetic) == "e63475bb925c8247"
+    assert "schedule" not in probe.training_identity()["optim"]
+    wsd = build_config("quick", overrides=["optim.schedule=wsd", "optim.steps=96"]).for_run("msdpn", "ref-d")
+    ident = wsd.training_identity()["optim"]
+    assert (ident["schedule"], ident["warmup_steps"], ident["cooldown"], ident["steps"]) == ("wsd", 50, 0.2, 96)
+    assert "lr_decay" not in ident and "epochs" not in ident
+    longer = build_config("quick", overrides=["optim.schedule=wsd", "optim.steps=192"]).for_run("msdpn", "ref-d")
+    assert longer.key(synthetic) != wsd.key(synthetic)  # its cooldown comes later: another run
+    for bad, key in (("optim.schedule=cosine", "optim.schedule"), ("optim.cooldown=1", "optim.cooldown"),
+                     ("optim.warmup_steps=-1", "optim.warmup_steps")):
+        with pytest.raises(ConfigError, match=key):
+            build_config("quick", overrides=[bad])

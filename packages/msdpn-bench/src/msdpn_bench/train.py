@@ -1,11 +1,13 @@
-"""Training: the paper's recipe (Adam, lr decayed every epoch, the input method's loss), resumable.
+"""Training: the paper's recipe (Adam, lr decayed every epoch or ``optim.schedule``'s, the input
+method's loss), resumable.
 
 A run lives in one folder: ``config.json`` (the resolved configuration), ``metrics.jsonl`` (one
 line per epoch), ``last.safetensors`` (written atomically after every epoch, and where a run that
 stops after ``optim.steps`` stops), ``steps/step-NNNNNN.safetensors`` (the weights at the steps
 asked to be kept: a learning curve's budgets) and, with TensorBoard installed, ``tensorboard/``.
 Re-running with ``resume=True`` continues from ``last.safetensors`` exactly, mid-epoch too:
-weights, optimizer, scheduler, grad scaler and RNG states are restored, and each epoch's sample
+weights, optimizer, grad scaler and RNG states are restored, the learning rate is a function of
+the step (:mod:`msdpn_bench.schedule`, ``optim.schedule``), and each epoch's sample
 order depends on ``(seed, epoch)`` alone (:class:`~msdpn_bench.distributed.GlobalBatchSampler`),
 so on CPU a killed and resumed run ends with the same weights, bit for bit, as an uninterrupted
 one.
@@ -64,6 +66,7 @@ from msdpn_bench.models import (
     make_loss,
     model_inputs,
 )
+from msdpn_bench.schedule import learning_rate, set_learning_rate
 
 LAST = "last.safetensors"
 #: The folder of the checkpoints kept at given steps (weights only).
@@ -200,7 +203,6 @@ class Trainer:
         # foreach: one kernel per tensor list instead of one per parameter (about 3% of a CPU step)
         self.optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, betas=o.betas, weight_decay=o.weight_decay,
                                           foreach=True)
-        self.scheduler = torch.optim.lr_scheduler.ExponentialLR(self.optimizer, gamma=o.lr_decay)
         self.amp_dtype, scale = amp_mode(cfg.amp, device)
         self.scaler = torch.amp.GradScaler("cuda", enabled=scale)
         self.loss_fn = make_loss(cfg)
@@ -239,7 +241,6 @@ class Trainer:
                                   "use a new --out folder, or the same settings to resume")
         load_model_state(self.model, ckpt, path, built=_built(self.cfg))
         self.optimizer.load_state_dict(ckpt.optimizer_state())
-        self.scheduler.load_state_dict(ckpt.meta["scheduler"])
         if ckpt.meta.get("scaler"):
             self.scaler.load_state_dict(ckpt.meta["scaler"])
         self.epoch, self.step = int(ckpt.meta["epoch"]), int(ckpt.meta["step"])
@@ -268,7 +269,7 @@ class Trainer:
         """Write ``last.safetensors`` for the steps done so far (main process only)."""
         tensors, extra = rng_state(self.loader_generator)
         meta = {**self._meta(self.train_seconds), "epoch_loss": list(self._partial),
-                "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(), "rng": extra}
+                "scaler": self.scaler.state_dict(), "rng": extra}
         return save_checkpoint(self.out / LAST, model_state=self.model.state_dict(), meta=meta,
                                optimizer_state=self.optimizer.state_dict(), rng_tensors=tensors)
 
@@ -333,6 +334,8 @@ class Trainer:
                     loss = self.loss_fn(self.net, args, kwargs, target) / len(chunks)
                 self.scaler.scale(loss).backward()
             total += loss.detach()
+        set_learning_rate(self.optimizer, learning_rate(self.step, self.cfg.optim, self.sampler.steps_per_epoch,
+                                                        self.total_steps))
         self.scaler.step(self.optimizer)
         self.scaler.update()
         self.step += 1
@@ -381,7 +384,6 @@ class Trainer:
                 break
             loss = _mean_over_processes(float(total) / steps, self.ctx)
             lr = self.optimizer.param_groups[0]["lr"]
-            self.scheduler.step()
             self.epoch += 1
             self._partial = (0.0, 0)
             if self.ctx.is_main:

@@ -68,12 +68,21 @@ class DataConfig:
 
 @dataclass(frozen=True)
 class OptimConfig:
-    """The paper's Sec. IV-B: Adam, the learning rate decayed after every epoch."""
+    """The paper's Sec. IV-B: Adam, the learning rate decayed after every epoch.
+
+    ``schedule`` (:mod:`msdpn_bench.schedule`): ``"epoch"``, the paper's, multiplies the rate by
+    ``lr_decay`` after every epoch; ``"wsd"`` warms up linearly over ``warmup_steps``, holds
+    ``lr``, then decays it to near zero over the last ``cooldown`` share of the run's steps
+    (Hägele et al. 2024; ``lr_decay`` unused).
+    """
 
     lr: float = 1e-4
     betas: tuple[float, float] = (0.9, 0.999)
     weight_decay: float = 1e-4
-    lr_decay: float = 0.98  # multiplied into the learning rate after every epoch
+    lr_decay: float = 0.98  # "epoch": multiplied into the learning rate after every epoch
+    schedule: Literal["epoch", "wsd"] = "epoch"
+    warmup_steps: int = 50  # "wsd": steps of the linear warmup
+    cooldown: float = 0.2  # "wsd": the share of the run's steps, at its end, over which lr decays
     batch_size: int = 20  # the global batch, over all processes
     micro_batches: int = 1  # gradient accumulation: chunks per batch and process
     epochs: int = 30
@@ -87,6 +96,10 @@ class OptimConfig:
                 raise ConfigError(f"optim.{key}: expected a positive integer, got {getattr(self, key)!r}")
         if self.steps is not None and self.steps < 1:
             raise ConfigError(f"optim.steps: expected a positive integer or null, got {self.steps!r}")
+        if self.warmup_steps < 0:
+            raise ConfigError(f"optim.warmup_steps: expected 0 or more, got {self.warmup_steps}")
+        if not 0.0 < self.cooldown < 1.0:
+            raise ConfigError(f"optim.cooldown: expected a share of the steps in (0, 1), got {self.cooldown!r}")
         if self.batch_size % self.micro_batches:
             raise ConfigError(f"optim.batch_size {self.batch_size} is not a multiple of "
                               f"optim.micro_batches {self.micro_batches}")
@@ -100,8 +113,9 @@ class LossConfig:
     default, is the loss the model's own paper trains it with (its card's ``loss``: L_r + L_c for
     Liao et al., L_r for the others), resolved when a run's configuration is built
     (:meth:`RunConfig.resolved`). ``stages``: ``"last"`` supervises the final output only,
-    ``"all"`` adds an L1 term on every stage's output of a multi-stage model (docs/reproducing.md
-    says why the default is ``"last"``).
+    ``"all"`` adds an L1 term (Eq. 4 or 5) on every earlier stage's output of a multi-stage
+    model, each stage weighted 1 like the last (docs/reproducing.md says why the default is
+    ``"last"``).
     """
 
     kind: Literal["auto", "l1", "liao"] = "auto"
@@ -230,18 +244,25 @@ class RunConfig:
 
     def training_identity(self) -> dict[str, Any]:
         """The settings a trained model depends on: every setting but the comparison lists,
-        evaluation and the number of loader workers, and only its own model's arguments. A run
-        that stops after ``optim.steps`` leaves out how far it trains (its steps and epochs): the
-        learning rate decays per epoch whatever the total, so its first steps are those of any
-        longer run, which resumes it."""
+        evaluation and the number of loader workers, only its own model's arguments, and only
+        its schedule's settings (the ``"epoch"`` schedule's identity, and so its key, is what it
+        was before ``"wsd"`` existed). A run that stops after ``optim.steps`` leaves out how far it
+        trains (its steps and epochs) under the ``"epoch"`` schedule: the learning rate decays
+        per epoch whatever the total, so its first steps are those of any longer run, which
+        resumes it. A ``"wsd"`` run's cooldown depends on its steps, which it keeps."""
         ident = {k: v for k, v in self.to_dict().items() if k not in NOT_TRAINING}
         ident["model_args"] = self.model_args_for(self.model)
         ident["data"].pop("num_workers")
         ident["loss"]["kind"] = self.loss_kind  # refuses an unresolved "auto"
-        if self.optim.steps is not None:
-            del ident["optim"]["epochs"], ident["optim"]["steps"]
+        optim = ident["optim"]
+        for key in ("warmup_steps", "cooldown", "schedule") if self.optim.schedule == "epoch" else ("lr_decay",):
+            del optim[key]
+        if self.optim.steps is None:
+            del optim["steps"]
+        elif self.optim.schedule == "epoch":
+            del optim["epochs"], optim["steps"]
         else:
-            del ident["optim"]["steps"]
+            del optim["epochs"]
         return ident
 
     def key(self, dataset_identity: dict[str, Any]) -> str:
