@@ -87,9 +87,12 @@ def _m(rmse: float, *seeds: float) -> DepthMetrics:
 
 
 def test_paired_seeds_decide_a_claim_or_leave_it_within_spread() -> None:
-    # the rows move by 67 mm from seed to seed, their difference by 1.5 mm: a verdict
-    assert c.beats("x", "a beats b", ("a", _m(0, 537, 471.5)), ("b", _m(0, 544, 477))).verdict == c.AGREES
-    assert c.beats("x", "b beats a", ("b", _m(0, 544, 477)), ("a", _m(0, 537, 471.5))).verdict == c.DISAGREES
+    # the rows move by 67 mm from seed to seed, their difference by 1.5 mm: a verdict with three
+    # seeds (14 SE, past Student's 4.30); two such seeds are 8.3 SE, short of t(1) = 12.71
+    three = (("a", _m(0, 537, 471.5, 500)), ("b", _m(0, 544, 477, 506.5)))
+    assert c.beats("x", "a beats b", *three).verdict == c.AGREES
+    assert c.beats("x", "b beats a", *reversed(three)).verdict == c.DISAGREES
+    assert c.beats("x", "a beats b", ("a", _m(0, 537, 471.5)), ("b", _m(0, 544, 477))).verdict == c.WITHIN_SPREAD
     # differences of both signs: not a verdict, whatever the means say
     within = c.beats("x", "a beats b", ("a", _m(0, 500, 480, 470)), ("b", _m(0, 510, 470, 475)))
     assert within.verdict == c.WITHIN_SPREAD and "paired difference" in within.evidence

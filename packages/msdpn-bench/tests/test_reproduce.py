@@ -38,7 +38,8 @@ def test_claims_follow_the_numbers() -> None:
     assert verdicts == {"2 stages (with CSFA) beat 1": c.AGREES,
                         "stacking 2 stages without CSFA is worse than 1": c.AGREES,
                         "CSFA's connection helps": c.AGREES, "CSFA's 1x1 convolutions help further": c.AGREES,
-                        "4 stages beat 2": c.DISAGREES}
+                        "4 stages beat 2": c.DISAGREES,
+                        "4 stages: smaller errors, yet its performance gain is decreased": c.DISAGREES}
     # the quick preset's reversal: one stage ahead of two
     reversed_ = ComparisonTable([_row("ref-d", 917, row="1"), _row("ref-d", 1042, row="2-conv")])
     (two_beat_one, *rest) = csfa_claims(reversed_)

@@ -153,7 +153,7 @@ budgets_option = click.option(
 seeds_option = click.option(
     "--seeds", type=click.IntRange(min=1), default=1, show_default=True,
     help="Train each row with N seeds (seed, seed+1, ...): tables show mean ± standard deviation, and "
-         "claims are judged on the paired differences.")
+         "claims are judged on the paired differences (Student's t).")
 
 
 def echo_plan(entries: list[dict[str, Any]], as_json: bool) -> None:

@@ -28,7 +28,16 @@ from msdpn_bench.predict import Predictor, predict_depth
 from msdpn_bench.profile import profile
 from msdpn_bench.protocols import Protocol
 from msdpn_bench.report.beside import beside_the_paper
-from msdpn_bench.report.claims import AGREES, DISAGREES, NOT_RUN, Claim, beats, not_run, row_metrics
+from msdpn_bench.report.claims import (
+    AGREES,
+    DISAGREES,
+    NOT_RUN,
+    Claim,
+    all_of,
+    beats,
+    not_run,
+    row_metrics,
+)
 from msdpn_bench.report.plots import comparison_grid, scan_overlay, write_rgb_png
 from msdpn_bench.report.tables import (
     LOSS_LABELS,
@@ -206,8 +215,9 @@ RIVALS = {"Table III": [("liao", "proj-d"), ("ma-karaman", "proj-d"), ("liao", "
 
 def compare_claims(table: ComparisonTable | None, source: str = "Table III") -> list[Claim]:
     """Every claim of Table III (or IV): MSDPN beats each other model with each input; the
-    laser beats RGB alone; on Table III, ref-d beats proj-d for MSDPN; MSDPN is the smallest of
-    the paper's models (computed from the architectures, whatever was trained)."""
+    laser beats RGB alone; on Table IV, MSDPN has the highest δ1 with proj-d (Sec. V-C); on
+    Table III, ref-d beats proj-d for MSDPN; MSDPN is the smallest of the paper's models
+    (computed from the architectures, whatever was trained)."""
     rows = table.rows if table is not None else []
     where = " on KITTI" if source == "Table IV" else ""  # the two tables' claims, told apart
     out = []
@@ -220,6 +230,12 @@ def compare_claims(table: ComparisonTable | None, source: str = "Table III") -> 
         out.append(beats("Table IV" if source == "Table IV" else "Sec. V", f"the laser ({method}) beats RGB alone{where}",
                          (method, row_metrics(rows, model="msdpn", input=method)),
                          ("RGB", row_metrics(rows, model="msdpn", input="rgb"))))
+    if source == "Table IV":  # Sec. V-C: "our MSDPN yields smaller RMSE and higher δ1 compared to other methods"
+        msdpn = ("msdpn", row_metrics(rows, model="msdpn", input="proj-d"))
+        out.append(all_of("Sec. V-C", "MSDPN has a higher δ1 than the other methods with proj-d on KITTI", [
+            beats("Sec. V-C", f"a higher δ1 than {other}", msdpn, (other, row_metrics(rows, model=other, input=method)),
+                  metric="delta1")
+            for other, method in RIVALS[source] if method == "proj-d"]))
     if source == "Table III":
         out.append(beats(source, "ref-d beats proj-d (MSDPN)", ("ref-d", row_metrics(rows, model="msdpn", input="ref-d")),
                          ("proj-d", row_metrics(rows, model="msdpn", input="proj-d"))))

@@ -35,8 +35,9 @@ from msdpn_data.handle import DatasetHandle
 from msdpn_bench.config import RunConfig
 from msdpn_bench.experiments.core import Echo, Measured, Plan, Runner
 from msdpn_bench.protocols import Protocol, protocol_for
-from msdpn_bench.report.claims import Claim, not_run, over_budgets
+from msdpn_bench.report.claims import Claim, held_against, not_run, over_budgets
 from msdpn_bench.report.curves import CurvePoint, write_curves
+from msdpn_bench.report.spreads import measured_spread
 
 
 class ExperimentError(MsdpnError, ValueError):
@@ -196,15 +197,22 @@ def run(experiment: Experiment, ctx: Context, *, curves_prefix: str = "") -> Out
 
 def judged(experiment: Experiment, ctx: Context, outcome: Outcome | None) -> list[Claim]:
     """Every claim ``experiment`` checks: judged on ``outcome`` at every budget
-    (:func:`~msdpn_bench.report.claims.over_budgets`), or not run, saying why."""
+    (:func:`~msdpn_bench.report.claims.over_budgets`), a one-seed claim held against the seed
+    spread measured for the dataset, preset and budget
+    (:func:`~msdpn_bench.report.spreads.measured_spread`), or not run, saying why."""
     if outcome is None:
         why = experiment.why_not(ctx)
         return [not_run(c.source, c.text, why) for c in experiment.claims(ctx, None)]
     budgets = outcome.measured[0].budgets if outcome.measured else [None]
+
+    def at(budget: float | None) -> list[Claim]:  # one seed: held against the spread measured there
+        value = outcome.value if budget is None else experiment.value(ctx, [m.at(budget) for m in outcome.measured])
+        spread = measured_spread(ctx.dataset.name, ctx.base.preset, budget)
+        return [held_against(claim, spread) for claim in experiment.claims(ctx, value)]
+
     if budgets == [None]:
-        return experiment.claims(ctx, outcome.value)
-    return over_budgets({b: experiment.claims(ctx, experiment.value(ctx, [m.at(b) for m in outcome.measured]))
-                         for b in budgets})
+        return at(None)
+    return over_budgets({b: at(b) for b in budgets})
 
 
 def curve_points(measured: Sequence[Measured]) -> list[CurvePoint]:

@@ -20,15 +20,7 @@ from msdpn_bench.experiments.sweep import (
     SweepError,
     check_decimation,
 )
-from msdpn_bench.report.claims import (
-    AGREES,
-    DISAGREES,
-    NOT_RUN,
-    WITHIN_SPREAD,
-    Claim,
-    beats,
-    not_run,
-)
+from msdpn_bench.report.claims import Claim, all_of, beats, not_run
 from msdpn_bench.report.points import SweepPoint
 
 #: The paper's two sentences on Fig. 5 (Sec. V-A), and the reading the claims take: the second
@@ -52,16 +44,14 @@ def dropout_claims(points: Sequence[SweepPoint] | None) -> list[Claim]:
             ratios = sorted(k for k in proj.keys() & ref.keys() if (k >= 0.5) == dense)
             if not ratios:
                 why = "no dropout study" if not points else "no keep ratio in range"
-                out.append(Claim("Fig. 5", f"{text} (ref-d {reading})", NOT_RUN, why))
+                out.append(not_run("Fig. 5", f"{text} (ref-d {reading})", why))
                 continue
             # every keep ratio in range must agree; one that is within seed spread makes the claim so
             each = [beats("Fig. 5", text, ("ref-d", ref[k]), ("proj-d", proj[k])) if dense else
                     beats("Fig. 5", text, ("proj-d", proj[k]), ("ref-d", ref[k])) for k in ratios]
-            verdicts = {c.verdict for c in each}
-            verdict = AGREES if verdicts == {AGREES} else DISAGREES if DISAGREES in verdicts else WITHIN_SPREAD
             evidence = "; ".join(f"{100 * k:g}%: ref-d {ref[k].rmse:.4g}, proj-d {proj[k].rmse:.4g} {proj[k].units}"
                                  for k in ratios)
-            out.append(Claim("Fig. 5", f"{text} (ref-d {reading})", verdict, evidence))
+            out.append(all_of("Fig. 5", f"{text} (ref-d {reading})", each, evidence))
     return out
 
 
