@@ -4,7 +4,7 @@ One ``.safetensors`` file holds the model's state dict (``model/<name>``), the o
 tensors (``optim/<param index>/<name>``), the RNG states as uint8 tensors (``rng/...``) and, in
 the safetensors header's metadata under ``"msdpn"``, a JSON document: format version, model
 name and builder arguments, input method, the run's configuration, epoch and step, the
-optimizer's param groups and non-tensor state, the scheduler's and grad scaler's state, the
+optimizer's param groups and non-tensor state, the grad scaler's state, the
 Python and NumPy RNG states, and whether the run is complete. Files are written to a temporary
 name in the same folder, flushed to disk and moved into place with ``os.replace``
 (:func:`msdpn_core.atomic.atomic_write`), so a killed run, or one whose disk filled up, leaves
