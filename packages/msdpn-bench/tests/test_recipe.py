@@ -13,8 +13,8 @@ from click.testing import CliRunner
 from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.cli import main
 from msdpn_bench.config import build_config
-from msdpn_bench.run_views import view
 from msdpn_bench.run_models import build_model, model_inputs
+from msdpn_bench.run_views import view
 from msdpn_bench.schedule import learning_rate
 from msdpn_bench.train import LAST, train_subset
 from msdpn_data.catalog import open_dataset
