@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from msdpn_core.errors import DiskFullError
 
-from msdpn_data.store import sidecar
+from msdpn_data.store import schema, sidecar
 from msdpn_data.store.assemble import FrameBlock, SequencePlan, write_store
 from msdpn_data.store.backends import BACKENDS, backend_for
 from msdpn_data.store.codec import BLOSC, CODECS
@@ -92,14 +92,29 @@ def store_plan(store: Store, name: str) -> SequencePlan:
         for a in range(0, n, _BLOCK):
             b = min(n, a + _BLOCK)
             idx = range(first + a, first + b)
-            yield FrameBlock(
+            block = FrameBlock(
                 rgb=frames("rgb", a, b), depth=frames("depth", a, b), ranges=frames("scan_ranges", a, b),
                 beams=beams[a:b], params=params[a:b],
                 timestamp=store.table.timestamp[first + a: first + b],
                 split=[store.table.split[i] for i in idx], key=[store.table.key[i] for i in idx],
                 checksum=checksum[a:b],
             )
+            _check_checksums(store, name, block, first + a)
+            yield block
 
     return SequencePlan(name=name, attrs={k: v for k, v in attrs.items() if k != "num_frames"},
                         num_frames=n, height=info.camera.height, width=info.camera.width,
                         beams_max=ranges_shape[1], blocks=blocks)
+
+
+def _check_checksums(store: Store, name: str, block: FrameBlock, start: int) -> None:
+    """Refuse frames (``start`` is the first one's index) that differ from their CRCs: a damaged
+    or altered store is not passed on as sound."""
+    for j, key in enumerate(block.key):
+        bad = schema.mismatched_parts(block.checksum[j], block.rgb[j], block.depth[j],
+                                      block.ranges[j][: block.beams[j]], block.params[j],
+                                      float(block.timestamp[j]), block.split[j], key)
+        if bad:
+            raise StoreError(f"{store.path}: frame {start + j} ({name}/{key}): checksum mismatch in "
+                             f"{', '.join(bad)}; a damaged store is not copied (msdpn-data verify "
+                             f"lists every problem)")

@@ -20,6 +20,7 @@ batch files of a conversion in progress are HDF5 files of the same frame dataset
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -290,6 +291,31 @@ class Hdf5Reader:
         self._raw = open(path, "rb", buffering=0) if self.f.id.get_create_plist().get_userblock() == 0 else None
         self.fd = None if self._raw is None else self._raw.fileno()
 
+    def check_layout(self) -> None:
+        """Refuse external links, external storage and virtual datasets: each reads another file,
+        so a received store would show a local file's bytes as its own (and copy them on)."""
+        problem = self.f.visititems_links(self._foreign)  # stops at the first (h5py cannot raise through it)
+        if problem is not None:
+            raise StoreError(f"{self.path}: {problem}; a store keeps everything in its own file")
+
+    def _foreign(self, name: str, link: Any) -> str | None:
+        """What makes the link ``name`` read outside the file, or None."""
+        if isinstance(link, h5py.ExternalLink):
+            return f"{name} is an external link to {link.filename}"
+        if isinstance(link, h5py.SoftLink):
+            return None  # a name for another object of this file, itself visited
+        if not isinstance(link, h5py.HardLink):
+            return f"{name} is a {type(link).__name__}"
+        node = self.f[name]
+        if not isinstance(node, h5py.Dataset):
+            return None
+        plist = node.id.get_create_plist()
+        if plist.get_layout() == h5py.h5d.VIRTUAL:
+            return f"{name} is a virtual dataset, whose data may come from other files"
+        if plist.get_external_count():
+            return f"{name} keeps its data in the external file {plist.get_external(0)[0].decode(errors='replace')!r}"
+        return None
+
     def attrs(self, group: str) -> dict[str, Any]:
         return read_attrs(self.f[group] if group else self.f)
 
@@ -298,7 +324,15 @@ class Hdf5Reader:
         return sorted(k for k, v in node.items() if isinstance(v, h5py.Group)) if node is not None else []
 
     def has(self, name: str) -> bool:
-        return name in self.f
+        return isinstance(self.f.get(name), h5py.Dataset)
+
+    def chunk_counts(self, name: str) -> tuple[int, int]:
+        ds = self.f[name]
+        if ds.chunks is None:  # contiguous or compact: one block, stored whole or not at all
+            whole = int(ds.nbytes > 0)
+            return whole, whole if ds.id.get_storage_size() >= ds.nbytes else 0
+        grid = math.prod(-(-size // chunk) for size, chunk in zip(ds.shape, ds.chunks, strict=True))
+        return grid, ds.id.get_num_chunks()
 
     def shape(self, name: str) -> tuple[int, ...]:
         return tuple(self.f[name].shape)

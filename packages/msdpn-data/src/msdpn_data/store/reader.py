@@ -20,7 +20,7 @@ from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
 from msdpn_data.depth_encoding import decode_depth
-from msdpn_data.store import backends, schema, sidecar
+from msdpn_data.store import backends, layout, schema, sidecar
 from msdpn_data.store.errors import StoreError, StoreIncompleteError
 
 #: Fields :meth:`Store.read` can return.
@@ -91,6 +91,7 @@ class Store:
 
     def _load(self) -> None:
         h = self._reader()
+        h.check_layout()
         root = h.attrs("")
         if root.get("format") == f'"{schema.FORMAT}"':  # the JSON text of the earlier layout
             raise StoreError(f"{self.path}: written by an earlier msdpn-data 0.1, whose HDF5 attributes "
@@ -108,6 +109,12 @@ class Store:
         if root["complete"] is not True:
             raise StoreIncompleteError(f"{self.path}: incomplete store (never finished); "
                                        f"resume it with: {root['command']}")
+        encoding = root["depth_encoding"]
+        depth_dtype = encoding.get("dtype") if isinstance(encoding, dict) else None
+        if depth_dtype not in ("uint16", "uint32"):
+            raise StoreError(f"{self.path}: depth_encoding {encoding!r} has no dtype uint16 or uint32")
+        if not isinstance(root["sequences"], list):
+            raise StoreError(f"{self.path}: the root attribute sequences is not a list of names")
         self.attrs_all: dict[str, Any] = root
         self.attrs: dict[str, Any] = {
             "dataset": root["dataset"], "depth_units": root["depth_units"],
@@ -119,19 +126,23 @@ class Store:
         self._meta: list[_SeqMeta] = []
         seq_idx, local, stamps, codes, keys, flags = [], [], [], [], [], []
         for s, name in enumerate(root["sequences"]):
+            schema.check_name(name, f"{self.path}: sequence name")  # the writer's rule
+            if name in self.sequences:
+                raise StoreError(f"{self.path}: sequence {name} is listed twice")
             group = f"sequences/{name}"
             where = f"{self.path}: sequence {name}"
             try:
-                attrs = h.attrs(group)
-                info = schema.SequenceInfo.from_attrs(name, attrs)
-                arrays = {a: h.read(f"{group}/{a}") for a in schema.META_ARRAYS}
+                info = schema.SequenceInfo.from_attrs(name, h.attrs(group))
             except (KeyError, TypeError, ValueError, OSError) as exc:
                 raise StoreError(f"{where}: missing or unreadable ({one_line(exc, with_type=True)})") from None
             n = info.num_frames
-            self._check_shapes(h, group, where, info, arrays)
+            layout.check_arrays(h, group, where, n, info.camera.height, info.camera.width, depth_dtype)
+            try:
+                arrays = {a: h.read(f"{group}/{a}") for a in schema.META_ARRAYS if h.has(f"{group}/{a}")}
+            except (KeyError, TypeError, ValueError, OSError) as exc:
+                raise StoreError(f"{where}: unreadable ({one_line(exc, with_type=True)})") from None
             self.sequences[name] = info
-            off, raw = arrays["key_offsets"], arrays["key_utf8"].tobytes()
-            keys.extend(raw[off[i]:off[i + 1]].decode() for i in range(n))
+            keys.extend(layout.frame_keys(arrays["key_offsets"], arrays["key_utf8"].tobytes(), where))
             self._meta.append(_SeqMeta(group, arrays["scan_beams"], arrays["scan_params"], arrays["checksum"]))
             seq_idx.append(np.full(n, s, np.int32))
             local.append(np.arange(n, dtype=np.int64))
@@ -154,21 +165,6 @@ class Store:
             flags=np.concatenate(flags) if flags else np.zeros(0, np.uint8),
         )
         self._seq_list = list(self.sequences.values())
-
-    def _check_shapes(self, h: backends.ReadHandle, group: str, where: str,
-                      info: schema.SequenceInfo, arrays: dict[str, np.ndarray]) -> None:
-        n, H, W = info.num_frames, info.camera.height, info.camera.width  # noqa: N806
-        expect = {"scan_beams": (n,), "scan_params": (n, 4), "timestamp": (n,), "split": (n,),
-                  "key_offsets": (n + 1,), "checksum": (n, 4), schema.FLAGS: (n,)}
-        for a, shape in expect.items():
-            if arrays[a].shape != shape:
-                raise StoreError(f"{where}: {a} has shape {arrays[a].shape}, expected {shape}")
-        for a, shape in (("rgb", (n, H, W, 3)), ("depth", (n, H, W))):
-            if not h.has(f"{group}/{a}") or h.shape(f"{group}/{a}") != shape:
-                got = h.shape(f"{group}/{a}") if h.has(f"{group}/{a}") else "missing"
-                raise StoreError(f"{where}: {a} is {got}, expected {shape}")
-        if not h.has(f"{group}/scan_ranges") or h.shape(f"{group}/scan_ranges")[0] != n:
-            raise StoreError(f"{where}: scan_ranges missing or not {n} frames long")
 
     # ------------------------------------------------------------ handles
 

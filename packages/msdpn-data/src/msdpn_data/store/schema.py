@@ -23,18 +23,64 @@ from msdpn_data.store.errors import StoreError
 FORMAT = "msdpn-store"
 SCHEMA_VERSION = 1
 
-#: Per-frame arrays of a sequence group, chunked one frame per chunk.
-FRAME_ARRAYS = ("rgb", "depth", "scan_ranges")
 #: Root attribute: the valid-beam count below which a frame's scan is flagged (0 flags none).
 MIN_VALID_BEAMS = "min_valid_beams"
 #: Per-frame ``(n,)`` uint8 array of flag bits, computed from the scans and ``MIN_VALID_BEAMS``.
 FLAGS = "flags"
 #: Flag bit: the scan has fewer than ``min_valid_beams`` valid beams.
 FEW_VALID_BEAMS = 1
-#: Per-frame metadata arrays of a sequence group, one chunk each (read whole at open).
-META_ARRAYS = ("scan_beams", "scan_params", "timestamp", "split", "key_offsets", "key_utf8", "checksum", FLAGS)
 #: Columns of ``checksum``: CRC-32 of each part of a frame.
 CHECKSUM_PARTS = ("rgb", "depth", "scan", "meta")
+#: The dtype of :class:`ArraySpec` that stands for the store's depth encoding (uint16 or uint32).
+DEPTH_DTYPE = "depth_encoding"
+#: The most bytes one frame of a per-frame array may declare: a 16384x16384 uint32 depth image.
+#: More is a crafted or broken store, refused before a frame's buffer is allocated.
+MAX_FRAME_BYTES = 2**30
+
+
+@dataclass(frozen=True)
+class ArraySpec:
+    """The layout of one array of a sequence group, which a store's reader checks at open.
+
+    Attributes:
+        shape: each dimension is ``"n"`` (the sequence's ``num_frames``), ``"n+1"``, ``"H"`` or
+            ``"W"`` (its camera's height and width), a fixed size, or ``None``: any size (the
+            scan's widest beam count, the keys' bytes).
+        dtype: a numpy dtype name, or :data:`DEPTH_DTYPE`.
+        per_frame: chunked one frame per chunk and read a frame at a time (else one chunk,
+            read whole at open).
+        optional: a store may lack the array (one added to the schema after stores exist).
+    """
+
+    shape: tuple[str | int | None, ...]
+    dtype: str
+    per_frame: bool = False
+    optional: bool = False
+
+    def expected(self, n: int, height: int, width: int) -> tuple[int | None, ...]:
+        """The shape of the array in a sequence of ``n`` frames of ``height`` x ``width``."""
+        sizes = {"n": n, "n+1": n + 1, "H": height, "W": width}
+        return tuple(sizes[d] if isinstance(d, str) else d for d in self.shape)
+
+
+#: Every array of a sequence group, by name: a new array is one more entry.
+ARRAYS: dict[str, ArraySpec] = {
+    "rgb": ArraySpec(("n", "H", "W", 3), "uint8", per_frame=True),
+    "depth": ArraySpec(("n", "H", "W"), DEPTH_DTYPE, per_frame=True),
+    "scan_ranges": ArraySpec(("n", None), "float32", per_frame=True),
+    "scan_beams": ArraySpec(("n",), "int32"),
+    "scan_params": ArraySpec(("n", 4), "float64"),
+    "timestamp": ArraySpec(("n",), "float64"),
+    "split": ArraySpec(("n",), "uint8"),
+    "key_offsets": ArraySpec(("n+1",), "int64"),
+    "key_utf8": ArraySpec((None,), "uint8"),
+    "checksum": ArraySpec(("n", len(CHECKSUM_PARTS)), "uint32"),
+    FLAGS: ArraySpec(("n",), "uint8"),
+}
+#: Per-frame arrays of a sequence group, chunked one frame per chunk.
+FRAME_ARRAYS = tuple(name for name, spec in ARRAYS.items() if spec.per_frame)
+#: Per-frame metadata arrays of a sequence group, one chunk each (read whole at open).
+META_ARRAYS = tuple(name for name, spec in ARRAYS.items() if not spec.per_frame)
 #: Root attributes every store has.
 ROOT_ATTRS = (
     "format", "schema_version", "dataset", "depth_units", "depth_range", "depth_encoding",
@@ -169,6 +215,16 @@ def frame_checksum(
     )
 
 
+def mismatched_parts(
+    stored: np.ndarray, rgb: np.ndarray, depth_mm: np.ndarray, ranges: np.ndarray,
+    params: np.ndarray, timestamp: float, split: str, key: str,
+) -> list[str]:
+    """The parts (``CHECKSUM_PARTS``) of a frame whose CRC differs from ``stored`` ``(4,)``, the
+    frame's row of ``checksum``; the arguments after it are :func:`frame_checksum`'s."""
+    got = frame_checksum(rgb, depth_mm, ranges, params, timestamp, split, key)
+    return [part for part, a, b in zip(CHECKSUM_PARTS, stored, got, strict=True) if a != b]
+
+
 @dataclass(frozen=True)
 class SequenceInfo:
     """What the store holds about one sequence (the attributes of its group)."""
@@ -182,13 +238,16 @@ class SequenceInfo:
 
     @classmethod
     def from_attrs(cls, name: str, attrs: dict[str, Any]) -> SequenceInfo:
+        n = attrs["num_frames"]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise ValueError(f"num_frames {n!r} is not a frame count")
         return cls(
             name=name,
             camera=camera_from_json(attrs["camera"]),
             laser_to_camera=transform_from_json(attrs["laser_to_camera"]),
             gravity=tuple(float(g) for g in attrs["gravity"]),  # type: ignore[arg-type]
             provenance=attrs["provenance"],
-            num_frames=int(attrs["num_frames"]),
+            num_frames=n,
         )
 
 

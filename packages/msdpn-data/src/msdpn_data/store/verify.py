@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 from msdpn_core.errors import one_line
 
 from msdpn_data.depth_encoding import depth_encoding
@@ -49,15 +48,8 @@ def _check_root(store: Store) -> list[str]:
 
 
 def _check_sequence(store: Store, name: str) -> list[str]:
-    h = store._reader()
+    h = store._reader()  # the arrays' dtypes and shapes were checked at open
     group, p = f"sequences/{name}", []
-    depth_dtype = np.dtype(store.attrs_all["depth_encoding"]["dtype"])
-    for array, dtype in (("rgb", np.dtype(np.uint8)), ("depth", depth_dtype), ("scan_ranges", np.dtype(np.float32))):
-        got = h.dtype(f"{group}/{array}")
-        if got != dtype:
-            p.append(f"sequence {name}: {array} is {got}, expected {dtype}")
-    if p:
-        return p
     beams, params = store.scan_meta(name)
     width = h.shape(f"{group}/scan_ranges")[1]
     idx = store.indices(sequence=name)
@@ -77,9 +69,8 @@ def _check_sequence(store: Store, name: str) -> list[str]:
         except Exception as exc:  # a damaged chunk: report it and go on
             p.append(f"{where}: unreadable: {one_line(exc)}")
             continue
-        got = schema.frame_checksum(rgb, mm, ranges, params[j],
-                                    float(store.table.timestamp[i]), store.table.split[i], keys[j])
-        bad = [part for part, a, b in zip(schema.CHECKSUM_PARTS, stored[j], got, strict=True) if a != b]
+        bad = schema.mismatched_parts(stored[j], rgb, mm, ranges, params[j],
+                                      float(store.table.timestamp[i]), store.table.split[i], keys[j])
         if bad:
             p.append(f"{where}: checksum mismatch in {', '.join(bad)}")
         valid = schema.valid_beams(ranges[None], beams[j:j + 1], params[j:j + 1])  # flags follow from the scan

@@ -12,6 +12,7 @@ written with the ``gzip`` codec uses zarr's gzip codec for every array, through 
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 from pathlib import Path
@@ -118,12 +119,65 @@ class ZarrReader:
             raise StoreError(f"{path}: cannot be read as a zarr v3 store: {one_line(exc)}") from None
         self._arrays: dict[str, Any] = {}
         self._fast: dict[str, tuple[str, np.dtype, tuple[int, ...], int] | None] = {}
+        self._rows: dict[str, int] | None = None  # chunk rows of each array (_walk)
 
     def _array(self, name: str) -> Any:
         a = self._arrays.get(name)
         if a is None:
-            a = self._arrays[name] = self.root[name]
+            import zarr
+
+            a = self.root[name]
+            if not isinstance(a, zarr.Array):
+                raise KeyError(name)  # a group
+            self._arrays[name] = a
         return a
+
+    def check_layout(self) -> None:
+        """Refuse symbolic links and special files: zarr would follow them out of the store, so a
+        received store could show a local file's bytes as its own.
+
+        Every directory is looked at but the chunk rows of an array of many (its frames, one
+        directory each: a full pass would cost seconds on a large store); their names are, and
+        :meth:`frame` opens each chunk file without following a link. ``copy`` and ``merge``
+        also check every frame's CRCs."""
+        self._walk()
+
+    def _walk(self) -> dict[str, int]:
+        """The number of chunk rows (entries of ``c/``) of each array, by its path."""
+        if self._rows is not None:
+            return self._rows
+        rows: dict[str, int] = {}
+        todo = [""]
+        while todo:
+            rel = todo.pop()
+            entries = self._entries(rel)
+            node = any(e.name == "zarr.json" for e in entries)
+            for e in entries:
+                if not e.is_dir(follow_symlinks=False):
+                    continue
+                sub = f"{rel}/{e.name}" if rel else e.name
+                if not (node and e.name == "c"):
+                    todo.append(sub)
+                    continue
+                chunks = self._entries(sub)  # an array's chunks: one entry per row of them
+                rows[rel] = len(chunks)
+                if len(chunks) == 1:  # an array read whole: its one chunk is looked at too
+                    todo += [f"{sub}/{c.name}" for c in chunks if c.is_dir(follow_symlinks=False)]
+        self._rows = rows
+        return rows
+
+    def _entries(self, rel: str) -> list[os.DirEntry]:
+        """The entries of directory ``rel``; StoreError for a link or a special file."""
+        with os.scandir(self.path / rel) as it:
+            entries = list(it)
+        for e in entries:
+            name = f"{rel}/{e.name}" if rel else e.name
+            if e.is_symlink():
+                raise StoreError(f"{self.path}: {name} is a symbolic link (to {os.readlink(e.path)}), "
+                                 f"which could read outside the store; a store holds none")
+            if not (e.is_dir(follow_symlinks=False) or e.is_file(follow_symlinks=False)):
+                raise StoreError(f"{self.path}: {name} is not a regular file; a store holds none")
+        return entries
 
     def attrs(self, group: str) -> dict[str, Any]:
         node = self.root[group] if group else self.root
@@ -149,6 +203,16 @@ class ZarrReader:
     def dtype(self, name: str) -> np.dtype:
         return np.dtype(self._array(name).dtype)
 
+    def chunk_counts(self, name: str) -> tuple[int, int]:
+        """Rows of chunks along the first axis: declared, and those ``c/`` holds (the layout
+        msdpn writes); for another layout, chunks as zarr counts them (listing them all)."""
+        a = self._array(name)
+        rows = getattr(a.metadata.chunk_grid, "chunk_shape", None)  # a regular grid's
+        encoding = a.metadata.chunk_key_encoding
+        if rows and encoding.name == "default" and getattr(encoding, "separator", "") == "/":
+            return -(-a.shape[0] // rows[0]), self._walk().get(name, 0)
+        return a.nchunks, a.nchunks_initialized
+
     def read(self, name: str) -> np.ndarray:
         return self._array(name)[...]
 
@@ -162,11 +226,18 @@ class ZarrReader:
         if not 0 <= i < count:
             raise IndexError(f"frame {i} out of range for {name}")
         buffer = chunk_buffer(dtype, shape)
+        path = f"{directory}/c/{i}{'/0' * len(shape)}"
         try:
-            with open(f"{directory}/c/{i}{'/0' * len(shape)}", "rb", buffering=0) as chunk:
-                size = chunk.readinto(buffer)  # a longer, damaged file fails the header check
+            fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)  # check_layout: not out of the store
         except FileNotFoundError:
             return np.zeros(shape, dtype)  # zarr's meaning of a missing chunk: the fill value 0
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise StoreError(f"{path} is a symbolic link, which could read outside the store; a "
+                                 f"store holds none") from None
+            raise
+        with open(fd, "rb", buffering=0) as chunk:
+            size = chunk.readinto(buffer)  # a longer, damaged file fails the header check
         return decompress_frame(buffer[:size], dtype, shape)
 
     def _fast_layout(self, name: str) -> tuple[str, np.dtype, tuple[int, ...], int] | None:
