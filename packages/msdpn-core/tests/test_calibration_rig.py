@@ -282,3 +282,29 @@ def test_malformed_corpus(tmp_path, case, text, message):
 def test_missing_file(tmp_path):
     with pytest.raises(CalibrationError, match=r"rig.yaml: file not found"):
         read_rig(tmp_path / "rig.yaml")
+
+
+HOSTILE = {
+    # a list that holds itself: flattening it never ended
+    "recursive": ("laser_to_camera:\n  matrix: &m [[1, 0, 0, 0], *m]\n",
+                  r"\[laser_to_camera.matrix\]: a recursive YAML alias: the value holds itself"),
+    "recursive mapping": ("laser_to_camera: &l\n  translation: [0, 0, 0]\n  rpy_deg: *l\n",
+                          r"\[laser_to_camera.rpy_deg\]: a recursive YAML alias"),
+    # nine lines, a billion numbers once the aliases are followed
+    "expanding": ("laser_to_camera:\n  translation: [0, 0, 0]\n  rpy_deg: [0, 0, 0]\n"
+                  "x1: &x1 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n"
+                  + "".join(f"x{k + 1}: &x{k + 1} [{', '.join([f'*x{k}'] * 10)}]\n" for k in range(1, 9)),
+                  r"expands to more than 10000 values \(an alias used over and over\)"),
+    # flattening stops at the count the field needs
+    "long": ("laser_to_camera:\n  translation: &t [0, 0, 0, 1]\n  rpy_deg: [0, 0, 0]\n",
+             r"\[laser_to_camera.translation\]: expected 3 numbers, got more"),
+}
+
+
+@pytest.mark.parametrize("case", HOSTILE, ids=list(HOSTILE))
+def test_hostile_aliases_are_refused_naming_the_key(tmp_path, case):
+    extrinsics, error = HOSTILE[case]
+    start, end = RIG.index("laser_to_camera:"), RIG.index("laser:\n")
+    path = _write(tmp_path, RIG[:start] + extrinsics + RIG[end:])
+    with pytest.raises(CalibrationError, match=rf"rig\.yaml.*{error}"):
+        read_rig(path)

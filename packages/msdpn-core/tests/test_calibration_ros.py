@@ -162,3 +162,11 @@ def test_malformed_corpus(tmp_path, case, text, message):
 def test_missing_file(tmp_path):
     with pytest.raises(CalibrationError, match=r"camera.yaml: file not found"):
         read_camera_info_yaml(tmp_path / "camera.yaml")
+
+
+def test_a_recursive_alias_is_refused_naming_the_key(tmp_path):
+    path = tmp_path / "camera.yaml"
+    path.write_text(CALIBRATION_FILE.replace("data: [615.3, 0.5, 320.1, 0, 615.7, 241.2, 0, 0, 1]",
+                                             "data: &d [615.3, *d]"))
+    with pytest.raises(CalibrationError, match=r"camera\.yaml.*\[camera_matrix.data\]: a recursive YAML alias"):
+        read_camera_info_yaml(path)

@@ -6,7 +6,7 @@ Each failure names the file and the key or line, and says what was expected.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
@@ -17,6 +17,8 @@ import yaml
 from msdpn_core.errors import CalibrationError, GeometryError
 
 T = TypeVar("T")
+#: The most values a calibration YAML document may hold, its aliases followed (a rig has ~40).
+MAX_YAML_VALUES = 10_000
 
 
 def read_text(path: str | Path) -> str:
@@ -157,23 +159,31 @@ def read_yaml_mapping(path: str | Path) -> dict:
         raise CalibrationError(
             p, f"expected a YAML mapping at the top level, got {type(data).__name__}"
         )
+    _check_aliases(data, p)
     return data
 
 
 def yaml_numbers(value: object, count: int, path: Path, key: str) -> np.ndarray:
-    """A YAML list (nested lists allowed, e.g. a matrix) of exactly ``count`` finite numbers."""
+    """A YAML list (nested lists allowed, e.g. a matrix) of exactly ``count`` finite numbers,
+    from a document :func:`read_yaml_mapping` read (so without recursive aliases).
+
+    Flattening stops past ``count`` numbers: an alias repeated in a few lines cannot make it
+    run long.
+    """
+    if not isinstance(value, (list, tuple)):
+        raise CalibrationError(
+            path, f"expected a list of {count} numbers, got {_excerpt(str(value))}", key=key
+        )
     flat: list[object] = []
     stack = [value]
     while stack:  # flatten nested lists without recursion, keeping order
         item = stack.pop()
         if isinstance(item, (list, tuple)):
             stack.extend(reversed(item))
+        elif len(flat) == count:
+            raise CalibrationError(path, f"expected {count} numbers, got more", key=key)
         else:
             flat.append(item)
-    if not isinstance(value, (list, tuple)):
-        raise CalibrationError(
-            path, f"expected a list of {count} numbers, got {_excerpt(str(value))}", key=key
-        )
     bad = [x for x in flat if isinstance(x, bool) or not isinstance(x, (int, float))]
     if bad:
         raise CalibrationError(
@@ -185,6 +195,40 @@ def yaml_numbers(value: object, count: int, path: Path, key: str) -> np.ndarray:
     if not np.all(np.isfinite(out)):
         raise CalibrationError(path, "expected finite numbers, got nan or inf", key=key)
     return out
+
+
+def _check_aliases(data: dict, path: Path) -> None:
+    """Refuse a document whose aliases recurse (a list or mapping that holds itself) or expand
+    to more than :data:`MAX_YAML_VALUES` values: either would make reading it, or printing a
+    value of it in a message, run without end. The error names the key."""
+    seen = 0
+    stack = [_children(data, "")]
+    inside = [id(data)]  # the containers being walked, outermost first
+    while stack:
+        child = next(stack[-1], None)
+        if child is None:
+            stack.pop()
+            inside.pop()
+            continue
+        key, value = child
+        seen += 1
+        if seen > MAX_YAML_VALUES:
+            raise CalibrationError(
+                path, f"expands to more than {MAX_YAML_VALUES} values (an alias used over and over)",
+                key=key,
+            )
+        if isinstance(value, (dict, list)):
+            if id(value) in inside:
+                raise CalibrationError(path, "a recursive YAML alias: the value holds itself", key=key)
+            stack.append(_children(value, key))
+            inside.append(id(value))
+
+
+def _children(node: dict | list, key: str) -> Iterator[tuple[str, object]]:
+    """``(dotted key, value)`` of each item of ``node`` (a list's items keep its key)."""
+    if isinstance(node, dict):
+        return ((f"{key}.{k}" if key else str(k), v) for k, v in node.items())
+    return ((key, v) for v in node)
 
 
 def geometry(path: Path, key: str, build: Callable[[], T]) -> T:
