@@ -97,3 +97,21 @@ def test_disabled_third_party_plugins_are_said(monkeypatch: pytest.MonkeyPatch) 
         monkeypatch.delenv(DISABLE_ENV)
         msdpn_models.reload_plugins()
     assert res.exit_code == 0 and "example-unet" not in res.stdout and DISABLE_ENV in res.stdout
+
+
+def test_a_plugin_that_exits_on_import_is_listed_as_failed(site: Path) -> None:
+    """A real entry-point plugin calling ``sys.exit(3)`` at import: the command still lists the
+    others and exits 0, counting it among the failures (it used to exit 3, listing nothing)."""
+    _install(site, "msdpn-exiting-plugin", "1.0", "import sys\nsys.exit(3)\n")
+    importlib.invalidate_caches()
+    msdpn_models.reload_plugins()
+    try:
+        res = CliRunner().invoke(main, ["plugins", "--json"])
+    finally:
+        sys.modules.pop("msdpn_exiting_plugin", None)
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert "msdpn-good-plugin" in {p["distribution"] for p in data["plugins"]}
+    failures = {f["distribution"]: f["error"] for f in data["failures"]}
+    assert failures == {"msdpn-broken-plugin": "ImportError: this plugin needs libfoo",
+                        "msdpn-exiting-plugin": "SystemExit: 3"}

@@ -238,3 +238,30 @@ def test_loading_is_cached_until_reload(site):
     assert msdpn_models.list_models() == before
     msdpn_models.reload_plugins()
     assert "tmp-late" in msdpn_models.list_models()
+
+
+@pytest.mark.parametrize(("top", "adds"), [("raise SystemExit(3)", ()), ("", ("raise SystemExit(3)",)),
+                                           ("", ("raise GeneratorExit('odd')",))])
+def test_a_plugin_that_exits_is_skipped_not_the_host(site, top, adds):
+    module = site.add("tmp-exiting", plugin_code(add_model("tmp-exit"), *adds, top=top))
+    error = "GeneratorExit: odd" if "GeneratorExit" in str(adds) else "SystemExit: 3"
+    with pytest.warns(PluginWarning, match=f"skipped model plugin tmp-exiting 0.1 .*{error}"):
+        names = msdpn_models.list_models()
+    assert "tmp-exit" not in names and set(BUILTIN) <= set(names)
+    assert only_failure("tmp-exiting").error == error
+    assert_gone(module)
+
+
+def test_keyboard_interrupt_in_a_plugin_stops_the_load(site):
+    site.add("tmp-interrupted", plugin_code(top="raise KeyboardInterrupt"))
+    with pytest.raises(KeyboardInterrupt):
+        msdpn_models.list_models()
+
+
+def test_a_builder_that_exits_is_a_registration_error(site):
+    site.add("tmp-exit-build", plugin_code(add_model("tmp-exit-build")).replace(
+        'def build(input_method="proj-d", width=4):\n', 'def build(input_method="proj-d", width=4):\n'
+                                                       '    raise SystemExit(4)\n'))
+    with pytest.raises(msdpn_models.RegistrationError, match=r"builder of model 'tmp-exit-build' from "
+                                                             r"tmp-exit-build 0.1 .*raised SystemExit: 4"):
+        msdpn_models.create_model("tmp-exit-build")

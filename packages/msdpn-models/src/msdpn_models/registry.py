@@ -5,7 +5,9 @@ Every model, built-in or third-party, comes from a plugin named by an entry poin
 time rather than with pluggy's ``load_setuptools_entrypoints``, which stops at the first broken
 plugin: a plugin that fails to import, whose hook raises, or that registers a bad model is
 dropped as a whole (none of its models stay, its hooks are unregistered) with a
-:class:`PluginWarning` naming its distribution and the error. Environment variables, read at
+:class:`PluginWarning` naming its distribution and the error. That holds for any
+``BaseException`` of the plugin's (a ``SystemExit`` too) but ``KeyboardInterrupt``; a builder
+raising one is a :class:`RegistrationError`. Environment variables, read at
 load time:
 
 - ``MSDPN_PLUGINS_STRICT=1``: such a plugin raises :class:`PluginLoadError` instead.
@@ -172,7 +174,15 @@ class ModelEntry:
         missing = sorted(required - set(config))
         if missing:
             raise ModelConfigError(f"model {self.name!r} needs config key(s) {', '.join(missing)}")
-        model = self.builder(**config)
+        try:
+            model = self.builder(**config)
+        except (Exception, KeyboardInterrupt):
+            raise
+        except BaseException as exc:  # SystemExit and the like: a plugin cannot end the host
+            raise RegistrationError(
+                f"builder of model {self.name!r} from {self.source} raised "
+                f"{one_line(exc, with_type=True)}"
+            ) from exc
         if not isinstance(model, torch.nn.Module):
             raise RegistrationError(
                 f"builder of model {self.name!r} from {self.source} returned "
@@ -316,7 +326,9 @@ class ModelRegistry:
             source = _source(ep)
             try:
                 registry.register_plugin(ep.load(), source)
-            except Exception as exc:  # any failure of third-party code skips that plugin
+            except KeyboardInterrupt:  # the user's own: it stops the host, as asked
+                raise
+            except BaseException as exc:  # SystemExit and the like too: a plugin cannot end the host
                 registry._skip(source, exc)
         return registry
 
@@ -374,7 +386,7 @@ class ModelRegistry:
         self._plugins.append(PluginInfo(**vars(source), models=models))
         return models
 
-    def _skip(self, source: PluginSource, exc: Exception) -> None:
+    def _skip(self, source: PluginSource, exc: BaseException) -> None:
         error = one_line(exc, with_type=True)
         self._failures.append(PluginFailure(**vars(source), error=error))
         message = f"msdpn: skipped model plugin {source}: {error}"
