@@ -16,6 +16,7 @@ from msdpn_models.blocks import (
     UpProjCat,
     bin_centres,
     conv_bn,
+    fused,
     load_imagenet_weights,
     normalize_affinity,
     reference_unpool,
@@ -398,3 +399,31 @@ def test_frozen_weights_follow_weight_and_statistics_updates() -> None:
             want = conv_bn(x, conv, bn)
         assert torch.allclose(got, want, atol=1e-5) and not torch.allclose(first, want)
         assert torch.allclose(conv_bn(x[:, :, :5], conv, bn), bn(conv(x[:, :, :5])), atol=1e-5)
+
+
+@pytest.fixture
+def without_an_op(monkeypatch):
+    """A torch without one of the private oneDNN operators the frozen path calls."""
+    monkeypatch.setattr(fused, "FUSED_OPS", (*fused.FUSED_OPS, "_convolution_pointwise.no_such_overload"))
+    fused.fused_ops_available.cache_clear()
+    yield
+    monkeypatch.undo()
+    fused.fused_ops_available.cache_clear()
+
+
+def test_a_torch_without_the_onednn_ops_runs_the_layers(without_an_op, caplog) -> None:
+    torch.manual_seed(0)
+    conv, bn, up = nn.Conv2d(6, 8, 3, 1, 1, bias=False), eval_bn(8), nn.Conv2d(8, 4, 3, 1, 1, bias=False)
+    x = torch.randn(1, 6, 5, 7)
+    with torch.no_grad():
+        with unfused():
+            want = unpool_conv_bn(conv_bn(x, conv, bn, relu=True), up, eval_bn(4), (9, 13), relu=True)
+        with caplog.at_level("WARNING", logger="msdpn_models.blocks.fused"):
+            assert not frozen(x, bn)
+            run = lambda: unpool_conv_bn(conv_bn(x, conv, bn, relu=True), up, eval_bn(4), (9, 13), relu=True)  # noqa: E731
+            assert not onednn_ops(run)
+            got = run()
+    assert torch.equal(got, want)
+    [record] = caplog.records
+    assert "has no torch.ops.mkldnn._convolution_pointwise.no_such_overload" in record.getMessage()
+    assert "run as plain PyTorch layers" in record.getMessage()

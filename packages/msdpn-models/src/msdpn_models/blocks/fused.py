@@ -13,12 +13,18 @@ would silently drop), not tracing (TorchScript and ONNX exports record the
 plain layers), outside :func:`unfused` and :func:`~msdpn_models.blocks.reference_unpool`.
 Everywhere else :func:`conv_bn` runs the layers as written. The packed weights are a second copy
 of the model's convolution weights.
+
+The oneDNN calls are private PyTorch operators (``torch.ops.mkldnn._convolution_pointwise``
+and its kin, :data:`FUSED_OPS`); a torch build without one of them runs the layers as written,
+saying so in one log line.
 """
 
 from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
+import logging
 import weakref
 from collections.abc import Iterator
 
@@ -26,6 +32,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+#: The private oneDNN operators (and overloads) the frozen path calls.
+FUSED_OPS = (
+    "_convolution_pointwise", "_convolution_pointwise.binary", "_convolution_transpose_pointwise",
+    "_reorder_convolution_weight", "_reorder_convolution_transpose_weight",
+)
+_log = logging.getLogger(__name__)
 _UNFUSED = contextvars.ContextVar("msdpn_unfused", default=False)
 #: conv module -> (stamp of what the packed weight was made from, packed weight, bias)
 _PACKED: weakref.WeakKeyDictionary[nn.Module, tuple[tuple, torch.Tensor, torch.Tensor | None]] = (
@@ -43,6 +55,22 @@ def unfused() -> Iterator[None]:
         _UNFUSED.reset(token)
 
 
+@functools.cache
+def fused_ops_available() -> bool:
+    """Whether this torch has every operator of :data:`FUSED_OPS` (said once, if not)."""
+    missing = []
+    for name in FUSED_OPS:
+        op = torch.ops.mkldnn
+        for part in name.split("."):
+            op = getattr(op, part, None)
+        if op is None:
+            missing.append(name)
+    if missing:
+        _log.warning("msdpn: torch %s has no torch.ops.mkldnn.%s; frozen convolutions run as plain "
+                     "PyTorch layers", torch.__version__, ", ".join(missing))
+    return not missing
+
+
 def frozen(x: torch.Tensor, *bns: nn.BatchNorm2d | None) -> bool:
     """Whether convolutions of ``x`` (followed by ``bns``) may run frozen (module docstring)."""
     return (
@@ -55,6 +83,7 @@ def frozen(x: torch.Tensor, *bns: nn.BatchNorm2d | None) -> bool:
         and not torch.is_autocast_enabled("cpu")
         and not torch.jit.is_tracing()
         and not any(bn is not None and bn.training for bn in bns)
+        and fused_ops_available()
     )
 
 
