@@ -3,6 +3,7 @@ messages of either ROS, rospy's with ``bytes`` data, ``secs``/``nsecs`` stamps a
 
 from __future__ import annotations
 
+import struct
 from types import SimpleNamespace
 
 import cv2
@@ -10,7 +11,9 @@ import numpy as np
 import pytest
 from msdpn_core.camera import PinholeCamera
 from msdpn_data.files import SourceFormatError
+from msdpn_data.image_header import compressed_size
 from msdpn_data.ros import messages as rm
+from msdpn_data.testing.image_bombs import BOMB_SIZE, bombs, jpeg_bomb, png_bomb
 from rosbags.typesys import Stores, get_typestore
 
 
@@ -81,3 +84,55 @@ def test_stamps_and_names_of_either_spelling() -> None:
         got, dist, model = rm.decode_camera_info(info, "/info")
         np.testing.assert_allclose(got.K, cam.K)
         assert got.size == (48, 64) and dist.tolist() == [0.1, 0, 0, 0, 0] and model == "plumb_bob"
+
+
+def test_a_compressed_images_size_is_read_from_its_header() -> None:
+    rng = np.random.default_rng(1)
+    for h, w in ((5, 7), (48, 64), (1, 3000)):
+        bgr = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+        for ext, flags in ((".png", []), (".jpg", []), (".jpg", [cv2.IMWRITE_JPEG_PROGRESSIVE, 1])):
+            ok, buf = cv2.imencode(ext, bgr, flags)
+            assert ok and compressed_size(buf) == (h, w) and compressed_size(buf.tobytes()) == (h, w), ext
+    jpeg = cv2.imencode(".jpg", bgr)[1].tobytes()
+    # an APP1 segment holding a frame marker's bytes is skipped by its length; fill bytes before a marker
+    app1 = b"\xff\xe1" + struct.pack(">H", 18) + b"Exif\0\0\xff\xc0\x00\x11\x08\x00\x01\x00\x01\x03"
+    assert compressed_size(jpeg[:2] + app1 + b"\xff\xff" + jpeg[2:]) == (1, 3000)
+    png = cv2.imencode(".png", bgr)[1].tobytes()
+    for data in (b"", b"GIF89a" + bytes(20), png[:20], jpeg[:12], b"\xff\xd8\xff\xda" + bytes(20),
+                 b"\xff\xd8\xff\xe0\x00\x00" + bytes(20)):
+        assert compressed_size(data) is None, data[:8]
+    with pytest.raises(rm.UndecodableImage, match="/img: CompressedImage .* holds no PNG or JPEG header"):
+        rm.decode_color(SimpleNamespace(format="png", data=png[:20]), "/img")
+
+
+def test_the_bombs_decode_to_the_size_they_declare() -> None:
+    # the recipes at a tenth of the tests' size: what a decoder gives for them
+    for data in (png_bomb(1500, 1300), jpeg_bomb(1500, 1300, 2_000)):
+        assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).shape == (1500, 1300, 3)
+        assert compressed_size(data) == (1500, 1300) and len(data) < 10_000
+
+
+def test_an_image_of_another_size_is_refused_before_it_is_decoded() -> None:
+    for fmt, data in bombs().items():
+        assert len(data) < 250_000 and compressed_size(data) == BOMB_SIZE
+        msg = SimpleNamespace(format=fmt, data=np.frombuffer(data, np.uint8))
+        with pytest.raises(rm.WrongImageSize, match="/img: image is 15000x15000 but the camera is 48x64"):
+            rm.decode_color(msg, "/img", (48, 64))
+        # no size expected: the pixel cap
+        with pytest.raises(rm.WrongImageSize, match=f"15000x15000 .*more than {rm.MAX_PIXELS} pixels; not decoded"):
+            rm.decode_color(msg, "/img")
+        assert rm.WrongImageSize.reason == "image size"
+    depth = SimpleNamespace(format="16UC1; compressedDepth png", data=struct.pack("<iff", 0, 0, 0) + bombs()["png"])
+    assert rm.image_size(depth, "/d") == BOMB_SIZE
+    with pytest.raises(rm.WrongImageSize, match="/d: image is 15000x15000 but the camera is 48x64"):
+        rm.decode_depth(depth, "/d", (48, 64))
+    # a raw Image: its fields, checked before its data is copied
+    raw = SimpleNamespace(height=15000, width=15000, encoding="rgb8", is_bigendian=0, step=45000, data=bytes(64))
+    with pytest.raises(rm.WrongImageSize, match="but the camera is 48x64"):
+        rm.decode_color(raw, "/img", (48, 64))
+    with pytest.raises(rm.WrongImageSize, match="more than"):
+        rm.decode_color(raw, "/img")
+    # of the size expected: decoded
+    rgb = np.random.default_rng(2).integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    png = SimpleNamespace(format="png", data=cv2.imencode(".png", rgb[:, :, ::-1])[1].tobytes())
+    np.testing.assert_array_equal(rm.decode_color(png, "/img", (48, 64)), rgb)

@@ -307,6 +307,8 @@ def test_bad_messages_are_skipped_counted_and_on_diagnostics(ros_master: dict[st
         assert f"{rig} [camera]: camera is {SCENE.height}x{SCENE.width} but {fr.COLOR_TOPIC} images are {small}" in text
         assert "stamp backwards on /camera/color/image_raw: stamp " in text
         assert "unsupported encoding on /camera/color/image_raw: colour encoding '16UC1' is not supported" in text
+    else:  # the 200 KB PNG and JPEG of 15000x15000 pixels: refused from their header, undecoded
+        assert f"{rig} [camera]: camera is {SCENE.height}x{SCENE.width} but {bags.image_topic} images are 15000x15000" in text
     # /diagnostics: WARN while frames failed, OK after; the skip counts, by reason
     diagnostics = dict(zip(data["diagnostics_keys"], data["diagnostics_values"], strict=True))
     assert diagnostics["published"] == str(len(bags.published))

@@ -29,7 +29,7 @@ import tf2_ros
 from msdpn_bench.predict import Predictor, RigFrame, load_predictor
 from msdpn_bench.predict import ros_messages as ro
 from msdpn_core.errors import MsdpnError
-from msdpn_data.ros.messages import decode_color, decode_scan, ros1_type, stamp_ns
+from msdpn_data.ros.messages import decode_color, decode_scan, image_size, ros1_type, stamp_ns
 from rospy.msg import AnyMsg
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import Header
@@ -210,9 +210,10 @@ class DepthNode:
         """
         s = self.settings
         image = pair.image
-        rgb = _using(s.image_topic, decode_color, image, s.image_topic)
+        size = _using(s.image_topic, image_size, image, s.image_topic)  # from its header: checked before decoding
         scan = _using(s.scan_topic, self._scan, pair.scan)
-        rig = self.rig_source.rig_for(rgb.shape[:2], image.header.frame_id, scan, pair.scan.header.frame_id)
+        rig = self.rig_source.rig_for(size, image.header.frame_id, scan, pair.scan.header.frame_id)
+        rgb = _using(s.image_topic, decode_color, image, s.image_topic, size)
         frame = RigFrame(rgb=rgb, scan=scan, rig=rig, stamp=pair.image_stamp, stamp_ns=stamp_ns(image),
                          frame_id=image.header.frame_id, index=index, name=self.rig_source.name)
         try:

@@ -14,6 +14,7 @@ same rules (:mod:`msdpn_data.ros.rig`), and the same reasons for leaving an imag
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +22,7 @@ from typing import Any
 
 import numpy as np
 from msdpn_core.calibration import Rig, read_rig
+from msdpn_data.converters.jobs import SkipFrame
 from msdpn_data.files import read_color_image, read_depth_png, read_scan_file
 from msdpn_data.handle import DatasetHandle
 from msdpn_data.ros import bag as rb
@@ -137,7 +139,11 @@ class BagFrames:
     def __iter__(self) -> Iterator[RigFrame]:
         opts, where = self.plan.opts, self.plan.where
         for pair, msgs in rb.read_pairs(self.plan, self.pairing):
-            frame = rb.decode_pair(self.plan, pair, msgs)
+            try:
+                frame = rb.decode_pair(self.plan, pair, msgs)
+            except SkipFrame as skip:  # an image of another size than the camera's, not decoded
+                bisect.insort(self.skipped, Skipped(pair.index, pair.time_ns * 1e-9, skip.reason), key=lambda s: s.index)
+                continue
             image, scan = msgs[0], msgs[1]
             kind = rm.IMAGE if hasattr(image, "encoding") else rm.COMPRESSED_IMAGE
             yield RigFrame(rgb=frame.rgb, scan=frame.scan, rig=self._rig_for(frame.scan),

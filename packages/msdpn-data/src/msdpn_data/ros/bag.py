@@ -30,7 +30,7 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.errors import CalibrationError, GeometryError, MsdpnError
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.converters.jobs import SourceFrame
+from msdpn_data.converters.jobs import SkipFrame, SourceFrame
 from msdpn_data.converters.matching import match_nearest
 from msdpn_data.files import (
     EmptyScanError,
@@ -426,11 +426,12 @@ class BagGeometry:
 
 def bag_geometry(idx: BagIndex, opts: RosbagOptions) -> BagGeometry:
     """Intrinsics (rig, else CameraInfo) and extrinsics (rig, else /tf_static), checked against
-    the first image's size and the scans (:mod:`msdpn_data.ros.rig`)."""
+    the first image's size (read from its header: :func:`~msdpn_data.ros.messages.image_size`)
+    and the scans (:mod:`msdpn_data.ros.rig`)."""
     path, image, scan = idx.path, idx.streams["image"], idx.streams["scan"]
     notes: list[str] = []
     prov: dict[str, Any] = {}
-    size = rm.decode_color(image.first, f"{path} [{image.topic}]").shape[:2]
+    size = _first_size(image, path)
     images = f"{image.topic} images"
     rig = read_rig(opts.rig) if opts.rig is not None else None
     if rig is not None:
@@ -448,7 +449,7 @@ def bag_geometry(idx: BagIndex, opts: RosbagOptions) -> BagGeometry:
                                f"--camera-info-topic or --rig")
     if "depth" in idx.streams:
         d = idx.streams["depth"]
-        dh, dw = rm.decode_depth(d.first, f"{path} [{d.topic}]").shape
+        dh, dw = _first_size(d, path)
         h, w = size
         if (dw, dh) != (w, h):
             raise CalibrationError(f"{path} [{d.topic}]", f"depth images are {dw}x{dh}, colour images are "
@@ -474,6 +475,14 @@ def bag_geometry(idx: BagIndex, opts: RosbagOptions) -> BagGeometry:
     notes += [f"{path.name}: {note}"] if note else []
     prov |= {"camera_frame": cam_frame, "laser_frame": laser_frame}
     return BagGeometry(camera, l2c, gravity, notes, prov)  # type: ignore[arg-type]
+
+
+def _first_size(stream: TopicIndex, path: Path) -> tuple[int, int]:
+    """``(H, W)`` of a stream's first image, at most :data:`~msdpn_data.ros.messages.MAX_PIXELS`."""
+    where = f"{path} [{stream.topic}]"
+    size = rm.image_size(stream.first, where)
+    rm.check_size(size, None, where)
+    return size
 
 
 def _offsets_note(name: str, q: np.ndarray, ref: np.ndarray, pick: np.ndarray, what: str) -> str:
@@ -636,21 +645,22 @@ def read_pairs(plan: BagPlan, pairing: BagPairing | None = None) -> Iterator[tup
 
 def decode_pair(plan: BagPlan, pair: BagPair, msgs: list[Any]) -> SourceFrame:
     """The frame of a paired image: its colour image, scan and depth (zeros without a depth
-    topic, and outside ``opts.depth_range``), checked against the plan's camera."""
+    topic, and outside ``opts.depth_range``).
+
+    Raises:
+        SkipFrame: the image or the depth image is not of the plan's camera size, which its
+            header says before it is decoded (:class:`~msdpn_data.ros.messages.WrongImageSize`).
+    """
     camera, opts, path = plan.geometry.camera, plan.opts, plan.where
     wanted = pair.wanted
-    where = f"{path} [{wanted[0][0]} message {pair.index}]"
-    rgb = rm.decode_color(msgs[0], where)
-    if rgb.shape[:2] != camera.size:
-        raise CalibrationError(where, f"image is {rgb.shape[1]}x{rgb.shape[0]} but the camera "
-                               f"calibration is {camera.width}x{camera.height}")
+    try:
+        rgb = rm.decode_color(msgs[0], f"{path} [{wanted[0][0]} message {pair.index}]", camera.size)
+        depth = (rm.decode_depth(msgs[2], f"{path} [{wanted[2][0]} message {wanted[2][1]}]", camera.size)
+                 if len(msgs) > 2 else None)
+    except rm.WrongImageSize as exc:
+        raise SkipFrame(exc.reason) from None
     scan = rm.decode_scan(msgs[1], f"{path} [{wanted[1][0]} message {wanted[1][1]}]")
-    if len(msgs) > 2:
-        dwhere = f"{path} [{wanted[2][0]} message {wanted[2][1]}]"
-        depth = rm.decode_depth(msgs[2], dwhere)
-        if depth.shape != camera.size:
-            raise CalibrationError(dwhere, f"depth is {depth.shape[1]}x{depth.shape[0]}, colour "
-                                   f"{camera.width}x{camera.height}")
+    if depth is not None:
         lo, hi = opts.depth_range
         depth[(depth < lo) | (depth > hi)] = 0.0
     else:

@@ -11,6 +11,11 @@ delivers it; the three ways they differ are handled here, so a message means the
 Every decoder raises a :class:`MessageError` (a :class:`SourceFormatError`) naming ``where``
 (bag, topic, message) for a message it cannot use; its ``reason`` says why in a few words, by
 which the node counts the frames it skips. No ROS import here.
+
+Work is bounded before a pixel is decoded: an image's size is read first (an Image's fields, a
+CompressedImage's PNG or JPEG header: :mod:`msdpn_data.image_header`), and an image of another
+size than the one expected (the camera's), or of more than :data:`MAX_PIXELS`, is refused
+(:class:`WrongImageSize`); a raw Image's ``height x step`` is checked against its data.
 """
 
 from __future__ import annotations
@@ -19,12 +24,13 @@ from typing import Any
 
 import cv2
 import numpy as np
-from msdpn_core.camera import PinholeCamera
+from msdpn_core.camera import PinholeCamera, size_text
 from msdpn_core.errors import GeometryError
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform, rotation_from_quaternion
 
 from msdpn_data.files import SourceFormatError
+from msdpn_data.image_header import compressed_size
 
 #: The message types read and written, as ``rosbags`` names them for either ROS.
 IMAGE = "sensor_msgs/msg/Image"
@@ -37,6 +43,11 @@ ROS1_NAMES = {"d": "D", "k": "K", "r": "R", "p": "P"}
 #: Raw ``sensor_msgs/Image`` colour encodings -> channels (uint8), and depth encodings -> dtype.
 COLOR_ENCODINGS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1, "8UC3": 3}
 DEPTH_ENCODINGS = {"16UC1": np.uint16, "mono16": np.uint16, "32FC1": np.float32}
+#: The most pixels an image may have (an 8192x8192 camera's), expected size or not: a 200 KB PNG
+#: can declare 15000x15000, 675 MB decoded.
+MAX_PIXELS = 8192 * 8192
+#: Bytes before a ``compressedDepth`` PNG: image_transport's header (int32 format, float32 a, b).
+DEPTH_HEADER = 12
 
 
 class MessageError(SourceFormatError):
@@ -58,9 +69,15 @@ class ShortImageData(MessageError):
 
 
 class UndecodableImage(MessageError):
-    """A CompressedImage that does not decode."""
+    """A CompressedImage that does not decode (or is neither PNG nor JPEG)."""
 
     reason = "undecodable image"
+
+
+class WrongImageSize(MessageError):
+    """An image of another size than expected, or of more than :data:`MAX_PIXELS`: not decoded."""
+
+    reason = "image size"
 
 
 def ros1_type(msgtype: str) -> str:
@@ -98,8 +115,35 @@ def _uint8(data: Any) -> np.ndarray:
     return np.asarray(data, dtype=np.uint8)
 
 
+def image_size(msg: Any, where: str) -> tuple[int, int]:
+    """``(H, W)`` of an Image (its fields) or a CompressedImage (its PNG or JPEG header; that of
+    a ``compressedDepth``'s PNG), without decoding a pixel.
+
+    Raises:
+        UndecodableImage: a CompressedImage that is neither PNG nor JPEG, or whose header is cut.
+    """
+    if hasattr(msg, "encoding"):
+        return int(msg.height), int(msg.width)
+    skip = DEPTH_HEADER if "compressedDepth" in str(msg.format) else 0
+    size = compressed_size(_uint8(msg.data)[skip:])
+    if size is None:
+        raise UndecodableImage(where, f"CompressedImage (format {msg.format!r}) holds no PNG or JPEG header")
+    return size
+
+
+def check_size(got: tuple[int, int], size: tuple[int, int] | None, where: str) -> None:
+    """An image of ``got`` ``(H, W)`` pixels must be of ``size`` (``None``: any) and of at most
+    :data:`MAX_PIXELS`, else :class:`WrongImageSize`."""
+    if size is not None and tuple(got) != tuple(size):
+        raise WrongImageSize(where, f"image is {size_text(got)} but the camera is {size_text(size)} (HxW); "
+                             f"not decoded")
+    if got[0] * got[1] > MAX_PIXELS:
+        raise WrongImageSize(where, f"image is {size_text(got)} (HxW), more than {MAX_PIXELS} pixels; not decoded")
+
+
 def _pixels(msg: Any, dtype: np.dtype, channels: int, where: str) -> np.ndarray:
-    """The ``(H, W, C)`` array of a raw Image, honouring ``step`` (row padding) and endianness."""
+    """The ``(H, W, C)`` array of a raw Image, honouring ``step`` (row padding) and endianness;
+    ``height x step`` is checked against the data before anything is copied."""
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     dt = np.dtype(dtype).newbyteorder(">" if msg.is_bigendian else "<")
     row = w * channels * dt.itemsize
@@ -111,10 +155,13 @@ def _pixels(msg: Any, dtype: np.dtype, channels: int, where: str) -> np.ndarray:
     return np.ascontiguousarray(rows).view(dt).reshape(h, w, channels).astype(dt.newbyteorder("="))
 
 
-def decode_color(msg: Any, where: str) -> np.ndarray:
-    """An Image or CompressedImage -> ``(H, W, 3)`` uint8 RGB (grey is replicated)."""
+def decode_color(msg: Any, where: str, size: tuple[int, int] | None = None) -> np.ndarray:
+    """An Image or CompressedImage -> ``(H, W, 3)`` uint8 RGB (grey is replicated), of ``size``
+    ``(H, W)`` if given (:func:`check_size`, before decoding)."""
+    got = image_size(msg, where)
+    check_size(got, size, where)
     if not hasattr(msg, "encoding"):
-        img = _imdecode(msg, cv2.IMREAD_COLOR, where)
+        img = _imdecode(msg, cv2.IMREAD_COLOR, where, got)
         return np.ascontiguousarray(img[:, :, ::-1])
     enc = str(msg.encoding)
     if enc not in COLOR_ENCODINGS:
@@ -128,11 +175,17 @@ def decode_color(msg: Any, where: str) -> np.ndarray:
     return np.ascontiguousarray(px[:, :, :3])
 
 
-def decode_depth(msg: Any, where: str) -> np.ndarray:
+def decode_depth(msg: Any, where: str, size: tuple[int, int] | None = None) -> np.ndarray:
     """A depth Image (16UC1 millimetres, 32FC1 metres) or a ``compressedDepth`` CompressedImage
-    -> ``(H, W)`` float32 metres, 0 = no value (NaN, inf and 0 of the driver)."""
+    -> ``(H, W)`` float32 metres, 0 = no value (NaN, inf and 0 of the driver), of ``size``
+    ``(H, W)`` if given (:func:`check_size`, before decoding)."""
+    if hasattr(msg, "format") and "compressedDepth" not in str(msg.format):
+        raise SourceFormatError(where, f"CompressedImage format {msg.format!r} is not a depth format; "
+                                f"expected '16UC1; compressedDepth' or a raw 16UC1/32FC1 Image")
+    got = image_size(msg, where)
+    check_size(got, size, where)
     if not hasattr(msg, "encoding"):
-        depth = _decode_compressed_depth(msg, where)
+        depth = _decode_compressed_depth(msg, where, got)
     else:
         enc = str(msg.encoding)
         if enc not in DEPTH_ENCODINGS:
@@ -144,22 +197,23 @@ def decode_depth(msg: Any, where: str) -> np.ndarray:
     return depth.astype(np.float32, copy=False)
 
 
-def _imdecode(msg: Any, flags: int, where: str, skip: int = 0) -> np.ndarray:
-    buf = _uint8(msg.data)[skip:]
-    img = cv2.imdecode(buf, flags) if buf.size else None
+def _imdecode(msg: Any, flags: int, where: str, declared: tuple[int, int], skip: int = 0) -> np.ndarray:
+    """The image of a CompressedImage whose ``declared`` size (its header's) :func:`check_size`
+    passed; one that decodes to another size (a JPEG rotated by its EXIF) is refused too."""
+    img = cv2.imdecode(_uint8(msg.data)[skip:], flags)
     if img is None:
         raise UndecodableImage(where, f"CompressedImage (format {msg.format!r}) cannot be decoded")
+    if img.shape[:2] != declared:
+        raise UndecodableImage(where, f"CompressedImage (format {msg.format!r}) decodes to "
+                               f"{size_text(img.shape[:2])}, not the {size_text(declared)} of its header")
     return img
 
 
-def _decode_compressed_depth(msg: Any, where: str) -> np.ndarray:
+def _decode_compressed_depth(msg: Any, where: str, declared: tuple[int, int]) -> np.ndarray:
     """image_transport's ``compressedDepth``: a 12-byte header (int32 format, float32 depthQuant
     a, b) then a PNG: 16UC1 holds millimetres; 32FC1 holds ``a / (d - b)`` quantised inverse depth."""
     fmt = str(msg.format)
-    if "compressedDepth" not in fmt:
-        raise SourceFormatError(where, f"CompressedImage format {fmt!r} is not a depth format; "
-                                f"expected '16UC1; compressedDepth' or a raw 16UC1/32FC1 Image")
-    raw = _imdecode(msg, cv2.IMREAD_UNCHANGED, where, skip=12)
+    raw = _imdecode(msg, cv2.IMREAD_UNCHANGED, where, declared, skip=DEPTH_HEADER)
     if raw.dtype != np.uint16 or raw.ndim != 2:
         raise SourceFormatError(where, f"compressedDepth PNG is {raw.dtype} with {raw.ndim} dims, "
                                 f"expected 16-bit single channel")

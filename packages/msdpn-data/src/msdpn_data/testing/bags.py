@@ -179,16 +179,8 @@ def write_bag(path: Path, spec: BagSpec) -> Path:
     img_t = sc.image_times()
     opt = "camera_color_optical_frame"
     for i, ti in enumerate(img_t):
-        rgb = sc.rgb(i)
-        if spec.color in ("png", "jpeg"):
-            ok, buf = cv2.imencode("." + ("jpg" if spec.color == "jpeg" else "png"), rgb[:, :, ::-1])
-            assert ok
-            m = t["sensor_msgs/msg/CompressedImage"](header=header(ti, opt), format=spec.color,
-                                                     data=buf.reshape(-1).astype(np.uint8))
-            msgs.append((COLOR_TOPIC, "sensor_msgs/msg/CompressedImage", ti, m))
-        else:
-            px = {"rgb8": rgb, "bgr8": rgb[:, :, ::-1], "mono8": rgb[:, :, :1]}[spec.color]
-            msgs.append((COLOR_TOPIC, "sensor_msgs/msg/Image", ti, _image(t, header(ti, opt), px, spec.color)))
+        typ, m = _color_image(t, header(ti, opt), sc.rgb(i), spec.color)
+        msgs.append((COLOR_TOPIC, typ, ti, m))
         if spec.depth and i not in sc.drop_depth:
             d = sc.wall_depth()
             mm = np.rint(d * 1000).astype(np.uint16)
@@ -264,6 +256,20 @@ def write_messages(path: Path, fmt: str, messages: list[tuple[int, str, str, byt
     return path
 
 
+def _color_image(t, hdr, rgb: np.ndarray, color: str, instead: tuple[str, bytes] | None = None):  # noqa: ANN001, ANN202
+    """``(type, message)`` of ``rgb`` as :class:`BagSpec`'s ``color`` says (``png``, ``jpeg``: a
+    CompressedImage, of the format and bytes ``instead`` where given)."""
+    if color in ("png", "jpeg"):
+        if instead is None:
+            ok, buf = cv2.imencode("." + ("jpg" if color == "jpeg" else "png"), rgb[:, :, ::-1])
+            assert ok
+            instead = (color, buf.tobytes())
+        return "sensor_msgs/msg/CompressedImage", t["sensor_msgs/msg/CompressedImage"](
+            header=hdr, format=instead[0], data=np.frombuffer(instead[1], np.uint8))
+    px = {"rgb8": rgb, "bgr8": rgb[:, :, ::-1], "mono8": rgb[:, :, :1]}[color]
+    return "sensor_msgs/msg/Image", _image(t, hdr, px, color)
+
+
 def _image(t, hdr, px: np.ndarray, encoding: str):  # noqa: ANN001, ANN202
     h, w, c = px.shape
     data = np.ascontiguousarray(px).view(np.uint8).reshape(-1)
@@ -300,13 +306,15 @@ def excerpt_scans(src: Path, dest: Path, count: int) -> Path:
     return dest
 
 
-def bag_around_real_scans(path: Path, real: Path, scene: Scene, offset: float = 0.003, fmt: str = "ros1") -> list:
+def bag_around_real_scans(path: Path, real: Path, scene: Scene, offset: float = 0.003, fmt: str = "ros1",
+                          color: str = "rgb8", replace: dict[int, tuple[str, bytes]] | None = None) -> list:
     """A bag holding every LaserScan of the real ROS 1 bag ``real`` (its topic, frame, header
     stamps and record times), and for each scan a ``scene``-sized colour image stamped
     ``offset`` seconds after the scan's header stamp and recorded as far after its record
-    time: no depth, CameraInfo or tf (a rig file gives the geometry). ``fmt`` is
+    time: no depth, CameraInfo or tf (a rig file gives the geometry). ``fmt`` and ``color`` are
     :class:`BagSpec`'s: a ROS 1 bag copies the scans byte for byte; a ROS 2 bag (folder or bare
-    .mcap) holds the same scans as ROS 2 messages. Returns the real scans, deserialised, in order."""
+    .mcap) holds the same scans as ROS 2 messages. ``replace``: image number -> the format and
+    bytes its CompressedImage holds instead. Returns the real scans, deserialised, in order."""
     from rosbags.rosbag1 import Reader, Writer
 
     ts = _typestore("ros1")
@@ -322,22 +330,22 @@ def bag_around_real_scans(path: Path, real: Path, scene: Scene, offset: float = 
             stamp = t["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
             hdr = (t["std_msgs/msg/Header"](seq=0, frame_id="camera_color_optical_frame", stamp=stamp) if fmt == "ros1"
                    else t["std_msgs/msg/Header"](frame_id="camera_color_optical_frame", stamp=stamp))
-            image = _image(t, hdr, scene.rgb(len(scans)), "rgb8")
+            image = _color_image(t, hdr, scene.rgb(len(scans)), color, (replace or {}).get(len(scans)))
             messages.append((conn, rec, raw, scan, rec + int(offset * 1e9), image))
             scans.append(scan)
     if fmt == "ros1":
         with Writer(path) as writer:
             conns: dict = {}
             image_conn = None
-            for conn, rec, raw, _, image_rec, image in messages:
+            for conn, rec, raw, _, image_rec, (typ, image) in messages:
                 if conn.id not in conns:
                     conns[conn.id] = _copy_connection(writer, conn)
-                    image_conn = writer.add_connection(COLOR_TOPIC, "sensor_msgs/msg/Image", typestore=ts)
+                    image_conn = writer.add_connection(COLOR_TOPIC, typ, typestore=ts)
                 writer.write(conns[conn.id], rec, raw)
-                writer.write(image_conn, image_rec, ts.serialize_ros1(image, "sensor_msgs/msg/Image"))
+                writer.write(image_conn, image_rec, ts.serialize_ros1(image, typ))
         return scans
     timed = []
-    for conn, rec, _, scan, image_rec, image in messages:
+    for conn, rec, _, scan, image_rec, (typ, image) in messages:
         s = scan.header.stamp
         hdr = t["std_msgs/msg/Header"](frame_id=scan.header.frame_id,
                                        stamp=t["builtin_interfaces/msg/Time"](sec=s.sec, nanosec=s.nanosec))
@@ -345,7 +353,7 @@ def bag_around_real_scans(path: Path, real: Path, scene: Scene, offset: float = 
                                                  "scan_time", "range_min", "range_max", "ranges", "intensities")}
         ros2 = t["sensor_msgs/msg/LaserScan"](header=hdr, **fields)
         timed.append((rec, conn.topic, conn.msgtype, out.serialize_cdr(ros2, conn.msgtype)))
-        timed.append((image_rec, COLOR_TOPIC, "sensor_msgs/msg/Image", out.serialize_cdr(image, "sensor_msgs/msg/Image")))
+        timed.append((image_rec, COLOR_TOPIC, typ, out.serialize_cdr(image, typ)))
     write_messages(path, fmt, sorted(timed, key=lambda m: m[0]))
     return scans
 
@@ -354,3 +362,19 @@ def _copy_connection(writer, conn):  # noqa: ANN001, ANN202
     """A ROS 1 connection as the recorder wrote it: definition, md5sum, caller id, latching."""
     return writer.add_connection(conn.topic, conn.msgtype, msgdef=conn.msgdef.data, md5sum=conn.digest,
                                  callerid=conn.ext.callerid, latching=conn.ext.latching)
+
+
+def real_scans_rig(path: Path, scans: list, scene: Scene) -> Path:
+    """Write the rig file of a :func:`bag_around_real_scans` bag to ``path``: a camera of the
+    scene's size (fx 40, fy 41, cx 31.5, cy 24 at 64x48, scaled with the width), the tf tree's
+    laser-to-optical transform and the first scan's laser; returns ``path``."""
+    from msdpn_core.calibration import LaserSpec, Rig, write_rig
+    from msdpn_core.camera import PinholeCamera
+    from msdpn_core.transform import RigidTransform
+
+    first, s = scans[0], scene.width / 64
+    cam = PinholeCamera(fx=40.0 * s, fy=41.0 * s, cx=(scene.width - 1) / 2, cy=scene.height / 2,
+                        width=scene.width, height=scene.height)
+    laser = LaserSpec(first.angle_min, first.angle_increment, len(first.ranges), first.range_min, first.range_max)
+    write_rig(path, Rig(cam, RigidTransform.from_matrix(laser_to_optical()), laser))
+    return path

@@ -16,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from msdpn_data.testing.bags import COLOR_TOPIC, Scene, write_messages
+from msdpn_data.testing.image_bombs import bombs
 
 #: The image topic of the CompressedImage bags.
 COMPRESSED_TOPIC = COLOR_TOPIC + "/compressed"
@@ -52,7 +53,7 @@ def robot_bags(dest: Path, real: Path, scene: Scene, compressed: bool = False) -
         real: a ROS 1 recording with a ``sensor_msgs/LaserScan`` topic.
         scene: the images' size and pixels.
         compressed: PNG ``CompressedImage`` s on :data:`COMPRESSED_TOPIC` (bad: one that does not
-            decode), else raw ``rgb8`` Images on ``COLOR_TOPIC`` (bad: an unsupported encoding,
+            decode, a PNG and a JPEG that declare 15000x15000 pixels in 200 KB), else raw ``rgb8`` Images on ``COLOR_TOPIC`` (bad: an unsupported encoding,
             short data, another size, a stamp going backwards; scans of another beam count or
             angles).
     """
@@ -80,15 +81,18 @@ def robot_bags(dest: Path, real: Path, scene: Scene, compressed: bool = False) -
             angle_increment=s.angle_increment, time_increment=s.time_increment, scan_time=s.scan_time,
             range_min=s.range_min, range_max=s.range_max, ranges=r, intensities=np.zeros(0, np.float32))
 
-    def image(k: int, ns: int, encoding: str = "rgb8", cut: bool = False, size: tuple[int, int] | None = None):  # noqa: ANN202
+    def image(k: int, ns: int, encoding: str = "rgb8", cut: bool = False, size: tuple[int, int] | None = None,  # noqa: ANN202
+              bomb: str | None = None):
         px = scene.rgb(k)
         if size is not None:
             px = cv2.resize(px, (size[1], size[0]), interpolation=cv2.INTER_AREA)
         if compressed:
             ok, buf = cv2.imencode(".png", px[:, :, ::-1])
             data = np.frombuffer(b"not a PNG", np.uint8) if cut else buf.reshape(-1)
+            if bomb is not None:
+                data = np.frombuffer(bombs()[bomb], np.uint8)
             return "sensor_msgs/msg/CompressedImage", t["sensor_msgs/msg/CompressedImage"](
-                header=header(ns, OPTICAL), format="png", data=data)
+                header=header(ns, OPTICAL), format=bomb or "png", data=data)
         if encoding == "16UC1":
             px = np.zeros(px.shape[:2] + (1,), np.uint16)
         h, w, c = px.shape
@@ -100,7 +104,8 @@ def robot_bags(dest: Path, real: Path, scene: Scene, compressed: bool = False) -
     no_return = np.zeros(len(scans[0].ranges), np.float32)  # a Hokuyo's no-return
     # per frame: (what the node must do, its scan or None, its image kind)
     if compressed:
-        plan = [("good", {}, {})] * 3 + [("undecodable image", {}, {"cut": True})] + [("good", {}, {})] * 3
+        plan = [("good", {}, {})] * 3 + [("undecodable image", {}, {"cut": True}), ("image size", {}, {"bomb": "png"}),
+                                         ("image size", {}, {"bomb": "jpeg"})] + [("good", {}, {})] * 3
     else:
         plan = ([("good", {}, {})] * 3 + [
             ("unsupported encoding", {}, {"encoding": "16UC1"}),

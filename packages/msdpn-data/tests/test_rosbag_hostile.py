@@ -1,0 +1,67 @@
+"""A recording whose compressed images declare 15000x15000 pixels in 200 KB (a PNG and a JPEG
+among the real Hokuyo scans' frames): ``convert rosbag`` skips each such frame, counted, from its
+header, before it is decoded; the crafted bytes reach no output and nothing appears outside
+``--out``. The same bomb as the first frame, which sets the recording's size, is one line: no
+camera has that many pixels."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from msdpn_data.cli import main
+from msdpn_data.store import open_store
+from msdpn_data.testing import bags as fr
+from msdpn_data.testing.image_bombs import bombs
+from msdpn_data.testing.real import shared_data_dir
+
+REAL_EXCERPT = Path(__file__).parent / "data" / fr.HOKUYO_EXCERPT
+_SHARED = shared_data_dir(Path(__file__))
+REAL_BAGS = [pytest.param(REAL_EXCERPT, id="committed-excerpt"),
+             pytest.param(_SHARED / fr.REAL_HOKUYO if _SHARED else None, id="shared-243-scans",
+                          marks=pytest.mark.skipif(_SHARED is None, reason="no shared real data folder"))]
+#: Where the bombs go among the PNG frames: image number -> CompressedImage format.
+BOMBED = {3: "png", 5: "jpeg"}
+
+
+def files_holding(root: Path, needle: bytes) -> list[Path]:
+    return sorted(p for p in root.rglob("*") if p.is_file() and needle in p.read_bytes())
+
+
+@pytest.mark.parametrize("real", REAL_BAGS)
+def test_images_that_declare_another_size_are_skipped_undecoded(tmp_path: Path, real: Path) -> None:
+    scene = fr.Scene()
+    bag = tmp_path / "real.bag"
+    scans = fr.bag_around_real_scans(bag, real, scene, color="png",
+                                     replace={k: (fmt, bombs()[fmt]) for k, fmt in BOMBED.items()})
+    rig = fr.real_scans_rig(tmp_path / "rig.yaml", scans, scene)
+    out = tmp_path / "out"
+    out.mkdir()
+    before = set(tmp_path.rglob("*"))
+    result = CliRunner().invoke(main, ["convert", "rosbag", str(bag), "--out", str(out / "real.h5"), "--rig",
+                                       str(rig), "--scan-topic", "right_scan", "--no-progress"])
+    assert result.exit_code == 0, result.output
+    assert f"frames written: {len(scans) - 2}" in result.output and "frames skipped: 2" in result.output
+    assert "2 skipped (image size: 2)" in result.output
+    with open_store(out / "real.h5") as store:
+        stamps = [s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 + 0.003 for s in scans]
+        kept = [t for k, t in enumerate(stamps) if k not in BOMBED]
+        np.testing.assert_allclose([f.timestamp for f in store], kept, atol=1e-6)
+    assert all(out in p.parents for p in set(tmp_path.rglob("*")) - before)
+    for data in bombs().values():  # the header and first bytes of each bomb: in the bag alone
+        assert files_holding(tmp_path, data[:100]) == [bag]
+
+
+def test_a_first_image_of_too_many_pixels_is_one_line(tmp_path: Path, one_line_error) -> None:
+    scene = fr.Scene()
+    bag = tmp_path / "real.bag"
+    scans = fr.bag_around_real_scans(bag, REAL_EXCERPT, scene, color="jpeg", replace={0: ("jpeg", bombs()["jpeg"])})
+    rig = fr.real_scans_rig(tmp_path / "rig.yaml", scans, scene)
+    out = tmp_path / "out"
+    out.mkdir()
+    result = CliRunner().invoke(main, ["convert", "rosbag", str(bag), "--out", str(out / "real.h5"), "--rig",
+                                       str(rig), "--scan-topic", "right_scan", "--no-progress"])
+    one_line_error(result, f"{bag} [{fr.COLOR_TOPIC}]: image is 15000x15000 (HxW), more than 67108864 pixels")
+    assert list(out.iterdir()) == []
