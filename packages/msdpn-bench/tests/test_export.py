@@ -102,17 +102,23 @@ class _FrozenPlugin:
             defaults={"input_method": "ref-d"}))
 
 
-def test_an_export_that_does_not_generalise_is_refused(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_an_export_that_does_not_generalise_is_refused(tmp_path: Path, fmt: str) -> None:
     default_registry().register_plugin(_FrozenPlugin(), PluginSource("frozen = test", "test-frozen", "0"))
+    # the previous export, which the refused one must leave as it was
+    out = tmp_path / "out" / "frozen.model"
+    out.parent.mkdir()
+    out.write_bytes(b"the previous, good export")
     try:
         ckpt = untrained_checkpoint(tmp_path / "frozen.safetensors", model="size-frozen", input_method="ref-d",
                                     size=(48, 64), depth_range=None)
-        res = CliRunner().invoke(main, ["export", "--checkpoint", str(ckpt), "--format", "torchscript",
-                                        "--out", str(tmp_path / "frozen.pt")])
+        res = CliRunner().invoke(main, ["export", "--checkpoint", str(ckpt), "--format", fmt, "--out", str(out)])
     finally:
         msdpn_models.reload_plugins()
     assert res.exit_code == 1 and len(res.stderr.strip().splitlines()) == 1
-    assert "differs from PyTorch" in res.stderr and "2x3x80x96" in res.stderr
+    assert f"{out}: not written" in res.stderr and "differs from PyTorch" in res.stderr and "2x3x80x96" in res.stderr
+    assert out.read_bytes() == b"the previous, good export" and list(out.parent.iterdir()) == [out]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frozen.safetensors", "out"]
 
 
 def test_bad_input_is_one_line(checkpoint: Path, tmp_path: Path) -> None:

@@ -150,11 +150,13 @@ def prepare(checkpoint: str | Path) -> tuple[Exported, tuple[str, ...], dict[str
 
 
 def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
-    """Write ``checkpoint``'s model to ``out`` as ``fmt`` (``"onnx"`` or ``"torchscript"``) and
-    check the file against PyTorch on an input of another batch size and image size.
+    """Write ``checkpoint``'s model to ``out`` as ``fmt`` (``"onnx"`` or ``"torchscript"``),
+    checked against PyTorch on an input of another batch size and image size before it replaces
+    ``out`` (the file is written beside it and renamed once the check passes).
 
     Raises:
-        ExportError: the file's output differs from PyTorch's by more than :data:`TOLERANCE`.
+        ExportError: the file's output differs from PyTorch's by more than :data:`TOLERANCE`;
+            ``out`` is as it was.
         DiskFullError: the disk filled up; ``out`` is as it was.
     """
     if fmt not in FORMATS:
@@ -173,21 +175,22 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
             buf = io.BytesIO()  # torch.jit.save to a path aborts the process on a full disk
             torch.jit.save(traced, buf, _extra_files={"msdpn.json": json.dumps(meta)})
             data = buf.getvalue()
-    with atomic_write(out) as tmp:  # a full disk leaves the file as it was, and no temporary one
-        tmp.write_bytes(data)
     h, w = size
     check = example_inputs(names, 2, (h + 32, w + 32), seed=1)
-    wrapped.eval()  # the ONNX exporter restores the mode it found; be sure BatchNorm is frozen
-    with torch.no_grad():
-        expected = wrapped(*check)
-    got = run_exported(out, fmt, check)
-    diff = float((got - expected).abs().max())
-    allowed = TOLERANCE if diff <= TOLERANCE else TOLERANCE + 2 * _fp32_rounding(wrapped, check, expected)
-    if not diff <= allowed:
-        shape = "x".join(map(str, check[0].shape))
-        raise ExportError(f"{out}: written, but at {shape} it differs from PyTorch by up to {diff:.3g} m "
-                          f"(more than {allowed:.3g} m, fp32's rounding included): the model's forward depends "
-                          "on the input size in a way a trace cannot record")
+    # a full disk or a failed check leaves the file as it was, and no temporary one
+    with atomic_write(out) as tmp:
+        tmp.write_bytes(data)
+        wrapped.eval()  # the ONNX exporter restores the mode it found; be sure BatchNorm is frozen
+        with torch.no_grad():
+            expected = wrapped(*check)
+        got = run_exported(tmp, fmt, check)
+        diff = float((got - expected).abs().max())
+        allowed = TOLERANCE if diff <= TOLERANCE else TOLERANCE + 2 * _fp32_rounding(wrapped, check, expected)
+        if not diff <= allowed:
+            shape = "x".join(map(str, check[0].shape))
+            raise ExportError(f"{out}: not written: at {shape} the export differs from PyTorch by up to "
+                              f"{diff:.3g} m (more than {allowed:.3g} m, fp32's rounding included): the model's "
+                              "forward depends on the input size in a way a trace cannot record")
     return ExportResult(out, names, diff, tuple(check[0].shape))  # type: ignore[arg-type]
 
 
