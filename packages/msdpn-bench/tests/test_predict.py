@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import sys
 from pathlib import Path
 
 import cv2
@@ -16,8 +17,10 @@ from click.testing import CliRunner
 from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.cli import main
 from msdpn_bench.pictures import GAP, TITLE_HEIGHT
+from msdpn_bench.predict.outputs import OUTPUTS
 from msdpn_core.calibration import LaserSpec, Rig, write_rig
 from msdpn_data.store import open_store
+from msdpn_data.testing.disk import SmallDisk
 from safetensors.torch import save_file
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -103,6 +106,29 @@ def test_store_frame_and_files_give_the_same_depth(checkpoint: Path, tiny_store:
     res = runner.invoke(main, ["predict", "--checkpoint", str(checkpoint), "--store", str(tiny_store),
                                "--frame", str(FRAME), "--size", "24x32", "--out", str(tmp_path / "small")])
     assert res.exit_code == 0 and np.load(tmp_path / "small" / "depth_m.npy").shape == (24, 32)
+
+
+def test_a_predict_that_fails_leaves_the_previous_outputs(checkpoint: Path, tiny_store: Path,
+                                                         small_disk: SmallDisk) -> None:
+    out = small_disk.path / "pred"
+    args = [sys.executable, "-m", "msdpn_bench.cli", "predict", "--checkpoint", str(checkpoint), "--store",
+            str(tiny_store), "--out", str(out)]
+    res = CliRunner().invoke(main, [*args[3:], "--frame", "0"])
+    assert res.exit_code == 0, res.output
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert sorted(before) == sorted(OUTPUTS)
+    # another frame's outputs on a full disk: refused at the first file, every previous one kept
+    small_disk.fill(0)
+    failed = small_disk.run([*args, "--frame", str(FRAME)])
+    assert failed.returncode == 1, failed.stdout + failed.stderr
+    lines = failed.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {out / OUTPUTS[0]}: "), failed.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # byte for byte, no temporary file
+    small_disk.free()
+    done = small_disk.run([*args, "--frame", str(FRAME)])
+    assert done.returncode == 0, done.stderr
+    after = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert sorted(after) == sorted(OUTPUTS) and all(after[k] != before[k] for k in OUTPUTS)
 
 
 def test_bad_input_is_one_line(checkpoint: Path, tiny_store: Path, files: dict[str, Path], tmp_path: Path, one_line_error) -> None:

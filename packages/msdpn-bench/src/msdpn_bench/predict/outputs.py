@@ -5,18 +5,23 @@
 - ``preview.png``: RGB | laser scan | prediction | ground truth (when known), like the paper's
   Figs. 8 and 9;
 - ``prediction.json``: model, input method, size, the sample camera's intrinsics, units.
+
+Each replaces what ``out`` held whole or not at all (:func:`msdpn_core.atomic.atomic_write`):
+a run that fails or is killed leaves the previous file.
 """
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
 import cv2
 import numpy as np
+from msdpn_core.atomic import atomic_write
 from msdpn_data.colour import colourise_depth, depth_range
 
-from msdpn_bench.pictures import scan_overlay, side_by_side, write_rgb_png
+from msdpn_bench.pictures import scan_overlay, side_by_side
 from msdpn_bench.predict.frames import DepthFrame, PredictError, Sample
 from msdpn_bench.predict.predictor import Predictor
 
@@ -28,6 +33,14 @@ def depth_to_png16(depth: np.ndarray) -> np.ndarray:
     """``(H, W)`` metres -> uint16 millimetres; no value (<= 0, NaN) -> 0; clipped at 65535."""
     d = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float64)
     return np.clip(np.rint(d * 1000.0), 0, 65535).astype(np.uint16)
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """``image`` (OpenCV's channel order: BGR, or one channel of uint8 or uint16) as PNG bytes."""
+    ok, buf = cv2.imencode(".png", image)
+    if not ok:
+        raise PredictError("could not encode a PNG")
+    return buf.tobytes()
 
 
 def preview(sample: Sample, depth: np.ndarray, scale: tuple[float, float] | None = None) -> np.ndarray:
@@ -47,23 +60,26 @@ def preview(sample: Sample, depth: np.ndarray, scale: tuple[float, float] | None
 
 
 def write_outputs(out: str | Path, predictor: Predictor, result: DepthFrame) -> list[Path]:
-    """Write :data:`OUTPUTS` of ``result`` (:meth:`Predictor.predict_frame`'s) into ``out``;
-    returns their paths."""
+    """Write :data:`OUTPUTS` of ``result`` (:meth:`Predictor.predict_frame`'s) into ``out``, each
+    in one step, all four made before the first replaces its previous file; returns their paths."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / name for name in OUTPUTS]
     depth = result.depth
-    if not cv2.imwrite(str(paths[0]), depth_to_png16(depth)):
-        raise PredictError(f"{paths[0]}: could not write the PNG")
-    np.save(paths[1], depth.astype(np.float32))
-    write_rgb_png(paths[2], preview(result.rendered, depth))  # type: ignore[arg-type]
+    npy = io.BytesIO()
+    np.save(npy, depth.astype(np.float32))
     cam = result.camera
-    paths[3].write_text(json.dumps({
+    meta = json.dumps({
         "frame": result.frame.name, "model": predictor.config.model, "input_method": predictor.input_method,
         "weights": predictor.source, "size": [int(depth.shape[0]), int(depth.shape[1])],
         "camera": {"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "skew": cam.skew,
                    "width": cam.width, "height": cam.height},
         "depth_mm.png": "uint16 millimetres, 0 = no value, clipped at 65535",
         "depth_m.npy": "float32 metres",
-    }, indent=2) + "\n")
+    }, indent=2) + "\n"
+    contents = [png_bytes(depth_to_png16(depth)), npy.getvalue(),
+                png_bytes(preview(result.rendered, depth)[:, :, ::-1]), meta.encode()]  # type: ignore[arg-type]
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / name for name in OUTPUTS]
+    for path, data in zip(paths, contents, strict=True):
+        with atomic_write(path) as tmp:
+            tmp.write_bytes(data)
     return paths

@@ -23,13 +23,12 @@ import shutil
 from pathlib import Path
 from typing import Any, Protocol
 
-import cv2
 import numpy as np
 from msdpn_data.ros import messages as rm
 
 from msdpn_bench.predict import ros_messages as ro
 from msdpn_bench.predict.frames import DepthFrame, PredictError
-from msdpn_bench.predict.outputs import depth_to_png16, preview
+from msdpn_bench.predict.outputs import depth_to_png16, png_bytes, preview
 from msdpn_bench.predict.sources import BagInput
 
 
@@ -151,8 +150,8 @@ class FolderWriter:
     def write(self, out: DepthFrame) -> None:
         """``NNNNNN.png`` (and ``.npy``) of the frame, named by its number in the source."""
         name = f"{out.frame.index:06d}"
-        _write_bytes(self.dirs["depth_mm"] / f"{name}.png", _png(depth_to_png16(out.depth)))
-        _write_bytes(self.dirs["preview"] / f"{name}.png", _png(_preview(out, self.scale)[:, :, ::-1]))
+        _write_bytes(self.dirs["depth_mm"] / f"{name}.png", png_bytes(depth_to_png16(out.depth)))
+        _write_bytes(self.dirs["preview"] / f"{name}.png", png_bytes(_preview(out, self.scale)[:, :, ::-1]))
         if "depth_m" in self.dirs:
             tmp = self.dirs["depth_m"] / f".{name}.npy.tmp"
             with open(tmp, "wb") as fh:
@@ -168,13 +167,6 @@ class FolderWriter:
         """Remove the folder if this run made it (else only what it wrote is left: whole files)."""
         if self._created:
             shutil.rmtree(self.path, ignore_errors=True)
-
-
-def _png(image: np.ndarray) -> bytes:
-    ok, buf = cv2.imencode(".png", image)
-    if not ok:
-        raise PredictError("could not encode a PNG")
-    return buf.tobytes()
 
 
 def _write_bytes(path: Path, data: bytes) -> None:
