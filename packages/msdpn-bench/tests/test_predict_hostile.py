@@ -2,7 +2,8 @@
 (a PNG and a JPEG among the real Hokuyo scans' frames): each such frame is skipped from its
 header, before it is decoded, and counted in the summary; the crafted bytes reach no output
 (the stream copies the input images of the frames it predicts) and nothing appears outside the
-folder of ``--out``."""
+folder of ``--out``. The same bomb as the first frame, which sets the recording's size, is
+one line: no camera has that many pixels."""
 
 from __future__ import annotations
 
@@ -14,7 +15,8 @@ from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.testing import untrained_checkpoint
 from msdpn_data.testing import bags as fr
-from msdpn_data.testing.image_bombs import bombs
+from msdpn_data.testing.compare import files_holding
+from msdpn_data.testing.image_bombs import BOMBED, bombed_bag, bombs
 from msdpn_data.testing.real import shared_data_dir
 from rosbags.highlevel import AnyReader
 
@@ -25,19 +27,14 @@ _SHARED = shared_data_dir(Path(__file__))
 REAL_BAGS = [pytest.param(REAL_EXCERPT, id="committed-excerpt"),
              pytest.param(_SHARED / fr.REAL_HOKUYO if _SHARED else None, id="shared-243-scans",
                           marks=pytest.mark.skipif(_SHARED is None, reason="no shared real data folder"))]
-#: Where the bombs go among the PNG frames: image number -> CompressedImage format.
-BOMBED = {3: "png", 5: "jpeg"}
 
 
 @pytest.mark.parametrize("real", REAL_BAGS)
 def test_images_that_declare_another_size_are_skipped_undecoded(tmp_path: Path, real: Path) -> None:
     checkpoint = untrained_checkpoint(tmp_path / "ckpt" / "msdpn.safetensors", input_method="ref-d",
                                       model_args={"stages": 1})
-    scene = fr.Scene()
     bag = tmp_path / "real.bag"
-    scans = fr.bag_around_real_scans(bag, real, scene, color="png",
-                                     replace={k: (fmt, bombs()[fmt]) for k, fmt in BOMBED.items()})
-    rig = fr.real_scans_rig(tmp_path / "rig.yaml", scans, scene)
+    scans, rig = bombed_bag(bag, real, fr.Scene())
     out = tmp_path / "out"
     out.mkdir()
     before = set(tmp_path.rglob("*"))
@@ -56,4 +53,16 @@ def test_images_that_declare_another_size_are_skipped_undecoded(tmp_path: Path, 
     assert [s.sec * 10**9 + s.nanosec for s in stamps] == want
     assert all(out in p.parents for p in set(tmp_path.rglob("*")) - before)
     for data in bombs().values():  # the header and first bytes of each bomb: in the bag alone
-        assert [p for p in tmp_path.rglob("*") if p.is_file() and data[:100] in p.read_bytes()] == [bag]
+        assert files_holding(tmp_path, data[:100]) == [bag]
+
+
+def test_a_first_image_of_too_many_pixels_is_one_line(tmp_path: Path, one_line_error) -> None:
+    bag = tmp_path / "real.bag"
+    _, rig = bombed_bag(bag, REAL_EXCERPT, fr.Scene(), {0: "png"})
+    checkpoint = untrained_checkpoint(tmp_path / "msdpn.safetensors", input_method="ref-d", model_args={"stages": 1})
+    before = sorted(tmp_path.rglob("*"))
+    res = CliRunner().invoke(main, ["predict", "--checkpoint", str(checkpoint), "--bag", str(bag),
+                                    "--rig", str(rig), "--scan-topic", "right_scan", "--out",
+                                    str(tmp_path / "out" / "depth.mcap"), "--no-progress"])
+    one_line_error(res, f"{bag} [{fr.COLOR_TOPIC}]: image is 15000x15000 (HxW), more than 67108864 pixels")
+    assert sorted(tmp_path.rglob("*")) == before and files_holding(tmp_path, bombs()["png"][:100]) == [bag]

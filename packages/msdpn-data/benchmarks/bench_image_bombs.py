@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from msdpn_data.testing import bags as fr
-from msdpn_data.testing.image_bombs import BOMB_SIZE, bombs
+from msdpn_data.testing.image_bombs import BOMB_SIZE, bombed_bag, bombs
 
 REAL_EXCERPT = Path(__file__).parents[1] / "tests" / "data" / fr.HOKUYO_EXCERPT
 SCENE = fr.Scene(width=640, height=480)
@@ -42,9 +42,8 @@ def peak_rss_convert(bag: Path, rig: Path, out: Path) -> tuple[int, str]:
 
 def test_a_png_bomb_costs_no_decoded_frame(benchmark, tmp_path: Path) -> None:  # noqa: ANN001
     clean, bombed = tmp_path / "clean.bag", tmp_path / "bombed.bag"
-    scans = fr.bag_around_real_scans(clean, REAL_EXCERPT, SCENE, color="png")
-    fr.bag_around_real_scans(bombed, REAL_EXCERPT, SCENE, color="png", replace={3: ("png", bombs()["png"])})
-    rig = fr.real_scans_rig(tmp_path / "rig.yaml", scans, SCENE)
+    bombed_bag(clean, REAL_EXCERPT, SCENE, {})
+    _, rig = bombed_bag(bombed, REAL_EXCERPT, SCENE, {3: "png"})
     base, _ = peak_rss_convert(clean, rig, tmp_path / "clean.h5")
     peak, text = benchmark.pedantic(peak_rss_convert, (bombed, rig, tmp_path / "bombed.h5"), rounds=1, iterations=1)
     assert "1 skipped (image size: 1)" in text, text

@@ -14,7 +14,8 @@ from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
-from msdpn_data.testing.image_bombs import bombs
+from msdpn_data.testing.compare import files_holding
+from msdpn_data.testing.image_bombs import BOMBED, bombed_bag, bombs
 from msdpn_data.testing.real import shared_data_dir
 
 REAL_EXCERPT = Path(__file__).parent / "data" / fr.HOKUYO_EXCERPT
@@ -22,21 +23,12 @@ _SHARED = shared_data_dir(Path(__file__))
 REAL_BAGS = [pytest.param(REAL_EXCERPT, id="committed-excerpt"),
              pytest.param(_SHARED / fr.REAL_HOKUYO if _SHARED else None, id="shared-243-scans",
                           marks=pytest.mark.skipif(_SHARED is None, reason="no shared real data folder"))]
-#: Where the bombs go among the PNG frames: image number -> CompressedImage format.
-BOMBED = {3: "png", 5: "jpeg"}
-
-
-def files_holding(root: Path, needle: bytes) -> list[Path]:
-    return sorted(p for p in root.rglob("*") if p.is_file() and needle in p.read_bytes())
 
 
 @pytest.mark.parametrize("real", REAL_BAGS)
 def test_images_that_declare_another_size_are_skipped_undecoded(tmp_path: Path, real: Path) -> None:
-    scene = fr.Scene()
     bag = tmp_path / "real.bag"
-    scans = fr.bag_around_real_scans(bag, real, scene, color="png",
-                                     replace={k: (fmt, bombs()[fmt]) for k, fmt in BOMBED.items()})
-    rig = fr.real_scans_rig(tmp_path / "rig.yaml", scans, scene)
+    scans, rig = bombed_bag(bag, real, fr.Scene())
     out = tmp_path / "out"
     out.mkdir()
     before = set(tmp_path.rglob("*"))
@@ -55,13 +47,12 @@ def test_images_that_declare_another_size_are_skipped_undecoded(tmp_path: Path, 
 
 
 def test_a_first_image_of_too_many_pixels_is_one_line(tmp_path: Path, one_line_error) -> None:
-    scene = fr.Scene()
     bag = tmp_path / "real.bag"
-    scans = fr.bag_around_real_scans(bag, REAL_EXCERPT, scene, color="jpeg", replace={0: ("jpeg", bombs()["jpeg"])})
-    rig = fr.real_scans_rig(tmp_path / "rig.yaml", scans, scene)
+    _, rig = bombed_bag(bag, REAL_EXCERPT, fr.Scene(), {0: "jpeg"})
     out = tmp_path / "out"
     out.mkdir()
+    before = sorted(tmp_path.rglob("*"))
     result = CliRunner().invoke(main, ["convert", "rosbag", str(bag), "--out", str(out / "real.h5"), "--rig",
                                        str(rig), "--scan-topic", "right_scan", "--no-progress"])
     one_line_error(result, f"{bag} [{fr.COLOR_TOPIC}]: image is 15000x15000 (HxW), more than 67108864 pixels")
-    assert list(out.iterdir()) == []
+    assert sorted(tmp_path.rglob("*")) == before

@@ -16,6 +16,7 @@ import pytest
 from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import StoreError, open_store
+from msdpn_data.testing.compare import files_holding
 from msdpn_data.testing.stores import make_store
 
 BOMB = 2**31  # frames or elements a 42 KB file declares: 16 GiB of float64
@@ -47,10 +48,6 @@ def assert_one_line(result: subprocess.CompletedProcess[str], *needles: str) -> 
     assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
     for needle in needles:
         assert needle in lines[0], lines[0]
-
-
-def files_holding(root: Path, needle: bytes) -> list[Path]:
-    return [p for p in root.rglob("*") if p.is_file() and needle in p.read_bytes()]
 
 
 def zarr_meta(array: Path) -> dict:

@@ -14,6 +14,11 @@ def tree_bytes(path: Path) -> dict[str, bytes]:
     return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
 
 
+def files_holding(root: Path, needle: bytes) -> list[Path]:
+    """The files below ``root`` whose bytes hold ``needle`` (where crafted bytes went), sorted."""
+    return sorted(p for p in root.rglob("*") if p.is_file() and needle in p.read_bytes())
+
+
 def moved_aside(path: Path) -> Path:
     """``path`` renamed beside itself (``N-name``), so that the next conversion writes the same
     path again: a store records its ``--out``, so only stores written at one path are equal."""

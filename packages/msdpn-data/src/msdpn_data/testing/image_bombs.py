@@ -11,9 +11,14 @@ from __future__ import annotations
 import functools
 import struct
 import zlib
+from pathlib import Path
+
+from msdpn_data.testing import bags as fr
 
 #: The size the tests' bombs declare, ``(H, W)``: 675 MB once decoded to colour.
 BOMB_SIZE = (15000, 15000)
+#: Where :func:`bombed_bag` puts the bombs among a recording's PNG images: image number -> format.
+BOMBED = {3: "png", 5: "jpeg"}
 
 
 @functools.cache
@@ -51,3 +56,12 @@ def jpeg_bomb(height: int, width: int, scan_bytes: int | None = None) -> bytes:
             + segment(0xC0, struct.pack(">BHHB", 8, height, width, 1) + b"\x01\x11\x00")
             + segment(0xC4, b"\x00" + one_code) + segment(0xC4, b"\x10" + one_code)
             + segment(0xDA, b"\x01\x01\x00\x00\x3f\x00") + scan + b"\xff\xd9")
+
+
+def bombed_bag(path: Path, real: Path, scene: fr.Scene, bombed: dict[int, str] = BOMBED) -> tuple[list, Path]:
+    """A :func:`~msdpn_data.testing.bags.bag_around_real_scans` bag of PNG images at ``path``,
+    the images ``bombed`` (number -> format) :func:`bombs`, and its rig file beside it
+    (``rig.yaml``); returns the real scans and the rig file."""
+    scans = fr.bag_around_real_scans(path, real, scene, color="png",
+                                     replace={k: (fmt, bombs()[fmt]) for k, fmt in bombed.items()})
+    return scans, fr.real_scans_rig(path.with_name("rig.yaml"), scans, scene)
