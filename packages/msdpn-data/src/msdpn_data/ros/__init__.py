@@ -2,8 +2,8 @@
 ``msdpn-bench predict --bag`` and the ``msdpn-ros`` node).
 
 - :mod:`~msdpn_data.ros.messages`: messages into arrays and msdpn_core types (colour, depth,
-  compressedDepth, scans, CameraInfo, transforms), stamps in nanoseconds, ROS 1's and ROS 2's
-  field names;
+  compressedDepth, scans, CameraInfo, transforms), an image's size checked before it is decoded,
+  stamps in nanoseconds, ROS 1's and ROS 2's field names;
 - :mod:`~msdpn_data.ros.bag`: reading a recording (opening it, its index, the plan, the pairing
   of images with scans, the streaming pass);
 - :mod:`~msdpn_data.ros.rig`: the rig's rules (a rig file checked against the frames, or
