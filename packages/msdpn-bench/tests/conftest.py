@@ -79,4 +79,4 @@ def one_line_error() -> Callable[..., None]:
     return _one_line_error
 
 
-from msdpn_data.testing.disk import small_disk  # noqa: E402, F401 - the fixture, for every test here
+from msdpn_test_helpers.disk import small_disk  # noqa: E402, F401 - the fixture, for every test here

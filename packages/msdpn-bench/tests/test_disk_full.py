@@ -20,7 +20,7 @@ from msdpn_bench.cli import options as opt
 from msdpn_bench.train import LAST, train
 from msdpn_core.atomic import atomic_write
 from msdpn_core.errors import DiskFullError
-from msdpn_data.testing.disk import SmallDisk
+from msdpn_test_helpers.disk import SmallDisk
 
 CLI = [sys.executable, "-m", "msdpn_bench.cli"]
 

@@ -29,7 +29,7 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main as data_main
 from msdpn_data.testing import bags as fr
-from msdpn_data.testing.real import shared_data_dir
+from msdpn_test_helpers.real import shared_data_dir
 from rosbags.highlevel import AnyReader
 
 pytestmark = pytest.mark.usefixtures("one_thread")

@@ -131,7 +131,7 @@ import json, sys, torch
 from msdpn_bench.config import build_config
 from msdpn_bench.train import Trainer
 from msdpn_data.catalog import open_dataset
-from msdpn_data.testing.heap import heap_mib
+from msdpn_test_helpers.heap import heap_mib
 
 tiny, store, out = json.loads(sys.argv[1])
 Trainer(build_config("quick", overrides=[*tiny, "data.num_workers=1"]), open_dataset(store), out, progress=False,

@@ -1,6 +1,6 @@
 """Conversion speed for KITTI-size frames: a 1242x375 PNG and a ~124k-point HDL-64E sweep.
 
-The sweeps are real-like (:func:`msdpn_data.testing.sweeps.hdl64_sweep`: stored laser by laser
+The sweeps are real-like (:func:`msdpn_test_helpers.sweeps.hdl64_sweep`: stored laser by laser
 as KITTI stores them, with no-returns missing). ``pytest packages/msdpn-data/benchmarks/bench_convert.py
 --benchmark-enable`` measures it; the frames/s figure is printed and stored in the benchmark's
 ``extra_info``.
@@ -14,8 +14,8 @@ from pathlib import Path
 from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
-from msdpn_data.testing import kitti_nclt as fx
-from msdpn_data.testing import sweeps
+from msdpn_test_helpers import kitti_nclt as fx
+from msdpn_test_helpers import sweeps
 
 FRAMES = 6
 

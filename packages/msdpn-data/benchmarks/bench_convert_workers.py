@@ -1,6 +1,6 @@
 """``convert --workers 2`` against ``--workers 1``: on four KITTI-size sequences of the fixture's
 images and real-like sweeps, and on 160 real KITTI raw frames (four drives of the shared
-sample's five frames repeated, :func:`msdpn_data.testing.sweeps.real_kitti_drives`).
+sample's five frames repeated, :func:`msdpn_test_helpers.sweeps.real_kitti_drives`).
 
 Target (issues 15 and 23): on this 2-core machine ``--workers 2`` takes at most 0.65x the wall
 time of ``--workers 1``, on both. Each round converts the same source both ways, one after the other, as the user
@@ -26,9 +26,9 @@ import numpy as np
 import pytest
 from msdpn_data.converters.workers import THREAD_LIMITS
 from msdpn_data.store import open_store
-from msdpn_data.testing import kitti_nclt as fx
-from msdpn_data.testing import sweeps
-from msdpn_data.testing.real import shared_data_dir
+from msdpn_test_helpers import kitti_nclt as fx
+from msdpn_test_helpers import sweeps
+from msdpn_test_helpers.real import shared_data_dir
 
 SEQUENCES = ("00", "01", "02", "03")
 FRAMES, ROUNDS = 100, 3  # per sequence; rounds of both runs

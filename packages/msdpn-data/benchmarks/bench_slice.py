@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 from msdpn_data.converters.velodyne import SliceConfig, read_kitti_velodyne, simulate_scan
-from msdpn_data.testing.sweeps import read_velodyne_gz
+from msdpn_test_helpers.sweeps import read_velodyne_gz
 
 SWEEP = Path(__file__).parents[1] / "tests" / "data" / "kitti-raw-2011_09_26" / "0000000000.bin.gz"
 

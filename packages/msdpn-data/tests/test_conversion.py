@@ -18,8 +18,8 @@ from msdpn_data.converters.jobs import FrameJob, SequenceJob, SkipFrame, SourceF
 from msdpn_data.converters.matching import match_nearest
 from msdpn_data.converters.summary import ConversionSummary
 from msdpn_data.store import StoreWriter, open_store
-from msdpn_data.testing import kitti_nclt as fx
-from msdpn_data.testing import resume as rc
+from msdpn_test_helpers import kitti_nclt as fx
+from msdpn_test_helpers import resume as rc
 
 
 def test_match_nearest_within_tolerance() -> None:

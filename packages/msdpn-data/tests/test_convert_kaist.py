@@ -19,8 +19,8 @@ from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
-from msdpn_data.testing import compare as cm
-from msdpn_data.testing import resume as rc
+from msdpn_test_helpers import compare as cm
+from msdpn_test_helpers import resume as rc
 
 SCENE = fr.Scene(frames=5)
 

@@ -20,8 +20,8 @@ from msdpn_data.converters.velodyne import (
     slice_mask,
 )
 from msdpn_data.store import open_store
-from msdpn_data.testing import kitti_nclt as fx
-from msdpn_data.testing import sweeps
+from msdpn_test_helpers import kitti_nclt as fx
+from msdpn_test_helpers import sweeps
 
 COMMITTED, SAMPLE = sweeps.real_samples(__file__)
 

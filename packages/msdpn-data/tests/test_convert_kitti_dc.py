@@ -1,5 +1,5 @@
 """``msdpn-data convert kitti-dc``: the benchmark's two layouts, written from the shared real KITTI
-frames (msdpn_data.testing.kitti_dc), checked against the PNGs and scans they were made from."""
+frames (msdpn_test_helpers.kitti_dc), checked against the PNGs and scans they were made from."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from msdpn_data.depth_encoding import decode_kitti_depth, encode_kitti_depth
 from msdpn_data.files import SourceFormatError, read_kitti_depth_png
 from msdpn_data.store import open_store
 from msdpn_data.store.verify import verify_store
-from msdpn_data.testing import kitti_dc, sweeps
+from msdpn_test_helpers import kitti_dc, sweeps
 
 _, SAMPLE = sweeps.real_samples(__file__)
 pytestmark = pytest.mark.skipif(SAMPLE is None or not SAMPLE.is_dir(),

@@ -20,8 +20,8 @@ from msdpn_data.converters.nclt import (
     upright_rotation,
 )
 from msdpn_data.store import open_store
-from msdpn_data.testing import compare as cm
-from msdpn_data.testing import kitti_nclt as fx
+from msdpn_test_helpers import compare as cm
+from msdpn_test_helpers import kitti_nclt as fx
 
 W, H = fx.NCLT_SIZE  # raw (unrotated) image: 202 x 154
 DATES = {"2012-01-08": 3, "2012-01-15": 3}

@@ -24,9 +24,9 @@ from msdpn_data.ros import bag as rb
 from msdpn_data.ros.bag import tf_chain
 from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
-from msdpn_data.testing import compare as cm
-from msdpn_data.testing import resume as rc
-from msdpn_data.testing.real import shared_data_dir
+from msdpn_test_helpers import compare as cm
+from msdpn_test_helpers import resume as rc
+from msdpn_test_helpers.real import shared_data_dir
 
 
 def convert(*args: str) -> tuple[int, str]:

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 from msdpn_data.store import open_store
-from msdpn_data.testing import kitti_nclt as fx
-from msdpn_data.testing import resume as rc
-from msdpn_data.testing import sweeps
-from msdpn_data.testing.compare import moved_aside, tree_bytes
-from msdpn_data.testing.real import shared_data_dir
+from msdpn_test_helpers import kitti_nclt as fx
+from msdpn_test_helpers import resume as rc
+from msdpn_test_helpers import sweeps
+from msdpn_test_helpers.compare import moved_aside, tree_bytes
+from msdpn_test_helpers.real import shared_data_dir
 
 SEQUENCES = {"00": 5, "01": 3, "02": 6, "11": 4}  # unequal: the workers end in another order
 _SHARED = shared_data_dir(Path(__file__))

@@ -18,7 +18,7 @@ from msdpn_data.cli import main
 from msdpn_data.ros.cut_mcap import is_cut
 from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
-from msdpn_data.testing.real import shared_data_dir
+from msdpn_test_helpers.real import shared_data_dir
 
 _SHARED = shared_data_dir(Path(__file__))
 CUT_LINE = re.compile(r"cut off mid-write \(no MCAP summary or footer\): read its (\d+) complete messages, "

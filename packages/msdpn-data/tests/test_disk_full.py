@@ -20,11 +20,11 @@ from msdpn_data.store import open_store
 from msdpn_data.store.hdf5 import read_attrs
 from msdpn_data.store.info import disk_size
 from msdpn_data.store.sidecar import BATCH_GLOB, partial_dir
-from msdpn_data.testing import kitti_nclt as fx
-from msdpn_data.testing import sweeps
-from msdpn_data.testing.compare import assert_same, content, moved_aside, tree_bytes
-from msdpn_data.testing.disk import SmallDisk
-from msdpn_data.testing.real import shared_data_dir
+from msdpn_test_helpers import kitti_nclt as fx
+from msdpn_test_helpers import sweeps
+from msdpn_test_helpers.compare import assert_same, content, moved_aside, tree_bytes
+from msdpn_test_helpers.disk import SmallDisk
+from msdpn_test_helpers.real import shared_data_dir
 
 CLI = [sys.executable, "-m", "msdpn_data.cli"]
 _SHARED = shared_data_dir(Path(__file__))

@@ -23,7 +23,7 @@ from msdpn_core.lines import NO_RING, LineProtocolError, keep_lines, ring_choice
 from msdpn_core.transform import RigidTransform
 from msdpn_data.converters.velodyne import SliceConfig, find_rings, finite_points
 from msdpn_data.converters.velodyne_raw import projected_rings, ring_image
-from msdpn_data.testing import sweeps
+from msdpn_test_helpers import sweeps
 
 COMMITTED, _ = sweeps.real_samples(__file__)
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "datasets" / "kitti.md"

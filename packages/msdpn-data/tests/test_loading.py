@@ -11,7 +11,7 @@ import pytest
 CHECK = """
 import cv2, numpy as np, resource
 from msdpn_data.loading import keep_freed_memory, prepare_loader_process
-from msdpn_data.testing.heap import heap_mib
+from msdpn_test_helpers.heap import heap_mib
 
 def faults(rounds):
     before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt

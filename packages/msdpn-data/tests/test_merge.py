@@ -12,9 +12,9 @@ import pytest
 from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
-from msdpn_data.testing import kitti_nclt as fx
-from msdpn_data.testing.compare import assert_same, content
 from msdpn_data.testing.stores import make_store
+from msdpn_test_helpers import kitti_nclt as fx
+from msdpn_test_helpers.compare import assert_same, content
 
 SEQUENCES = ("00", "01", "11")
 HOW_MADE = ("command", "options")  # the root attributes a merged store records differently

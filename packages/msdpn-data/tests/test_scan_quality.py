@@ -16,8 +16,8 @@ from msdpn_core.projection import project_scan
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
 from msdpn_data.store.schema import FEW_VALID_BEAMS
-from msdpn_data.testing import kitti_nclt as fx
 from msdpn_data.views import DepthView, ViewError
+from msdpn_test_helpers import kitti_nclt as fx
 
 BROKEN = ("00/000002", "11/000002")  # the broken frame of each sequence: a 20-point slice ring
 

@@ -233,7 +233,7 @@ def test_the_writer_refuses_foreign_files_and_other_settings(tmp_path: Path) -> 
 def test_sequences_done_early_give_the_same_store(tmp_path: Path, suffix: str) -> None:
     """``sequence_done`` writes a sequence into the store being assembled at once (a conversion
     overlaps assembling with converting); the store is the one ``close`` alone writes."""
-    from msdpn_data.testing.compare import tree_bytes
+    from msdpn_test_helpers.compare import tree_bytes
 
     camera, t = rig(SIZE)
     stores = []

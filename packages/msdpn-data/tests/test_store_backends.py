@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from msdpn_data.store import StoreError, copy_store, open_store
-from msdpn_data.testing.compare import assert_same, content
 from msdpn_data.testing.stores import make_store
+from msdpn_test_helpers.compare import assert_same, content
 
 
 def test_hdf5_to_zarr_and_back_is_identical(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 from msdpn_data.store import StoreError, StoreIncompleteError, open_store
-from msdpn_data.testing.compare import tree_bytes
+from msdpn_test_helpers.compare import tree_bytes
 
 # The test's own converter: two sequences, 14 frames each, every 5th frame skipped, batches of 4.
 # MSDPN_TEST_KILL="<point>:<n>" makes it SIGKILL itself at the n-th occurrence of <point>.

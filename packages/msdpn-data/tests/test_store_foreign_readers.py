@@ -20,9 +20,9 @@ from msdpn_data.cli import main
 from msdpn_data.store import open_store
 from msdpn_data.store.hdf5 import JSON_SUFFIX, read_attrs, write_attrs
 from msdpn_data.store.schema import canonical_json
-from msdpn_data.testing import kitti_nclt as fx
-from msdpn_data.testing import sweeps
-from msdpn_data.testing.compare import assert_same, content
+from msdpn_test_helpers import kitti_nclt as fx
+from msdpn_test_helpers import sweeps
+from msdpn_test_helpers.compare import assert_same, content
 
 COMMITTED, _ = sweeps.real_samples(__file__)
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "store.md"

@@ -14,8 +14,8 @@ from msdpn_core.transform import RigidTransform
 from msdpn_data import StoreWriter, open_store
 from msdpn_data.store import StoreError, copy_store, merge_stores
 from msdpn_data.store.verify import verify_store
-from msdpn_data.testing.compare import assert_same, content
 from msdpn_data.testing.stores import rig
+from msdpn_test_helpers.compare import assert_same, content
 
 SIZE = (12, 16)
 RINGS = {"lasers": 64, "rings": True, "slice": "rings", "source": "unit test",

@@ -23,7 +23,7 @@ from msdpn_data.converters.velodyne import (
     slice_mask,
 )
 from msdpn_data.files import SourceFormatError
-from msdpn_data.testing import sweeps
+from msdpn_test_helpers import sweeps
 
 COMMITTED, SAMPLE = sweeps.real_samples(__file__)
 needs_sample = pytest.mark.skipif(

@@ -3,7 +3,7 @@
 A 2-stage MSDPN (ref-d, untrained weights) predicting at 228x304, batch 1, from 640x480 rgb8
 images and 1081-beam scans, through a real roscore on 127.0.0.1, eager (``--checkpoint``) and
 ONNX (``--onnx``, the file ``msdpn-bench export`` writes of it). The client
-(:mod:`msdpn_ros.testing.client`, ``latency``) publishes a scan and an image stamped now, waits
+(:mod:`msdpn_test_helpers.ros.client`, ``latency``) publishes a scan and an image stamped now, waits
 for the depth, and between two frames times the same backend's bare forward in its own process
 (eager: ``model(rgb, depth)`` under ``inference_mode``; ONNX: the onnxruntime session the node
 runs; torch's and onnxruntime's default threads in both): the two alternate, so both see the
@@ -32,7 +32,7 @@ from msdpn_core.calibration import LaserSpec, Rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
 from msdpn_data.testing import bags as fr
-from msdpn_ros.testing.processes import client, node, ros_unavailable, roscore
+from msdpn_test_helpers.ros.processes import client, node, ros_unavailable, roscore
 
 NO_ROS = ros_unavailable()
 TARGET = 1.3

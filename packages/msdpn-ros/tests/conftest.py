@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from msdpn_ros.testing.processes import ros_unavailable, roscore
+from msdpn_test_helpers.ros.processes import ros_unavailable, roscore
 
 #: Why the tests that need ROS 1 cannot run here (None: they can).
 NO_ROS = ros_unavailable()

@@ -1,7 +1,7 @@
 """The node through a real roscore: a real Hokuyo recording played into it, its depth read back.
 
 Each test starts a roscore on a free port of 127.0.0.1, the node (``msdpn-ros``, the console
-script) and a client (:mod:`msdpn_ros.testing.client`) as processes, and stops them after. The
+script) and a client (:mod:`msdpn_test_helpers.ros.client`) as processes, and stops them after. The
 depth the node publishes must be what single-frame ``msdpn-bench predict`` writes for the same
 image, scan and rig, within 1e-4 m, with the image's stamp and frame.
 """
@@ -24,10 +24,10 @@ from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
 from msdpn_data.testing import bags as fr
-from msdpn_data.testing.real import shared_data_dir
 from msdpn_ros.health import REASONS
-from msdpn_ros.testing import bad_messages as bm
-from msdpn_ros.testing.processes import client, node, running_client
+from msdpn_test_helpers.real import shared_data_dir
+from msdpn_test_helpers.ros import bad_messages as bm
+from msdpn_test_helpers.ros.processes import client, node, running_client
 from rosbags.highlevel import AnyReader
 
 pytestmark = pytest.mark.usefixtures("one_thread")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from msdpn_ros.system import APT_INSTALL, DEBIAN_DIST_PACKAGES
-from msdpn_ros.testing.processes import ros_unavailable
+from msdpn_test_helpers.ros.processes import ros_unavailable
 
 NO_ROS = ros_unavailable()
 

@@ -1,5 +1,5 @@
 """Where the shared real recordings are (``../shared/data``, see its README): the KITTI frames
-of :mod:`~msdpn_data.testing.sweeps` and the Hokuyo bag of :mod:`~msdpn_data.testing.bags`."""
+of :mod:`msdpn_test_helpers.sweeps` and the Hokuyo bag of :mod:`msdpn_data.testing.bags`."""
 
 from __future__ import annotations
 

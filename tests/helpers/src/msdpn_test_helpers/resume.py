@@ -49,7 +49,6 @@ def sigkill_then_resume(args: list[str], out: Path, total: int, resume_args: Seq
     import time
 
     import pytest
-
     from msdpn_data.store import open_store
 
     cmd = [sys.executable, "-m", "msdpn_data.cli", *args, "--batch-frames", "1", "--no-progress"]

@@ -1,7 +1,7 @@
 """The other end of the node in tests: plays a real ROS 1 bag into it and records what it publishes.
 
-Run as ``python -m msdpn_ros.testing.client MODE --bag BAG --out OUT.npz ...`` in a roscore's
-environment (:mod:`msdpn_ros.testing.processes`). Messages are published byte for byte as the bag
+Run as ``python -m msdpn_test_helpers.ros.client MODE --bag BAG --out OUT.npz ...`` in a roscore's
+environment (:mod:`msdpn_test_helpers.ros.processes`). Messages are published byte for byte as the bag
 holds them (deserialised with the ROS 1 classes, re-serialised by rospy), on the bag's topics,
 ``/tf_static`` latched as a robot's static broadcaster latches it. Modes:
 
@@ -30,7 +30,6 @@ from typing import Any
 
 import cv2
 import numpy as np
-
 from msdpn_ros.system import add_debian_fallback
 
 #: Seconds to wait for the node to subscribe to the topics it needs.
@@ -192,7 +191,7 @@ def bare_forward(weights: Path) -> Callable[[], float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m msdpn_ros.testing.client")
+    parser = argparse.ArgumentParser(prog="python -m msdpn_test_helpers.ros.client")
     parser.add_argument("mode", choices=("lockstep", "burst", "latency"))
     parser.add_argument("--bag", type=Path, required=True)
     parser.add_argument("--out", type=Path, required=True)

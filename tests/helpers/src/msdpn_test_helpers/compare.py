@@ -25,7 +25,6 @@ def workers_agree(args: list[str], out: Path) -> None:
     process; the workers are spawned), check both succeed and write the same store, byte for
     byte, and print the same summary."""
     from click.testing import CliRunner
-
     from msdpn_data.cli import main
 
     runs = []

@@ -8,7 +8,7 @@ The scene is analytic so tests can compute the expected ground truth and scans t
 a Velodyne with rings at :data:`RING_ELEVATIONS` inside a cylinder of radius 30 m, with a wall
 in front (|y| < 5 m) that ring ``k`` sees at x = 10 + 0.2 k m (so each ring has its own ranges),
 stored ring by ring in KITTI's order. The KITTI writers take ``clouds`` to write other sweeps,
-e.g. the real-like ones of :mod:`msdpn_data.testing.sweeps`.
+e.g. the real-like ones of :mod:`msdpn_test_helpers.sweeps`.
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from msdpn_data.testing.real import shared_data_dir
+from msdpn_test_helpers.real import shared_data_dir
 
 #: Azimuth step of one laser, degrees (the real sweeps' median: 0.179 at 10 Hz).
 AZIMUTH_STEP_DEG = 0.18

@@ -121,23 +121,23 @@ def node(env: dict[str, str], args: list[str], log: Path) -> AbstractContextMana
 
 
 def running_client(env: dict[str, str], args: list[str], log: Path) -> AbstractContextManager[subprocess.Popen]:
-    """Run :mod:`msdpn_ros.testing.client` with ``args`` in ``env`` while in the block.
+    """Run :mod:`msdpn_test_helpers.ros.client` with ``args`` in ``env`` while in the block.
 
     Args:
         env: the roscore's environment.
         args: its command line.
         log: where its output goes.
     """
-    return _process([sys.executable, "-m", "msdpn_ros.testing.client", *args], env, log, 10.0)
+    return _process([sys.executable, "-m", "msdpn_test_helpers.ros.client", *args], env, log, 10.0)
 
 
 def client(env: dict[str, str], args: list[str], timeout: float) -> subprocess.CompletedProcess:
-    """Run :mod:`msdpn_ros.testing.client` with ``args`` in ``env`` to the end.
+    """Run :mod:`msdpn_test_helpers.ros.client` with ``args`` in ``env`` to the end.
 
     Args:
         env: the roscore's environment.
         args: its command line.
         timeout: seconds it may take.
     """
-    return subprocess.run([sys.executable, "-m", "msdpn_ros.testing.client", *args], env=env,
+    return subprocess.run([sys.executable, "-m", "msdpn_test_helpers.ros.client", *args], env=env,
                           capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)

@@ -16,9 +16,9 @@ import cv2
 import numpy as np
 from msdpn_core.calibration.kitti import read_kitti_raw_calibration
 from msdpn_core.projection import depth_image, project_points
-
 from msdpn_data.depth_encoding import encode_kitti_depth
-from msdpn_data.testing.sweeps import KITTI_DRIVE, lay_out_kitti_raw
+
+from msdpn_test_helpers.sweeps import KITTI_DRIVE, lay_out_kitti_raw
 
 #: The benchmark's crop of val_selection_cropped, ``(H, W)``.
 CROP = (352, 1216)

@@ -1,3 +1,0 @@
-"""Helpers of msdpn-ros's tests and benchmark: a real roscore on a free port, the node and a
-client as real processes (checkpoints of untrained models: :mod:`msdpn_bench.testing`).
-Imported by tests only."""
