@@ -19,6 +19,7 @@ conformance kit).
 - :mod:`~msdpn_test_helpers.compare`: stores compared file by file, or array by array;
 - :mod:`~msdpn_test_helpers.disk`: a folder whose disk fills up (the ``small_disk`` fixture);
 - :mod:`~msdpn_test_helpers.heap`: what glibc's malloc holds;
+- :mod:`~msdpn_test_helpers.modules`: our modules and what each imports (read with ``ast``);
 - :mod:`~msdpn_test_helpers.ros`: a real roscore, the node and a bag-playing client as
   processes, and recordings with bad messages.
 """
