@@ -20,7 +20,7 @@ from msdpn_bench.pictures import GAP, TITLE_HEIGHT
 from msdpn_bench.predict.outputs import OUTPUTS
 from msdpn_core.calibration import LaserSpec, Rig, write_rig
 from msdpn_data.store import open_store
-from msdpn_data.testing.disk import SmallDisk
+from msdpn_test_helpers.disk import SmallDisk
 from safetensors.torch import save_file
 
 pytestmark = pytest.mark.usefixtures("one_thread")
