@@ -252,7 +252,8 @@ def test_sigkill_then_resume_equals_clean_run(tmp_path: Path) -> None:
 
 def test_recording_delay_header_and_bag_clocks(tmp_path: Path) -> None:
     """Depth recorded 0.33 s late, scans 0.06 s early: header stamps still match (the frames read
-    ahead and buffer), bag times do not, and a wide tolerance pairs the wrong depth images."""
+    ahead and buffer), bag times do not: no image pairs, which is an error naming the clocks'
+    offset (and no store), and a wide tolerance pairs the wrong depth images."""
     scene = fr.Scene(frames=8)
     src = bag(tmp_path, fmt="mcap", latency={fr.DEPTH_TOPIC: 0.33, fr.SCAN_TOPIC: -0.06}, scene=scene)
     out = tmp_path / "h.h5"
@@ -262,7 +263,12 @@ def test_recording_delay_header_and_bag_clocks(tmp_path: Path) -> None:
         np.testing.assert_allclose(f.depth, np.rint(scene.wall_depth() * 1000) / 1000, atol=1e-6)
         np.testing.assert_array_equal(f.scan.ranges, scene.wall_ranges())
     code, text = convert(str(src), "--out", str(tmp_path / "b.h5"), "--preset", "kaist", "--clock", "bag")
-    assert code == 0 and "frames written: 0" in text and "8  no depth image within 12.5 ms" in text, text
+    assert code == 1 and len(text.strip().splitlines()) == 1, text
+    assert (f"no image of {fr.COLOR_TOPIC} has a depth image of {fr.DEPTH_TOPIC} within 12.5 ms on the bag's "
+            f"record times") in text
+    assert (f"header stamps trail the bag's record times by 0.334 s on {fr.DEPTH_TOPIC} and trail them by "
+            f"0.004 s on {fr.COLOR_TOPIC}; use --clock header (8 of 8 images pair on its times)") in text
+    assert not (tmp_path / "b.h5").exists() and not list(tmp_path.glob("b.h5*"))
     code, text = convert(str(src), "--out", str(tmp_path / "c.h5"), "--preset", "kaist", "--clock", "bag",
                          "--depth-tolerance-ms", "40")
     assert code == 0 and "frames written: 5" in text and "3  no depth image within 40 ms" in text, text

@@ -100,3 +100,34 @@ def area_reduce(image: np.ndarray, region: tuple[int, int, int, int], size: tupl
     if (height, width) == tuple(size):
         return sub
     return cv2.resize(sub, (size[1], size[0]), interpolation=cv2.INTER_AREA)
+
+
+def depth_in_camera(depth: np.ndarray, source: PinholeCamera, target: PinholeCamera) -> np.ndarray:
+    """Depth seen by ``source`` in the pixels of ``target``, a camera of the same rays (one is a
+    crop and resize of the other): how a prediction made at a model's size is brought back to
+    the input camera's, pixel for pixel aligned with its colour image.
+
+    Each target pixel takes the source depth at the point its centre maps to, interpolated
+    bilinearly (a model's output is a smooth field, upsampled bilinearly in its own decoder:
+    this adds no edge that was not there; nearest neighbour would add blocks of the scale
+    factor's size); a target pixel whose centre falls outside the source image (outside a
+    crop) gets no value, 0.
+
+    Args:
+        depth: ``(h, w)`` float32 metres, of ``source``'s size.
+        source, target: the two cameras.
+
+    Returns:
+        ``(H, W)`` float32 metres, of ``target``'s size.
+    """
+    to_source = pixel_map(target, source)
+    h, w = target.size
+    out = cv2.warpAffine(np.asarray(depth, np.float32), to_source, (w, h),
+                         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+    u, v = np.arange(w, dtype=np.float64)[None, :], np.arange(h, dtype=np.float64)[:, None]
+    su = to_source[0, 0] * u + to_source[0, 1] * v + to_source[0, 2]
+    sv = to_source[1, 0] * u + to_source[1, 1] * v + to_source[1, 2]
+    sh, sw = source.size
+    inside = (su >= -0.5) & (su <= sw - 0.5) & (sv >= -0.5) & (sv <= sh - 0.5)
+    out[~inside] = 0.0
+    return out

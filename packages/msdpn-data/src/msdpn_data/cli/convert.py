@@ -164,7 +164,8 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
               help="Topic names of a known rig (RealSense colour + aligned depth, Hokuyo /scan); flags override.")
 @topic_options()
 @click.option("--depth-topic", default=None,
-              help="Depth Image (16UC1 mm or 32FC1 m) aligned to the colour image; the ground truth.")
+              help="Depth Image (16UC1 mm or 32FC1 m) aligned to the colour image, the ground truth; X finds "
+                   "X/compressedDepth where only that is there.")
 @click.option("--rig", type=click.Path(path_type=Path), default=None,
               help="msdpn rig file: intrinsics, extrinsics and gravity instead of CameraInfo and /tf_static.")
 @click.option("--camera-frame", default=None, help="Camera optical frame in /tf_static (default: the image's frame_id).")
@@ -172,9 +173,10 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
 @click.option("--base-frame", default="base_link", show_default=True,
               help="Frame whose -z is gravity (when in /tf_static).")
 @click.option("--tolerance-ms", type=click.FloatRange(min=0.0), default=12.5, show_default=True,
-              help="Largest image-to-scan time difference; frames without a scan that close are skipped.")
+              help="Largest image-to-scan time difference; frames without a scan that close are skipped "
+                   "(the summary says the tolerance that would pair them).")
 @click.option("--depth-tolerance-ms", type=click.FloatRange(min=0.0), default=None,
-              help="Largest image-to-depth time difference (default: --tolerance-ms).")
+              help="Largest image-to-depth time difference (default: --tolerance-ms's).")
 @click.option("--clock", type=click.Choice(["header", "bag"]), default="header", show_default=True,
               help="Match on header stamps, or on the times the bag recorded the messages.")
 @click.option("--split", "split", default="train", show_default=True, help="Split of every frame.")

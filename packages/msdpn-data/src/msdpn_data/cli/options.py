@@ -135,7 +135,8 @@ def height_by_width(_ctx: click.Context, _param: click.Parameter, value: str | N
 def topic_options(prefix: str = "", default: str | None = "the bag's only one") -> Callable[[Any], Any]:
     """``--image-topic``, ``--scan-topic`` and ``--camera-info-topic``: the topics of a recording
     (``msdpn-data convert rosbag``, ``msdpn-bench predict --bag``) or of a live rig
-    (``msdpn-ros``), each ``None`` when not given.
+    (``msdpn-ros``), each ``None`` when not given; found as image_transport names them
+    (:mod:`msdpn_data.ros.topics`).
 
     Args:
         prefix: put before each help text (``"With --bag: "``).
@@ -145,10 +146,13 @@ def topic_options(prefix: str = "", default: str | None = "the bag's only one") 
     said = f" (default: {default})." if default else " (required)."
     the = f"{prefix}the" if prefix else "The"
     options = [
-        click.option("--image-topic", default=None, help=f"{the} colour Image or CompressedImage topic{said}"),
+        click.option("--image-topic", default=None,
+                     help=f"{the} colour Image or CompressedImage topic; X finds X/compressed where only that is "
+                          f"there, as image_transport names it{said}"),
         click.option("--scan-topic", default=None, help=f"{the} LaserScan topic{said}"),
         click.option("--camera-info-topic", default=None,
-                     help=f"{the} CameraInfo topic (default: camera_info beside the image topic)."),
+                     help=f"{the} CameraInfo topic (default: camera_info beside the image's base topic, X/camera_info "
+                          f"for X/image_raw/compressed too, as image_transport publishes it)."),
     ]
 
     def decorate(f: Any) -> Any:

@@ -50,7 +50,7 @@ def rosbag_jobs(bags: list[Path], opts: RosbagOptions, stack: ExitStack, *,
                 strict: bool = False) -> tuple[list[SequenceJob], list[str]]:
     """One job per bag (the sequence named after the bag: :func:`~msdpn_data.ros.bag.bag_name`),
     and notes for the summary; an MCAP cut off mid-write gives its complete messages (``strict``:
-    refused)."""
+    refused). A bag none of whose images pairs is refused before any store is written."""
     paths = [bag_path(Path(b)).resolve() for b in bags]
     names = [bag_name(p) for p in paths]
     dup = next((n for n in names if names.count(n) > 1), None)
@@ -59,7 +59,8 @@ def rosbag_jobs(bags: list[Path], opts: RosbagOptions, stack: ExitStack, *,
     jobs, notes = [], []
     for path, name in zip(paths, names, strict=True):
         plan, n = plan_bag(path, opts, name, strict=strict)
-        job = open_bag_job(plan, stack)
-        jobs.append(job)
+        jobs.append(open_bag_job(plan, stack))
         notes += n
+        if plan.depth_i is None:
+            notes.append(f"{name}: no depth topic: the frames have no ground truth (0 everywhere)")
     return jobs, notes

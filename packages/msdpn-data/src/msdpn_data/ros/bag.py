@@ -40,9 +40,12 @@ from msdpn_data.files import (
 )
 from msdpn_data.ros import messages as rm
 from msdpn_data.ros import rig as rr
+from msdpn_data.ros import timing as rt
 from msdpn_data.ros.cut_mcap import CutMcapReader, cut_files
+from msdpn_data.ros.topics import camera_info_beside, transported
 
-#: Topic names of common rigs; explicit flags override them.
+#: Topic names of common rigs; explicit flags override them. A colour or depth topic is found
+#: raw or as its image_transport child (:func:`msdpn_data.ros.topics.transported`).
 REALSENSE_HOKUYO = {
     "image_topic": "/camera/color/image_raw",
     "depth_topic": "/camera/aligned_depth_to_color/image_raw",
@@ -68,7 +71,8 @@ class RosbagError(SourceFileError):
 class RosbagOptions:
     """How a recording is read (topics, rig, frames, pairing tolerances, clock, the ground
     truth's valid range) and, for a conversion, its frames' split; a conversion's become the
-    store's ``options``."""
+    store's ``options``. Tolerances are seconds (:mod:`msdpn_data.ros.timing` says why 12.5 ms);
+    ``depth_tolerance`` ``None``: the same as ``tolerance``."""
 
     image_topic: str | None = None
     depth_topic: str | None = None
@@ -88,12 +92,15 @@ class RosbagOptions:
         """Fill the topics not given from preset ``name``."""
         if name is None:
             return self
-        preset = PRESETS[name]
-        return RosbagOptions(**{**self.__dict__, **{k: getattr(self, k) or v for k, v in preset.items()}})
+        return self.replace(**{k: getattr(self, k) or v for k, v in PRESETS[name].items()})
 
     @property
     def depth_tol(self) -> float:
         return self.tolerance if self.depth_tolerance is None else self.depth_tolerance
+
+    def replace(self, **changes: Any) -> RosbagOptions:
+        """These options with ``changes``."""
+        return RosbagOptions(**{**self.__dict__, **changes})
 
     def as_options(self) -> dict[str, object]:
         d = {k: (str(v) if isinstance(v, Path) else v) for k, v in self.__dict__.items()}
@@ -234,17 +241,20 @@ def _first(bag: BagSource) -> Path:
 # --- pass 1: the index ----------------------------------------------------------------------------
 @dataclass
 class TopicIndex:
-    """What pass 1 learns of one topic: per message its time (ns) and, for scans, the beam count."""
+    """What pass 1 learns of one topic: per message its header stamp and record time (ns) and,
+    for scans, the beam count."""
 
     topic: str
     msgtype: str = ""
-    times: list[int] = field(default_factory=list)
+    header: list[int] = field(default_factory=list)
+    record: list[int] = field(default_factory=list)
     beams: list[int] = field(default_factory=list)
     frame_id: str = ""
     first: Any = None  # the first decoded message
 
-    def array(self) -> np.ndarray:
-        return np.asarray(self.times, dtype=np.int64)
+    def timed(self) -> rt.StreamTimes:
+        """Its messages' times, on either clock."""
+        return rt.StreamTimes(self.topic, np.asarray(self.header, np.int64), np.asarray(self.record, np.int64))
 
 
 @dataclass
@@ -255,23 +265,34 @@ class BagIndex:
     camera_info: Any = None
     transforms: list[tuple[str, str, RigidTransform]] = field(default_factory=list)
     cut: str | None = None  # the line saying the recording was cut off, and how much was read
+    notes: list[str] = field(default_factory=list)  # which transport of a topic was taken
+
+
+def _types(types: tuple[str, ...]) -> str:
+    return " or ".join(rm.ros1_type(t) for t in types)
+
+
+def _listing(topics: dict[str, str], types: tuple[str, ...]) -> str:
+    """The topics of ``types``, each with its type: ``/a (sensor_msgs/CompressedImage), ...``."""
+    return ", ".join(f"{t} ({rm.ros1_type(m)})" for t, m in sorted(topics.items()) if m in types) or "none"
 
 
 def _require_topic(path: Path, topics: dict[str, str], topic: str | None, types: tuple[str, ...],
-                   flag: str) -> str:
+                   flag: str, role: str = "") -> tuple[str, str | None]:
+    """The topic of a role: the flag's or preset's (raw or its image_transport child), or the
+    bag's only one of ``types``; and the note saying which transport was taken, if any."""
     if topic is None:
         found = sorted(t for t, m in topics.items() if m in types)
         if len(found) == 1:
-            return found[0]
-        listing = ", ".join(found) or "none"
-        raise RosbagError(path, f"give {flag} (topics of type {rm.ros1_type(types[0])}: {listing})")
+            return found[0], None
+        raise RosbagError(path, f"give {flag} (topics of type {_types(types)}: {_listing(topics, types)})")
+    topic, note = transported(topic, role, topics)
     if topic not in topics:
-        close = sorted(t for t, m in topics.items() if m in types)
-        raise RosbagError(path, f"topic {topic} is not in the bag ({flag}); topics of that type: "
-                          f"{', '.join(close) or 'none'}")
+        raise RosbagError(path, f"topic {topic} is not in the bag ({flag}); topics of type {_types(types)}: "
+                          f"{_listing(topics, types)}")
     if topics[topic] not in types:
-        raise RosbagError(path, f"topic {topic} is {topics[topic]}, expected {' or '.join(types)} ({flag})")
-    return topic
+        raise RosbagError(path, f"topic {topic} is {rm.ros1_type(topics[topic])}, expected {_types(types)} ({flag})")
+    return topic, note
 
 
 def index_bag(bag: BagSource, opts: RosbagOptions, *, strict: bool = False) -> tuple[BagIndex, RosbagOptions]:
@@ -287,13 +308,14 @@ def index_bag(bag: BagSource, opts: RosbagOptions, *, strict: bool = False) -> t
                                   "`rosbag record` / `ros2 bag record` given topics that nothing "
                                   "published?)")
             topics = {name: info.msgtype or "" for name, info in reader.topics.items()}
-            image = _require_topic(path, topics, opts.image_topic, rm.IMAGE_TYPES, "--image-topic")
-            scan = _require_topic(path, topics, opts.scan_topic, (rm.LASER_SCAN,), "--scan-topic")
-            depth = (_require_topic(path, topics, opts.depth_topic, rm.IMAGE_TYPES, "--depth-topic")
-                     if opts.depth_topic else None)
+            image, image_note = _require_topic(path, topics, opts.image_topic, rm.IMAGE_TYPES, "--image-topic",
+                                               "image")
+            scan, _ = _require_topic(path, topics, opts.scan_topic, (rm.LASER_SCAN,), "--scan-topic")
+            depth, depth_note = (_require_topic(path, topics, opts.depth_topic, rm.IMAGE_TYPES, "--depth-topic",
+                                                "depth") if opts.depth_topic else (None, None))
             info = opts.camera_info_topic
-            if info is None:  # the image's sibling, as image_transport names them
-                sibling = image.rsplit("/", 1)[0] + "/camera_info"
+            if info is None:  # beside the base topic, as image_transport publishes it
+                sibling = camera_info_beside(image)
                 info = sibling if topics.get(sibling) == rm.CAMERA_INFO else None
             elif topics.get(info) != rm.CAMERA_INFO:
                 if opts.rig is None:
@@ -302,12 +324,12 @@ def index_bag(bag: BagSource, opts: RosbagOptions, *, strict: bool = False) -> t
                                            f"of the bag (CameraInfo topics: {found}); give "
                                            f"--camera-info-topic or --rig")
                 info = None
-            resolved = RosbagOptions(**{**opts.__dict__, "image_topic": image, "scan_topic": scan,
-                                        "depth_topic": depth, "camera_info_topic": info})
+            resolved = opts.replace(image_topic=image, scan_topic=scan, depth_topic=depth, camera_info_topic=info)
             roles = {image: "image", scan: "scan", **({depth: "depth"} if depth else {})}
             if depth == image:
                 raise RosbagError(path, f"--image-topic and --depth-topic are both {image}")
-            idx = BagIndex(path, topics, {r: TopicIndex(t, topics[t]) for t, r in roles.items()}, cut=cut)
+            idx = BagIndex(path, topics, {r: TopicIndex(t, topics[t]) for t, r in roles.items()}, cut=cut,
+                           notes=[n for n in (image_note, depth_note) if n])
             wanted = set(roles) | ({info} if info else set()) | {TF_STATIC}
             conns = [c for c in reader.connections if c.topic in wanted]
             for conn, t_bag, raw in reader.messages(connections=conns):
@@ -318,8 +340,8 @@ def index_bag(bag: BagSource, opts: RosbagOptions, *, strict: bool = False) -> t
                     idx.camera_info = idx.camera_info or msg
                 else:
                     s = idx.streams[roles[conn.topic]]
-                    stamp = rm.stamp_ns(msg)
-                    s.times.append(stamp if opts.clock == "header" and stamp else t_bag)
+                    s.header.append(rm.stamp_ns(msg))
+                    s.record.append(t_bag)
                     if s.first is None:
                         s.first, s.frame_id = msg, rm.frame_id(msg)
                     if conn.topic == scan:
@@ -444,8 +466,8 @@ def bag_geometry(idx: BagIndex, opts: RosbagOptions) -> BagGeometry:
         notes += [f"{path.name}: {note}"] if note else []
     else:
         raise CalibrationError(path, f"no camera intrinsics: no CameraInfo topic "
-                               f"{opts.camera_info_topic or 'beside ' + image.topic}; give "
-                               f"--camera-info-topic or --rig")
+                               f"{opts.camera_info_topic or camera_info_beside(image.topic)} (beside "
+                               f"{image.topic}, as image_transport names it); give --camera-info-topic or --rig")
     if "depth" in idx.streams:
         d = idx.streams["depth"]
         dh, dw = rm.decode_depth(d.first, f"{path} [{d.topic}]").shape
@@ -476,12 +498,19 @@ def bag_geometry(idx: BagIndex, opts: RosbagOptions) -> BagGeometry:
     return BagGeometry(camera, l2c, gravity, notes, prov)  # type: ignore[arg-type]
 
 
-def _offsets_note(name: str, q: np.ndarray, ref: np.ndarray, pick: np.ndarray, what: str) -> str:
-    ok = pick >= 0
-    if not ok.any():
-        return f"{name}: no image has a {what} within the tolerance"
-    dt = np.abs(q[ok] - ref[pick[ok]]) * 1e3
-    return f"{name}: image-to-{what} offset median {np.median(dt):.2f} ms, max {dt.max():.2f} ms"
+def _match(where: Path, name: str, image: rt.StreamTimes, reference: rt.StreamTimes, what: str, clock: str,
+           tolerance: float, flag: str, fx: float) -> tuple[np.ndarray, list[str]]:
+    """Each image's nearest ``what`` within ``tolerance`` (-1: none), and the summary's lines on
+    it: the offsets and, if images are left out, the tolerance that pairs them. No image paired
+    is an error naming the clocks' offset (:func:`msdpn_data.ros.timing.unpaired_line`)."""
+    t_img, t_ref = image.times(clock), reference.times(clock)
+    picked = match_nearest(t_img, t_ref, tolerance)
+    if not (picked >= 0).any():
+        raise RosbagError(where, rt.unpaired_line(image, reference, what, clock, tolerance, flag))
+    offsets = rt.nearest_offsets(t_img, t_ref)
+    left_out = rt.skipped_line(name, what, offsets, tolerance, flag, reference.period_s(clock), fx)
+    line = rt.offsets_line(name, what.split()[0], offsets, tolerance, flag)  # "image-to-depth", not "... image"
+    return picked, [line, *([left_out] if left_out else [])]
 
 
 @dataclass(frozen=True)
@@ -526,28 +555,30 @@ def plan_bag(path: BagSource, opts: RosbagOptions, name: str, *, strict: bool = 
     where = idx.path
     image, scan = idx.streams["image"], idx.streams["scan"]
     for s in idx.streams.values():
-        if not s.times and s is not scan:
+        if not s.record and s is not scan:
             raise RosbagError(where, f"topic {s.topic} has no messages")
-    if not scan.times or not any(scan.beams):
+    if not scan.record or not any(scan.beams):
         raise EmptyScanError(f"{where} [{scan.topic}]", "no scan with any beam: the laser topic is empty")
     geo = bag_geometry(idx, opts)
-    notes = [idx.cut] * (idx.cut is not None) + list(geo.notes)
-    t_img = image.array()
-    t_scan = scan.array()
-    scan_i = match_nearest(t_img * 1e-9, t_scan * 1e-9, opts.tolerance)
-    notes.append(_offsets_note(name, t_img * 1e-9, t_scan * 1e-9, scan_i, "scan"))
+    notes = [idx.cut] * (idx.cut is not None) + [f"{name}: {n}" for n in idx.notes] + list(geo.notes)
+    clock, fx = opts.clock, geo.camera.fx
+    timed = {role: s.timed() for role, s in idx.streams.items()}
+    notes.append(rt.rates_line(name, list(timed.values()), clock))
+    scan_i, lines = _match(where, name, timed["image"], timed["scan"], "scan", clock, opts.tolerance,
+                           "--tolerance-ms", fx)
+    notes += lines
     depth = idx.streams.get("depth")
     depth_i = None
     if depth is not None:
-        depth_i = match_nearest(t_img * 1e-9, depth.array() * 1e-9, opts.depth_tol)
-        notes.append(_offsets_note(name, t_img * 1e-9, depth.array() * 1e-9, depth_i, "depth"))
-    else:
-        notes.append(f"{name}: no depth topic: the frames have no ground truth (0 everywhere)")
+        depth_i, lines = _match(where, name, timed["image"], timed["depth"], "depth image", clock, opts.depth_tol,
+                                "--depth-tolerance-ms", fx)
+        notes += lines
     sources = [str(p) for p in ((path,) if isinstance(path, Path) else path)]
     prov = {"dataset": "rosbag", "sources": sources, "image_topic": image.topic,
             "depth_topic": depth.topic if depth else None, "scan_topic": scan.topic,
-            "camera_info_topic": opts.camera_info_topic, "clock": opts.clock, **geo.provenance}
-    return BagPlan(path, name, opts, geo, t_img.tolist(), scan_i, depth_i, list(scan.beams), prov, idx.cut), notes
+            "camera_info_topic": opts.camera_info_topic, "clock": clock, **geo.provenance}
+    times = timed["image"].ns(clock).tolist()
+    return BagPlan(path, name, opts, geo, times, scan_i, depth_i, list(scan.beams), prov, idx.cut), notes
 
 
 @dataclass(frozen=True)
