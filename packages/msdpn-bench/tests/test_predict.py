@@ -100,9 +100,20 @@ def test_store_frame_and_files_give_the_same_depth(checkpoint: Path, tiny_store:
                                    "--out", str(tmp_path / f"out-{weights}")])
         assert res.exit_code == 0, res.output
         assert np.array_equal(_outputs(tmp_path / f"out-{weights}", panels=4), from_store)
-    res = runner.invoke(main, ["predict", "--checkpoint", str(checkpoint), "--store", str(tiny_store),
-                               "--frame", str(FRAME), "--size", "24x32", "--out", str(tmp_path / "small")])
-    assert res.exit_code == 0 and np.load(tmp_path / "small" / "depth_m.npy").shape == (24, 32)
+    # another size than the training one: one warning naming both; the depth still comes out at the
+    # camera's size, or at the size the model ran at with --output-size model
+    small = ["predict", "--checkpoint", str(checkpoint), "--store", str(tiny_store), "--frame", str(FRAME),
+             "--size", "24x32"]
+    res = runner.invoke(main, [*small, "--out", str(tmp_path / "small")])
+    assert res.exit_code == 0 and np.load(tmp_path / "small" / "depth_m.npy").shape == (48, 64), res.output
+    warnings = [line for line in res.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and f"--size 24x32 differs from {checkpoint}'s training size, 48x64" in warnings[0]
+    res = runner.invoke(main, [*small, "--output-size", "model", "--out", str(tmp_path / "model")])
+    assert res.exit_code == 0 and np.load(tmp_path / "model" / "depth_m.npy").shape == (24, 32), res.output
+    assert json.loads((tmp_path / "model" / "prediction.json").read_text())["camera"]["width"] == 32
+    res = runner.invoke(main, ["predict", "--checkpoint", str(checkpoint), "--store", str(tiny_store), "--frame",
+                               str(FRAME), "--size", "48x64", "--out", str(tmp_path / "same")])
+    assert res.exit_code == 0 and "warning" not in res.stderr, res.output  # the training size: no word
 
 
 def test_bad_input_is_one_line(checkpoint: Path, tiny_store: Path, files: dict[str, Path], tmp_path: Path, one_line_error) -> None:

@@ -112,14 +112,15 @@ def test_each_recording_form_gives_single_frame_depth(checkpoint: Path, tmp_path
                                   fr.SCAN_TOPIC)), strict=True)):
         want, meta = reference[k]
         got = depth_of(depth)
-        assert got.shape == (48, 64) and np.array_equal(got, want), k  # bit for bit
+        assert got.shape == (60, 80) and np.array_equal(got, want), k  # bit for bit, at the camera's size
         for msg in (depth, info, prev, image):  # the source image's stamp and frame
             assert stamp_ns(msg) == image_ns[k] and msg.header.frame_id == OPTICAL
         assert t == image_ns[k]
         cam = meta["camera"]
-        assert (info.width, info.height) == (64, 48) and (cam["width"], cam["height"]) == (64, 48)
+        assert (info.width, info.height) == (80, 60) and (cam["width"], cam["height"]) == (80, 60)
         np.testing.assert_allclose(info.k.reshape(3, 3), [[cam["fx"], cam["skew"], cam["cx"]], [0, cam["fy"], cam["cy"]],
                                                           [0, 0, 1]], rtol=1e-12)
+        np.testing.assert_allclose(info.k.reshape(3, 3), SCENE.K, rtol=1e-12)  # the bag's own CameraInfo
         np.testing.assert_allclose(info.p.reshape(3, 4)[:, :3], info.k.reshape(3, 3))
         assert not info.d.any()
         picture = cv2.imdecode(np.asarray(prev.data, np.uint8), cv2.IMREAD_COLOR)
@@ -274,12 +275,13 @@ def test_bad_input_is_one_line(checkpoint: Path, tiny_store: Path, tmp_path: Pat
     # no image topic at all
     scans = fr.excerpt_scans(REAL_EXCERPT, tmp_path / "scans.bag", 24)
     one_line_error(invoke(main, *ck, "--bag", str(scans), "--out", str(out)),
-                   "scans.bag", "--image-topic", "sensor_msgs/Image: none")
-    # no image pairs with a scan: the scans come 50 ms after the images, every 0.5 s
+                   "scans.bag", "--image-topic", "sensor_msgs/Image or sensor_msgs/CompressedImage: none")
+    # no image pairs with a scan: the scans come 50 ms after the images, every 0.5 s (as convert says it)
     lonely = fr.Scene(width=80, height=60, frames=4, scan_period=0.5, scan_offset=0.05)
     bag = fr.write_bag(tmp_path / "lonely.bag", fr.BagSpec(fmt="ros1", depth=None, scene=lonely))
     one_line_error(invoke(main, *ck, "--bag", str(bag), "--out", str(out)),
-                   "lonely.bag", f"no image of {fr.COLOR_TOPIC} pairs with a scan of /scan", "4 images")
+                   "lonely.bag", f"none of the 4 images of {fr.COLOR_TOPIC} has a scan of /scan within 12.5 ms",
+                   "check the topics, or widen --tolerance-ms")
     # a rig for another image size
     good = fr.write_bag(tmp_path / "good.bag", fr.BagSpec(fmt="ros1", depth=None, scene=SCENE))
     rig = tmp_path / "rig.yaml"

@@ -23,8 +23,8 @@ def test_fields_for_rospy() -> None:
     frame = RigFrame(rgb=np.zeros((48, 64, 3), np.uint8), scan=scan,
                      rig=Rig(cam, RigidTransform.identity(), LaserSpec.from_scan(scan)),
                      stamp=1.6e9, stamp_ns=1_600_000_000_250_000_001, frame_id="/camera_optical")
-    out = DepthFrame(frame, depth, cam, {})
-    messages = list(ros_output.output_messages(out, None, with_preview=False))
+    out = DepthFrame(frame, depth, cam, {})  # a 2x2 depth as the model made it, published as it is
+    messages = list(ros_output.output_messages(out, None, with_preview=False, output_size="model"))
     assert [(m.topic, m.msgtype) for m in messages] == [(ros_output.DEPTH_TOPIC, "sensor_msgs/msg/Image"),
                                                         (ros_output.CAMERA_INFO_TOPIC, "sensor_msgs/msg/CameraInfo")]
     assert {(m.stamp_ns, m.frame_id) for m in messages} == {(1_600_000_000_250_000_001, "/camera_optical")}

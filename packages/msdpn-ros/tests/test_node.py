@@ -9,6 +9,8 @@ image, scan and rig, within 1e-4 m, with the image's stamp and frame.
 from __future__ import annotations
 
 import re
+import time
+import xmlrpc.client
 from pathlib import Path
 
 import cv2
@@ -24,6 +26,7 @@ from msdpn_core.calibration import LaserSpec, Rig, read_rig, write_rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
 from msdpn_data.testing import bags as fr
+from msdpn_data.testing import recorded
 from msdpn_data.testing.real import shared_data_dir
 from msdpn_ros.health import REASONS
 from msdpn_ros.testing import bad_messages as bm
@@ -77,9 +80,9 @@ def real_bag(tmp: Path, real: Path) -> tuple[Path, Path, list[tuple[int, np.ndar
 
 
 def predicted(weights: Path, rig: Path, frames: list[tuple[int, np.ndarray, np.ndarray]], tmp: Path,
-              kind: str = "checkpoint") -> dict[int, np.ndarray]:
+              kind: str = "checkpoint", output_size: str = "camera") -> dict[int, np.ndarray]:
     """Single-frame ``predict``'s depth of each frame (image PNG + scan .npy + rig file), by
-    stamp, with ``weights`` a ``checkpoint`` or an ``onnx`` file."""
+    stamp, with ``weights`` a ``checkpoint`` or an ``onnx`` file, at ``output_size``."""
     tmp.mkdir(exist_ok=True)
     predictor = load_predictor(**{kind: weights})
     out = {}
@@ -87,11 +90,12 @@ def predicted(weights: Path, rig: Path, frames: list[tuple[int, np.ndarray, np.n
         image, scan = tmp / f"{stamp}.png", tmp / f"{stamp}.npy"
         cv2.imwrite(str(image), rgb[:, :, ::-1])
         np.save(scan, ranges)
-        out[stamp] = predictor.predict_frame(frame_from_files(image, scan, rig)).depth
+        out[stamp] = predictor.predict_frame(frame_from_files(image, scan, rig)).at(output_size)[0]
     # the functions are the command's: its file for the first frame is the same depth
     stamp = frames[0][0]
     res = CliRunner().invoke(bench_main, ["predict", f"--{kind}", str(weights), "--image", str(tmp / f"{stamp}.png"),
-                                          "--scan", str(tmp / f"{stamp}.npy"), "--rig", str(rig), "--out", str(tmp / "cli")])
+                                          "--scan", str(tmp / f"{stamp}.npy"), "--rig", str(rig), "--out", str(tmp / "cli"),
+                                          "--output-size", output_size])
     assert res.exit_code == 0, res.output
     np.testing.assert_array_equal(np.load(tmp / "cli" / "depth_m.npy"), out[stamp])
     return out
@@ -121,18 +125,19 @@ def counts(log: str) -> dict[str, int]:
 
 
 def check_published(data: dict[str, np.ndarray], want: dict[int, np.ndarray], camera: PinholeCamera) -> None:
-    """Every output has its image's stamp and frame; depth is REP 118 32FC1 and equals ``want``."""
+    """Every output has its image's stamp and frame; depth is REP 118 32FC1, of ``camera``'s size,
+    and equals ``want``; ``~camera_info`` is ``camera``'s."""
     stamps = data["depth_stamp"]
     assert len(stamps) > 0 and set(stamps) <= set(want)
     assert list(data["depth_frame_id"]) == [OPTICAL] * len(stamps)
     assert list(data["depth_encoding"]) == ["32FC1"] * len(stamps)
-    assert (data["depth_size"] == SIZE).all() and (data["depth_step"] == 4 * SIZE[1]).all()
+    assert (data["depth_size"] == camera.size).all() and (data["depth_step"] == 4 * camera.width).all()
     assert not data["depth_bigendian"].any()
     for stamp, values in zip(stamps, data["depth_values"], strict=True):
         np.testing.assert_allclose(values, want[stamp], rtol=0, atol=1e-4)
-    # ~camera_info: the predicted image's camera (the rig's, resized), no distortion
+    # ~camera_info: the depth image's camera (the rig's; at the model's size, the rig's resized), no distortion
     assert list(data["info_stamp"]) == list(stamps) and list(data["info_frame_id"]) == [OPTICAL] * len(stamps)
-    assert (data["info_size"] == SIZE).all()
+    assert (data["info_size"] == camera.size).all()
     np.testing.assert_allclose(data["info_K"], np.tile(camera.K.reshape(-1), (len(stamps), 1)), atol=1e-9)
     np.testing.assert_allclose(data["info_P"].reshape(-1, 3, 4)[:, :, :3], data["info_K"].reshape(-1, 3, 3))
     assert not data["info_P"].reshape(-1, 3, 4)[:, :, 3].any() and not data["info_D"].any()
@@ -153,9 +158,9 @@ def test_depth_of_a_real_recording_equals_predict(ros_master: dict[str, str], we
     assert ("onnxruntime on CPUExecutionProvider" if kind == "onnx" else "pytorch on cpu") in log
     sent = [f[0] for f in frames]
     assert list(data["sent"]) == sent and list(data["depth_stamp"]) == sent  # every frame, in order
-    camera = load_predictor(**{kind: weights[kind]}).renderer(read_rig(rig), rig).camera
-    assert (camera.width, camera.height) == (SIZE[1], SIZE[0])
-    check_published(data, want, camera)
+    # at the camera's size, with the rig's camera, by default
+    assert read_rig(rig).camera.size == (SCENE.height, SCENE.width)
+    check_published(data, want, read_rig(rig).camera)
     if kind == "onnx":  # and the two backends agree within the export's own check
         eager = predicted(weights["checkpoint"], rig, frames[:3], tmp_path / "eager")
         for stamp, depth in eager.items():
@@ -191,15 +196,64 @@ def test_rig_from_tf_static_and_camera_info(ros_master: dict[str, str], checkpoi
     # the first image may be paired before its CameraInfo arrives (their topics race): it waits, counted
     assert n["pairs"] == 6 and n["uncalibrated"] <= 1 and n["published"] == 6 - n["uncalibrated"]
     assert list(data["depth_stamp"]) == [f[0] for f in frames][n["uncalibrated"]:]
-    check_published(data, want, load_predictor(checkpoint).renderer(rig, "rig").camera)
+    check_published(data, want, rig.camera)
+
+
+def listed(env: dict[str, str], topic: str, timeout: float = 60.0) -> None:
+    """Wait until the master lists ``topic`` as published."""
+    master = xmlrpc.client.ServerProxy(env["ROS_MASTER_URI"])
+    deadline = time.monotonic() + timeout
+    while not any(t == topic for t, _ in master.getPublishedTopics("/test", "")[2]):
+        assert time.monotonic() < deadline, f"{topic} is not published"
+        time.sleep(0.2)
+
+
+def test_a_robots_recording_through_image_transport(ros_master: dict[str, str], checkpoint: Path,
+                                                    tmp_path: Path) -> None:
+    """JPEG on /camera/color/image_raw/compressed asked for as /camera/color/image_raw, CameraInfo
+    beside image_raw, the real 7.5 Hz scans on /scan: depth at the camera's 480x640, with its
+    CameraInfo, as predict --bag writes it."""
+    rec = recorded.write_recording(tmp_path / "lab.bag", EXCERPT)
+    slop = ["--tolerance-ms", "70"]  # every image of the 15 Hz camera pairs with a scan of the 7.5 Hz laser
+    out = tmp_path / "predicted.mcap"
+    res = CliRunner().invoke(bench_main, ["predict", "--checkpoint", str(checkpoint), "--bag", str(rec.path),
+                                          "--image-topic", fr.COLOR_TOPIC, *slop, "--out", str(out), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    want = {}
+    with AnyReader([out]) as reader:
+        for conn, _, raw in reader.messages([c for c in reader.connections if c.topic == "/msdpn/depth"]):
+            m = reader.deserialize(raw, conn.msgtype)
+            want[m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec] = np.frombuffer(
+                np.asarray(m.data, np.uint8).tobytes(), "<f4").reshape(m.height, m.width)
+    assert len(want) == rec.image_stamps.size
+    log, got = tmp_path / "node.log", tmp_path / "out.npz"
+    args = client_args("lockstep", rec.path, got, [recorded.COMPRESSED_TOPIC, fr.SCAN_TOPIC, fr.INFO_TOPIC], 10,
+                       recorded.COMPRESSED_TOPIC)
+    with running_client(ros_master, args, tmp_path / "client.log") as player:
+        listed(ros_master, recorded.COMPRESSED_TOPIC)  # the node finds the topics the master lists at its start
+        with node(ros_master, ["--checkpoint", str(checkpoint), "--image-topic", fr.COLOR_TOPIC,
+                               "--scan-topic", fr.SCAN_TOPIC, "_slop:=0.07"], log) as proc:
+            assert player.wait(900) == 0, (tmp_path / "client.log").read_text()[-3000:] + log.read_text()[-3000:]
+    text = log.read_text()
+    assert proc.returncode == 0 and "Traceback" not in text, text
+    assert (f"image topic {recorded.COMPRESSED_TOPIC}: image_transport's compressed transport of {fr.COLOR_TOPIC}, "
+            f"which is not there") in text
+    assert f"rig from {fr.INFO_TOPIC} + /tf_static" in text and "at the camera's size" in text
+    n = counts(text)
+    assert n["pairs"] == rec.image_stamps.size and n["uncalibrated"] <= 1, text
+    with np.load(got) as data:
+        data = dict(data)
+    assert len(data["depth_stamp"]) == rec.image_stamps.size - n["uncalibrated"]
+    check_published(data, want, PinholeCamera.from_matrix(recorded.SCENE.K, 640, 480))
 
 
 def test_stale_pairs_are_dropped_and_counted(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
     bag, rig, frames = real_bag(tmp_path, EXCERPT)
-    want = predicted(checkpoint, rig, frames, tmp_path / "predict")
-    # all 24 frames at once: far faster than the model
+    want = predicted(checkpoint, rig, frames, tmp_path / "predict", output_size="model")
+    # all 24 frames at once: far faster than the model; the depth at the model's size
     data, log, code = play(ros_master, tmp_path, ["--checkpoint", str(checkpoint), "--rig", str(rig),
-                                                   "--image-topic", fr.COLOR_TOPIC, "--scan-topic", "right_scan"],
+                                                   "--image-topic", fr.COLOR_TOPIC, "--scan-topic", "right_scan",
+                                                   "_output_size:=model"],
                            "burst", bag, [fr.COLOR_TOPIC, "right_scan"])
     assert code == 0, log
     n = counts(log)
@@ -210,7 +264,9 @@ def test_stale_pairs_are_dropped_and_counted(ros_master: dict[str, str], checkpo
     assert stamps == sorted(set(stamps))  # never an older frame after a newer one
     assert stamps[-1] == frames[-1][0]  # the latest pair wins
     assert re.search(r"dropped \d+ stale pairs so far .*last dropped image stamp \d+\.\d+", log)
-    check_published(data, want, load_predictor(checkpoint).renderer(read_rig(rig), rig).camera)
+    camera = load_predictor(checkpoint).renderer(read_rig(rig), rig).camera
+    assert camera.size == SIZE and "at the model's size, 48x64" in log
+    check_published(data, want, camera)
 
 
 def failing(env: dict[str, str], tmp: Path, node_args: list[str], bag: Path, wait: list[str]) -> str:

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from msdpn_ros.settings import DEFAULT_SLOP, NodeError, NodeSettings, camera_info_beside, resolve
+from msdpn_ros.settings import DEFAULT_SLOP, NodeError, NodeSettings, resolve
 
 TOPICS = {"image_topic": "/cam/image_raw", "scan_topic": "/scan"}
 
@@ -34,11 +34,6 @@ def test_every_parameter_as_a_private_parameter_and_flags_win() -> None:
     assert resolve({"slop": 0}, params(ros)).slop == 0.0  # 0 is given, not missing
 
 
-def test_camera_info_beside_the_image() -> None:
-    assert camera_info_beside("/camera/color/image_raw") == "/camera/color/camera_info"
-    assert camera_info_beside("/camera/color/image_raw/compressed") == "/camera/color/camera_info"
-
-
 @pytest.mark.parametrize(("given", "message"), [
     ({**TOPICS}, "pass --checkpoint CKPT or --onnx FILE (or _checkpoint:= / _onnx:=), exactly one"),
     ({"checkpoint": "c", "onnx": "o", **TOPICS}, "exactly one"),
@@ -47,12 +42,21 @@ def test_camera_info_beside_the_image() -> None:
     ({"checkpoint": "c", "slop": -0.1, **TOPICS}, "got -0.1"),
     ({"checkpoint": "c", "preview": "yes", **TOPICS}, "preview must be true or false"),
     ({"checkpoint": "c", "image_topic": "/s", "scan_topic": "/s"}, "--image-topic and --scan-topic are both /s"),
+    ({"checkpoint": "c", "output_size": "full", **TOPICS},
+     "output_size must be camera or model (--output-size / _output_size:=), got 'full'"),
 ])
 def test_refusals(given: dict[str, Any], message: str) -> None:
     # as a ROS parameter (the flags' own types are checked by click)
     with pytest.raises(NodeError) as info:
         resolve({}, params(given))
     assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_depth_at_the_cameras_size_by_default() -> None:
+    base = {"checkpoint": Path("c.safetensors"), **TOPICS}
+    assert resolve(base, params({})).output_size == "camera"
+    assert resolve(base, params({"output_size": "model"})).output_size == "model"
+    assert resolve({**base, "output_size": "camera"}, params({"output_size": "model"})).output_size == "camera"
 
 
 def test_max_failures_is_off_by_default_and_a_whole_number() -> None:

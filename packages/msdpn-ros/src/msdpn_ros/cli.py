@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import click
+from msdpn_bench.cli.options import output_size_option
 from msdpn_data.cli.group import USER_ERRORS, error_line
 from msdpn_data.cli.options import topic_options
 
@@ -37,6 +38,7 @@ _FILE = click.Path(dir_okay=False, path_type=Path)
               help="The tf frame whose -z is down, for ref-d's gravity (default base_link).")
 @click.option("--max-failures", type=click.IntRange(min=1), default=None, metavar="N",
               help="Stop after N frames in a row fail (default: never; a bad message is skipped).")
+@output_size_option
 def command(**flags: Any) -> None:
     """Publish MSDPN depth (~depth, ~camera_info, ~preview) from a camera and a 2D laser.
 

@@ -20,6 +20,7 @@ This module imports rospy: load it after :func:`msdpn_ros.system.missing_ros` fo
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -30,6 +31,7 @@ from msdpn_bench.predict import Predictor, RigFrame, load_predictor
 from msdpn_bench.predict import ros_messages as ro
 from msdpn_core.errors import MsdpnError
 from msdpn_data.ros.messages import decode_color, decode_scan, ros1_type, stamp_ns
+from msdpn_data.ros.topics import transported
 from rospy.msg import AnyMsg
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import Header
@@ -223,7 +225,8 @@ class DepthNode:
             raise NodeError(f"the model cannot run on {self.predictor.runs_on}: {type(exc).__name__}: {exc}") from exc
         self._ran = True
         # the messages predict --bag writes; the preview on the training depth range
-        for m in ro.output_messages(out, self.predictor.depth_range, with_preview=ro.PREVIEW_TOPIC in self.publishers):
+        for m in ro.output_messages(out, self.predictor.depth_range, with_preview=ro.PREVIEW_TOPIC in self.publishers,
+                                    output_size=s.output_size):
             # a header each: rospy sets its seq
             header = Header(stamp=rospy.Time(*divmod(m.stamp_ns, 1_000_000_000)), frame_id=m.frame_id)
             message = MESSAGE_CLASSES[ros1_type(m.msgtype)](header=header, **ros1_fields(m.fields))
@@ -286,6 +289,18 @@ def _diagnostics_publisher() -> Any:
     return rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=2)
 
 
+def on_transport(settings: NodeSettings) -> NodeSettings:
+    """``settings`` with the image topic the master lists: the one given, or, where only that is
+    published, its image_transport child ``/compressed`` (said in the log); the one given where
+    neither is published yet (a camera that starts later)."""
+    given = rospy.resolve_name(settings.image_topic)
+    found, note = transported(given, "image", {topic for topic, _ in rospy.get_published_topics()})
+    if note is None:
+        return settings
+    rospy.loginfo(f"msdpn-ros: {note}")
+    return dataclasses.replace(settings, image_topic=found)
+
+
 def run(flags: dict[str, Any], argv: list[str]) -> MsdpnError | None:
     """Start the node (``argv`` may hold ROS remappings and ``_name:=value`` parameters), run it
     until shutdown, print the counts; returns the failure that stopped it, if any.
@@ -296,14 +311,15 @@ def run(flags: dict[str, Any], argv: list[str]) -> MsdpnError | None:
     """
     rospy.init_node("msdpn_ros", argv=argv)
     try:
-        settings = resolve(flags, lambda name: rospy.get_param("~" + name, None))
+        settings = on_transport(resolve(flags, lambda name: rospy.get_param("~" + name, None)))
         predictor = load_predictor(settings.checkpoint, settings.onnx, device=settings.device)
         node = DepthNode(settings, predictor)
         h, w = predictor.config.size
+        size = "the camera's size" if settings.output_size == "camera" else f"the model's size, {h}x{w}"
         rospy.loginfo(f"msdpn-ros: {predictor.source} ({predictor.backend} on {predictor.runs_on}) at {h}x{w}; "
                       f"{settings.image_topic} + "
                       f"{settings.scan_topic} (slop {settings.slop:g} s), rig from {node.rig_source.name}; "
-                      f"publishing {rospy.resolve_name('~depth')}")
+                      f"publishing {rospy.resolve_name('~depth')} at {size}")
         failure = node.spin()
         print(f"msdpn-ros: {node.counts.summary()}, {node.health.summary()}", flush=True)
         return failure

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from msdpn_core.errors import MsdpnError
+from msdpn_data.ros.topics import camera_info_beside
 
 #: Pairing tolerance (seconds) by default: ``msdpn-data convert rosbag --tolerance``'s.
 DEFAULT_SLOP = 0.0125
@@ -32,8 +33,9 @@ class NodeSettings:
             transform from ``/tf_static``.
         image_topic: ``sensor_msgs/Image`` or ``CompressedImage``.
         scan_topic: ``sensor_msgs/LaserScan``.
-        camera_info_topic: ``sensor_msgs/CameraInfo``; by default the image topic's sibling
-            ``camera_info``, as image_transport names it.
+        camera_info_topic: ``sensor_msgs/CameraInfo``; by default ``camera_info`` beside the
+            image's base topic, as image_transport publishes it
+            (:func:`msdpn_data.ros.topics.camera_info_beside`).
         slop: seconds, the largest stamp difference of an image and its scan.
         device: ``"cpu"``, ``"cuda"`` (``"cuda:N"``) or ``"auto"``, as ``msdpn-bench predict``
             takes it.
@@ -41,6 +43,8 @@ class NodeSettings:
         base_frame: the tf frame whose ``-z`` is down (gravity for ``ref-d``), when in tf.
         max_failures: stop after this many frames in a row fail (``None``: never; a bad message
             is skipped, and the node goes on with the next).
+        output_size: ``~depth`` at the input camera's size, aligned to its image, with its
+            CameraInfo (``"camera"``), or at the model's (``"model"``).
     """
 
     checkpoint: Path | None
@@ -54,16 +58,7 @@ class NodeSettings:
     preview: bool = False
     base_frame: str = "base_link"
     max_failures: int | None = None
-
-
-def camera_info_beside(image_topic: str) -> str:
-    """``/cam/image_raw`` (or ``/cam/image_raw/compressed``) -> ``/cam/camera_info``.
-
-    Args:
-        image_topic: the image topic.
-    """
-    base = image_topic.removesuffix("/compressed")
-    return base.rsplit("/", 1)[0] + "/camera_info"
+    output_size: str = "camera"
 
 
 def _flag(name: str) -> str:
@@ -113,4 +108,11 @@ def resolve(flags: Mapping[str, Any], param: Callable[[str], Any]) -> NodeSettin
             raise NodeError(f"max_failures must be a whole number >= 1 (--max-failures / _max_failures:=), "
                             f"got {raw['max_failures']!r}")
         out["max_failures"] = int(text)
+    if raw["output_size"] is not None:
+        from msdpn_bench.predict.frames import OUTPUT_SIZES
+
+        if raw["output_size"] not in OUTPUT_SIZES:
+            raise NodeError(f"output_size must be {' or '.join(OUTPUT_SIZES)} (--output-size / _output_size:=), "
+                            f"got {raw['output_size']!r}")
+        out["output_size"] = str(raw["output_size"])
     return NodeSettings(**out)

@@ -34,6 +34,13 @@ progress_option = click.option("--progress/--no-progress", default=None, callbac
 #: ``--input-method``'s choices.
 INPUT_METHOD = click.Choice(INPUT_METHODS)
 
+#: ``--output-size`` of ``predict`` and ``msdpn-ros``: :data:`msdpn_bench.predict.frames.OUTPUT_SIZES`
+#: (named here, so that a command line loads no torch before it runs).
+output_size_option = click.option(
+    "--output-size", type=click.Choice(["camera", "model"]), default=None,
+    help="The depth at the input camera's size, aligned to its colour image, with that camera's CameraInfo "
+         "(camera, the default), or at the model's size as the model made it (model: no resampling).")
+
 
 def check_aspect(source: PinholeCamera, sample: PinholeCamera, option: str = "--size") -> None:
     """Refuse a sample camera that stretches ``source``'s image (after any crop) when resized to

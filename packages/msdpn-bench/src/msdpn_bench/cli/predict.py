@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
+from msdpn_core.camera import size_text
 from msdpn_core.errors import MsdpnError
 from msdpn_data.cli.options import topic_options
 
@@ -47,7 +48,9 @@ if TYPE_CHECKING:
 @topic_options(prefix="With --bag: ")
 @click.option("--tolerance-ms", type=click.FloatRange(min=0.0), default=12.5, show_default=True,
               help="With --bag: the largest image-to-scan time difference; images without a scan that "
-                   "close are skipped.")
+                   "close are skipped (stderr says the tolerance that would pair them).")
+@click.option("--clock", type=click.Choice(["header", "bag"]), default="header", show_default=True,
+              help="With --bag: pair on header stamps, or on the times the bag recorded the messages.")
 @click.option("--strict", is_flag=True,
               help="With --bag: refuse an MCAP cut off mid-write instead of reading its complete messages.")
 @click.option("--store", default=None, help="Instead of files: a store path or dataset name ...")
@@ -56,8 +59,9 @@ if TYPE_CHECKING:
               help="Many frames: A to B-1 of the store or of the recording's images (either may be left out).")
 @click.option("--split", default=None, help="Many frames: every frame of this split of the store.")
 @click.option("--size", "render_size", default=None, callback=opt.size,
-              help="Render at HxW, height first (default: the checkpoint's training size; with --weights the "
-                   "image's).")
+              help="Run the model at HxW, height first (default: the checkpoint's training size, which it "
+                   "knows; with --weights the image's).")
+@opt.output_size_option
 @click.option("--stretch", is_flag=True,
               help="Allow a --size of another aspect ratio than the frame's (after any crop): the image is "
                    "stretched, fx and fy scale apart.")
@@ -70,10 +74,11 @@ if TYPE_CHECKING:
 def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weights: Path | None,
             input_method: str | None, args: tuple[str, ...], image: Path | None, scan: Path | None,
             rig: Path | None, gt: Path | None, bags: tuple[Path, ...], image_topic: str | None,
-            scan_topic: str | None, camera_info_topic: str | None, tolerance_ms: float, strict: bool,
+            scan_topic: str | None, camera_info_topic: str | None, tolerance_ms: float, clock: str, strict: bool,
             store: str | None,
             frame: int | None, frames: str | None, split: str | None, render_size: tuple[int, int] | None,
-            stretch: bool, out: Path, npy: bool, device: str, progress: bool, data_root: Path | None) -> None:
+            output_size: str | None, stretch: bool, out: Path, npy: bool, device: str, progress: bool,
+            data_root: Path | None) -> None:
     """Dense depth for one frame (16-bit PNG in mm, .npy in m, a side-by-side picture), or for
     every frame of a recording or a store (MCAP, ROS 1 bag or a folder, and a summary)."""
 
@@ -81,6 +86,7 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
     from msdpn_bench.predict.outputs import write_outputs
 
     check_weights_source(checkpoint, model, weights, onnx)
+    output_size = output_size or "camera"
     started = time.perf_counter()
     weights_from = {"checkpoint": checkpoint, "onnx": onnx, "model": model, "weights": weights,
                     "input_method": input_method, "args": args, "size": render_size, "device": device}
@@ -90,20 +96,19 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
 
             options = RosbagOptions(image_topic=image_topic, scan_topic=scan_topic,
                                     camera_info_topic=camera_info_topic, rig=rig.resolve() if rig else None,
-                                    tolerance=tolerance_ms / 1e3)
+                                    tolerance=tolerance_ms / 1e3, clock=clock)
             source = src.BagFrames(bags, options, parse_frames(frames) if frames else (None, None), strict)
-            if source.plan.cut is not None:
-                opt.echo_err(source.plan.cut)
-            dataset = None
+            notes, dataset = source.notes, None
         else:
             if rig is not None:
                 raise MsdpnError("--rig is for --bag and --image (a store holds its rig)")
             dataset = opt.dataset(store, data_root)
             source = src.StoreFrames(dataset, parse_frames(frames) if frames else None, split)
+            notes = []
         predictor = _predictor(weights_from, source.camera_size, dataset)
         if render_size is not None and not stretch and predictor.config.data.crop is None:
             opt.check_aspect_of_size(source.camera_size, render_size)
-        _stream(predictor, source, out, npy, progress, started)
+        _stream(predictor, source, out, npy, output_size, progress, started, notes)
         return
     check_frame_source(image, scan, rig, gt, store, frame)
     dataset = opt.dataset(store, data_root) if store is not None else None
@@ -112,8 +117,8 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
     result = predictor.predict_frame(one)
     if render_size is not None and not stretch:
         opt.check_aspect(one.rig.camera, result.camera)
-    depth = result.depth
-    paths = write_outputs(out, predictor, result)
+    depth = result.at(output_size)[0]
+    paths = write_outputs(out, predictor, result, output_size)
     click.echo(f"{one.name}: depth {depth.shape[0]}x{depth.shape[1]}, "
                f"{float(depth.min()):.3f}..{float(depth.max()):.3f} m; wrote {', '.join(map(str, paths))}")
 
@@ -131,18 +136,27 @@ def _predictor(w: dict[str, Any], native: tuple[int, int], dataset: DatasetHandl
         predictor = predictor_from_weights(w["model"], w["weights"], w["input_method"], w["size"],
                                            opt.model_args(w["args"]), default_size=native, device=w["device"])
     check_input_size(predictor.config.model, predictor.config.size, "--size" if w["size"] else "the render size")
+    trained = predictor.trained_size
+    if w["size"] is not None and trained is not None and tuple(w["size"]) != trained:
+        opt.echo_err(f"warning: --size {size_text(w['size'])} differs from {predictor.source}'s training size, "
+                     f"{size_text(trained)}: the model sees the scene at a scale it did not learn; leave --size "
+                     f"out to run it at {size_text(trained)} (the depth comes out at the camera's size either way)")
     if predictor.depth_range is None and dataset is not None:
         predictor.depth_range = dataset.depth_range
     return predictor
 
 
-def _stream(predictor: Predictor, source: BagFrames | StoreFrames, out: Path, npy: bool, progress: bool,
-            started: float) -> None:
-    """Many frames into an MCAP, a bag or a folder, and the summary beside them."""
+def _stream(predictor: Predictor, source: BagFrames | StoreFrames, out: Path, npy: bool, output_size: str,
+            progress: bool, started: float, notes: Sequence[str]) -> None:
+    """Many frames into an MCAP, a bag or a folder, and the summary beside them; ``notes`` (a
+    recording's: the topics and transports taken, the rates, the offsets) on stderr first,
+    once nothing can fail in one line any more."""
     from msdpn_bench.predict import run as predict_run
     from msdpn_bench.predict import writers as predict_writers
 
-    writer = predict_writers.open_writer(out, npy=npy, scale=predictor.depth_range)
+    writer = predict_writers.open_writer(out, npy=npy, scale=predictor.depth_range, output_size=output_size)
+    for line in notes:
+        opt.echo_err(line)
     summary = predict_run.run(predictor, source, writer, progress=progress, echo=opt.echo_err,
                               setup_s=time.perf_counter() - started)
     click.echo(predict_run.summary_line(summary))

@@ -10,6 +10,11 @@ from msdpn_core.calibration import Rig
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.errors import MsdpnError
 from msdpn_core.scan import LaserScan
+from msdpn_data.resample import depth_in_camera
+
+#: Where the depth is given (``--output-size``): at the input camera's size, aligned to its
+#: colour image (the default), or at the model's input size, as the model made it.
+OUTPUT_SIZES = ("camera", "model")
 
 
 class PredictError(MsdpnError, ValueError):
@@ -80,7 +85,7 @@ class DepthFrame:
     Attributes:
         frame: the frame it came from.
         depth: ``(h, w)`` float32 metres, clamped to the training depth range, at the model's
-            input size.
+            input size (:meth:`at` gives it at the input camera's).
         camera: the camera of ``depth`` (the rig's after crop and resize).
         timings: seconds this frame spent: ``read`` (taking it from the input iterable),
             ``render`` and ``model``.
@@ -92,3 +97,19 @@ class DepthFrame:
     camera: PinholeCamera
     timings: dict[str, float]
     rendered: Sample | None = field(default=None, repr=False)
+
+    def at(self, output_size: str = "camera") -> tuple[np.ndarray, PinholeCamera]:
+        """The depth and its camera at ``output_size`` (:data:`OUTPUT_SIZES`).
+
+        ``"camera"``: ``(H0, W0)`` float32 metres in the input camera (the rig's), aligned to
+        the colour image pixel for pixel as a RealSense's aligned depth is: the crop and
+        resize the renderer made are undone exactly (:func:`msdpn_data.resample.depth_in_camera`),
+        and a pixel outside the crop gets no value (0). ``"model"``: :attr:`depth` and
+        :attr:`camera` as the model made them.
+        """
+        if output_size == "model":
+            return self.depth, self.camera
+        if output_size != "camera":
+            raise PredictError(f"output size {output_size!r}: expected one of {', '.join(OUTPUT_SIZES)}")
+        camera = self.frame.rig.camera
+        return depth_in_camera(self.depth, self.camera, camera), camera

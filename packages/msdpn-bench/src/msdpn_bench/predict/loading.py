@@ -54,7 +54,8 @@ def load_predictor(checkpoint: str | Path | None = None, onnx: str | Path | None
                     model_args={meta["model"]: dict(meta.get("model_args") or {})},
                     data=DataConfig(size=tuple(size or meta["size"]), crop=crop))
     rng = meta.get("depth_range")
-    return Predictor(model, cfg, str(onnx), (float(rng[0]), float(rng[1])) if rng else None)
+    return Predictor(model, cfg, str(onnx), (float(rng[0]), float(rng[1])) if rng else None,
+                     trained_size=tuple(meta["size"]))
 
 
 def predictor_from_checkpoint(path: str | Path, size: tuple[int, int] | None = None,
@@ -66,7 +67,8 @@ def predictor_from_checkpoint(path: str | Path, size: tuple[int, int] | None = N
     cfg = restored.config
     if size is not None:
         cfg = cfg.replace(data=dataclasses.replace(cfg.data, size=tuple(size)))
-    return _on(Predictor(restored.model, cfg, str(path), restored.depth_range), dev)
+    return _on(Predictor(restored.model, cfg, str(path), restored.depth_range,
+                         trained_size=tuple(restored.config.size)), dev)
 
 
 def predictor_from_weights(name: str, weights: str | Path, input_method: str | None,

@@ -3,8 +3,11 @@
 - ``depth_mm.png``: uint16 millimetres, 0 = no value, clipped at 65535 (65.535 m);
 - ``depth_m.npy``: ``(H, W)`` float32 metres;
 - ``preview.png``: RGB | laser scan | prediction | ground truth (when known), like the paper's
-  Figs. 8 and 9;
-- ``prediction.json``: model, input method, size, the sample camera's intrinsics, units.
+  Figs. 8 and 9, at the model's input size (what the model saw);
+- ``prediction.json``: model, input method, size, the depth's camera intrinsics, units.
+
+The depth files are at the input camera's size by default, aligned to its image
+(:meth:`~msdpn_bench.predict.frames.DepthFrame.at`); ``output_size="model"`` keeps the model's.
 """
 
 from __future__ import annotations
@@ -46,21 +49,21 @@ def preview(sample: Sample, depth: np.ndarray, scale: tuple[float, float] | None
     return side_by_side(panels, titles)
 
 
-def write_outputs(out: str | Path, predictor: Predictor, result: DepthFrame) -> list[Path]:
-    """Write :data:`OUTPUTS` of ``result`` (:meth:`Predictor.predict_frame`'s) into ``out``;
-    returns their paths."""
+def write_outputs(out: str | Path, predictor: Predictor, result: DepthFrame, output_size: str = "camera") -> list[Path]:
+    """Write :data:`OUTPUTS` of ``result`` (:meth:`Predictor.predict_frame`'s) into ``out``, the
+    depth at ``output_size`` (``"camera"`` or ``"model"``); returns their paths."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / name for name in OUTPUTS]
-    depth = result.depth
+    depth, cam = result.at(output_size)
     if not cv2.imwrite(str(paths[0]), depth_to_png16(depth)):
         raise PredictError(f"{paths[0]}: could not write the PNG")
     np.save(paths[1], depth.astype(np.float32))
-    write_rgb_png(paths[2], preview(result.rendered, depth))  # type: ignore[arg-type]
-    cam = result.camera
+    write_rgb_png(paths[2], preview(result.rendered, result.depth))  # type: ignore[arg-type]
     paths[3].write_text(json.dumps({
         "frame": result.frame.name, "model": predictor.config.model, "input_method": predictor.input_method,
         "weights": predictor.source, "size": [int(depth.shape[0]), int(depth.shape[1])],
+        "output_size": output_size, "input_size": list(predictor.config.size),
         "camera": {"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "skew": cam.skew,
                    "width": cam.width, "height": cam.height},
         "depth_mm.png": "uint16 millimetres, 0 = no value, clipped at 65535",

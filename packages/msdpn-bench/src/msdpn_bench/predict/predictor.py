@@ -41,6 +41,8 @@ class Predictor:
             unknown, clamped at 0 only; :func:`~msdpn_bench.run_models.clamp_depth`).
         device: where the model's inputs are made and an eager model runs (an ONNX model's
             inputs are made on the CPU; onnxruntime's provider decides where it runs).
+        trained_size: ``(H, W)`` the model was trained (or exported) at, where known; the
+            config's size differs from it when ``--size`` asked for another.
     """
 
     model: nn.Module | OnnxModel
@@ -48,6 +50,7 @@ class Predictor:
     source: str
     depth_range: tuple[float, float] | None = None
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
+    trained_size: tuple[int, int] | None = None
     _renderers: dict[Any, FrameRenderer] = field(default_factory=dict, init=False, repr=False)
 
     @property

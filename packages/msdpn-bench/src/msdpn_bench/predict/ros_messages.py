@@ -6,10 +6,12 @@ client, ``rosbags``' types in ``predict --bag``'s files (:class:`RosTypes` build
 serialises them with ``rosbags``' ROS 1 (Noetic) or ROS 2 (Humble) types, for a ``.bag`` or an
 ``.mcap`` file) and ``rospy``'s in the live node.
 
-- depth: ``sensor_msgs/Image`` ``32FC1``, metres, NaN where there is no value (REP 118);
-- camera info: ``sensor_msgs/CameraInfo`` of the depth image's camera (K after crop and
-  resize), no distortion, ``P = [K | 0]``;
-- preview: ``sensor_msgs/CompressedImage``, JPEG.
+- depth: ``sensor_msgs/Image`` ``32FC1``, metres, NaN where there is no value (REP 118); at
+  the input camera's size by default, aligned to its colour image as a RealSense's aligned
+  depth is (:meth:`~msdpn_bench.predict.frames.DepthFrame.at`), or at the model's;
+- camera info: ``sensor_msgs/CameraInfo`` of the depth image's camera (the input camera's K
+  and size; at the model's size, K after crop and resize), no distortion, ``P = [K | 0]``;
+- preview: ``sensor_msgs/CompressedImage``, JPEG, at the model's size.
 """
 
 from __future__ import annotations
@@ -102,8 +104,8 @@ class OutputMessage:
     fields: dict[str, Any]
 
 
-def output_messages(out: DepthFrame, scale: tuple[float, float] | None, *,
-                    with_preview: bool = True) -> Iterator[OutputMessage]:
+def output_messages(out: DepthFrame, scale: tuple[float, float] | None, *, with_preview: bool = True,
+                    output_size: str = "camera") -> Iterator[OutputMessage]:
     """The depth, its CameraInfo and (``with_preview``) the preview of a prediction, in that
     order, each made when it is reached: a live node's depth goes out before the preview is drawn.
 
@@ -111,10 +113,12 @@ def output_messages(out: DepthFrame, scale: tuple[float, float] | None, *,
         out: the prediction.
         scale: the preview's colour range, metres (``None``: the frame's own).
         with_preview: whether to give the preview too.
+        output_size: the depth at the input camera's size (``"camera"``) or the model's.
     """
     stamp, frame_id = out.frame.nanoseconds, out.frame.frame_id
-    yield OutputMessage(DEPTH_TOPIC, IMAGE, stamp, frame_id, depth_image_fields(out.depth))
-    yield OutputMessage(CAMERA_INFO_TOPIC, CAMERA_INFO, stamp, frame_id, camera_info_fields(out.camera))
+    depth, camera = out.at(output_size)
+    yield OutputMessage(DEPTH_TOPIC, IMAGE, stamp, frame_id, depth_image_fields(depth))
+    yield OutputMessage(CAMERA_INFO_TOPIC, CAMERA_INFO, stamp, frame_id, camera_info_fields(camera))
     if with_preview:
         picture = preview(out.rendered, out.depth, scale)  # type: ignore[arg-type]
         yield OutputMessage(PREVIEW_TOPIC, COMPRESSED_IMAGE, stamp, frame_id, preview_fields(picture))

@@ -191,6 +191,7 @@ def _summary(predictor: Predictor, source: BagFrames | StoreFrames, writer: Stre
                   "weights": predictor.source, "backend": predictor.backend, "device": predictor.runs_on,
                   "depth_range": list(predictor.depth_range) if predictor.depth_range else None},
         "input_size": [h, w], "crop": list(cfg.data.crop) if isinstance(cfg.data.crop, tuple) else cfg.data.crop,
+        "output_size": writer.output_size,
         "frames_total": source.total, "frames_written": len(written), "frames_skipped": len(skipped),
         "skip_reasons": dict(Counter(s.reason for s in skipped)),
         "skipped": [{"frame": s.index, "stamp": s.stamp, "reason": s.reason} for s in skipped],

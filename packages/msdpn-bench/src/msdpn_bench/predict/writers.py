@@ -7,6 +7,9 @@
   ``preview/NNNNNN.png`` and, with ``--npy``, ``depth_m/NNNNNN.npy`` (float32 metres), numbered
   by the frame's number in its source.
 
+The depth is at the input camera's size, aligned to its colour image, unless ``output_size`` is
+``"model"`` (:meth:`~msdpn_bench.predict.frames.DepthFrame.at`); the previews are at the model's.
+
 The bag and MCAP hold, per frame, ``/msdpn/depth`` (32FC1 metres, NaN = no value, REP 118),
 ``/msdpn/camera_info`` (the depth image's camera) and ``/msdpn/preview`` (JPEG), each with the
 source image's stamp and ``frame_id``, and the input image and scan on their own topics with
@@ -39,6 +42,7 @@ class StreamWriter(Protocol):
     path: Path
     summary_path: Path
     kind: str
+    output_size: str
 
     def write(self, out: DepthFrame) -> None: ...
 
@@ -54,18 +58,20 @@ def summary_path(out: Path) -> Path:
     return out / "summary.json"
 
 
-def open_writer(out: str | Path, *, npy: bool = False, scale: tuple[float, float] | None = None) -> StreamWriter:
+def open_writer(out: str | Path, *, npy: bool = False, scale: tuple[float, float] | None = None,
+                output_size: str = "camera") -> StreamWriter:
     """The writer ``out``'s suffix chooses; ``scale``: the previews' colour range, metres
-    (``None``: each frame's own). Refuses an ``out`` that exists (a folder: that holds files)."""
+    (``None``: each frame's own); ``output_size``: the depth at the input camera's size
+    (``"camera"``) or the model's. Refuses an ``out`` that exists (a folder: that holds files)."""
     out = Path(out)
     if out.suffix in (".mcap", ".bag"):
         if out.exists():
             raise PredictError(f"{out}: exists; remove it or choose another --out")
-        return RosBagWriter(out, ros1=out.suffix == ".bag", scale=scale)
+        return RosBagWriter(out, ros1=out.suffix == ".bag", scale=scale, output_size=output_size)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise PredictError(f"{out}: exists and is not an empty folder; remove it or choose another --out "
                            f"(.mcap and .bag write a file, any other name a folder)")
-    return FolderWriter(out, npy=npy, scale=scale)
+    return FolderWriter(out, npy=npy, scale=scale, output_size=output_size)
 
 
 def _preview(out: DepthFrame, scale: tuple[float, float] | None) -> np.ndarray:
@@ -75,12 +81,13 @@ def _preview(out: DepthFrame, scale: tuple[float, float] | None) -> np.ndarray:
 class RosBagWriter:
     """An MCAP file of ROS 2 messages, or a ROS 1 bag (``ros1``)."""
 
-    def __init__(self, out: Path, *, ros1: bool, scale: tuple[float, float] | None = None) -> None:
+    def __init__(self, out: Path, *, ros1: bool, scale: tuple[float, float] | None = None,
+                 output_size: str = "camera") -> None:
         from rosbags.rosbag1 import Writer as Writer1
         from rosbags.rosbag2 import StoragePlugin
         from rosbags.rosbag2 import Writer as Writer2
 
-        self.path, self.summary_path, self.scale = out, summary_path(out), scale
+        self.path, self.summary_path, self.scale, self.output_size = out, summary_path(out), scale, output_size
         self.kind = "bag" if ros1 else "mcap"
         self.types = ro.RosTypes(ros1)
         self._partial = out.with_name(out.name + ".partial")  # a file (ROS 1), a folder (ROS 2)
@@ -117,7 +124,7 @@ class RosBagWriter:
                       t.make(rm.LASER_SCAN, t.header(stamp, "laser"), ro.scan_fields(frame.scan)))
             self._put(ro.INPUT_IMAGE_TOPIC, rm.IMAGE, stamp,
                       t.make(rm.IMAGE, t.header(stamp, frame.frame_id), ro.rgb_image_fields(frame.rgb)))
-        for m in ro.output_messages(out, self.scale):
+        for m in ro.output_messages(out, self.scale, output_size=self.output_size):
             self._put(m.topic, m.msgtype, m.stamp_ns, t.make(m.msgtype, t.header(m.stamp_ns, m.frame_id), m.fields))
 
     def finish(self) -> None:
@@ -138,8 +145,10 @@ class RosBagWriter:
 class FolderWriter:
     """A folder of 16-bit millimetre PNGs, previews and (``npy``) float32 metre arrays."""
 
-    def __init__(self, out: Path, *, npy: bool = False, scale: tuple[float, float] | None = None) -> None:
+    def __init__(self, out: Path, *, npy: bool = False, scale: tuple[float, float] | None = None,
+                 output_size: str = "camera") -> None:
         self.path, self.summary_path, self.scale, self.kind = out, summary_path(out), scale, "folder"
+        self.output_size = output_size
         self._created = not out.exists()
         self.dirs = {"depth_mm": out / "depth_mm", "preview": out / "preview"}
         if npy:
@@ -151,12 +160,13 @@ class FolderWriter:
     def write(self, out: DepthFrame) -> None:
         """``NNNNNN.png`` (and ``.npy``) of the frame, named by its number in the source."""
         name = f"{out.frame.index:06d}"
-        _write_bytes(self.dirs["depth_mm"] / f"{name}.png", _png(depth_to_png16(out.depth)))
+        depth, _ = out.at(self.output_size)
+        _write_bytes(self.dirs["depth_mm"] / f"{name}.png", _png(depth_to_png16(depth)))
         _write_bytes(self.dirs["preview"] / f"{name}.png", _png(_preview(out, self.scale)[:, :, ::-1]))
         if "depth_m" in self.dirs:
             tmp = self.dirs["depth_m"] / f".{name}.npy.tmp"
             with open(tmp, "wb") as fh:
-                np.save(fh, out.depth.astype(np.float32))
+                np.save(fh, depth.astype(np.float32))
             os.replace(tmp, self.dirs["depth_m"] / f"{name}.npy")
         for key in self.dirs:
             self.counts[key] += 1
