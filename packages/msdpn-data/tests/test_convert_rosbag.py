@@ -264,8 +264,8 @@ def test_recording_delay_header_and_bag_clocks(tmp_path: Path) -> None:
         np.testing.assert_array_equal(f.scan.ranges, scene.wall_ranges())
     code, text = convert(str(src), "--out", str(tmp_path / "b.h5"), "--preset", "kaist", "--clock", "bag")
     assert code == 1 and len(text.strip().splitlines()) == 1, text
-    assert (f"no image of {fr.COLOR_TOPIC} has a depth image of {fr.DEPTH_TOPIC} within 12.5 ms on the bag's "
-            f"record times") in text
+    assert (f"none of the 8 images of {fr.COLOR_TOPIC} has a depth image of {fr.DEPTH_TOPIC} within 12.5 ms on "
+            f"the bag's record times") in text
     assert (f"header stamps trail the bag's record times by 0.334 s on {fr.DEPTH_TOPIC} and trail them by "
             f"0.004 s on {fr.COLOR_TOPIC}; use --clock header (8 of 8 images pair on its times)") in text
     assert not (tmp_path / "b.h5").exists() and not list(tmp_path.glob("b.h5*"))

@@ -107,11 +107,12 @@ def depth_in_camera(depth: np.ndarray, source: PinholeCamera, target: PinholeCam
     crop and resize of the other): how a prediction made at a model's size is brought back to
     the input camera's, pixel for pixel aligned with its colour image.
 
-    Each target pixel takes the source depth at the point its centre maps to, interpolated
-    bilinearly (a model's output is a smooth field, upsampled bilinearly in its own decoder:
-    this adds no edge that was not there; nearest neighbour would add blocks of the scale
-    factor's size); a target pixel whose centre falls outside the source image (outside a
-    crop) gets no value, 0.
+    Each target pixel takes the source depth at the point its centre maps to (``pixel_map``,
+    exact in float64), interpolated bilinearly between the four source pixels around it (a
+    model's output is a smooth field, upsampled bilinearly in its own decoder: this adds no edge
+    that was not there, where nearest neighbour would add blocks of the scale factor's size);
+    within half a source pixel of the source image's edge the edge pixels are extended; a
+    target pixel whose centre falls outside the source image (outside a crop) gets no value, 0.
 
     Args:
         depth: ``(h, w)`` float32 metres, of ``source``'s size.
@@ -120,14 +121,27 @@ def depth_in_camera(depth: np.ndarray, source: PinholeCamera, target: PinholeCam
     Returns:
         ``(H, W)`` float32 metres, of ``target``'s size.
     """
-    to_source = pixel_map(target, source)
-    h, w = target.size
-    out = cv2.warpAffine(np.asarray(depth, np.float32), to_source, (w, h),
-                         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
-    u, v = np.arange(w, dtype=np.float64)[None, :], np.arange(h, dtype=np.float64)[:, None]
-    su = to_source[0, 0] * u + to_source[0, 1] * v + to_source[0, 2]
-    sv = to_source[1, 0] * u + to_source[1, 1] * v + to_source[1, 2]
-    sh, sw = source.size
-    inside = (su >= -0.5) & (su <= sw - 0.5) & (sv >= -0.5) & (sv <= sh - 0.5)
-    out[~inside] = 0.0
-    return out
+    m = pixel_map(target, source)
+    if abs(m[0, 1]) > 1e-12 or abs(m[1, 0]) > 1e-12:
+        raise GeometryError("the cameras are not a crop and resize of each other (their pixel map mixes u and v)")
+    (h, w), (sh, sw) = target.size, source.size
+    x, x_inside = _axis(m[0, 0], m[0, 2], w, sw)
+    y, y_inside = _axis(m[1, 1], m[1, 2], h, sh)
+    d = np.asarray(depth, np.float32)
+    rows = d[:, x[0]] * (1 - x[2]) + d[:, x[1]] * x[2]  # (sh, W): along u first, then along v
+    out = rows[y[0]] * (1 - y[2])[:, None] + rows[y[1]] * y[2][:, None]
+    out[~y_inside] = 0.0
+    out[:, ~x_inside] = 0.0
+    return out.astype(np.float32, copy=False)
+
+
+def _axis(scale: float, shift: float, n: int, source_n: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """Along one axis, for each of ``n`` target pixels: the two source pixels around the point its
+    centre maps to (``scale * i + shift``) and the weight of the second, and whether it falls in
+    the source image (the edge pixels extend half a pixel)."""
+    at = scale * np.arange(n, dtype=np.float64) + shift
+    inside = (at >= -0.5) & (at <= source_n - 0.5)
+    at = np.clip(at, 0, source_n - 1)
+    lo = np.minimum(at.astype(np.intp), max(source_n - 2, 0))
+    hi = np.minimum(lo + 1, source_n - 1)
+    return (lo, hi, (at - lo).astype(np.float32)), inside

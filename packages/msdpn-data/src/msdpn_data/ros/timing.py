@@ -138,8 +138,9 @@ def unpaired_line(image: StreamTimes, reference: StreamTimes, what: str, clock: 
     in one line: how far the nearest is, how far the header stamps lead the bag's record times
     on each topic, and the ``--clock`` that pairs them, if one does (else ``flag`` to widen)."""
     near = nearest_offsets(image.times(clock), reference.times(clock))
-    line = (f"no image of {image.topic} has a {what} of {reference.topic} within {tolerance * 1e3:.3g} ms "
-            f"on the {CLOCKS[clock]} (the nearest are {float(np.median(near)):.3g} s away, median)")
+    line = (f"none of the {near.size} images of {image.topic} has a {what} of {reference.topic} within "
+            f"{tolerance * 1e3:.3g} ms on the {CLOCKS[clock]} (the nearest are {float(np.median(near)):.3g} s "
+            f"away, median)")
     lags = [(s.topic, s.lag_s) for s in (reference, image)]
     if all(lag is not None for _, lag in lags):
         said = " and ".join(f"{_leads(lag, k == 0)} on {topic}" for k, (topic, lag) in enumerate(lags))  # type: ignore[arg-type]
