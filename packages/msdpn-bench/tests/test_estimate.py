@@ -14,7 +14,7 @@ import torch
 from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.config import build_config
-from msdpn_bench.estimate import run_seconds, timing_file, timing_key, timings_dir
+from msdpn_bench.estimate import run_estimate, run_seconds, timing_file, timing_key, timings_dir
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -35,15 +35,16 @@ def _files() -> dict[Path, tuple[int, str]]:
 def test_a_second_estimate_measures_nothing_and_reads_the_same_figures(tiny: list[str], cache: Path,
                                                                        capfd: pytest.CaptureFixture) -> None:
     cfg = build_config("quick", overrides=[*tiny, "optim.epochs=2"])
-    first = run_seconds(cfg, 12, 10, evaluations=2)
-    err = capfd.readouterr().err
-    assert "estimate: timing a few training steps of example-unet ref-d at 48x64, batch 4, fp32" in err
-    assert "estimate: timing a few evaluation batches" in err and str(cache / "timings") in err
+    first, sources = run_estimate(cfg, 12, 10, evaluations=2)
+    assert sources == ("timed",) and capfd.readouterr().err == ""  # said in the plan's table, not on stderr
     files = _files()
-    # its training and evaluation figures, and the reference run's, which a figure past the
-    # budget would be scaled from
+    # its training and evaluation figures, and the reference run's (msdpn, 1 stage, proj-d at
+    # 72x96, batch 8), which a figure past the budget would be scaled from
     assert timings_dir() == cache / "timings" and len(files) == 4
-    assert "training steps of msdpn (stages=1) proj-d at 72x96, batch 8" in err
+    from msdpn_bench.estimate import reference_config
+
+    reference = reference_config(cfg)
+    assert all(timing_file(timing_key(reference, k)) in files for k in ("train", "eval"))
     train, evaluation = (json.loads(timing_file(timing_key(cfg, k)).read_text()) for k in ("train", "eval"))
     assert train["key"]["cpu"] and train["key"]["torch"] == torch.__version__ and train["key"]["batch"] == 4
     # 2 epochs of 12 // 4 steps and a checkpoint each, 2 evaluations of ceil(10 / 8) batches
@@ -51,14 +52,13 @@ def test_a_second_estimate_measures_nothing_and_reads_the_same_figures(tiny: lis
     assert t["step_s"] > 0 and t["save_s"] > 0 and e["batch_s"] > 0
     assert first == pytest.approx(2 * (3 * t["step_s"] + t["save_s"]) + 2 * 2 * e["batch_s"])
 
-    assert run_seconds(cfg, 12, 10, evaluations=2) == first
+    assert run_estimate(cfg, 12, 10, evaluations=2) == (first, ("kept",))
     assert capfd.readouterr().err == "" and _files() == files  # nothing measured, nothing written
     # a cached run is only evaluated: no training figure is needed
     assert run_seconds(cfg, 0, 10) == pytest.approx(2 * e["batch_s"])
     # another evaluation batch is another evaluation figure, and the training one is kept
-    run_seconds(cfg.replace(eval=dataclasses.replace(cfg.eval, batch_size=2)), 12, 10)
-    err = capfd.readouterr().err
-    assert "evaluation batches" in err and "training steps" not in err and len(_files()) == 5
+    assert run_estimate(cfg.replace(eval=dataclasses.replace(cfg.eval, batch_size=2)), 12, 10)[1] == ("timed", "kept")
+    assert len(_files()) == 5
     assert run_seconds(cfg, 0, 0) == 0.0
 
 
@@ -101,37 +101,42 @@ def test_a_second_dry_run_measures_nothing(tiny: list[str], tiny_store: Path, tm
             *[a for s in tiny for a in ("--set", s)]]
     first = CliRunner().invoke(main, args)
     assert first.exit_code == 0, first.output
-    # two runs and the reference: training and evaluation each
-    assert first.stderr.count("estimate: timing a few") == 6
+    # two runs and the reference: training and evaluation each, said in the plan, not on stderr
+    assert len(_files()) == 6 and "estimate" not in first.stderr, first.stderr
+    assert [r["estimate_from"] for r in json.loads(first.stdout)["runs"]] == [["timed"]] * 2
     second = CliRunner().invoke(main, args)
-    assert second.exit_code == 0 and "estimate:" not in second.stderr, second.output
+    assert second.exit_code == 0 and "estimate" not in second.stderr, second.output
     runs = json.loads(second.stdout)["runs"]
+    assert [r["estimate_from"] for r in runs] == [["kept"]] * 2
+    table = CliRunner().invoke(main, [a for a in args if a != "--json"])  # the table says it, and the loss's one name
+    assert table.exit_code == 0 and "estimate" not in table.stderr, table.output
+    rows = [line for line in table.stdout.splitlines() if line.startswith("| example-unet ")]
+    assert len(rows) == 2 and all(" | l1 (L_r) | " in r and r.endswith(" (kept) |") for r in rows), table.stdout
+    assert "- kept: kept from an earlier plan or a run here" in table.stdout
     assert [r["estimated_s"] for r in runs] == [r["estimated_s"] for r in json.loads(first.stdout)["runs"]]
     assert all(math.isfinite(r["estimated_s"]) and r["estimated_s"] > 0 for r in runs)
 
 
 def test_past_the_budget_a_figure_is_scaled_from_the_reference_and_not_kept(
         tiny: list[str], cache: Path, monkeypatch: pytest.MonkeyPatch, capfd: pytest.CaptureFixture) -> None:
-    from msdpn_bench.estimate import reference_config, timing
+    from msdpn_bench.estimate import figure, reference_config, timing
     from msdpn_bench.model_cost import executed, profile
 
     cfg = build_config("quick", overrides=[*tiny, "input_method=proj-d"])
     monkeypatch.setenv("MSDPN_ESTIMATE_BUDGET", "0")
-    guess = timing(cfg, "train")
-    err = capfd.readouterr().err
-    assert "timing a few training steps of msdpn (stages=1) proj-d at 72x96" in err  # the reference, always
-    assert "train figure of example-unet proj-d at 48x64, batch 4, fp32 scaled from the reference run's" in err
-    assert "would pass $MSDPN_ESTIMATE_BUDGET (0 s for this process)" in err
+    guess, source = figure(cfg, "train")
+    assert source == "scaled" and capfd.readouterr().err == ""
     ref_cfg = reference_config(cfg)
+    assert timing_file(timing_key(ref_cfg, "train")).exists()  # the reference, always timed
     ref = json.loads(timing_file(timing_key(ref_cfg, "train")).read_text())["seconds"]
     work = (executed("example-unet", (48, 64), "proj-d") * 4) / (executed("msdpn", (72, 96), "proj-d", {"stages": 1}) * 8)
     params = profile("example-unet", (48, 64), "proj-d").params / profile("msdpn", (72, 96), "proj-d", {"stages": 1}).params
     assert guess == pytest.approx({"step_s": ref["step_s"] * work, "save_s": ref["save_s"] * params})
     assert not timing_file(timing_key(cfg, "train")).exists()  # a guess is not a measurement
-    assert timing(cfg, "train") == guess and capfd.readouterr().err == ""  # said once
+    assert figure(cfg, "train") == (guess, "scaled")  # still a guess, again
     monkeypatch.setenv("MSDPN_ESTIMATE_BUDGET", "1e9")
-    measured = timing(cfg, "train")
-    assert "timing a few training steps of example-unet" in capfd.readouterr().err
+    measured, source = figure(cfg, "train")
+    assert source == "timed" and timing(cfg, "train") == measured
     assert timing_file(timing_key(cfg, "train")).exists() and measured != guess
     monkeypatch.setenv("MSDPN_ESTIMATE_BUDGET", "soon")
     from msdpn_core.errors import MsdpnError
@@ -162,7 +167,7 @@ def test_a_run_replaces_a_figure_timed_on_a_busy_machine(tiny: list[str], tiny_s
     assert learnt["from"] == "a run of 20 steps" and 0 < learnt["seconds"]["step_s"] < 10
     assert learnt["seconds"]["save_s"] == saved["seconds"]["save_s"]  # a run's checkpoints are not timed apart
     again = CliRunner().invoke(main, [*args, "--dry-run", "--out", str(tmp_path / "fresh")])
-    assert again.exit_code == 0 and "estimate:" not in again.stderr, again.output
+    assert again.exit_code == 0 and "estimate" not in again.stderr, again.output
     assert json.loads(again.stdout)["runs"][0]["estimated_s"] < 1000
 
 

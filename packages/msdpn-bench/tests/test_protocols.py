@@ -57,7 +57,7 @@ def test_each_model_trains_with_its_own_loss(tiny_store: Path, tmp_path: Path) -
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 0, res.output
     table = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
-    assert "loss: L_r + L_c for liao, L_r for the others" in table["caption"]
+    assert "loss: liao (L_r + L_c) for liao, l1 (L_r) for the others" in table["caption"]
     assert [r["info"]["loss"] for r in table["rows"]] == ["liao", "l1"]
     for row in table["rows"]:  # what the checkpoint trained with, not what the table says
         assert load_checkpoint(Path(row["info"]["folder"]) / "last.safetensors").meta["loss"] == row["info"]["loss"]

@@ -11,7 +11,9 @@ The figures are measured once per machine and kept in the msdpn cache folder
 :func:`timing_key`: everything that changes them (the CPU or GPU model, torch's version and
 threads, the model and its builder arguments, the input method, the size, the batch, the
 precision, the loader's and the step's settings). A plan measures only what no plan measured
-before, with one line on stderr each time; a second plan reads every figure back. A run that
+before; a second plan reads every figure back. Each figure says where it came from
+(:class:`Figure`: timed now, kept from before, or scaled), and the plan's table says it beside
+each estimate, so the dry run prints nothing else. A run that
 trains replaces the seconds per step of its figure with its own average (:func:`learn_from_run`):
 a few timed steps can catch the machine busy, and a figure caught so would otherwise stand for
 good.
@@ -37,11 +39,10 @@ import json
 import math
 import os
 import statistics
-import sys
 import time
 from datetime import date
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from msdpn_core.errors import MsdpnError
@@ -62,9 +63,19 @@ BUDGET_ENV = "MSDPN_ESTIMATE_BUDGET"
 #: Steps a run must have trained in one go before its average replaces a measured figure.
 RUN_STEPS = 20
 
-#: Seconds this process has spent timing figures, and the keys it scaled (each said once).
+#: Where a figure came from, as the plan's table says it: timed by this plan, kept in the cache
+#: by an earlier plan or run, or scaled from the reference run's (past the budget).
+SOURCES = ("timed", "kept", "scaled")
+
+#: Seconds this process has spent timing figures.
 _spent = 0.0
-_scaled: set[Path] = set()
+
+
+class Figure(NamedTuple):
+    """A figure of a run on this machine and where it came from (one of :data:`SOURCES`)."""
+
+    seconds: dict[str, float]
+    source: str
 
 
 def timings_dir() -> Path:
@@ -108,35 +119,32 @@ def timing_file(key: dict[str, Any]) -> Path:
 
 
 def timing(cfg: RunConfig, kind: str) -> dict[str, float]:
-    """Figure ``kind`` of ``cfg`` on this machine (:func:`timing_key`): read from the cache, or
-    measured now (one line on stderr) and cached, or, past the budget, scaled from the reference
-    run's. ``"train"``: ``{"step_s", "save_s"}``; ``"eval"``: ``{"batch_s"}``."""
+    """Figure ``kind`` of ``cfg`` on this machine, seconds (:func:`figure`)."""
+    return figure(cfg, kind).seconds
+
+
+def figure(cfg: RunConfig, kind: str) -> Figure:
+    """Figure ``kind`` of ``cfg`` on this machine (:func:`timing_key`): read from the cache
+    (``"kept"``), or measured now and cached (``"timed"``), or, past the budget, scaled from the
+    reference run's (``"scaled"``, not cached). ``"train"``: ``{"step_s", "save_s"}``;
+    ``"eval"``: ``{"batch_s"}``."""
     global _spent
     key = timing_key(cfg, kind)
     path = timing_file(key)
     saved = _read(path, key)
     if saved is not None:
-        return saved
-    what = f"{_label(cfg)} at {cfg.size[0]}x{cfg.size[1]}, batch {key['batch']}, {key['precision']}"
+        return Figure(saved, "kept")
     reference = reference_config(cfg)
     if timing_key(reference, kind) != key:
         guess = _scaled_from(timing(reference, kind), reference, cfg, kind)
         cost = 2 * (guess["step_s"] if kind == "train" else guess["batch_s"])  # the warm-up and one timed
         if _spent + cost > budget_s():
-            if path not in _scaled:
-                _scaled.add(path)
-                print(f"estimate: {kind} figure of {what} scaled from the reference run's by its multiply-"
-                      f"accumulates: timing it (about {cost:.0f} s) would pass ${BUDGET_ENV} ({budget_s():g} s "
-                      "for this process)", file=sys.stderr, flush=True)
-            return guess
-    steps = "training steps" if kind == "train" else "evaluation batches"
-    print(f"estimate: timing a few {steps} of {what} on this {key['gpu'] or key['cpu']} (once; kept in "
-          f"{timings_dir()})", file=sys.stderr, flush=True)
+            return Figure(guess, "scaled")
     start = time.perf_counter()
     seconds = measure_train(cfg) if kind == "train" else measure_eval(cfg)
     _spent += time.perf_counter() - start
     _write(path, key, seconds, "timed steps")
-    return seconds
+    return Figure(seconds, "timed")
 
 
 def learn_from_run(cfg: RunConfig, steps: int, seconds: float) -> None:
@@ -255,18 +263,29 @@ def measure_eval(cfg: RunConfig) -> dict[str, float]:
 
 def run_seconds(cfg: RunConfig, train_frames: int, eval_frames: int, evaluations: int = 1) -> float:
     """Seconds to train ``cfg`` on ``train_frames`` frames and evaluate it ``evaluations`` times
+    on ``eval_frames`` (:func:`run_estimate`)."""
+    return run_estimate(cfg, train_frames, eval_frames, evaluations)[0]
+
+
+def run_estimate(cfg: RunConfig, train_frames: int, eval_frames: int,
+                 evaluations: int = 1) -> tuple[float, tuple[str, ...]]:
+    """Seconds to train ``cfg`` on ``train_frames`` frames and evaluate it ``evaluations`` times
     on ``eval_frames``, on the device the run would use: its steps (``train_frames //
     optim.batch_size`` per epoch) and checkpoints (one per epoch) and its evaluation batches,
-    at the figures :func:`timing` measured for them here."""
-    seconds = 0.0
+    at the figures :func:`figure` gives for them here; and where those came from (of
+    :data:`SOURCES`, each once, in that order)."""
+    seconds, sources = 0.0, set()
     steps = train_frames // cfg.optim.batch_size
     if steps:
-        train = timing(cfg, "train")
-        seconds += cfg.optim.epochs * (steps * train["step_s"] + train["save_s"])
+        train = figure(cfg, "train")
+        seconds += cfg.optim.epochs * (steps * train.seconds["step_s"] + train.seconds["save_s"])
+        sources.add(train.source)
     batches = math.ceil(eval_frames / cfg.eval.batch_size) * evaluations
     if batches:
-        seconds += batches * timing(cfg, "eval")["batch_s"]
-    return seconds
+        evaluation = figure(cfg, "eval")
+        seconds += batches * evaluation.seconds["batch_s"]
+        sources.add(evaluation.source)
+    return seconds, tuple(s for s in SOURCES if s in sources)
 
 
 def _timed(items: Any, step: Any, device: torch.device) -> list[float]:
@@ -288,9 +307,3 @@ def _timed(items: Any, step: Any, device: torch.device) -> list[float]:
     if not times:
         raise RuntimeError("estimate: nothing was timed (the scratch store gave one batch)")
     return times
-
-
-def _label(cfg: RunConfig) -> str:
-    from msdpn_bench.run_models import describe
-
-    return f"{describe(cfg.model, cfg.builder_args)} {cfg.input_method}"

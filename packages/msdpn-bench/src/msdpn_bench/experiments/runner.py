@@ -43,10 +43,11 @@ from msdpn_bench import __version__
 from msdpn_bench.checkpoint import checkpoint_meta
 from msdpn_bench.config import RunConfig
 from msdpn_bench.distributed import pick_device
-from msdpn_bench.estimate import learn_from_run, run_seconds
+from msdpn_bench.estimate import BUDGET_ENV, budget_s, learn_from_run, run_estimate, timings_dir
 from msdpn_bench.evaluate import EvalResult, evaluate
 from msdpn_bench.experiments.plan import Evaluation, Measured, Plan, Point, Run, Trial
 from msdpn_bench.model_cost import profile
+from msdpn_bench.report.tables import LOSS_LABELS
 from msdpn_bench.run_models import check_input_method
 from msdpn_bench.train import kept_checkpoint, train
 
@@ -57,7 +58,7 @@ class Runner:
     """Runs on one dataset, into one run cache, for one output folder.
 
     Args:
-        dataset: the dataset every run trains and is evaluated on.
+        dataset: the dataset every run trains on, and is evaluated on unless ``test_dataset``.
         out: the folder for the experiment's files (created when the first is written).
         cache: where runs live (default ``<out>/runs``); share it between experiments to reuse.
         progress: progress bars while training and evaluating.
@@ -66,16 +67,23 @@ class Runner:
             its configuration's ``device``.
         seeds: how many seeds each row trains with (see the module docstring).
         budgets: the training budgets each row is evaluated at (see the module docstring).
+        test_dataset: another store every run is evaluated on (its evaluation split), for
+            training and test frames recorded apart (``compare --test-dataset``); ``None``:
+            ``dataset``'s.
     """
 
     def __init__(self, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
                  progress: bool = True, echo: Echo = print, device: str = "auto", seeds: int = 1,
-                 budgets: Sequence[float] = ()) -> None:
+                 budgets: Sequence[float] = (), test_dataset: DatasetHandle | None = None) -> None:
         if seeds < 1:
             raise MsdpnError(f"--seeds: expected 1 or more, got {seeds}")
         if any(not b > 0 for b in budgets):
             raise MsdpnError(f"--budgets: expected positive multiples of the preset's samples, got {list(budgets)}")
+        if test_dataset is not None and test_dataset.depth_units != dataset.depth_units:
+            raise MsdpnError(f"{test_dataset.path}: the test store's depth is in {test_dataset.depth_units}, the "
+                             f"training store's ({dataset.path}) in {dataset.depth_units}: convert both alike")
         self.dataset = dataset
+        self.eval_dataset = test_dataset or dataset
         self.out = Path(out)
         self.cache = Path(cache) if cache is not None else self.out / "runs"
         self.progress, self.echo, self.device = progress, echo, device
@@ -89,10 +97,10 @@ class Runner:
         serves no frame, before anything trains."""
         cfg = cfg.resolved()
         check_input_method(cfg.model, cfg.input_method)
-        split = cfg.data.eval_split
-        if not self.dataset.served(split, cfg.data.include_flagged)[0]:
-            raise MsdpnError(f"{self.dataset.path}: {cfg.model} {cfg.input_method} would be evaluated on split "
-                             f"{split!r}, which serves no frame (the store's splits: {self.dataset.split_sizes}); "
+        split, tested = cfg.data.eval_split, self.eval_dataset
+        if not tested.served(split, cfg.data.include_flagged)[0]:
+            raise MsdpnError(f"{tested.path}: {cfg.model} {cfg.input_method} would be evaluated on split "
+                             f"{split!r}, which serves no frame (the store's splits: {tested.split_sizes}); "
                              "set data.eval_split")
         trained, steps = cfg, ()
         if self.budgets:
@@ -164,7 +172,7 @@ class Runner:
         path = run.folder / "evaluations" / f"{self._evaluation_key(checkpoint, dropout)}.json"
         with contextlib.suppress(FileNotFoundError, ValueError, KeyError, TypeError):
             return EvalResult.from_dict(json.loads(path.read_text()))  # unreadable: evaluate again
-        result = evaluate(checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress)
+        result = evaluate(checkpoint, self.eval_dataset, dropout=dropout, device=self.device, progress=self.progress)
         path.parent.mkdir(exist_ok=True)
         with atomic_write(path) as tmp:  # a killed or full-disk write leaves no half a file to read back
             tmp.write_text(result.to_json())
@@ -172,7 +180,7 @@ class Runner:
 
     def _evaluation_key(self, checkpoint: Path, dropout: DropoutConfig | None) -> str:
         stat = checkpoint.stat()
-        what = {"checkpoint": [checkpoint.name, stat.st_size, stat.st_mtime_ns], "dataset": self.dataset.identity,
+        what = {"checkpoint": [checkpoint.name, stat.st_size, stat.st_mtime_ns], "dataset": self.eval_dataset.identity,
                 "dropout": None if dropout is None else dataclasses.asdict(dropout),
                 "device": pick_device(self.device).type, "version": __version__}
         return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
@@ -221,25 +229,27 @@ class Runner:
     def plan_entry(self, run: Run, name: str, evaluations: int = 1) -> dict[str, Any]:
         """What ``--dry-run`` shows of a run: the model, its arguments, input method, loss, epochs
         (or steps, with budgets), training frames, seeds, how often it is evaluated and on which
-        split, whether it is cached, and how long it would take here."""
+        split, whether it is cached, and how long it would take here (``estimate_from``: where
+        the figures came from, :data:`msdpn_bench.estimate.SOURCES`)."""
         cfg = run.trials[0].config
         split = cfg.data.eval_split
-        eval_frames, flagged = self.dataset.served(split, cfg.data.include_flagged)
+        eval_frames, flagged = self.eval_dataset.served(split, cfg.data.include_flagged)
         frames = self._train_frames(cfg)
         cached = run.is_complete()
         steps_per_epoch = max(1, frames // cfg.optim.batch_size)
         epochs = (cfg.optim.steps or 0) / steps_per_epoch if cfg.optim.steps else cfg.optim.epochs
         evals = evaluations * max(1, len(run.budgets))
-        seconds = 0.0 if cached else len(run.trials) * run_seconds(
+        seconds, sources = (0.0, ()) if cached else run_estimate(
             dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim, epochs=max(1, round(epochs)))), frames,
             eval_frames, evals)
+        seconds *= len(run.trials)
         return {"run": name, "model": run.model, "model_args": cfg.builder_args, "input_method": run.input_method,
                 "loss": cfg.loss_kind, "loss_stages": cfg.loss.stages, "epochs": round(epochs, 2),
                 "steps": cfg.optim.steps, "budgets": list(run.budgets), "seeds": [t.config.seed for t in run.trials],
                 "batch_size": cfg.optim.batch_size, "frames": frames, "size": list(cfg.size),
                 "weights": cfg.weights, "cached": cached, "evaluations": evaluations, "eval_split": split,
                 "eval_frames": eval_frames, "flagged_left_out": flagged, "estimated_s": round(seconds, 1),
-                "folder": str(run.folder)}
+                "estimate_from": list(sources), "folder": str(run.folder)}
 
     def path(self, name: str) -> Path:
         """``<out>/<name>``, the output folder created if needed."""
@@ -251,7 +261,9 @@ class Runner:
         CPU time since the runner began."""
         path = self.path(name)
         path.write_text(json.dumps(
-            {"dataset": self.dataset.identity, "store": str(self.dataset.path), **extra,
+            {"dataset": self.dataset.identity, "store": str(self.dataset.path),
+             **({"test_dataset": self.eval_dataset.identity, "test_store": str(self.eval_dataset.path)}
+                if self.eval_dataset is not self.dataset else {}), **extra,
              "wall_s": round(time.perf_counter() - self._started, 1),
              "cpu_s": round(time.process_time() - self._cpu_started, 1), "runs": list(runs)},
             indent=2, default=str) + "\n")
@@ -265,17 +277,32 @@ def _start_identity(checkpoint: Path) -> dict[str, Any]:
     return {"dataset": meta.get("dataset"), "config": meta.get("config"), "step": meta.get("step")}
 
 
+#: What each source of an estimate means, for the plan's footer.
+ESTIMATE_SOURCES = {
+    "timed": "timed now on this machine, in small (kept in {dir} for the next plan)",
+    "kept": "kept from an earlier plan or a run here",
+    "scaled": "scaled from the reference run's by multiply-accumulates: timing it would pass "
+              "${env} ({budget:g} s a process)",
+}
+
+
 def format_plan(entries: Sequence[dict[str, Any]]) -> str:
-    """A ``--dry-run`` plan as a Markdown table, with the total estimated time."""
+    """A ``--dry-run`` plan as a Markdown table, with the total estimated time and, in its
+    footer, what each source of the estimates means."""
     lines = ["| run | model | input | loss | epochs | frames | cached | estimated |",
              "|---|---|---|---|---:|---:|---|---:|"]
     for e in entries:
         args = ", ".join(f"{k}={v}" for k, v in sorted(e["model_args"].items()))
         model = f"{e['model']} ({args})" if args else e["model"]
-        lines.append(f"| {e['run']} | {model} | {e['input_method']} | {e['loss']} | {e['epochs']} | "
-                     f"{e['frames']} | {'yes' if e['cached'] else 'no'} | {_duration(e['estimated_s'])} |")
+        source = f" ({', '.join(e['estimate_from'])})" if e["estimate_from"] else ""
+        lines.append(f"| {e['run']} | {model} | {e['input_method']} | {LOSS_LABELS.get(e['loss'], e['loss'])} | {e['epochs']} | "
+                     f"{e['frames']} | {'yes' if e['cached'] else 'no'} | {_duration(e['estimated_s'])}{source} |")
     total = sum(e["estimated_s"] for e in entries)
-    return "\n".join(lines) + f"\n\n{len(entries)} runs, about {_duration(total)} on this machine (an estimate)\n"
+    used = [s for s in ESTIMATE_SOURCES if any(s in e["estimate_from"] for e in entries)]
+    notes = [f"{s}: {ESTIMATE_SOURCES[s].format(dir=timings_dir(), env=BUDGET_ENV, budget=budget_s())}"
+             for s in used]
+    return ("\n".join(lines) + f"\n\n{len(entries)} runs, about {_duration(total)} on this machine (an estimate)\n"
+            + "".join(f"- {n}\n" for n in notes))
 
 
 def _duration(seconds: float) -> str:

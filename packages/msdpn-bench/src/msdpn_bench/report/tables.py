@@ -218,8 +218,10 @@ class ComparisonTable:
                           indent=2) + "\n"
 
 
-#: How the paper writes the losses of Table I, in text and in LaTeX.
-LOSS_LABELS = {"liao": "L_r + L_c", "l1": "L_r"}
+#: The losses of Table I by their one name, the configuration's (``loss.kind``, what ``--set``
+#: and ``--dry-run`` say), with the paper's symbol beside it: in captions, tables and the plan;
+#: and as the paper typesets them, in LaTeX.
+LOSS_LABELS = {"liao": "liao (L_r + L_c)", "l1": "l1 (L_r)"}
 LOSS_LATEX = {"liao": r"$L_{r} + L_{c}$", "l1": r"$L_{r}$"}
 
 
