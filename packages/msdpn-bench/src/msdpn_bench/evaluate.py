@@ -97,7 +97,20 @@ class EvalResult:
             e = self.overall.edges
             lines += ["", f"depth boundaries (iBims-1): eps_acc {e.acc:.2f} px, eps_comp {e.comp:.2f} px "
                       f"over {e.images} images with ground-truth edges"]
+        if "depth_range" in self.info:
+            lines += ["", *meaning(self.overall, self.units, self.info["depth_range"])]
         return "\n".join(lines) + "\n"
+
+
+def meaning(m: DepthMetrics, units: str, depth_range: tuple[float, float]) -> list[str]:
+    """What the overall figures mean, in the store's units and against its depth range (metres)."""
+    lo, hi = depth_range
+    rmse_m = m.rmse / 1000 if units == "mm" else m.rmse
+    digits = 1 if units == "mm" else 3
+    return [f"what these mean: RMSE {m.rmse:.{digits}f} {units} is the typical error of one pixel's depth (large "
+            f"errors weigh more), {100 * rmse_m / (hi - lo):.1f} % of this store's {lo:g}-{hi:g} m of valid depth;",
+            f"REL {m.rel:.4f}: a pixel is off by {100 * m.rel:.1f} % of its true depth on average; d1 {m.delta1:.2f} %: "
+            f"the share of pixels within a factor 1.25 of their true depth (d2: 1.25^2 = 1.56, d3: 1.25^3 = 1.95)."]
 
 
 @torch.inference_mode()
@@ -159,4 +172,5 @@ def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | Non
     return EvalResult(acc.result(mode), acc.by_sequence(mode), data.name, split,
                       data.depth_units, restored.name, restored.input_method, str(checkpoint),
                       {"frames": len(view), "flagged_left_out": view.left_out, "keep_ratio": dropout.keep_ratio,
-                       "input_size": list(cfg.size), "epochs": restored.meta.get("epoch")})
+                       "input_size": list(cfg.size), "epochs": restored.meta.get("epoch"),
+                       "depth_range": list(data.depth_range)})

@@ -95,7 +95,8 @@ class Comparison(registry.Experiment):
         base = ctx.base
         h, w = base.size
         split = measured[0].result.split if measured else base.data.eval_split
-        caption = (f"{ctx.dataset.name} ({split} split{flagged_note(measured)}), preset {base.preset}, "
+        tested = "" if ctx.test_dataset is ctx.dataset else f" of {ctx.test_dataset.label}"
+        caption = (f"{ctx.dataset.name} ({split} split{tested}{flagged_note(measured)}), preset {base.preset}, "
                    f"input {h}x{w}{seeds_note(measured)}; {losses_caption(measured)}; "
                    f"FLOPs = multiply-accumulates at {h}x{w}")
         return ComparisonTable([_row(m) for m in measured], caption)
@@ -104,7 +105,7 @@ class Comparison(registry.Experiment):
         runner = ctx.runner
         write_table(value, runner.out, STEM)
         if measured:
-            write_rgb_png(runner.path(PICTURE), qualitative(ctx.dataset, measured))
+            write_rgb_png(runner.path(PICTURE), qualitative(ctx.test_dataset, measured))
         runner.write_log("runs.json", [m.log() for m in measured], prepare_s=round(self.prepare_s, 1))
         return OUTPUTS
 
@@ -123,7 +124,7 @@ class Comparison(registry.Experiment):
         parts = [f"## {self.title(protocol)}", "", value.to_markdown()]
         if protocol.name in PAPER_TABLES:
             parts.append(beside_the_paper(value, PAPER_TABLES[protocol.name][1],
-                                          lambda r: (r.info.get("model"), r.input_method), ctx.dataset.depth_units,
+                                          lambda r: (r.info.get("model"), r.input_method), ctx.test_dataset.depth_units,
                                           "m" if protocol.name == "kitti" else "mm",
                                           quoted=paper.QUOTED, differs=_differs))
         return "\n".join([*parts, f"![Qualitative comparison]({PICTURE})", ""])
@@ -144,7 +145,7 @@ def _differs(row: ResultRow) -> str:
 def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models: Sequence[str] | None = None,
             input_methods: Sequence[str] | None = None, cache: str | Path | None = None,
             progress: bool = True, echo: Echo = print, prepare_s: float = 0.0, seeds: int = 1,
-            budgets: Sequence[float] = ()) -> ComparisonTable:
+            budgets: Sequence[float] = (), test_dataset: DatasetHandle | None = None) -> ComparisonTable:
     """Train or reuse every combination, evaluate each, write and return the table.
 
     Args:
@@ -160,9 +161,11 @@ def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models:
         prepare_s: seconds spent preparing the dataset (generating synthetic data), for the log.
         seeds: seeds per row (the table shows their mean ± std).
         budgets: training budgets (learning curves, ``curves.*``).
+        test_dataset: evaluate on this store's evaluation split instead of ``dataset``'s (a
+            robot's test recordings converted apart: no merge needed).
     """
     ctx = registry.context(base, dataset, out, cache=cache, progress=progress, echo=echo, seeds=seeds,
-                           budgets=budgets)
+                           budgets=budgets, test_dataset=test_dataset)
     return registry.run(Comparison(models, input_methods, prepare_s=prepare_s), ctx).value
 
 
@@ -191,7 +194,8 @@ def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: in
 
 
 def losses_caption(measured: Sequence[Measured]) -> str:
-    """Which loss each model trained with, e.g. ``"loss: L_r + L_c for liao, L_r for the others"``."""
+    """Which loss each model trained with, e.g. ``"loss: liao (L_r + L_c) for liao, l1 (L_r) for the
+    others"``."""
     kinds: dict[str, list[str]] = {}
     for m in measured:
         models = kinds.setdefault(m.run.config.loss_kind, [])

@@ -65,8 +65,13 @@ class Context:
 
     @property
     def dataset(self) -> DatasetHandle:
-        """The dataset every run trains and is evaluated on: the runner's."""
+        """The dataset every run trains on (and is evaluated on, without a test dataset): the runner's."""
         return self.runner.dataset
+
+    @property
+    def test_dataset(self) -> DatasetHandle:
+        """The dataset every run is evaluated on: the runner's test dataset, else :attr:`dataset`."""
+        return self.runner.eval_dataset
 
     def start_of(self, model: str, input_method: str) -> Path | None:
         """The checkpoint a run of ``model`` with ``input_method`` starts from, if any."""
@@ -177,11 +182,13 @@ def get(name: str) -> Experiment:
 
 def context(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
             retrain: bool = False, progress: bool = True, echo: Echo = print, device: str = "auto", seeds: int = 1,
-            budgets: Sequence[float] = (), init_from: Mapping[tuple[str, str], Path] | None = None) -> Context:
+            budgets: Sequence[float] = (), init_from: Mapping[tuple[str, str], Path] | None = None,
+            test_dataset: DatasetHandle | None = None) -> Context:
     """The context of an experiment writing into ``out`` with its runs in ``cache``, each row
-    trained with ``seeds`` seeds and evaluated at ``budgets`` (:class:`~msdpn_bench.experiments.runner.Runner`)."""
+    trained with ``seeds`` seeds and evaluated at ``budgets`` (:class:`~msdpn_bench.experiments.runner.Runner`),
+    on ``test_dataset`` if given."""
     runner = Runner(dataset, out, cache=cache, progress=progress, echo=echo, device=device, seeds=seeds,
-                    budgets=budgets)
+                    budgets=budgets, test_dataset=test_dataset)
     return Context(base, runner, protocol_for(dataset.name), retrain, init_from)
 
 
