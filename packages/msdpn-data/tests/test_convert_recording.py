@@ -91,8 +91,8 @@ def test_the_bags_clock_pairs_nothing_exits_1_with_the_offset_and_leaves_no_stor
                                        "--clock", "bag", "--out", str(out), "--no-progress"])
     assert 0.6 < rec.scan_lag < 0.62  # the recording's own: its scans' stamps lead their record times
     paired = int((nearest_ms(rec.image_stamps, rec.scan_stamps) <= 12.5).sum())
-    one_line_error(result, f"no image of {rr.COMPRESSED_TOPIC} has a scan of {fr.SCAN_TOPIC} within 12.5 ms on "
-                           f"the bag's record times",
+    one_line_error(result, f"none of the {rec.image_stamps.size} images of {rr.COMPRESSED_TOPIC} has a scan of "
+                           f"{fr.SCAN_TOPIC} within 12.5 ms on the bag's record times",
                    f"header stamps lead the bag's record times by {rec.scan_lag:.3g} s on {fr.SCAN_TOPIC} and "
                    f"trail them by {rr.RECORD_DELAY:.3g} s on {rr.COMPRESSED_TOPIC}; use --clock header "
                    f"({paired} of {rec.image_stamps.size} images pair on its times)")
@@ -116,3 +116,41 @@ def test_a_missing_topic_names_the_real_message_types(tmp_path: Path, one_line_e
     assert code == 0, text
     with open_store(tmp_path / "c.h5") as store:
         assert store.sequences["lab"].provenance["camera_info_topic"] == fr.INFO_TOPIC
+
+
+def test_info_says_whether_the_scan_rows_drift_between_frames(tmp_path: Path) -> None:
+    """The real scans' rows through the right transform spread by the room's depth alone; with
+    the laser put a metre too low they drift past the threshold, 10 % of the image height."""
+    from msdpn_core.calibration import LaserSpec, Rig, write_rig
+    from msdpn_core.camera import PinholeCamera
+    from msdpn_core.projection import project_scan
+    from msdpn_core.transform import RigidTransform
+
+    rec = rr.write_recording(tmp_path / "lab.bag", EXCERPT)
+    good = tmp_path / "good.h5"
+    assert convert(str(rec.path), "--preset", "realsense-hokuyo", "--tolerance-ms", "70", "--out", str(good))[0] == 0
+    with open_store(good) as store:
+        first = store[0].scan
+        scans = [f.scan for f in store]
+    camera = PinholeCamera.from_matrix(rr.SCENE.K, 640, 480)
+    low = np.eye(4)
+    low[2, 3] = -1.0  # the laser frame's origin a metre below where it is
+    wrong = RigidTransform.from_matrix(fr.laser_to_optical() @ low)
+    laser = LaserSpec(first.angle_min, first.angle_increment, len(first.ranges), first.range_min, first.range_max)
+    write_rig(tmp_path / "low.yaml", Rig(camera, wrong, laser))
+    bad = tmp_path / "bad.h5"
+    assert convert(str(rec.path), "--preset", "realsense-hokuyo", "--tolerance-ms", "70", "--rig",
+                   str(tmp_path / "low.yaml"), "--out", str(bad))[0] == 0
+
+    def spread(transform: RigidTransform) -> float:  # of the frames with beams in the image
+        hits = [project_scan(s, camera, transform) for s in scans]
+        return float(np.std([h.v.min() for h in hits if len(h)]))
+
+    right = RigidTransform.from_matrix(fr.laser_to_optical())
+    for store, want in ((good, f"extrinsics: consistent (the rows spread {spread(right):.1f} px between frames, "
+                               "within 48.0 px, 10 % of the height)"),
+                        (bad, f"extrinsics: drifts by {spread(wrong):.1f} px between frames (over 48.0 px, 10 % of "
+                              "the height): check the extrinsics")):
+        result = CliRunner().invoke(main, ["info", str(store)])
+        assert result.exit_code == 0 and want in result.output, result.output
+    assert spread(right) < 48 < spread(wrong)

@@ -8,6 +8,17 @@ resized to 228x304 (HxW, the paper's 304x228 W x H; every size here is HxW). Sca
 of them that lands in the image at the stored size (z-buffered hits, i.e. ``proj-d`` pixels, over
 valid beams), each summarised as min / median / max; and the frames the store flags (fewer valid
 beams than its ``min_valid_beams``). ``msdpn-data convert`` prints the same quality lines.
+
+The extrinsics check's verdict, per sequence at the stored size (:func:`rows_verdict`): with the
+laser fixed to the camera, the scan's top-most row changes between frames only with the depth
+of the farthest surface it hits (a laser ``dh`` below the camera lands ``f dh / z`` pixels below
+the horizon of its plane); a rig of a laser within some 20 cm of the camera's height and a
+camera of ordinary field of view keeps that within :data:`DRIFT_SHARE` of the image height (a
+standard deviation over frames), so rows spread wider say that the transform puts the laser
+elsewhere (another height, a plane tilted through the image, a camera frame that is not the
+optical one): "drifts by N px between frames: check the extrinsics". "consistent" does not prove
+the transform right: a wrong height or a small tilt moves every frame's rows alike, which the
+overlay shows (the dots beside the surfaces the laser hits). docs/datasets/rosbag.md explains it.
 """
 
 from __future__ import annotations
@@ -26,6 +37,9 @@ from msdpn_data.store.reader import Store, open_store
 PAPER_SIZE = (228, 304)
 #: Flagged frames named in text (``--json`` lists them all).
 FLAGGED_SHOWN = 10
+#: The spread of the scan rows between frames (standard deviation) that is still consistent,
+#: as a share of the image height (the module docstring says why).
+DRIFT_SHARE = 0.1
 
 
 def disk_size(path: Path) -> int:
@@ -77,6 +91,7 @@ def _info(store: Store) -> dict[str, Any]:
             "gravity": list(info.gravity),
             "scan": _scan_geometry(beams, params),
             "scan_rows": {k: _summary(rows[k], hits[k], sizes[k]) for k in sizes},
+            "extrinsics": rows_verdict(rows["stored"], cam.height),
             "scan_quality": _quality(valid, hits["stored"]),
             "skipped": by_sequence.get(name, {}),
             "flagged": t.key[idx[t.flags[idx] != 0]].tolist(),
@@ -155,6 +170,31 @@ def _summary(rows: np.ndarray, hits: np.ndarray, cam: Any) -> dict[str, Any]:
     return out
 
 
+def rows_verdict(rows: np.ndarray, height: int) -> dict[str, Any]:
+    """The extrinsics check of one sequence: whether its frames' top-most scan rows (``(N,)``
+    pixels, NaN without hits) spread more than :data:`DRIFT_SHARE` of the image ``height``
+    between frames (their standard deviation); ``"verdict"`` ``None`` below two frames with hits."""
+    seen = rows[np.isfinite(rows)]
+    threshold = DRIFT_SHARE * height
+    if not seen.size:
+        return {"verdict": "no beam in the image", "drift_px": None, "threshold_px": threshold}
+    drift = float(seen.std())
+    verdict = None if seen.size < 2 else "consistent" if drift <= threshold else "drifts"
+    return {"verdict": verdict, "drift_px": drift, "threshold_px": threshold}
+
+
+def verdict_text(v: dict[str, Any]) -> str:
+    """The extrinsics check in words, with its threshold."""
+    share = f"{v['threshold_px']:.1f} px, {100 * DRIFT_SHARE:g} % of the height"
+    if v["verdict"] == "no beam in the image":
+        return "extrinsics: no beam lands in the image: check the extrinsics (and that the camera frame is the optical one)"
+    if v["verdict"] is None:
+        return "extrinsics: one frame with beams in the image: no drift to measure"
+    if v["verdict"] == "consistent":
+        return f"extrinsics: consistent (the rows spread {v['drift_px']:.1f} px between frames, within {share})"
+    return f"extrinsics: drifts by {v['drift_px']:.1f} px between frames (over {share}): check the extrinsics"
+
+
 def _scan_geometry(beams: np.ndarray, params: np.ndarray) -> dict[str, Any]:
     if beams.size == 0:
         return {}
@@ -204,6 +244,7 @@ def format_info(info: dict[str, Any]) -> str:
         # One line when the stored size is already the paper's.
         for k in ("stored",) if rows["stored"]["size"] == rows["paper"]["size"] else ("stored", "paper"):
             lines.append(f"  scan rows at {size_text(rows[k]['size'])}: {_rows(rows[k])}")
+        lines.append(f"  {verdict_text(s['extrinsics'])}")
         lines.append(f"  scans   {quality_text(s['scan_quality'])}")
         if s["skipped"]:
             lines.append(f"  skipped {splits(s['skipped'])}")
