@@ -46,7 +46,9 @@ NOT_IN_MODELS_ONLY = ("msdpn_data", "msdpn_bench", "h5py", "zarr", "click")
 LIGHT_FORBIDDEN = {"h5py", "zarr", "click", "msdpn-data", "msdpn-bench"}
 MARKER = re.compile(r"^<!--\s*docs-test:\s*([a-z-]+)\s*(.*?)\s*-->\s*$")
 FENCE = re.compile(r"^```(\S*)\s*$")
-COMMAND_TIMEOUT_S = 300
+#: Seconds a command may take: docs/your-robot.md's compare trains six small runs, minutes on a
+#: shared 2-core machine.
+COMMAND_TIMEOUT_S = 600
 
 
 @dataclass(frozen=True)
@@ -179,14 +181,16 @@ def run_python(block: Block, cwd: Path) -> None:
 
 
 def robot_recordings(cwd: Path) -> None:
-    """What docs/your-robot.md's recording step (shown, not run) gives: ROS 1 bags of a RealSense
-    (colour, aligned 16UC1 depth, CameraInfo) and a Hokuyo-like scan, with ``/tf_static``, written
-    with rosbags (msdpn_data.testing.bags): two to train on, one to test on."""
-    from msdpn_data.testing import bags
+    """What docs/your-robot.md's recording step (shown, not run) gives: ROS 1 bags recorded as a
+    robot records them (msdpn_data.testing.recorded): a RealSense's JPEG colour through
+    image_transport at 15 Hz, its aligned depth as compressedDepth, CameraInfo, ``/tf_static``,
+    and a real 7.5 Hz Hokuyo's scans (a third of the committed excerpt's 24 each): two to train
+    on, one to test on."""
+    from msdpn_data.testing import bags, recorded
 
-    for name, frames, t0 in (("lab-01", 12, 1.6e9), ("lab-02", 12, 1.6e9 + 600), ("hall-01", 8, 1.6e9 + 1200)):
-        scene = bags.Scene(frames=frames, t0=t0)
-        bags.write_bag(cwd / f"{name}.bag", bags.BagSpec(fmt="ros1", depth="16UC1", scene=scene))
+    excerpt = ROOT / "packages" / "msdpn-data" / "tests" / "data" / bags.HOKUYO_EXCERPT
+    for name, scans in (("lab-01", slice(0, 8)), ("lab-02", slice(8, 16)), ("hall-01", slice(16, 24))):
+        recorded.write_recording(cwd / f"{name}.bag", excerpt, scans=scans)
 
 
 #: Files a page's shown-only blocks would have made, written into its folder before it runs.

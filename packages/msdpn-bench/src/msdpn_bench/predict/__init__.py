@@ -11,7 +11,9 @@ The streaming API (docs/predict-export.md), which ``msdpn-bench predict`` (one f
 Every frame is rendered exactly as training and evaluation render it, by the same
 :class:`~msdpn_data.render.FrameRenderer` (crop, resize, proj-d, ref-d) the views use, so a
 robot's frame meets the model in the geometry it was trained on. Every beam is kept (no scan
-dropout). The prediction is at the model's input size, in the camera of the rendered sample.
+dropout). The prediction is at the model's input size, in the camera of the rendered sample;
+``out.at("camera")`` gives it at the input camera's size, aligned to its image (the crop and
+resize undone), as ``predict`` writes and the node publishes it by default.
 The eager PyTorch model and an ONNX file of ``msdpn-bench export`` (run with onnxruntime,
 :mod:`msdpn_bench.predict.onnx_runtime`) are the same :class:`Predictor`; their depths agree within the
 export's own check (:data:`msdpn_bench.export.TOLERANCE`).

@@ -6,11 +6,11 @@ image_transport: JPEG colour on ``/camera/color/image_raw/compressed`` at 15 Hz,
 CameraInfo beside the base topic (``/camera/color/camera_info``), ``/tf_static``, and the real
 7.5 Hz scans of :data:`~msdpn_data.testing.bags.REAL_HOKUYO` byte for byte (their frame, header
 stamps and record times, the stamps 0.61 s ahead of the record times) on ``/scan``, where a
-Hokuyo driver (``urg_node``) publishes them. The camera stamps on the scans' clock (with the Hokuyo, on the header stamps, every
-other image is 3 ms after a scan and the others half a scan period away) and is recorded 4 ms
-after its stamps, so the bag's record times put the scans 0.61 s away from the images.
-The scene is :mod:`~msdpn_data.testing.bags`'s (a wall 3 m ahead, its tf tree) at 480x640,
-the laser frame named as the real scans name it.
+Hokuyo driver (``urg_node``) publishes them. The camera stamps on the scans' clock (on the
+header stamps, every other image is 3 ms after a scan and the others about half a scan period
+away) and is recorded 4 ms after its stamps, so the bag's record times put the scans 0.61 s
+away from the images. The scene is :mod:`~msdpn_data.testing.bags`'s (a wall 3 m ahead, its
+tf tree) at 480x640, the laser frame named as the real scans name it.
 """
 
 from __future__ import annotations
@@ -62,22 +62,25 @@ class Recording:
     scan_lag: float
 
 
-def write_recording(path: Path, real: Path, scene: Scene = SCENE, camera_hz: float = CAMERA_HZ) -> Recording:
+def write_recording(path: Path, real: Path, scene: Scene = SCENE, camera_hz: float = CAMERA_HZ,
+                    scans: slice = slice(None)) -> Recording:
     """Write the ROS 1 bag ``path`` around the LaserScans of the real ROS 1 bag ``real`` (see
-    the module docstring): images from the first scan's stamp to the last one's."""
+    the module docstring; ``scans``: which of them, in order): images from the first scan's
+    stamp to the last one's."""
     from rosbags.rosbag1 import Reader
 
     ts = _typestore("ros1")
     t = ts.types
-    scans: list[tuple[int, int, bytes]] = []  # record ns, header ns, the message's bytes
+    found: list[tuple[int, int, bytes]] = []  # record ns, header ns, the message's bytes
     frame = ""
     with Reader(real) as reader:
         for conn, rec, raw in reader.messages():
             if conn.msgtype == "sensor_msgs/msg/LaserScan":
                 msg = ts.deserialize_ros1(raw, conn.msgtype)
                 frame = msg.header.frame_id
-                scans.append((rec, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, raw))
-    first, last = scans[0][1], scans[-1][1]
+                found.append((rec, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, raw))
+    kept = found[scans]
+    first, last = kept[0][1], kept[-1][1]
     period = int(round(1e9 / camera_hz))
     stamps = np.arange(first + int(IMAGE_AFTER_SCAN * 1e9), last + 1, period, dtype=np.int64)
 
@@ -88,7 +91,7 @@ def write_recording(path: Path, real: Path, scene: Scene = SCENE, camera_hz: flo
     opt = "camera_color_optical_frame"
     depth_png = _compressed_depth(scene.wall_depth())
     info = _camera_info(t, scene)
-    messages = [(rec, SCAN_TOPIC, "sensor_msgs/msg/LaserScan", raw) for rec, _, raw in scans]
+    messages = [(rec, SCAN_TOPIC, "sensor_msgs/msg/LaserScan", raw) for rec, _, raw in kept]
     for i, ns in enumerate(stamps):
         rec = int(ns + RECORD_DELAY * 1e9)
         ok, jpeg = cv2.imencode(".jpg", scene.rgb(i)[:, :, ::-1])
@@ -101,11 +104,11 @@ def write_recording(path: Path, real: Path, scene: Scene = SCENE, camera_hz: flo
             (INFO_TOPIC, "sensor_msgs/msg/CameraInfo", t["sensor_msgs/msg/CameraInfo"](header=header(ns, opt), **info)),
         ):
             messages.append((rec, topic, typ, bytes(ts.serialize_ros1(msg, typ))))
-    messages.append((scans[0][0] - 1_000_000_000, "/tf_static", "tf2_msgs/msg/TFMessage",
-                     bytes(ts.serialize_ros1(_tf_static(t, header, scans[0][1], frame), "tf2_msgs/msg/TFMessage"))))
+    messages.append((kept[0][0] - 1_000_000_000, "/tf_static", "tf2_msgs/msg/TFMessage",
+                     bytes(ts.serialize_ros1(_tf_static(t, header, kept[0][1], frame), "tf2_msgs/msg/TFMessage"))))
     write_messages(path, "ros1", sorted(messages, key=lambda m: m[0]))
-    lag = float(np.median([h - r for r, h, _ in scans])) * 1e-9
-    return Recording(path, frame, stamps, np.array([h for _, h, _ in scans], np.int64), lag)
+    lag = float(np.median([h - r for r, h, _ in kept])) * 1e-9
+    return Recording(path, frame, stamps, np.array([h for _, h, _ in kept], np.int64), lag)
 
 
 def _compressed_depth(depth_m: np.ndarray) -> np.ndarray:
