@@ -60,7 +60,8 @@ def test_tables_one_and_two_end_to_end(tiny_store: Path, tmp_path: Path, one_lin
                                "--out", str(tmp_path / "t1"), *common])
     assert res.exit_code == 0, res.output
     assert "| Loss | Input | Backbone | Params | FLOPs | RMSE [m] |" in res.stdout
-    assert "| L_r + L_c | RGB+ref-d | 2xRes-18 |" in res.stdout and "| L_r | RGB+ref-d | 2xRes-18 |" in res.stdout
+    # each loss by its one name, the config's, with the paper's symbol beside it
+    assert "| liao (L_r + L_c) | RGB+ref-d | 2xRes-18 |" in res.stdout and "| l1 (L_r) | RGB+ref-d | 2xRes-18 |" in res.stdout
     assert "**" in res.stdout
     t1 = json.loads((tmp_path / "t1" / "ablation-loss.json").read_text())
     assert t1["rmse_units"] == "m" and [r["info"]["loss"] for r in t1["rows"]] == ["liao", "l1"]

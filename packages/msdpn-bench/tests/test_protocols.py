@@ -133,7 +133,8 @@ def test_inference_clamps_to_the_training_data_depth_range(tiny: list[str], tiny
     broken = save_checkpoint(tmp_path / "negative.safetensors", model_state=state, meta=ckpt.meta)
     res = runner.invoke(main, ["predict", "--checkpoint", str(broken), "--store", str(tiny_store), "--frame", "1",
                                "--out", str(tmp_path / "p")])
-    assert res.exit_code == 0 and "depth 48x64, 0.100..0.100 m" in res.output, res.output
+    assert res.exit_code == 0 and "depth 48x64 (the camera's size; the model ran at 48x64), 0.100..0.100 m" in res.output, \
+        res.output
     assert np.all(np.load(tmp_path / "p" / "depth_m.npy") == np.float32(0.1))
     res = runner.invoke(main, ["evaluate", "--dataset", str(tiny_store), "--checkpoint", str(broken), "--json"])
     assert res.exit_code == 0, res.output

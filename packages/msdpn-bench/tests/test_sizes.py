@@ -64,6 +64,6 @@ def test_predict_size_keeps_the_frames_aspect_unless_stretch(proj_d_checkpoint: 
                    "such as 24x32, or --stretch")
     assert not (tmp_path / "a").exists()
     res = runner.invoke(main, [*args, "--size", "32x32", "--stretch", "--out", str(tmp_path / "b")])
-    assert res.exit_code == 0 and "depth 32x32" in res.output, res.output
+    assert res.exit_code == 0 and "depth 48x64 (the camera's size; the model ran at 32x32)" in res.output, res.output
     res = runner.invoke(main, [*args, "--size", "24x32", "--out", str(tmp_path / "c")])
-    assert res.exit_code == 0 and "depth 24x32" in res.output, res.output
+    assert res.exit_code == 0 and "depth 48x64 (the camera's size; the model ran at 24x32)" in res.output, res.output

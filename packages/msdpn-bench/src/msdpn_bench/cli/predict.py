@@ -108,7 +108,7 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
         predictor = _predictor(weights_from, source.camera_size, dataset)
         if render_size is not None and not stretch and predictor.config.data.crop is None:
             opt.check_aspect_of_size(source.camera_size, render_size)
-        _stream(predictor, source, out, npy, output_size, progress, started, notes)
+        _stream(predictor, source, out, npy, output_size, progress, started, [*notes, *size_warning(predictor)])
         return
     check_frame_source(image, scan, rig, gt, store, frame)
     dataset = opt.dataset(store, data_root) if store is not None else None
@@ -117,9 +117,13 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
     result = predictor.predict_frame(one)
     if render_size is not None and not stretch:
         opt.check_aspect(one.rig.camera, result.camera)
+    for line in size_warning(predictor):
+        opt.echo_err(line)
     depth = result.at(output_size)[0]
     paths = write_outputs(out, predictor, result, output_size)
-    click.echo(f"{one.name}: depth {depth.shape[0]}x{depth.shape[1]}, "
+    ran = ("the model's size" if output_size == "model"
+           else f"the camera's size; the model ran at {size_text(predictor.config.size)}")
+    click.echo(f"{one.name}: depth {size_text(depth.shape)} ({ran}), "
                f"{float(depth.min()):.3f}..{float(depth.max()):.3f} m; wrote {', '.join(map(str, paths))}")
 
 
@@ -136,14 +140,20 @@ def _predictor(w: dict[str, Any], native: tuple[int, int], dataset: DatasetHandl
         predictor = predictor_from_weights(w["model"], w["weights"], w["input_method"], w["size"],
                                            opt.model_args(w["args"]), default_size=native, device=w["device"])
     check_input_size(predictor.config.model, predictor.config.size, "--size" if w["size"] else "the render size")
-    trained = predictor.trained_size
-    if w["size"] is not None and trained is not None and tuple(w["size"]) != trained:
-        opt.echo_err(f"warning: --size {size_text(w['size'])} differs from {predictor.source}'s training size, "
-                     f"{size_text(trained)}: the model sees the scene at a scale it did not learn; leave --size "
-                     f"out to run it at {size_text(trained)} (the depth comes out at the camera's size either way)")
     if predictor.depth_range is None and dataset is not None:
         predictor.depth_range = dataset.depth_range
     return predictor
+
+
+def size_warning(predictor: Predictor) -> list[str]:
+    """The one warning when the model runs at another size than it was trained at (``--size``),
+    naming both; said once every check has passed, so that an error stays one line."""
+    trained, size = predictor.trained_size, tuple(predictor.config.size)
+    if trained is None or size == tuple(trained):
+        return []
+    return [f"warning: --size {size_text(size)} differs from {predictor.source}'s training size, {size_text(trained)}: "
+            f"the model sees the scene at a scale it did not learn; leave --size out to run it at "
+            f"{size_text(trained)} (the depth comes out at the camera's size either way)"]
 
 
 def _stream(predictor: Predictor, source: BagFrames | StoreFrames, out: Path, npy: bool, output_size: str,

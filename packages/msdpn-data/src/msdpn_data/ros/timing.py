@@ -1,7 +1,8 @@
 """How a recording's streams line up in time, in the summary's words: each topic's measured
 rate, the image-to-scan (and image-to-depth) offsets, the tolerance that pairs them by default,
 what a wider one would pair and mean for a moving robot, and the offset between the two clocks
-when nothing pairs. ``convert rosbag`` and ``predict --bag`` say the same (docs/datasets/rosbag.md).
+when nothing pairs. ``convert rosbag`` and ``predict --bag`` say the same (docs/datasets/rosbag.md
+measures the default on a real recording).
 
 - **The tolerance** is 12.5 ms unless ``--tolerance-ms`` says otherwise: half the period of a
   40 Hz Hokuyo, whose every image then takes its nearest scan, and for a slower laser the bound
@@ -67,6 +68,7 @@ class StreamTimes:
         return float(np.median(gaps)) * 1e-9 if gaps.size else None
 
     def rate_text(self, clock: str) -> str:
+        """``/scan 7.51 Hz``: the rate of :meth:`period_s`."""
         period = self.period_s(clock)
         return f"{self.topic} {1 / period:.3g} Hz" if period else f"{self.topic} (one time only)"
 
