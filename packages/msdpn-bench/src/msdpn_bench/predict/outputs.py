@@ -3,9 +3,11 @@
 - ``depth_mm.png``: uint16 millimetres, 0 = no value, clipped at 65535 (65.535 m);
 - ``depth_m.npy``: ``(H, W)`` float32 metres;
 - ``preview.png``: RGB | laser scan | prediction | ground truth (when known), like the paper's
-  Figs. 8 and 9;
-- ``prediction.json``: model, input method, size, the sample camera's intrinsics, units.
+  Figs. 8 and 9, at the model's input size (what the model saw);
+- ``prediction.json``: model, input method, size, the depth's camera intrinsics, units.
 
+The depth files are at the input camera's size by default, aligned to its image
+(:meth:`~msdpn_bench.predict.frames.DepthFrame.at`); ``output_size="model"`` keeps the model's.
 Each replaces what ``out`` held whole or not at all (:func:`msdpn_core.atomic.atomic_write`):
 a run that fails or is killed leaves the previous file.
 """
@@ -59,24 +61,25 @@ def preview(sample: Sample, depth: np.ndarray, scale: tuple[float, float] | None
     return side_by_side(panels, titles)
 
 
-def write_outputs(out: str | Path, predictor: Predictor, result: DepthFrame) -> list[Path]:
-    """Write :data:`OUTPUTS` of ``result`` (:meth:`Predictor.predict_frame`'s) into ``out``, each
-    in one step, all four made before the first replaces its previous file; returns their paths."""
+def write_outputs(out: str | Path, predictor: Predictor, result: DepthFrame, output_size: str = "camera") -> list[Path]:
+    """Write :data:`OUTPUTS` of ``result`` (:meth:`Predictor.predict_frame`'s) into ``out``, the
+    depth at ``output_size`` (``"camera"`` or ``"model"``), each in one step, all four made before
+    the first replaces its previous file; returns their paths."""
     out = Path(out)
-    depth = result.depth
+    depth, cam = result.at(output_size)
     npy = io.BytesIO()
     np.save(npy, depth.astype(np.float32))
-    cam = result.camera
     meta = json.dumps({
         "frame": result.frame.name, "model": predictor.config.model, "input_method": predictor.input_method,
         "weights": predictor.source, "size": [int(depth.shape[0]), int(depth.shape[1])],
+        "output_size": output_size, "input_size": list(predictor.config.size),
         "camera": {"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "skew": cam.skew,
                    "width": cam.width, "height": cam.height},
         "depth_mm.png": "uint16 millimetres, 0 = no value, clipped at 65535",
         "depth_m.npy": "float32 metres",
     }, indent=2) + "\n"
     contents = [png_bytes(depth_to_png16(depth)), npy.getvalue(),
-                png_bytes(preview(result.rendered, depth)[:, :, ::-1]), meta.encode()]  # type: ignore[arg-type]
+                png_bytes(preview(result.rendered, result.depth)[:, :, ::-1]), meta.encode()]  # type: ignore[arg-type]
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / name for name in OUTPUTS]
     for path, data in zip(paths, contents, strict=True):
