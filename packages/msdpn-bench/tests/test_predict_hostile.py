@@ -15,8 +15,8 @@ from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.testing import untrained_checkpoint
 from msdpn_data.testing import bags as fr
-from msdpn_test_helpers.compare import files_holding
 from msdpn_data.testing.image_bombs import BOMBED, bombed_bag, bombs
+from msdpn_test_helpers.compare import files_holding
 from msdpn_test_helpers.real import shared_data_dir
 from rosbags.highlevel import AnyReader
 

@@ -14,8 +14,8 @@ from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
-from msdpn_test_helpers.compare import files_holding
 from msdpn_data.testing.image_bombs import BOMBED, bombed_bag, bombs
+from msdpn_test_helpers.compare import files_holding
 from msdpn_test_helpers.real import shared_data_dir
 
 REAL_EXCERPT = Path(__file__).parent / "data" / fr.HOKUYO_EXCERPT

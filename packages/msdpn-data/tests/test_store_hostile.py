@@ -16,8 +16,8 @@ import pytest
 from click.testing import CliRunner
 from msdpn_data.cli import main
 from msdpn_data.store import StoreError, open_store
-from msdpn_test_helpers.compare import files_holding
 from msdpn_data.testing.stores import make_store
+from msdpn_test_helpers.compare import files_holding
 
 BOMB = 2**31  # frames or elements a 42 KB file declares: 16 GiB of float64
 SECRET = b"SECRET-of-the-user-who-copies-this-store"
