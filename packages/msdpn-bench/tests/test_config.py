@@ -152,6 +152,11 @@ def test_the_schedule_is_checked_and_keys_from_before_it_stay() -> None:
     assert "lr_decay" not in ident and "epochs" not in ident
     longer = build_config("quick", overrides=["optim.schedule=wsd", "optim.steps=192"]).for_run("msdpn", "ref-d")
     assert longer.key(synthetic) != wsd.key(synthetic)  # its cooldown comes later: another run
+    # the stable phase alone (no cooldown) does not depend on its length: a longer one resumes it
+    stable = [build_config("quick", overrides=["optim.schedule=wsd", "optim.cooldown=0", f"optim.steps={n}"]).for_run(
+        "msdpn", "ref-d") for n in (96, 192)]
+    assert stable[0].key(synthetic) == stable[1].key(synthetic) != wsd.key(synthetic)
+    assert "steps" not in stable[0].training_identity()["optim"]
     for bad, key in (("optim.schedule=cosine", "optim.schedule"), ("optim.cooldown=1", "optim.cooldown"),
                      ("optim.warmup_steps=-1", "optim.warmup_steps")):
         with pytest.raises(ConfigError, match=key):

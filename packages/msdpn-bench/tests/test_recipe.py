@@ -4,12 +4,14 @@ every stage, and each ``model_args.msdpn.stage_input`` training a step."""
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 from pathlib import Path
 
 import pytest
 import torch
-from click.testing import CliRunner
+from click.testing import CliRunner, Result
 from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.cli import main
 from msdpn_bench.config import build_config
@@ -63,20 +65,68 @@ def test_wsd_warms_up_holds_and_cools_down_through_the_cli(tiny_store: Path, tmp
     assert [r["lr"] for r in log] == [1e-3, 5e-4, 2.5e-4]
 
 
-def test_a_wsd_run_is_not_extended_by_a_longer_budget(tiny_store: Path, tmp_path: Path) -> None:
-    """Its cooldown depends on its length: a longer budget is another run (the epoch schedule's
-    longer budget resumes the shorter run's folder)."""
-    def folder(budgets: str, *sets: str) -> str:
-        res = CliRunner().invoke(main, [
-            "ablation", "--dataset", str(tiny_store), "--preset", "quick", "--table", "csfa", "--rows", "1",
-            "--out", str(tmp_path), "--budgets", budgets, "--dry-run", "--json",
-            *[a for s in (*TINY, "data.max_train_frames=4", "optim.epochs=1", *sets) for a in ("--set", s)]])
-        assert res.exit_code == 0, res.output
-        [run] = json.loads(res.stdout)["runs"]
-        return run["folder"]
+def _weights(path: Path) -> dict[str, torch.Tensor]:
+    return load_checkpoint(path).model_state
 
-    assert folder("1,2") == folder("1,2,5")
-    assert folder("1,2", "optim.schedule=wsd") != folder("1,2,5", "optim.schedule=wsd")
+
+def test_wsd_budgets_are_cooldowns_branched_from_the_stable_phase(tiny_store: Path, tmp_path: Path) -> None:
+    """Each budget's point is a cooldown from the stable phase, bit for bit the wsd run trained
+    straight to it; a longer budget resumes the stable phase, not a cooled copy."""
+    # budget 1 = optim.steps = 5 steps; the cooldown is the last 40%: budget 1 branches at step 3,
+    # budget 2 (10 steps) at 6, budget 3 (15 steps) at 9; 2 steps an epoch, so 3 and 9 are mid-epoch
+    wsd = (*TINY, "optim.schedule=wsd", "optim.warmup_steps=2", "optim.cooldown=0.4", "optim.steps=5")
+    out = tmp_path / "curves"
+
+    def compare(budgets: str, *extra: str) -> Result:
+        res = CliRunner().invoke(main, [
+            "compare", "--dataset", str(tiny_store), "--preset", "quick", "--input-methods", "ref-d", "--out",
+            str(out), "--no-progress", "--budgets", budgets, *extra, *[a for s in wsd for a in ("--set", s)]])
+        assert res.exit_code == 0, res.output
+        return res
+
+    [plan] = json.loads(compare("1,2", "--dry-run", "--json").stdout)["runs"]
+    assert plan["steps"] == 6 + 2 + 4  # the stable phase to step 6, then cooldowns of 2 and 4 steps
+    res = compare("1,2")
+    assert "training the stable phase" in res.stderr and res.stderr.count("cooling down") == 2
+    rows = list(csv.DictReader(io.StringIO((out / "curves.csv").read_text())))
+    assert [(float(r["budget"]), int(r["steps"])) for r in rows] == [(1.0, 5), (2.0, 10)]
+    [stable] = [f for f in (out / "runs").iterdir() if (f / "steps").is_dir()]
+    assert sorted(p.name for p in (stable / "steps").iterdir()) == ["step-000003.safetensors",
+                                                                     "step-000006.safetensors"]
+    # the stable phase keeps its whole state where each cooldown starts, and never cools down
+    kept = load_checkpoint(stable / "steps" / "step-000003.safetensors")
+    assert kept.meta["step"] == 3 and kept.optimizer_state()["state"] and kept.rng_tensors
+    log = [json.loads(line) for line in (stable / "metrics.jsonl").read_text().splitlines()]
+    assert [r["lr"] for r in log] == [1e-3] * 3
+
+    def cooldown(steps: int) -> Path:
+        [path] = [f / LAST for f in (out / "runs").iterdir()
+                  if (f / LAST).is_file() and load_checkpoint(f / LAST).meta["step"] == steps and f != stable]
+        return path
+
+    def straight(steps: int) -> Path:  # the same wsd run trained in one go, on every training frame
+        folder = tmp_path / f"straight-{steps}"
+        _train(tiny_store, folder, *wsd[len(TINY):-1], f"optim.steps={steps}", "data.max_train_frames=null",
+               "optim.epochs=1")
+        return folder / LAST
+
+    for steps in (5, 10):
+        a, b = _weights(cooldown(steps)), _weights(straight(steps))
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), steps
+    before = {s: cooldown(s).stat().st_mtime_ns for s in (5, 10)}
+
+    # a longer budget extends the stable phase from step 6 and cools down from step 9 only
+    res = compare("1,2,3")
+    assert "extending the stable phase" in res.stderr and "from step 6 to step 9" in res.stderr
+    assert res.stderr.count("cooling down") == 1 and "training the stable phase" not in res.stderr
+    assert {s: cooldown(s).stat().st_mtime_ns for s in (5, 10)} == before
+    a, b = _weights(cooldown(15)), _weights(straight(15))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    curve = list(csv.DictReader(io.StringIO((out / "curves.csv").read_text())))
+    assert [int(r["steps"]) for r in curve] == [5, 10, 15]
+    # a point is annealed weights, not the stable phase's at its branch step
+    cooled, branched = _weights(cooldown(10)), _weights(stable / "steps" / "step-000006.safetensors")
+    assert not all(torch.equal(cooled[k], branched[k]) for k in cooled)
 
 
 def test_loss_stages_all_supervises_every_stage(tiny_store: Path, tmp_path: Path) -> None:

@@ -10,7 +10,9 @@ weights, optimizer, grad scaler and RNG states are restored, the learning rate i
 the step (:mod:`msdpn_bench.schedule`, ``optim.schedule``), and each epoch's sample
 order depends on ``(seed, epoch)`` alone (:class:`~msdpn_bench.distributed.GlobalBatchSampler`),
 so on CPU a killed and resumed run ends with the same weights, bit for bit, as an uninterrupted
-one.
+one. A run may also start where another left off (``branch_from``): a wsd cooldown from the
+checkpoint of a stable phase (``optim.cooldown = 0``) with the same settings, which is then, bit
+for bit, the run trained straight to its length.
 
 Under ``torchrun`` each process trains on its slice of every global batch (DDP; gradients are
 averaged, BatchNorm is synchronised on CUDA). ``optim.micro_batches`` splits each process's
@@ -27,6 +29,7 @@ and a step never waits for the device: losses add up on it and are read every
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import random
@@ -68,7 +71,7 @@ from msdpn_bench.run_models import (
     make_loss,
     model_inputs,
 )
-from msdpn_bench.schedule import learning_rate, set_learning_rate
+from msdpn_bench.schedule import cooldown_start, learning_rate, set_learning_rate
 
 LAST = "last.safetensors"
 #: The folder of the checkpoints kept at given steps (weights only).
@@ -207,6 +210,12 @@ class Trainer:
         out: the run folder.
         resume: continue from ``out/last.safetensors`` when it exists.
         init_from: a checkpoint of the same model and input method to start from (fine-tuning).
+        branch_from: without a ``last.safetensors`` of its own, continue from this whole
+            checkpoint of another run (weights, optimiser, RNG states, sampler position), as a
+            resume does; refused unless that run was trained with this one's settings but for
+            the ``"wsd"`` schedule's length and cooldown, and stopped before this run's cooldown
+            (:func:`~msdpn_bench.schedule.cooldown_start`): a budget's cooldown from the stable
+            phase.
         progress: show a tqdm progress bar (main process only).
         echo: print one line per epoch to stderr (main process only).
         keep_at: steps at which to keep the weights (:func:`kept_checkpoint`), for evaluating a
@@ -215,7 +224,7 @@ class Trainer:
 
     def __init__(self, cfg: RunConfig, dataset: DatasetHandle, out: str | Path, *, resume: bool = False,
                  init_from: str | Path | None = None, progress: bool = True, echo: bool = True,
-                 keep_at: Sequence[int] = ()) -> None:
+                 keep_at: Sequence[int] = (), branch_from: str | Path | None = None) -> None:
         cfg = cfg.resolved()
         self.cfg, self.out, self.progress = cfg, Path(out), progress
         self.keep_at = frozenset(keep_at)
@@ -231,7 +240,8 @@ class Trainer:
         model = build_model(cfg)  # first: a bad model name fails before any data is read
         self._set_up_data()
         resuming = resume and (self.out / LAST).is_file()
-        self._set_up_model(model, init_from, new=init_from is None and not resuming, echo=echo)
+        start = self.out / LAST if resuming else None if branch_from is None else Path(branch_from)
+        self._set_up_model(model, init_from, new=init_from is None and start is None, echo=echo)
         self.optimizer = make_optimizer(self.model, cfg.optim)
         self.amp_dtype, scale = amp_mode(cfg.amp, self.ctx.device)
         self.scaler = torch.amp.GradScaler("cuda", enabled=scale)
@@ -241,9 +251,9 @@ class Trainer:
         # a stopped epoch's loss so far (sum, steps) and the training seconds of every invocation
         self._partial: tuple[float, int] = (0.0, 0)
         self.train_seconds = 0.0
-        if resuming:
-            self._resume(self.out / LAST)
-        elif self.ctx.is_main:
+        if start is not None:
+            self._resume(start, branched=not resuming)
+        if self.ctx.is_main:
             self.out.mkdir(parents=True, exist_ok=True)
         if self.ctx.is_main:
             _replace_text(self.out / "config.json", json.dumps(
@@ -313,11 +323,21 @@ class Trainer:
 
     # -- state -----------------------------------------------------------------------------
 
-    def _resume(self, path: Path) -> None:
+    def _resume(self, path: Path, *, branched: bool = False) -> None:
+        """Continue from the whole checkpoint ``path``: this run's own, or (``branched``) another
+        run's stable phase."""
         ckpt = load_checkpoint(path)
         ckpt.check_matches(path, self.cfg.model, self.cfg.input_method)
         saved = RunConfig.from_json(json.dumps(ckpt.meta["config"]), self.cfg.preset)
-        if saved.training_identity() != self.cfg.training_identity():
+        if branched:
+            if _stable_phase(saved) != _stable_phase(self.cfg):
+                raise CheckpointError(f"{path}: a cooldown branches from a run with its own settings but for "
+                                      "the wsd schedule's length and cooldown; this one was trained with others")
+            start = cooldown_start(self.cfg.optim, self.total_steps)
+            if int(ckpt.meta["step"]) > start:
+                raise CheckpointError(f"{path}: trained to step {ckpt.meta['step']}, past step {start}, "
+                                      "where this run's cooldown starts")
+        elif saved.training_identity() != self.cfg.training_identity():
             raise CheckpointError(f"{path}: this run folder was trained with another configuration; "
                                   "use a new --out folder, or the same settings to resume")
         load_model_state(self.model, ckpt, path, built=model_meta(self.cfg))
@@ -465,6 +485,12 @@ class Trainer:
         self.ctx.close()
 
 
+def _stable_phase(cfg: RunConfig) -> dict[str, Any]:
+    """What a run shares with the stable phase it may branch from: its training identity but for
+    how long it trains and its cooldown."""
+    return cfg.replace(optim=dataclasses.replace(cfg.optim, cooldown=0.0, steps=1)).training_identity()
+
+
 def _mean_over_processes(value: float, ctx: DistContext) -> float:
     if not ctx.distributed:
         return value
@@ -508,9 +534,11 @@ def kept_checkpoint(folder: str | Path, step: int) -> Path:
 
 def train(cfg: RunConfig, dataset: DatasetHandle, out: str | Path, *, resume: bool = False,
           init_from: str | Path | None = None, progress: bool = True,
-          stop_after: int | None = None, keep_at: Sequence[int] = ()) -> TrainResult:
+          stop_after: int | None = None, keep_at: Sequence[int] = (),
+          branch_from: str | Path | None = None) -> TrainResult:
     """Train ``cfg`` on ``dataset`` into the run folder ``out``; see :class:`Trainer`."""
-    trainer = Trainer(cfg, dataset, out, resume=resume, init_from=init_from, progress=progress, keep_at=keep_at)
+    trainer = Trainer(cfg, dataset, out, resume=resume, init_from=init_from, progress=progress, keep_at=keep_at,
+                      branch_from=branch_from)
     try:
         return trainer.run(stop_after)
     finally:

@@ -73,7 +73,8 @@ class OptimConfig:
     ``schedule`` (:mod:`msdpn_bench.schedule`): ``"epoch"``, the paper's, multiplies the rate by
     ``lr_decay`` after every epoch; ``"wsd"`` warms up linearly over ``warmup_steps``, holds
     ``lr``, then decays it to near zero over the last ``cooldown`` share of the run's steps
-    (Hägele et al. 2024; ``lr_decay`` unused).
+    (Hägele et al. 2024; ``lr_decay`` unused); ``cooldown = 0`` is its stable phase alone, what
+    the cooldowns of a learning curve's budgets branch from.
     """
 
     lr: float = 1e-4
@@ -82,7 +83,7 @@ class OptimConfig:
     lr_decay: float = 0.98  # "epoch": multiplied into the learning rate after every epoch
     schedule: Literal["epoch", "wsd"] = "epoch"
     warmup_steps: int = 50  # "wsd": steps of the linear warmup
-    cooldown: float = 0.2  # "wsd": the share of the run's steps, at its end, over which lr decays
+    cooldown: float = 0.2  # "wsd": the share of the run's steps, at its end, over which lr decays (0: none)
     batch_size: int = 20  # the global batch, over all processes
     micro_batches: int = 1  # gradient accumulation: chunks per batch and process
     epochs: int = 30
@@ -98,8 +99,8 @@ class OptimConfig:
             raise ConfigError(f"optim.steps: expected a positive integer or null, got {self.steps!r}")
         if self.warmup_steps < 0:
             raise ConfigError(f"optim.warmup_steps: expected 0 or more, got {self.warmup_steps}")
-        if not 0.0 < self.cooldown < 1.0:
-            raise ConfigError(f"optim.cooldown: expected a share of the steps in (0, 1), got {self.cooldown!r}")
+        if not 0.0 <= self.cooldown < 1.0:
+            raise ConfigError(f"optim.cooldown: expected a share of the steps in [0, 1), got {self.cooldown!r}")
         if self.batch_size % self.micro_batches:
             raise ConfigError(f"optim.batch_size {self.batch_size} is not a multiple of "
                               f"optim.micro_batches {self.micro_batches}")
@@ -247,9 +248,10 @@ class RunConfig:
         evaluation and the number of loader workers, only its own model's arguments, and only
         its schedule's settings (the ``"epoch"`` schedule's identity, and so its key, is what it
         was before ``"wsd"`` existed). A run that stops after ``optim.steps`` leaves out how far it
-        trains (its steps and epochs) under the ``"epoch"`` schedule: the learning rate decays
-        per epoch whatever the total, so its first steps are those of any longer run, which
-        resumes it. A ``"wsd"`` run's cooldown depends on its steps, which it keeps."""
+        trains (its steps and epochs) under the ``"epoch"`` schedule, and under ``"wsd"``'s
+        stable phase alone (``optim.cooldown = 0``): the learning rate does not depend on the
+        total, so its first steps are those of any longer run, which resumes it. A ``"wsd"``
+        run's cooldown depends on its steps, which it keeps."""
         ident = {k: v for k, v in self.to_dict().items() if k not in NOT_TRAINING}
         ident["model_args"] = self.model_args_for(self.model)
         ident["data"].pop("num_workers")
@@ -259,7 +261,7 @@ class RunConfig:
             del optim[key]
         if self.optim.steps is None:
             del optim["steps"]
-        elif self.optim.schedule == "epoch":
+        elif self.optim.schedule == "epoch" or not self.optim.cooldown:
             del optim["epochs"], optim["steps"]
         else:
             del optim["epochs"]

@@ -1,7 +1,8 @@
 """What an experiment asks for and gets back: a :class:`Plan` of runs and evaluations, which
 :meth:`~msdpn_bench.experiments.runner.Runner.measure` carries out into :class:`Measured` ones.
 
-A :class:`Run` is a row's training (one :class:`Trial` per seed, at the runner's budgets), made
+A :class:`Run` is a row's training (one :class:`Trial` per seed, at the runner's budgets; under
+the ``"wsd"`` schedule a trial's stable phase and one :class:`Cooldown` per budget), made
 by :meth:`~msdpn_bench.experiments.runner.Runner.plan_run`; an :class:`Evaluation` is one
 measurement of a run that a table or figure needs; a :class:`Point` is what one seed measured at
 one budget.
@@ -28,11 +29,13 @@ from msdpn_bench.train import LAST, kept_checkpoint
 @dataclass(frozen=True)
 class Trial:
     """One training run of a row: one seed, in its own folder, from scratch or ImageNet or from
-    ``init_from``."""
+    ``init_from``; under the ``"wsd"`` schedule with budgets, the stable phase
+    (``optim.cooldown = 0``) that :attr:`cooldowns` branch from, one per budget."""
 
     config: RunConfig
     folder: Path
     init_from: Path | None = None
+    cooldowns: tuple[Cooldown, ...] = ()
 
     @property
     def checkpoint(self) -> Path:
@@ -42,6 +45,29 @@ class Trial:
     def trained_steps(self) -> int:
         """Steps its ``last.safetensors`` holds (0 when it has none)."""
         return int(checkpoint_meta(self.checkpoint)["step"]) if self.checkpoint.is_file() else 0
+
+    def is_complete(self) -> bool:
+        """True when its ``last.safetensors`` is there and reached the run's last step."""
+        return self.checkpoint.is_file() and bool(checkpoint_meta(self.checkpoint).get("complete"))
+
+
+@dataclass(frozen=True)
+class Cooldown:
+    """One budget of a ``"wsd"`` trial: ``trial``, the run of the budget's steps with its cooldown
+    (in the folder its own configuration keys), which starts from the stable phase's whole state
+    at step ``branch``, kept in ``start`` (``branch`` 0 and no ``start``: a budget too short for a
+    stable phase, trained from the start). It ends with the weights of a run trained straight
+    to the budget's step.
+    """
+
+    trial: Trial
+    branch: int
+    start: Path | None = None
+
+    @property
+    def steps(self) -> int:
+        """The budget's step, where the cooldown ends."""
+        return int(self.trial.config.optim.steps or 0)
 
 
 @dataclass(frozen=True)
@@ -55,6 +81,9 @@ class Run:
         budgets: the budgets (multiples of ``config``'s training samples), ascending; ``()``:
             each trial trains ``config``'s epochs and is evaluated once.
         budget_steps: the step each budget ends at.
+
+    Under the ``"epoch"`` schedule a trial is one run to the largest budget, keeping its weights
+    at each budget's step; under ``"wsd"``, its stable phase and one :class:`Cooldown` per budget.
     """
 
     config: RunConfig
@@ -82,19 +111,30 @@ class Run:
         return self.checkpoint_of(self.trials[0], self.budget_steps[-1] if self.budgets else None)
 
     def checkpoint_of(self, trial: Trial, steps: int | None) -> Path:
-        """``trial``'s weights at ``steps`` (``None``: its ``last.safetensors``)."""
-        return trial.checkpoint if steps is None else kept_checkpoint(trial.folder, steps)
+        """``trial``'s weights at ``steps`` (``None``: its ``last.safetensors``): those kept at that
+        step, or the ``last.safetensors`` of its cooldown to it."""
+        if steps is None:
+            return trial.checkpoint
+        held = self.trial_at(trial, steps)
+        return held.checkpoint if held is not trial else kept_checkpoint(trial.folder, steps)
+
+    def trial_at(self, trial: Trial, steps: int | None) -> Trial:
+        """The trial whose folder holds ``trial``'s point at ``steps``: its cooldown to that step,
+        if it has cooldowns, else ``trial`` itself."""
+        return next((c.trial for c in trial.cooldowns if c.steps == steps), trial)
 
     def is_complete(self) -> bool:
         """True when every trial holds what the row is evaluated with."""
         return all(self.is_trained(t) for t in self.trials)
 
     def is_trained(self, trial: Trial) -> bool:
-        """True when ``trial`` holds what the row is evaluated with: its weights at every
-        budget's step, or else its complete ``last.safetensors``."""
+        """True when ``trial`` holds what the row is evaluated with: every cooldown complete, or
+        its weights at every budget's step, or else its complete ``last.safetensors``."""
+        if trial.cooldowns:
+            return all(c.trial.is_complete() for c in trial.cooldowns)
         if self.budgets:
             return all(kept_checkpoint(trial.folder, n).is_file() for n in self.budget_steps)
-        return trial.checkpoint.is_file() and bool(checkpoint_meta(trial.checkpoint).get("complete"))
+        return trial.is_complete()
 
 
 @dataclass(frozen=True)

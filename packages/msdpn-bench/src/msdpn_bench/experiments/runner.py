@@ -20,6 +20,15 @@ which runs and evaluations make its table or figure: a
   weights at each budget's step; a point of the curve is that one run seen at that many
   samples, with that run's schedule, not a separate short run. Such a run stops after
   ``optim.steps`` and its cache key leaves out how far it trains, so a longer budget resumes it.
+- **Budgets under ``optim.schedule = "wsd"``**: each budget's point is annealed, a short
+  cooldown branched from the stable phase. A trial's stable phase (``optim.cooldown = 0``, its
+  key without its length) trains to the last budget's cooldown start and keeps its whole state
+  (weights, Adam, RNG, sampler position) where each budget's cooldown starts
+  (:func:`~msdpn_bench.schedule.cooldown_start`); each budget's cooldown is a run of that
+  budget's steps, in the folder its configuration keys, that starts from that state and ends
+  with the weights of a wsd run trained straight to it. A longer budget resumes the stable
+  phase, not a cooled copy. The cost: each budget's cooldown steps on top of the stable phase
+  (with ``optim.cooldown = 0.2`` and budgets 1, 4, 10, 96 steps more than the 960 of one run).
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import shutil
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -45,9 +55,10 @@ from msdpn_bench.config import RunConfig
 from msdpn_bench.distributed import pick_device
 from msdpn_bench.estimate import learn_from_run, run_seconds
 from msdpn_bench.evaluate import EvalResult, evaluate
-from msdpn_bench.experiments.plan import Evaluation, Measured, Plan, Point, Run, Trial
+from msdpn_bench.experiments.plan import Cooldown, Evaluation, Measured, Plan, Point, Run, Trial
 from msdpn_bench.model_cost import profile
 from msdpn_bench.run_models import check_input_method
+from msdpn_bench.schedule import cooldown_start
 from msdpn_bench.train import kept_checkpoint, train
 
 Echo = Callable[[str], None]
@@ -101,12 +112,34 @@ class Runner:
             trained = cfg.replace(data=dataclasses.replace(cfg.data, max_train_frames=None),
                                   optim=dataclasses.replace(cfg.optim, steps=steps[-1]))
         start = None if init_from is None else _start_identity(init_from)
+        identity = {**self.dataset.identity, **({"init_from": start} if start else {})}
+
+        def trial(c: RunConfig, begin: Path | None = init_from, cooldowns: tuple[Cooldown, ...] = ()) -> Trial:
+            return Trial(c, self.cache / f"{cfg.model}-{cfg.input_method}-{c.key(identity)}", begin, cooldowns)
+
         trials = []
         for i in range(self.seeds):
             seeded = trained.replace(seed=trained.seed + i)
-            key = seeded.key({**self.dataset.identity, **({"init_from": start} if start else {})})
-            trials.append(Trial(seeded, self.cache / f"{cfg.model}-{cfg.input_method}-{key}", init_from))
+            if steps and cfg.optim.schedule == "wsd":
+                trials.append(self._stable_phase(seeded, steps, trial))
+            else:
+                trials.append(trial(seeded))
         return Run(cfg, tuple(trials), self.budgets, steps)
+
+    @staticmethod
+    def _stable_phase(cfg: RunConfig, steps: Sequence[int], trial: Callable[..., Trial]) -> Trial:
+        """A ``"wsd"`` trial of ``cfg`` at the budgets' ``steps``: its stable phase, to the last
+        cooldown's start, and a cooldown to each budget's step from its start."""
+        def optim(**changes: Any) -> RunConfig:
+            return cfg.replace(optim=dataclasses.replace(cfg.optim, **changes))
+
+        stable = trial(optim(cooldown=0.0, steps=max(1, cooldown_start(cfg.optim, steps[-1]))))
+        cooldowns = []
+        for n in steps:
+            branch = cooldown_start(cfg.optim, n)
+            own = trial(optim(steps=n), None if branch else stable.init_from)
+            cooldowns.append(Cooldown(own, branch, kept_checkpoint(stable.folder, branch) if branch else None))
+        return dataclasses.replace(stable, cooldowns=tuple(cooldowns))
 
     def budget_samples(self, cfg: RunConfig) -> int:
         """Budget 1 of ``cfg``: the samples it trains on, ``optim.steps`` batches, or else
@@ -131,6 +164,8 @@ class Runner:
         return reused
 
     def _train(self, run: Run, trial: Trial, what: str) -> bool:
+        if trial.cooldowns:
+            return self._train_cooldowns(trial, what)
         final = run.budget_steps[-1] if run.budgets else None
         if final is not None and trial.checkpoint.is_file() and trial.trained_steps() >= final:
             missing = [n for n in run.budget_steps if not kept_checkpoint(trial.folder, n).is_file()]
@@ -145,11 +180,45 @@ class Runner:
             self.echo(f"{what}: extending {trial.folder} from step {trial.trained_steps()} to {final}")
         else:
             self.echo(f"{what}: training into {trial.folder}")
-        start = trial.init_from if not trial.checkpoint.is_file() else None
-        result = train(trial.config, self.dataset, trial.folder, resume=True, init_from=start,
-                       progress=self.progress, keep_at=run.budget_steps)
-        learn_from_run(trial.config, result.steps, result.seconds)
+        self._fit(trial.config, trial, keep_at=run.budget_steps)
         return False
+
+    def _train_cooldowns(self, trial: Trial, what: str) -> bool:
+        """Train what ``trial``'s cooldowns still need: its stable phase to each of their branch
+        steps (keeping its whole state there), then each cooldown from it. True when every
+        cooldown was reused as it was."""
+        todo = [c for c in trial.cooldowns if not c.trial.is_complete()]
+        if not todo:
+            self.echo(f"{what}: reusing the cooldowns of {trial.folder}")
+            return True
+        for branch in sorted({c.branch for c in todo if c.start and not c.trial.checkpoint.is_file()}):
+            kept, done = kept_checkpoint(trial.folder, branch), trial.trained_steps()
+            if kept.is_file():
+                continue
+            if done > branch:
+                raise MsdpnError(f"{trial.folder}: its stable phase trained to step {done}, but its state at step "
+                                 f"{branch} was not kept; ask for budgets it kept, or use another --cache")
+            if done < branch:
+                self.echo(f"{what}: {'extending' if done else 'training'} the stable phase {trial.folder}"
+                          f"{f' from step {done}' if done else ''} to step {branch}")
+                optim = dataclasses.replace(trial.config.optim, steps=branch)
+                self._fit(trial.config.replace(optim=optim), trial)
+            kept.parent.mkdir(exist_ok=True)
+            with atomic_write(kept) as tmp:  # its whole state at the branch step: weights, Adam, RNG, position
+                shutil.copyfile(trial.checkpoint, tmp)
+        for c in todo:
+            self.echo(f"{what}: cooling down from step {c.branch} to {c.steps} into {c.trial.folder}")
+            self._fit(c.trial.config, c.trial, branch_from=c.start)
+        return False
+
+    def _fit(self, cfg: RunConfig, trial: Trial, *, keep_at: Sequence[int] = (),
+             branch_from: Path | None = None) -> None:
+        """Train ``cfg`` into ``trial``'s folder, resuming what it holds, else from ``branch_from``
+        or ``trial``'s ``init_from``; its speed kept for the estimates."""
+        begin = trial.init_from if not trial.checkpoint.is_file() and branch_from is None else None
+        result = train(cfg, self.dataset, trial.folder, resume=True, init_from=begin, progress=self.progress,
+                       keep_at=keep_at, branch_from=branch_from)
+        learn_from_run(cfg, result.steps, result.seconds)
 
     def evaluate(self, run: Run | Trial, *, dropout: DropoutConfig | None = None,
                  checkpoint: Path | None = None) -> EvalResult:
@@ -183,7 +252,7 @@ class Runner:
             for trial in run.trials:
                 checkpoint = run.checkpoint_of(trial, steps)
                 meta = checkpoint_meta(checkpoint)
-                result = self.evaluate(trial, dropout=e.dropout, checkpoint=checkpoint)
+                result = self.evaluate(run.trial_at(trial, steps), dropout=e.dropout, checkpoint=checkpoint)
                 points.append(Point(budget, trial.config.seed, int(meta["step"]), int(meta["samples"]),
                                     float(meta["train_seconds"]), result))
         return tuple(points)
@@ -222,12 +291,16 @@ class Runner:
         """What ``--dry-run`` shows of a run: the model, its arguments, input method, loss, epochs
         (or steps, with budgets), training frames, seeds, how often it is evaluated and on which
         split, whether it is cached, and how long it would take here."""
-        cfg = run.trials[0].config
+        first = run.trials[0]
+        cfg = first.config
         split = cfg.data.eval_split
         eval_frames, flagged = self.dataset.served(split, cfg.data.include_flagged)
         frames = self._train_frames(cfg)
         cached = run.is_complete()
         steps_per_epoch = max(1, frames // cfg.optim.batch_size)
+        if first.cooldowns:  # the stable phase, then each budget's cooldown
+            cfg = cfg.replace(optim=dataclasses.replace(cfg.optim, steps=max(c.branch for c in first.cooldowns) + sum(
+                c.steps - c.branch for c in first.cooldowns)))
         epochs = (cfg.optim.steps or 0) / steps_per_epoch if cfg.optim.steps else cfg.optim.epochs
         evals = evaluations * max(1, len(run.budgets))
         seconds = 0.0 if cached else len(run.trials) * run_seconds(
