@@ -72,19 +72,33 @@ def test_killed_and_resumed_run_ends_with_the_same_weights(tiny: list[str], tiny
         assert torch.equal(values["exp_avg_sq"], straight[index]["exp_avg_sq"])
 
 
-def test_ddp_on_two_gloo_processes_equals_one_process(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:
-    # One process with the global batch in two chunks is what two processes compute: each
-    # process's BatchNorm sees its half (SyncBatchNorm needs CUDA), gradients are averaged.
-    epochs = ["--set", "optim.epochs=2"]
-    subprocess.run(_cli(tiny, tiny_store, tmp_path / "one", *epochs, "--set", "optim.micro_batches=2"),
+def _one_and_two_processes(tiny: list[str], store: Path, tmp_path: Path, *extra: str) -> None:
+    """One process with the global batch in two chunks is what two processes compute: each
+    process's BatchNorm sees its half (SyncBatchNorm needs CUDA), gradients are averaged."""
+    epochs = ["--set", "optim.epochs=2", *extra]
+    subprocess.run(_cli(tiny, store, tmp_path / "one", *epochs, "--set", "optim.micro_batches=2"),
                    env=ENV, check=True, capture_output=True)
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
-           "-m", *_cli(tiny, tiny_store, tmp_path / "two", *epochs)[2:]]
+           "-m", *_cli(tiny, store, tmp_path / "two", *epochs)[2:]]
     run = subprocess.run(cmd, env=ENV, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr[-2000:]
     meta = load_checkpoint(tmp_path / "two" / LAST).meta
     assert meta["world_size"] == 2 and meta["step"] == 4
     _same_state(tmp_path / "one" / LAST, tmp_path / "two" / LAST, params_only=True)
+
+
+def test_ddp_on_two_gloo_processes_equals_one_process(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:
+    _one_and_two_processes(tiny, tiny_store, tmp_path)
+
+
+def test_ddp_trains_a_model_whose_loss_leaves_a_parameter_out(tiny: list[str], tiny_store: Path,
+                                                              tmp_path: Path) -> None:
+    # 2-stage msdpn fed stage 1's features, the last stage supervised alone: stage 1's head gets
+    # no gradient, which DDP has to be told of; it stays as it was drawn, as in one process
+    # (compared with the rest by _same_state)
+    _one_and_two_processes(tiny, tiny_store, tmp_path, "--set", "model=msdpn", "--set", "data.size=[32, 48]",
+                           "--set", "model_args.msdpn={stages: 2, stage_input: features}", "--set", "loss.stages=last")
+    assert "heads.0.weight" in load_checkpoint(tmp_path / "two" / LAST).model_state
 
 
 def test_init_from_refuses_another_model_or_input_method(tiny: list[str], tiny_store: Path, tmp_path: Path) -> None:

@@ -48,7 +48,7 @@ from msdpn_data.handle import DatasetHandle
 from msdpn_data.loading import keep_freed_memory, prepare_loader_process
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
-from torch.utils.data import DataLoader, Dataset, Subset
+from torch.utils.data import DataLoader, Dataset, Subset, default_collate
 from tqdm import tqdm
 
 from msdpn_bench import run_views
@@ -310,16 +310,38 @@ class Trainer:
 
     def _network(self) -> nn.Module:
         """The model as the steps call it: under DDP across processes (BatchNorm synchronised on
-        CUDA, which makes ``model`` the converted module), compiled if ``compile``."""
+        CUDA, which makes ``model`` the converted module; told to look for the parameters the loss
+        does not reach, if there are any: :meth:`_unreached`), compiled if ``compile``."""
         net: nn.Module = self.model
         if self.ctx.distributed:
             device = self.ctx.device
             if device.type == "cuda":
                 self.model = net = nn.SyncBatchNorm.convert_sync_batchnorm(self.model)
-            net = DistributedDataParallel(net, device_ids=[device] if device.type == "cuda" else None)
+            net = DistributedDataParallel(net, device_ids=[device] if device.type == "cuda" else None,
+                                          find_unused_parameters=self._unreached())
         if self.cfg.compile:  # the network only: checkpoints keep the plain module's names
             net = torch.compile(net, dynamic=False)  # every batch has the same shape
         return net
+
+    def _unreached(self) -> bool:
+        """True when the loss leaves some trained parameter without a gradient, as msdpn's
+        earlier heads with ``stage_input="features"`` and ``loss.stages="last"``: DDP then has to
+        find them every step, or it waits for their gradients forever. Found by one backward
+        pass of one training sample, the model in eval mode (no BatchNorm statistics move) and
+        torch's RNG state kept, so that the run trains as it would without it."""
+        params = [p for p in self.model.parameters() if p.requires_grad]
+        args, kwargs, target = model_inputs(default_collate([self.train_set[0]]), self.cfg.input_method,
+                                            self.ctx.device, self.channels_last, self.sparse)
+        cuda = [self.ctx.device] if self.ctx.device.type == "cuda" else []
+        with torch.random.fork_rng(devices=cuda):
+            self.model.eval()
+            try:
+                with self.autocast():
+                    loss = self.loss_fn(self.model, args, kwargs, target)
+                grads = torch.autograd.grad(loss, params, allow_unused=True)
+            finally:
+                self.model.train()
+        return any(g is None for g in grads)
 
     # -- state -----------------------------------------------------------------------------
 
