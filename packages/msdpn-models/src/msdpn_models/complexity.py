@@ -41,12 +41,7 @@ def profile_model(
         input_method: ``"rgb"`` passes no depth; ``None`` takes ``model.input_method`` if the
             model has one, else passes a depth image.
     """
-    method = input_method or getattr(model, "input_method", "proj-d")
-    param = next(model.parameters(), None)
-    device = param.device if param is not None else torch.device("cpu")
-    h, w = input_size
-    rgb = torch.rand(1, 3, h, w, device=device)
-    depth = None if method == "rgb" else torch.rand(1, 1, h, w, device=device)
+    rgb, depth = _probe_inputs(model, input_size, input_method)
     was_training = model.training
     model.eval()
     try:
@@ -65,12 +60,20 @@ def executed_macs(
     skipped), counted like :func:`profile_model`. It runs the layers unfused
     (:func:`~msdpn_models.blocks.unfused`), as torch's counter sees them: fusing BN, ReLU and
     adds into the convolutions changes none of their MACs."""
+    rgb, depth = _probe_inputs(model, input_size, input_method)
+    with torch.no_grad(), unfused(), FlopCounterMode(display=False) as counter:
+        model(rgb, depth)
+    return counter.get_total_flops() // 2
+
+
+def _probe_inputs(
+    model: nn.Module, input_size: tuple[int, int], input_method: str | None
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Random rgb ``(1, 3, H, W)`` and depth ``(1, 1, H, W)`` (``None`` for ``"rgb"``) on the
+    model's device; ``input_method=None`` takes the model's own, else proj-d."""
     method = input_method or getattr(model, "input_method", "proj-d")
     param = next(model.parameters(), None)
     device = param.device if param is not None else torch.device("cpu")
     h, w = input_size
     rgb = torch.rand(1, 3, h, w, device=device)
-    depth = None if method == "rgb" else torch.rand(1, 1, h, w, device=device)
-    with torch.no_grad(), unfused(), FlopCounterMode(display=False) as counter:
-        model(rgb, depth)
-    return counter.get_total_flops() // 2
+    return rgb, None if method == "rgb" else torch.rand(1, 1, h, w, device=device)

@@ -84,21 +84,17 @@ class MaskedL1(nn.Module):
         logits: torch.Tensor | None = None,
         centres: torch.Tensor | None = None,
     ) -> torch.Tensor:
+        return self.pixel_loss(pred, gt, reference)
+
+    def pixel_loss(self, pred: torch.Tensor, gt: torch.Tensor, reference: torch.Tensor | None) -> torch.Tensor:
+        """The loss of ``pred`` against ``gt``; ``reference`` is ref-d's input, where it is used."""
         return masked_l1(pred, gt)
 
 
 class ResidualL1(MaskedL1):
     """Eq. 5 as a module (ref-d): see :func:`residual_l1`; ``reference`` is required."""
 
-    def forward(
-        self,
-        pred: torch.Tensor,
-        gt: torch.Tensor,
-        reference: torch.Tensor | None = None,
-        *,
-        logits: torch.Tensor | None = None,
-        centres: torch.Tensor | None = None,
-    ) -> torch.Tensor:
+    def pixel_loss(self, pred: torch.Tensor, gt: torch.Tensor, reference: torch.Tensor | None) -> torch.Tensor:
         return residual_l1(pred, gt, _same_shape("reference", reference, gt))
 
 
