@@ -17,13 +17,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from msdpn_core.calibration.kitti import read_kitti_raw_calibration
 from msdpn_core.camera import PinholeCamera
 from msdpn_core.lines import NO_RING, LineProtocolError, keep_lines, ring_choice
 from msdpn_core.transform import RigidTransform
+from msdpn_data.cli import main
 from msdpn_data.converters.velodyne import SliceConfig, find_rings, finite_points
 from msdpn_data.converters.velodyne_raw import projected_rings, ring_image
-from msdpn_data.testing import sweeps
+from msdpn_data.store import open_store
+from msdpn_data.testing import kitti_dc, sweeps
+from msdpn_data.testing.stores import make_store
+from msdpn_data.views import DepthView, DropoutConfig, ViewError
 
 COMMITTED, _ = sweeps.real_samples(__file__)
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "datasets" / "kitti.md"
@@ -211,3 +216,101 @@ def test_docs_table_is_measured() -> None:
     found = re.search(r"<!-- lines-table -->\n(.*?)\n<!-- /lines-table -->", text, re.S)
     assert found, f"{DOCS} has no <!-- lines-table --> block"
     assert found.group(1) == measured_table(), f"{DOCS}: the lines table is stale; now:\n{measured_table()}"
+
+
+# --- --lines through the views, on the benchmark's layout written from the shared real frames ----
+
+_, SAMPLE = sweeps.real_samples(__file__)
+needs_sample = pytest.mark.skipif(SAMPLE is None or not SAMPLE.is_dir(),
+                                  reason="shared real KITTI sample not found: set MSDPN_SHARED_DATA")
+VAL = "2011_09_26_drive_0002"
+
+
+def convert_kitti_dc(src: Path, out: Path, *args: str) -> Path:
+    result = CliRunner().invoke(main, ["convert", "kitti-dc", str(src), "--out", str(out), *args],
+                                catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    return out
+
+
+@pytest.fixture(scope="module")
+def kitti_dc_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The benchmark's layouts converted with the raw drives: every sequence has its true rings."""
+    src = kitti_dc.write_kitti_dc(tmp_path_factory.mktemp("kitti-dc"), SAMPLE)  # type: ignore[arg-type]
+    return convert_kitti_dc(src, tmp_path_factory.mktemp("store") / "dc.h5", "--raw", str(src / "raw"))
+
+
+def published(recipe: str, lines: int, frame, lidar_to_camera: RigidTransform) -> np.ndarray:  # noqa: ANN001
+    """What the recipe keeps of a stored frame's LiDAR image, by the steps written out above."""
+    depth, K, ratio = frame.lidar_depth.astype(np.float64), frame.camera.K, lines / 64.0  # noqa: N806
+    return {"rings": lambda: evenly_spaced_rings(frame.lidar_ring, depth, lines),
+            "ognidc": lambda: ognidc(depth, K, ratio),
+            "depthprompting": lambda: depthprompting(depth, K, ratio),
+            "pitch-bins": lambda: pitch_bins(depth, K, lidar_to_camera.matrix, ratio)}[recipe]()
+
+
+@needs_sample
+@pytest.mark.parametrize("recipe", ["rings", "ognidc", "depthprompting", "pitch-bins"])
+def test_views_lines_are_each_recipes_published_pixels(kitti_dc_store: Path, recipe: str) -> None:
+    store = open_store(kitti_dc_store)
+    info = store.sequences[VAL]
+    for lines in (1, 4, 16):
+        view = DepthView(kitti_dc_store, "val", input_method="proj-d", size=None, lines=lines, line_protocol=recipe)
+        for i in range(len(view)):
+            sample, frame = view[i], store[int(view.frame_indices[i])]
+            want = published(recipe, lines, frame, info.lidar_to_camera)
+            proj = sample["proj_d"][0].numpy()
+            np.testing.assert_array_equal(proj > 0, want)  # at the stored size: the very pixels kept
+            np.testing.assert_array_equal(proj[want], frame.lidar_depth[want])  # with their depth
+            assert sample["depth"] is sample["proj_d"] and 0 < want.sum() < (frame.lidar_depth > 0).sum()
+
+
+@needs_sample
+@pytest.mark.parametrize("recipe", ["rings", "pitch-bins"])
+def test_views_lines_at_another_size_are_the_kept_points_seen_by_its_camera(kitti_dc_store: Path,
+                                                                            recipe: str) -> None:
+    """The benchmark's crop at a quarter of its size: each kept pixel (u, v) of the stored image
+    lands on pixel round(s (u - left + 1/2) - 1/2) of the sample, the nearest one kept there."""
+    store = open_store(kitti_dc_store)
+    view = DepthView(kitti_dc_store, "val", input_method="proj-d", size=(88, 304), crop="kitti-dc", lines=16,
+                     line_protocol=recipe)
+    assert view.renderer(VAL).camera.size == (88, 304)
+    frame = store[int(view.frame_indices[0])]
+    want_kept = published(recipe, 16, frame, store.sequences[VAL].lidar_to_camera)
+    top, left = 375 - 352, (1242 - 1216) // 2
+    v, u = np.nonzero(want_kept)
+    col, row = np.rint(0.25 * (u - left + 0.5) - 0.5).astype(int), np.rint(0.25 * (v - top + 0.5) - 0.5).astype(int)
+    inside = (col >= 0) & (col < 304) & (row >= 0) & (row < 88)
+    want = np.full((88, 304), np.inf)
+    np.minimum.at(want, (row[inside], col[inside]), frame.lidar_depth[v[inside], u[inside]])
+    want[np.isinf(want)] = 0
+    np.testing.assert_allclose(view[0]["proj_d"][0].numpy(), want, rtol=1e-6)
+    assert (want > 0).sum() > 1000
+
+
+@needs_sample
+def test_views_refuse_lines_they_cannot_give(kitti_dc_store: Path, tmp_path: Path) -> None:
+    with pytest.raises(ViewError, match="ref-d .* cannot take; use proj-d"):
+        DepthView(kitti_dc_store, "val", input_method="ref-d", lines=4)
+    with pytest.raises(ViewError, match="scan dropout thins"):
+        DepthView(kitti_dc_store, "val", input_method="proj-d", lines=4, dropout=DropoutConfig(keep_ratio=0.5))
+    with pytest.raises(ViewError, match="must divide 64"):
+        DepthView(kitti_dc_store, "val", input_method="proj-d", lines=3, line_protocol="ognidc")
+    with pytest.raises(ViewError, match="needs lines"):
+        DepthView(kitti_dc_store, "val", input_method="proj-d", line_protocol="ognidc")
+    assert DepthView(kitti_dc_store, "val", input_method="proj-d", lines=3)[0]["proj_d"].count_nonzero() > 0
+    plain = make_store(tmp_path / "plain.h5", frames=2, sequences=1, size=(24, 32))
+    with pytest.raises(ViewError, match=f"{plain}: sequence .* has no multi-line LiDAR"):
+        DepthView(plain, "train", input_method="proj-d", lines=4)
+    # the crop alone, without raw drives: no true rings and no extrinsics
+    src = kitti_dc.write_kitti_dc(tmp_path / "src", SAMPLE)  # type: ignore[arg-type]
+    (tmp_path / "none").mkdir()
+    cropped = convert_kitti_dc(src, tmp_path / "c.h5", "--splits", "val_selection_cropped", "--raw",
+                               str(tmp_path / "none"))
+    with pytest.raises(ViewError, match=r"true ring.*use ognidc, depthprompting or pitch-bins \(the default"):
+        DepthView(cropped, "val_selection_cropped", input_method="proj-d", lines=4)
+    with pytest.raises(ViewError, match="pitch-bins needs the LiDAR's extrinsics"):
+        DepthView(cropped, "val_selection_cropped", input_method="proj-d", lines=4, line_protocol="pitch-bins")
+    view = DepthView(cropped, "val_selection_cropped", input_method="proj-d", lines=4, line_protocol="ognidc",
+                     size=None)
+    assert 0 < view[0]["proj_d"].count_nonzero() < (open_store(cropped)[0].lidar_depth > 0).sum()

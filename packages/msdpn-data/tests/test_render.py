@@ -12,7 +12,14 @@ import pytest
 import torch
 from msdpn_core.calibration import read_rig
 from msdpn_data.augment import jitter_colour
-from msdpn_data.render import DropoutConfig, FrameRenderer, RenderSpec, ViewError, centre_crop
+from msdpn_data.render import (
+    DropoutConfig,
+    FrameRenderer,
+    RenderSpec,
+    ViewError,
+    centre_crop,
+    kitti_dc_crop,
+)
 from msdpn_data.store import open_store
 from msdpn_data.testing.stores import make_store, rig, wall_scan
 from msdpn_data.views import AugmentConfig, DepthView
@@ -71,10 +78,15 @@ def test_one_spec_renders_every_sequence_as_the_keywords_do(store: Path) -> None
         ({"size": (24, 0)}, "size must be two positive whole pixel counts"),
         ({"crop": "nyu"}, "unknown crop preset 'nyu'"),
         ({"crop": (0, 0, 2.5, 4)}, "crop must be whole pixels with positive size"),
-        ({"crop": 3}, "crop must be (top, left, height, width), 'kitti', 'centre' or None"),
+        ({"crop": 3}, "crop must be (top, left, height, width), 'kitti', 'kitti-dc', 'centre' or None"),
         ({"seed": -1}, "seed must be a non-negative integer"),
         ({"dropout": 0.5}, "dropout must be a DropoutConfig, got float"),
         ({"augment": True}, "augment must be an AugmentConfig or None, got bool"),
+        ({"input_method": "ref-d", "lines": 4}, "which ref-d (one scan line extruded along gravity) cannot take"),
+        ({"input_method": "proj-d", "lines": 0}, "lines must be a positive whole number, got 0"),
+        ({"input_method": "proj-d", "line_protocol": "ognidc"}, "line_protocol 'ognidc' needs lines"),
+        ({"input_method": "proj-d", "lines": 4, "line_protocol": "every"}, "unknown line protocol 'every'"),
+        ({"input_method": "proj-d", "lines": 4, "dropout": DropoutConfig(keep_ratio=0.5)}, "which scan dropout thins"),
     ],
 )
 def test_a_bad_spec_is_refused_when_it_is_made(fields: dict, message: str) -> None:
@@ -84,6 +96,18 @@ def test_a_bad_spec_is_refused_when_it_is_made(fields: dict, message: str) -> No
     with pytest.raises(ViewError) as err:  # given as keywords, the error names where
         FrameRenderer(camera, laser_to_camera, where="rig.yaml", **fields)
     assert str(err.value).startswith("rig.yaml: ") and message in str(err.value)
+
+
+def test_the_kitti_dc_crop_gives_a_full_frame_and_a_cropped_one_the_same_pixels() -> None:
+    assert kitti_dc_crop(375, 1242) == (23, 13, 352, 1216) and kitti_dc_crop(370, 1224) == (18, 4, 352, 1216)
+    assert kitti_dc_crop(352, 1216) == (0, 0, 352, 1216) and kitti_dc_crop(300, 1216) is None
+    camera, laser_to_camera = rig((352, 1216))
+    assert FrameRenderer(camera, laser_to_camera, crop="kitti-dc", size=None).camera == camera
+    small, _ = rig((48, 64))
+    with pytest.raises(ViewError, match=re.escape("rig.yaml: crop 'kitti-dc' (352x1216, HxW) does not fit the 48x64")):
+        FrameRenderer(small, laser_to_camera, crop="kitti-dc", where="rig.yaml")
+    with pytest.raises(ViewError, match="rig.yaml: sequence 'a' has no multi-line LiDAR"):
+        FrameRenderer(small, laser_to_camera, input_method="proj-d", lines=4, where="rig.yaml", name="a")
 
 
 def test_a_spec_or_its_fields_not_both(store: Path) -> None:

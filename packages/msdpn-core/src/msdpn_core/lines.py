@@ -89,6 +89,36 @@ def lidar_pitch(depth: np.ndarray, camera: PinholeCamera, lidar_to_camera: Rigid
     return v, u, lidar, np.arcsin(lidar[:, 2] / np.linalg.norm(lidar, axis=1))
 
 
+def check_line_protocol(lines: int, protocol: str, *, rings: bool = True, extrinsics: bool = True,
+                        lasers: int = PEER_BINS) -> None:
+    """Refuse what :func:`keep_lines` would refuse on every frame of a sensor, before any is read.
+
+    Args:
+        lines: N, the lines to keep.
+        protocol: one of :data:`LINE_PROTOCOLS`.
+        rings: whether each pixel's true ring is known (``rings`` needs it).
+        extrinsics: whether the LiDAR's extrinsics are known (``pitch-bins`` needs them).
+        lasers: the sensor's laser count (``rings`` keeps 1 to that many).
+
+    Raises:
+        LineProtocolError: an unknown recipe, a line count it cannot take, or a missing input.
+    """
+    if protocol == "rings":
+        if not rings:
+            raise LineProtocolError("--line-protocol rings needs each pixel's true ring, which this frame "
+                                    "lacks (no raw scan); use ognidc, depthprompting or pitch-bins")
+        ring_choice(lines, lasers)
+        return
+    if protocol not in LINE_PROTOCOLS:
+        raise LineProtocolError(f"unknown line protocol {protocol!r}; use one of {', '.join(LINE_PROTOCOLS)}")
+    if lines < 1 or PEER_BINS % lines:
+        raise LineProtocolError(f"--lines {lines}: the {protocol} recipe keeps every (64/N)-th pitch bin, "
+                                f"so N must divide 64")
+    if protocol == "pitch-bins" and not extrinsics:
+        raise LineProtocolError("--line-protocol pitch-bins needs the LiDAR's extrinsics, which this "
+                                "frame lacks; use ognidc or depthprompting")
+
+
 def keep_lines(depth: np.ndarray, lines: int, protocol: str = "rings", *, ring: np.ndarray | None = None,
                camera: PinholeCamera | None = None, lidar_to_camera: RigidTransform | None = None,
                lasers: int = PEER_BINS) -> np.ndarray:
@@ -109,26 +139,17 @@ def keep_lines(depth: np.ndarray, lines: int, protocol: str = "rings", *, ring: 
     Raises:
         LineProtocolError: an unknown recipe, a line count it cannot take, or a missing input.
     """
+    check_line_protocol(lines, protocol, rings=ring is not None, extrinsics=lidar_to_camera is not None,
+                        lasers=lasers)
     has = depth > 0
     if protocol == "rings":
-        if ring is None:
-            raise LineProtocolError("--line-protocol rings needs each pixel's true ring, which this frame "
-                                    "lacks (no raw scan); use ognidc, depthprompting or pitch-bins")
         return has & np.isin(ring, ring_choice(lines, lasers))
-    if protocol not in LINE_PROTOCOLS:
-        raise LineProtocolError(f"unknown line protocol {protocol!r}; use one of {', '.join(LINE_PROTOCOLS)}")
-    if lines < 1 or PEER_BINS % lines:
-        raise LineProtocolError(f"--lines {lines}: the {protocol} recipe keeps every (64/N)-th pitch bin, "
-                                f"so N must divide 64")
     if lines == PEER_BINS:
         return has
     if camera is None:
         raise LineProtocolError(f"--line-protocol {protocol} needs the image's intrinsics")
     step = PEER_BINS // lines
     if protocol == "pitch-bins":
-        if lidar_to_camera is None:
-            raise LineProtocolError("--line-protocol pitch-bins needs the LiDAR's extrinsics, which this "
-                                    "frame lacks; use ognidc or depthprompting")
         v, u, _, pitch = lidar_pitch(depth, camera, lidar_to_camera)
         keep = pitch_labels(pitch, PEER_BINS, "ceil") % step == 0
     else:

@@ -9,7 +9,8 @@ mirrored (:mod:`msdpn_data.augment`):
 
 - ``rgb``: the image resampled (area-averaged, then bilinear if augmented);
 - ``gt``: the ground truth resampled by nearest neighbour, never interpolated;
-- ``proj_d``: the (dropped-out) scan projected with the final intrinsics and extrinsics;
+- ``proj_d``: the (dropped-out) scan projected with the final intrinsics and extrinsics, or with
+  ``lines`` N lines of the sequence's multi-line LiDAR instead (:mod:`msdpn_data.lines`);
 - ``ref_d``: ``reference_depth`` of the same scan in the same geometry, joined across the beams
   dropout removed (``DropoutConfig.bridge``).
 
@@ -33,6 +34,7 @@ from msdpn_core.camera import PinholeCamera, size_text
 from msdpn_core.dropout import decimate_scan, random_beam_dropout
 from msdpn_core.errors import MsdpnError
 from msdpn_core.inputs import INPUT_METHODS, InputMethod
+from msdpn_core.lines import LINE_PROTOCOLS, LineProtocolError
 from msdpn_core.projection import projected_depth_batch
 from msdpn_core.reference import scan_depth_images_batch
 from msdpn_core.scan import LaserScan
@@ -47,6 +49,7 @@ from msdpn_data.augment import (
     jitter_colour,
 )
 from msdpn_data.depth_encoding import decode_depth
+from msdpn_data.lines import LidarRig, LineInput
 from msdpn_data.resample import (
     area_reduce,
     invert_affine,
@@ -61,12 +64,19 @@ DROPOUT_MODES = ("random", "decimate")
 #: 228x912, as one crop ``(top, left, height, width)`` of a 375x1242 image.
 KITTI_CROP = (136, 154, 228, 912)
 KITTI_IMAGE_SIZE = (375, 1242)
+#: The KITTI depth completion benchmark's crop (val_selection_cropped): the bottom 352 rows and
+#: the middle 1216 columns, ``(H, W)``.
+KITTI_DC_SIZE = (352, 1216)
+#: The crop presets a spec's ``crop`` may name.
+CROP_PRESETS = ("kitti", "kitti-dc", "centre")
 
 #: The identity, shared: evaluation renders return it for every frame (Augmentation is frozen).
 _NO_AUGMENTATION = Augmentation()
 
 #: ``images(k) -> (rgb, depth)`` of the k-th frame of a batch, read when it is rendered.
 ImageSource = Callable[[int], tuple[np.ndarray, np.ndarray]]
+#: ``lidar(k) -> (lidar_depth, lidar_ring or None)`` of the k-th frame of a batch (``--lines``).
+LidarSource = Callable[[int], tuple[np.ndarray, np.ndarray | None]]
 
 
 class ViewError(MsdpnError, ValueError):
@@ -136,6 +146,17 @@ def kitti_crop(height: int, width: int) -> tuple[int, int, int, int]:
     return round(top * sy), round(left * sx), max(1, round(h * sy)), max(1, round(w * sx))
 
 
+def kitti_dc_crop(height: int, width: int) -> tuple[int, int, int, int] | None:
+    """The ``crop="kitti-dc"`` preset: the benchmark's crop of val_selection_cropped, the bottom
+    :data:`KITTI_DC_SIZE` rows and the middle columns, so that a full KITTI frame (train and val
+    drives) and an already cropped one give the same pixels; ``None`` for an image smaller than
+    the crop. ``(top, left, height, width)``, pixels."""
+    h, w = KITTI_DC_SIZE
+    if height < h or width < w:
+        return None
+    return height - h, (width - w) // 2, h, w
+
+
 def centre_crop(height: int, width: int, size: tuple[int, int] | None) -> tuple[int, int, int, int] | None:
     """The ``crop="centre"`` preset: the largest centred box of an ``height x width`` image with
     the aspect ratio of the output ``size`` ``(H, W)``, so that resizing never squashes; ``None``
@@ -158,12 +179,19 @@ class RenderSpec:
         crop: ``(top, left, height, width)`` in image pixels, applied before resizing;
             ``"kitti"`` for sparse-to-dense's KITTI crop (:func:`kitti_crop`, use it with
             ``size=(228, 912)`` or ``None``); ``"centre"`` for the largest centred box with the
-            output's aspect ratio (:func:`centre_crop`); ``None``: none. Whether a box fits is
-            checked against each rig's images.
+            output's aspect ratio (:func:`centre_crop`); ``"kitti-dc"`` for the KITTI depth
+            completion benchmark's crop (:func:`kitti_dc_crop`); ``None``: none. Whether a box
+            fits is checked against each rig's images.
         dropout: scan dropout, deterministic per frame.
         augment: training augmentation, or ``None`` (evaluation: samples never change).
         seed: augmentation seed; frame ``i`` in epoch ``e`` draws from ``(seed, e, i)``.
         ref_max_gap: ``max_gap`` of :func:`msdpn_core.reference.reference_depth`, metres.
+        lines: ``proj_d`` holds N lines of each sequence's multi-line LiDAR instead of the 2D
+            scan (:mod:`msdpn_data.lines`); ``None``, the default, is the paper's 2D scan. Not
+            with ``ref-d`` (it extrudes one scan line), nor with scan dropout (which thins the
+            2D scan that the lines replace).
+        line_protocol: which N lines (:data:`msdpn_core.lines.LINE_PROTOCOLS`); ``None``:
+            ``rings``, the true rings, refused by a sequence whose rings are unknown.
     """
 
     input_method: InputMethod = "ref-d"
@@ -173,6 +201,8 @@ class RenderSpec:
     augment: AugmentConfig | None = None
     seed: int = 0
     ref_max_gap: float = 0.3
+    lines: int | None = None
+    line_protocol: str | None = None
 
     def __post_init__(self) -> None:
         if self.input_method not in INPUT_METHODS:
@@ -188,6 +218,26 @@ class RenderSpec:
         object.__setattr__(self, "crop", _check_crop(self.crop))
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "ref_max_gap", float(self.ref_max_gap))
+        self._check_lines()
+
+    def _check_lines(self) -> None:
+        """Refuse lines that no rig could render (each rig checks its own LiDAR)."""
+        if self.line_protocol is not None and self.line_protocol not in LINE_PROTOCOLS:
+            raise ViewError(f"unknown line protocol {self.line_protocol!r}; use one of {', '.join(LINE_PROTOCOLS)}")
+        if self.lines is None:
+            if self.line_protocol is not None:
+                raise ViewError(f"line_protocol {self.line_protocol!r} needs lines (--lines N)")
+            return
+        if isinstance(self.lines, bool) or int(self.lines) != self.lines or self.lines < 1:
+            raise ViewError(f"lines must be a positive whole number, got {self.lines!r}")
+        object.__setattr__(self, "lines", int(self.lines))
+        if self.input_method == "ref-d":
+            raise ViewError(f"--lines {self.lines} replaces the 2D scan by N lines of a multi-line LiDAR, "
+                            "which ref-d (one scan line extruded along gravity) cannot take; use proj-d")
+        d = self.dropout
+        if d.keep_ratio < 1 or d.mode != "random":
+            raise ViewError(f"--lines {self.lines} replaces the 2D scan, which scan dropout thins; "
+                            "leave the dropout at its default (keep_ratio 1)")
 
     @classmethod
     def given(cls, where: Path | str, spec: RenderSpec | None, options: dict[str, Any]) -> RenderSpec:
@@ -224,13 +274,15 @@ def _check_crop(crop: Any) -> tuple[int, int, int, int] | str | None:
     if crop is None:
         return None
     if isinstance(crop, str):
-        if crop not in ("kitti", "centre"):
-            raise ViewError(f"unknown crop preset {crop!r}; use 'kitti', 'centre' or (top, left, height, width)")
+        if crop not in CROP_PRESETS:
+            raise ViewError(f"unknown crop preset {crop!r}; use {', '.join(map(repr, CROP_PRESETS))} or "
+                            f"(top, left, height, width)")
         return crop
     try:
         top, left, h, w = (int(c) for c in crop)
     except (TypeError, ValueError):
-        raise ViewError(f"crop must be (top, left, height, width), 'kitti', 'centre' or None, got {crop!r}") from None
+        raise ViewError(f"crop must be (top, left, height, width), {', '.join(map(repr, CROP_PRESETS))} "
+                        f"or None, got {crop!r}") from None
     if (top, left, h, w) != tuple(crop) or h <= 0 or w <= 0:
         raise ViewError(f"crop must be whole pixels with positive size, got {crop!r}")
     return top, left, h, w
@@ -269,6 +321,7 @@ class FrameRenderer:
         laser_to_camera: laser-frame points to camera-frame points.
         gravity: ``(3,)`` unit vector pointing down, in the laser frame.
         spec: what the frames are rendered with (input method, size, crop, dropout, ...).
+        lidar: the rig's multi-line LiDAR, where it has one; ``spec.lines`` needs it.
         where: named in error messages (a store's or rig file's path).
         name: the sequence (or frame) the rig belongs to, named in error messages.
         **options: instead of ``spec``, its fields (``input_method="proj-d", size=None, ...``),
@@ -276,7 +329,8 @@ class FrameRenderer:
 
     A sample is a dict: ``rgb`` ``(3, H, W)`` uint8, 0-255 (the models take it divided by 255,
     in ``[0, 1]``); ``depth`` ``(1, H, W)`` float32 metres, the method's input (zeros for
-    ``rgb``), the same tensor as ``proj_d`` or ``ref_d``; ``proj_d`` ``(1, H, W)`` metres;
+    ``rgb``), the same tensor as ``proj_d`` or ``ref_d``; ``proj_d`` ``(1, H, W)`` metres, the
+    projected scan (or the kept lines);
     ``ref_d`` ``(1, H, W)`` metres (``ref-d`` only); ``gt`` ``(1, H, W)`` float32 metres, 0 = no
     ground truth; ``mask`` ``(1, H, W)`` bool, ``gt > 0``; ``meta``: what the caller passed.
     """
@@ -288,12 +342,20 @@ class FrameRenderer:
         gravity: Sequence[float] | np.ndarray = (0.0, 0.0, -1.0),
         spec: RenderSpec | None = None,
         *,
+        lidar: LidarRig | None = None,
         where: Path | str = "frame renderer",
         name: str = "",
         **options: Any,
     ) -> None:
         self.spec = RenderSpec.given(where, spec, options)
         self._geometry = self._rig_geometry(camera, laser_to_camera, gravity, where, name)
+        self._where = where
+        self._lines: LineInput | None = None
+        if self.spec.lines is not None:
+            try:
+                self._lines = LineInput(self.spec.lines, self.spec.line_protocol, lidar, camera, where, name)
+            except LineProtocolError as exc:
+                raise ViewError(str(exc)) from None
 
     @property
     def camera(self) -> PinholeCamera:
@@ -313,7 +375,8 @@ class FrameRenderer:
         return self._plan(frame_index, epoch).geo
 
     def render(self, rgb: np.ndarray, depth: np.ndarray, scan: LaserScan, *, index: int = 0,
-               epoch: int = 0, meta: dict[str, Any] | None = None) -> dict[str, Any]:
+               epoch: int = 0, meta: dict[str, Any] | None = None, lidar_depth: np.ndarray | None = None,
+               lidar_ring: np.ndarray | None = None) -> dict[str, Any]:
         """The sample of one frame.
 
         Args:
@@ -324,18 +387,26 @@ class FrameRenderer:
             index: the frame's number (seeds its dropout and augmentation).
             epoch: the training epoch (seeds the augmentation).
             meta: returned as ``sample["meta"]`` (default ``{"index": index}``).
+            lidar_depth: ``(H0, W0)`` metres, the frame's LiDAR depth image (``spec.lines``).
+            lidar_ring: ``(H0, W0)`` uint8, its rings where known.
         """
+        lidar = None if lidar_depth is None else (lambda _: (lidar_depth, lidar_ring))
         return self.render_many([scan], [index], lambda _: (rgb, depth), [meta or {"index": int(index)}],
-                                epoch=epoch)[0]
+                                epoch=epoch, lidar=lidar)[0]
 
     def render_many(self, scans: Sequence[LaserScan], indices: Sequence[int], images: ImageSource,
-                    metas: Sequence[dict[str, Any]], *, epoch: int = 0) -> list[dict[str, Any]]:
+                    metas: Sequence[dict[str, Any]], *, epoch: int = 0,
+                    lidar: LidarSource | None = None) -> list[dict[str, Any]]:
         """``[render(...) for each frame]``, faster: the scans of the frames that share a sample
         geometry (all of them, unless augmentation moves it) are encoded in one batched call,
         then each frame's images are read with ``images(k)`` and resampled in turn, while they
-        are still in the CPU's cache."""
+        are still in the CPU's cache. With ``spec.lines``, ``lidar(k)`` gives each frame's LiDAR
+        image, whose kept lines are ``proj_d``."""
         plans = [self._plan(i, epoch) for i in indices]
-        encoded = self._encode_scans(scans, indices, plans)
+        if self._lines is None:
+            encoded = self._encode_scans(scans, indices, plans)
+        else:
+            encoded = self._encode_lines(self._lines, len(scans), plans, lidar)
         return [self._sample(*images(k), metas[k], plans[k], *encoded[k]) for k in range(len(scans))]
 
     # ------------------------------------------------------------------ internals
@@ -376,6 +447,17 @@ class FrameRenderer:
                 proj, ref = projected_depth_batch(batch, geo.camera, geo.laser_to_camera), None
             for j, k in enumerate(members):
                 out[k] = (proj[j], None if ref is None else ref[j])
+        return out
+
+    def _encode_lines(self, lines: LineInput, count: int, plans: list[_Plan],
+                      lidar: LidarSource | None) -> list[tuple[np.ndarray, None]]:
+        """``(the kept lines in the sample geometry, None)`` of each frame."""
+        out = []
+        for k in range(count):
+            depth, ring = (None, None) if lidar is None else lidar(k)
+            if depth is None:
+                raise ViewError(f"{self._where}: --lines {lines.lines} needs each frame's LiDAR depth image")
+            out.append((lines.depth(depth, ring, plans[k].geo), None))
         return out
 
     def _sample(self, rgb: np.ndarray, depth: np.ndarray, meta: dict[str, Any], plan: _Plan,
@@ -469,6 +551,13 @@ def _resolve_crop(crop: tuple[int, int, int, int] | str | None, camera: PinholeC
         return centre_crop(camera.height, camera.width, size)
     if crop is None:
         return None
+    if crop == "kitti-dc":
+        box = kitti_dc_crop(camera.height, camera.width)
+        if box is None:
+            of = f" of sequence {name!r}" if name else ""
+            raise ViewError(f"{where}: crop 'kitti-dc' ({size_text(KITTI_DC_SIZE)}, HxW) does not fit the "
+                            f"{size_text(camera.size)} images{of}")
+        return box
     top, left, h, w = crop
     if top < 0 or left < 0 or top + h > camera.height or left + w > camera.width:
         of = f" of sequence {name!r}" if name else ""

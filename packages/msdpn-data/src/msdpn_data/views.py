@@ -22,6 +22,7 @@ from torch.utils.data import Dataset
 
 from msdpn_data.augment import Augmentation, AugmentConfig, SampleGeometry
 from msdpn_data.handle import DatasetHandle
+from msdpn_data.lines import LidarRig
 from msdpn_data.render import (
     KITTI_CROP,
     DropoutConfig,
@@ -45,7 +46,8 @@ class DepthView(Dataset):
         split: the split to serve, e.g. ``"train"`` or ``"test"``.
         spec: what the frames are rendered with (:class:`~msdpn_data.render.RenderSpec`: input
             method, size, crop in stored-image pixels, dropout, augmentation, seed, ref-d's
-            ``max_gap``); every sequence's renderer shares it.
+            ``max_gap``, N lines of a multi-line LiDAR instead of the 2D scan); every
+            sequence's renderer shares it. The LiDAR's images are read only with ``lines``.
         include_flagged: keep the frames the store flags (too few valid beams); by default they
             are left out, with a warning that counts them.
         **options: instead of ``spec``, its fields (``input_method="ref-d", size=(228, 304),
@@ -89,7 +91,8 @@ class DepthView(Dataset):
         used = np.unique(store.table.sequence_index[self._indices])
         names = list(store.sequences)
         self._renderers = {
-            names[s]: FrameRenderer(info.camera, info.laser_to_camera, info.gravity, self.spec, where=self.path,
+            names[s]: FrameRenderer(info.camera, info.laser_to_camera, info.gravity, self.spec,
+                                    lidar=LidarRig.of(info.lidar, info.lidar_to_camera), where=self.path,
                                     name=names[s])
             for s in used for info in (store.sequences[names[s]],)
         }
@@ -131,7 +134,11 @@ class DepthView(Dataset):
             d = store.read(frames[k], ("rgb", "depth_mm"))
             return d["rgb"], d["depth_mm"]
 
-        return self._render_groups(metas, scans, images)
+        def lidar(k: int) -> tuple[np.ndarray, np.ndarray | None]:
+            d = store.read(frames[k], ("lidar_depth", "lidar_ring"))
+            return d["lidar_depth"], d["lidar_ring"]
+
+        return self._render_groups(metas, scans, images, lidar)
 
     def set_epoch(self, epoch: int) -> None:
         """Select the epoch whose augmentation ``view[i]`` draws (like DistributedSampler's)."""
@@ -164,8 +171,9 @@ class DepthView(Dataset):
         """The sample of one frame given as arrays (a store ``Frame`` or anything alike).
 
         ``frame`` needs ``rgb`` ``(H0, W0, 3)`` uint8, ``depth`` ``(H0, W0)`` metres, ``scan``,
-        ``index``, ``sequence``, ``key``, ``split`` and ``timestamp``; it is rendered in the
-        geometry of its sequence in this view's store.
+        ``index``, ``sequence``, ``key``, ``split`` and ``timestamp`` (and with ``lines``,
+        ``lidar_depth`` and ``lidar_ring``); it is rendered in the geometry of its sequence in
+        this view's store.
         """
         return self.render_many([frame])[0]
 
@@ -174,11 +182,13 @@ class DepthView(Dataset):
         ``__getitems__``."""
         metas = [_meta(f.index, f.sequence, f.key, f.split, f.timestamp) for f in frames]
         return self._render_groups(metas, [f.scan for f in frames],
-                                   lambda k: (frames[k].rgb, np.asarray(frames[k].depth, np.float32)))
+                                   lambda k: (frames[k].rgb, np.asarray(frames[k].depth, np.float32)),
+                                   lambda k: (frames[k].lidar_depth, frames[k].lidar_ring))
 
-    def _render_groups(self, metas: list[dict[str, Any]], scans: list[Any],
-                       images: Any) -> list[dict[str, Any]]:
-        """Render each sequence's frames with its renderer, in one call per sequence."""
+    def _render_groups(self, metas: list[dict[str, Any]], scans: list[Any], images: Any,
+                       lidar: Any) -> list[dict[str, Any]]:
+        """Render each sequence's frames with its renderer, in one call per sequence; ``lidar(k)``
+        is read only with ``lines``."""
         groups: dict[str, list[int]] = {}
         for k, meta in enumerate(metas):
             groups.setdefault(meta["sequence"], []).append(k)
@@ -190,7 +200,8 @@ class DepthView(Dataset):
                                 f"{sequence!r}, not in this view")
             rendered = self._renderers[sequence].render_many(
                 [scans[k] for k in members], [metas[k]["index"] for k in members],
-                lambda j, members=members: images(members[j]), [metas[k] for k in members], epoch=epoch)
+                lambda j, members=members: images(members[j]), [metas[k] for k in members], epoch=epoch,
+                lidar=lambda j, members=members: lidar(members[j]))
             for k, sample in zip(members, rendered, strict=True):
                 out[k] = sample
         return out
