@@ -156,3 +156,25 @@ def test_the_schedule_is_checked_and_keys_from_before_it_stay() -> None:
                      ("optim.warmup_steps=-1", "optim.warmup_steps")):
         with pytest.raises(ConfigError, match=key):
             build_config("quick", overrides=[bad])
+
+
+def test_lines_reach_the_views_and_the_key() -> None:
+    from msdpn_bench.run_views import render_spec
+
+    ident = {"dataset": "kitti-dc", "frames": 9}
+    plain = build_config("quick").for_run("msdpn", "proj-d")
+    assert "lines" not in plain.training_identity()["data"]  # the 2D scan: keys as before lines existed
+    assert render_spec(plain, train=False).lines is None
+    four = build_config("quick", overrides=["data.lines=4"]).for_run("msdpn", "proj-d")
+    assert (four.training_identity()["data"]["lines"], four.training_identity()["data"]["line_protocol"]) == (4, None)
+    ognidc = build_config("quick", overrides=["data.lines=4", "data.line_protocol=ognidc"]).for_run("msdpn", "proj-d")
+    assert len({plain.key(ident), four.key(ident), ognidc.key(ident)}) == 3
+    spec = render_spec(ognidc, train=True)
+    assert (spec.lines, spec.line_protocol) == (4, "ognidc")
+    spec = render_spec(plain, train=False, lines=16, line_protocol="rings")  # the lines sweep's evaluation
+    assert (spec.lines, spec.line_protocol) == (16, "rings")
+    assert RunConfig.from_json(ognidc.to_json(), "quick").key(ident) == ognidc.key(ident)
+    for bad, needle in (("data.line_protocol=rings", "set data.lines too"), ("data.lines=0", "data.lines"),
+                        ("data.line_protocol=every", "data.line_protocol")):
+        with pytest.raises(ConfigError, match=needle):
+            build_config("quick", overrides=[*(["data.lines=4"] if "every" in bad else []), bad])

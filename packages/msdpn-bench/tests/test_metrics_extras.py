@@ -120,3 +120,34 @@ def test_ground_truth_edges_only_where_ground_truth_is() -> None:
     assert _edges(_step(32), gt, mask).images == 0
     gt = np.where(mask, gt, 0.0)  # the same hole as missing ground truth (0)
     assert _edges(_step(32), gt).images == 0
+
+
+def test_kitti_dc_metrics_are_per_image_means_in_mm_and_per_km() -> None:
+    """Two images: one off by a constant 0.5 m everywhere (gt 5 m, pred 5.5 m), one exact; the
+    benchmark averages images, so its RMSE is (500 + 0) / 2 mm, and iMAE (1/5 - 1/5.5) / 2 1/m."""
+    gt = np.full((2, H, W), 5.0)
+    gt[1, :50] = 0.0  # half of the second image has no ground truth: it still weighs one image
+    pred = gt.copy()
+    pred[0] += 0.5
+    pred[1, :50] = 3.0  # where there is no ground truth nothing counts
+    acc = MetricAccumulator("m", extras=("kitti-dc",))
+    acc.update(_t(pred), _t(gt))
+    k = acc.result().kitti_dc
+    assert k.images == 2
+    assert k.rmse == pytest.approx(250.0) and k.mae == pytest.approx(250.0)
+    inverse = 1000.0 * (1 / 5.0 - 1 / 5.5)  # 1/km
+    assert k.irmse == pytest.approx(inverse / 2) and k.imae == pytest.approx(inverse / 2)
+    assert acc.result().rmse == pytest.approx(0.5 * math.sqrt(H * W / (H * W + 50 * W)))  # ours pools pixels
+    assert DepthMetrics.from_dict(acc.result().as_dict()) == acc.result()
+    assert acc.result().as_dict()["kitti_dc"]["units"] == {"rmse": "mm", "mae": "mm", "irmse": "1/km", "imae": "1/km"}
+    # RMSE and MAE differ where the error does; a prediction at 0 counts as 1 mm, finitely
+    pred = np.full((1, H, W), 5.0)
+    pred[0, 0, :10] = 0.0
+    acc = MetricAccumulator("m", extras=("kitti-dc",))
+    acc.update(_t(pred), _t(np.full((1, H, W), 5.0)))
+    k = acc.result().kitti_dc
+    n = H * W
+    assert k.mae == pytest.approx(1000 * 10 * 4.999 / n) and k.rmse == pytest.approx(1000 * math.sqrt(10 * 4.999**2 / n))
+    assert k.imae == pytest.approx(1000 * 10 * (1000 - 0.2) / n)
+    with pytest.raises(MsdpnError, match="--metrics takes bands, edges, kitti-dc"):
+        MetricAccumulator("m", extras=("kitti",))

@@ -63,3 +63,42 @@ def test_json_rows() -> None:
     best = {r["method"] + r["input"]: r["best"] for r in data["rows"]}
     assert "RMSE [mm]" in best["msdpnref-d"]
     assert data["rows"][0]["metrics"]["delta_units"] == "%"
+
+
+def test_opt_in_metrics_are_columns_when_every_row_has_them() -> None:
+    import dataclasses
+
+    from msdpn_bench.bands import BAND_NAMES, BandMetrics
+    from msdpn_bench.edges import EdgeMetrics
+    from msdpn_bench.kitti_dc import KittiDcMetrics
+
+    def extra(row: ResultRow, line_rmse: float, acc: float) -> ResultRow:
+        bands = {b: BandMetrics(line_rmse if b == "line" else 900.0, 0.1, 50, 2) for b in BAND_NAMES}
+        return dataclasses.replace(row, metrics=dataclasses.replace(row.metrics, bands=bands,
+                                                                    edges=EdgeMetrics(acc, 4.0, 2)))
+
+    plain = _table()
+    rows = [extra(r, rmse, acc) for r, rmse, acc in zip(plain.rows, (300.0, 250.0, 310.0), (2.5, 3.25, 3.0), strict=True)]
+    table = ComparisonTable(rows, caption="with bands and edges")
+    md = table.to_markdown()
+    header = md.splitlines()[2]
+    for name in ("RMSE far above [mm]", "RMSE near above [mm]", "RMSE line [mm]", "RMSE near below [mm]",
+                 "RMSE far below [mm]", "ε_acc [px]", "ε_comp [px]"):
+        assert f"| {name} |" in header + " |", name
+    assert "**250**" in md and "**2.50**" in md and "KITTI" not in md  # best per column, as the paper's
+    cells = [line.split("|") for line in md.splitlines() if line.startswith("| RGB")]
+    assert [c[-3].strip() for c in cells] == ["**2.50**", "3.25", "3.00"]  # ε_acc, in row order
+    csv_rows = list(csv.DictReader(io.StringIO(table.to_csv())))
+    assert [float(r["rmse_line"]) for r in csv_rows] == [300.0, 250.0, 310.0] and csv_rows[0]["eps_comp"] == "4.0"
+    tex = table.to_latex()
+    assert r"$\varepsilon_{\mathrm{acc}}$ [px]" in tex and r"\begin{tabular}{lll" + "c" * 14 + "}" in tex
+    assert json.loads(table.to_json())["rows"][0]["metrics"]["bands"]["line"]["rmse"] == 300.0
+    # a row without them: no such columns (the groups are opt-in)
+    assert "RMSE line" not in ComparisonTable([*rows[:2], plain.rows[2]]).to_markdown()
+    # the benchmark's four, where evaluated (the kitti-dc protocol)
+    dc = [dataclasses.replace(r, metrics=dataclasses.replace(r.metrics, kitti_dc=KittiDcMetrics(1200.0 + k, 400.0, 3.5, 1.5, 2)))
+          for k, r in enumerate(plain.rows)]
+    md = ComparisonTable(dc).to_markdown()
+    for name in ("KITTI RMSE [mm]", "KITTI MAE [mm]", "KITTI iRMSE [1/km]", "KITTI iMAE [1/km]"):
+        assert name in md
+    assert "**1200.0**" in md and "3.50" in md

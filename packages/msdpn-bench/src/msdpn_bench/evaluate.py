@@ -97,6 +97,10 @@ class EvalResult:
             e = self.overall.edges
             lines += ["", f"depth boundaries (iBims-1): eps_acc {e.acc:.2f} px, eps_comp {e.comp:.2f} px "
                       f"over {e.images} images with ground-truth edges"]
+        if self.overall.kitti_dc is not None:
+            k = self.overall.kitti_dc
+            lines += ["", f"KITTI depth completion benchmark (mean over {k.images} images): RMSE {k.rmse:.1f} mm, "
+                      f"MAE {k.mae:.1f} mm, iRMSE {k.irmse:.2f} 1/km, iMAE {k.imae:.2f} 1/km"]
         return "\n".join(lines) + "\n"
 
 
@@ -134,7 +138,7 @@ def evaluate_model(model: nn.Module, dataset: Dataset, input_method: str, *, uni
 def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | None = None,
              mode: Mode | None = None, batch_size: int | None = None, device: str = "auto",
              dropout: DropoutConfig | None = None, progress: bool = True,
-             metrics: tuple[str, ...] = ()) -> EvalResult:
+             metrics: tuple[str, ...] = (), lines: int | None = None, line_protocol: str | None = None) -> EvalResult:
     """Evaluate ``checkpoint`` on ``split`` (default: the run's ``data.eval_split``).
 
     Args:
@@ -142,21 +146,26 @@ def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | Non
         dataset: the dataset (:func:`msdpn_data.catalog.open_dataset`).
         mode: ``"pixels"`` (pooled, the paper) or ``"images"``; default: the run's ``eval.mode``.
         dropout: evaluate with another scan dropout than the run's (the dropout study).
-        metrics: metric groups to add: ``"bands"``, ``"edges"`` (``msdpn_bench.metrics.EXTRA_METRICS``).
+        metrics: metric groups to add: ``"bands"``, ``"edges"``, ``"kitti-dc"``
+            (``msdpn_bench.metrics.EXTRA_METRICS``).
+        lines, line_protocol: evaluate on N lines of the LiDAR (by that recipe) instead of the
+            run's input (the lines sweep).
     """
     restored = restore(checkpoint)
     cfg = restored.config
     data = dataset
     split = split or cfg.data.eval_split
     dropout = dropout or run_views.dropout_config(cfg)
-    view = run_views.view(cfg, data, split, train=False, dropout=dropout)
+    view = run_views.view(cfg, data, split, train=False, dropout=dropout, lines=lines, line_protocol=line_protocol)
     dev = pick_device(device)
     acc = evaluate_model(restored.model, view, restored.input_method, units=data.depth_units,
                          depth_range=restored.depth_range,
                          batch_size=batch_size or cfg.eval.batch_size, device=dev, progress=progress,
                          extras=check_extras(metrics))
     mode = mode or cfg.eval.mode
+    spec = view.spec
+    seen = {"lines": spec.lines, "line_protocol": spec.line_protocol or "rings"} if spec.lines is not None else {}
     return EvalResult(acc.result(mode), acc.by_sequence(mode), data.name, split,
                       data.depth_units, restored.name, restored.input_method, str(checkpoint),
                       {"frames": len(view), "flagged_left_out": view.left_out, "keep_ratio": dropout.keep_ratio,
-                       "input_size": list(cfg.size), "epochs": restored.meta.get("epoch")})
+                       **seen, "input_size": list(cfg.size), "epochs": restored.meta.get("epoch")})

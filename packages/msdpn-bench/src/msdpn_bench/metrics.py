@@ -12,9 +12,10 @@ with N the number of valid pixels of the split (``mode="pixels"``, the default).
 ``mode="images"`` each image's metrics are computed first and then averaged over images.
 A prediction ``<= 0`` is never within a delta threshold (its ratio is undefined).
 
-Two groups are added on request (:data:`EXTRA_METRICS`, ``--metrics bands,edges``): RMSE and REL
-by the rows' distance from the laser's line (:mod:`msdpn_bench.bands`) and iBims-1's
-depth-boundary errors (:mod:`msdpn_bench.edges`).
+Three groups are added on request (:data:`EXTRA_METRICS`, ``--metrics bands,edges``): RMSE and
+REL by the rows' distance from the laser's line (:mod:`msdpn_bench.bands`), iBims-1's
+depth-boundary errors (:mod:`msdpn_bench.edges`) and the KITTI depth completion benchmark's
+RMSE, MAE, iRMSE and iMAE (:mod:`msdpn_bench.kitti_dc`; on by default on that dataset's protocol).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from msdpn_core.errors import MsdpnError
 
 from msdpn_bench.bands import BAND_NAMES, BandMetrics, band_metrics, band_sums
 from msdpn_bench.edges import EdgeMetrics, edge_errors, edge_metrics
+from msdpn_bench.kitti_dc import KittiDcMetrics, kitti_dc_metrics, kitti_dc_sums
 
 #: Factor from metres to each reporting unit.
 UNIT_SCALE: dict[str, float] = {"m": 1.0, "mm": 1000.0}
@@ -40,7 +42,7 @@ Mode = Literal["pixels", "images"]
 #: The metrics a mean over seeds averages (and gives a spread of).
 SPREAD_KEYS = ("rmse", "rel", "delta1", "delta2", "delta3")
 #: The metric groups an evaluation adds on request (``--metrics``).
-EXTRA_METRICS = ("bands", "edges")
+EXTRA_METRICS = ("bands", "edges", "kitti-dc")
 
 # Column order of the per-image sums.
 _N, _SE, _REL, _D1, _D2, _D3 = range(6)
@@ -75,6 +77,8 @@ class DepthMetrics:
     bands: dict[str, BandMetrics] | None = None
     #: iBims-1's depth-boundary errors, when asked for.
     edges: EdgeMetrics | None = None
+    #: The KITTI depth completion benchmark's metrics, when asked for.
+    kitti_dc: KittiDcMetrics | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """The metrics as a JSON-ready dict, units stated (``rmse_units``, ``delta_units``); a
@@ -92,6 +96,8 @@ class DepthMetrics:
             d["bands"] = {name: band.as_dict() for name, band in self.bands.items()}
         if self.edges is not None:
             d["edges"] = self.edges.as_dict()
+        if self.kitti_dc is not None:
+            d["kitti_dc"] = self.kitti_dc.as_dict()
         return d
 
     @classmethod
@@ -100,7 +106,8 @@ class DepthMetrics:
         bands = {name: BandMetrics.from_dict(b) for name, b in d["bands"].items()} if "bands" in d else None
         return cls(d["rmse"], d["rel"], d["delta1"], d["delta2"], d["delta3"], d["pixels"], d["images"],
                    d["rmse_units"], d["mode"], tuple(cls.from_dict(m) for m in d.get("seeds", ())),
-                   bands, EdgeMetrics.from_dict(d["edges"]) if "edges" in d else None)
+                   bands, EdgeMetrics.from_dict(d["edges"]) if "edges" in d else None,
+                   KittiDcMetrics.from_dict(d["kitti_dc"]) if "kitti_dc" in d else None)
 
     @classmethod
     def mean_of(cls, per_seed: Sequence[DepthMetrics]) -> DepthMetrics:
@@ -119,8 +126,11 @@ class DepthMetrics:
             edges = EdgeMetrics(float(np.mean([m.edges.acc for m in per_seed])),  # type: ignore[union-attr]
                                 float(np.mean([m.edges.comp for m in per_seed])),  # type: ignore[union-attr]
                                 first.edges.images)  # type: ignore[union-attr]
+        kitti_dc = None
+        if all(m.kitti_dc is not None for m in per_seed):
+            kitti_dc = KittiDcMetrics.mean_of([m.kitti_dc for m in per_seed])  # type: ignore[misc]
         return cls(**means, pixels=first.pixels, images=first.images, units=first.units, mode=first.mode,
-                   seeds=tuple(per_seed), bands=bands, edges=edges)
+                   seeds=tuple(per_seed), bands=bands, edges=edges, kitti_dc=kitti_dc)
 
     def std(self, key: str) -> float:
         """The sample standard deviation of metric ``key`` over the seeds (0 for one seed)."""
@@ -208,8 +218,9 @@ def check_extras(names: Sequence[str]) -> tuple[str, ...]:
 class MetricAccumulator:
     """Collects per-image sums over a split, then reports overall and per-sequence metrics.
 
-    Memory is six float64 numbers per image (and 15 for the bands, 2 for the edges), so a whole
-    split costs nothing to keep; the result does not depend on batch size or order.
+    Memory is six float64 numbers per image (and 15 for the bands, 2 for the edges, 5 for the
+    benchmark's), so a whole split costs nothing to keep; the result does not depend on batch
+    size or order.
 
     Args:
         units: the reporting unit of RMSE (the store's ``depth_units``): ``"m"`` or ``"mm"``.
@@ -222,6 +233,7 @@ class MetricAccumulator:
         self._sums: list[np.ndarray] = []
         self._bands: list[np.ndarray] = []
         self._edges: list[np.ndarray] = []
+        self._kitti_dc: list[np.ndarray] = []
         self._sequences: list[str] = []
 
     def update(self, pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None,
@@ -238,6 +250,8 @@ class MetricAccumulator:
             self._bands.append(band_sums(pred, gt, mask, np.asarray(laser_row, np.float64)))
         if "edges" in self.extras:
             self._edges.append(edge_errors(pred, gt, mask))
+        if "kitti-dc" in self.extras:
+            self._kitti_dc.append(kitti_dc_sums(pred, gt, mask))
         self._sums.append(sums)
         self._sequences.extend(names)
 
@@ -264,4 +278,7 @@ class MetricAccumulator:
         if "edges" in self.extras:
             errors = np.concatenate(self._edges) if self._edges else np.zeros((0, 2))
             metrics = replace(metrics, edges=edge_metrics(errors[images]))
+        if "kitti-dc" in self.extras:
+            sums = np.concatenate(self._kitti_dc) if self._kitti_dc else np.zeros((0, 5))
+            metrics = replace(metrics, kitti_dc=kitti_dc_metrics(sums[images]))
         return metrics

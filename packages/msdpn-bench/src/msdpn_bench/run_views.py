@@ -19,18 +19,25 @@ def dropout_config(cfg: RunConfig, keep_ratio: float | None = None) -> DropoutCo
                          bridge=d.dropout_bridge)
 
 
-def render_spec(cfg: RunConfig, *, train: bool, dropout: DropoutConfig | None = None) -> RenderSpec:
-    """What the run's frames are rendered with: its input method, size, crop and seed;
+def render_spec(cfg: RunConfig, *, train: bool, dropout: DropoutConfig | None = None,
+                lines: int | None = None, line_protocol: str | None = None) -> RenderSpec:
+    """What the run's frames are rendered with: its input method, size, crop, seed and lines;
     augmented if ``train`` and the run augments; ``dropout`` (default: the run's,
-    :func:`dropout_config`)."""
+    :func:`dropout_config`); ``lines`` and ``line_protocol`` instead of the run's (the lines
+    sweep evaluates a run on N lines)."""
+    if lines is None:
+        lines, line_protocol = cfg.data.lines, cfg.data.line_protocol
     return RenderSpec(
         input_method=cfg.input_method, size=cfg.size, crop=cfg.data.crop, dropout=dropout or dropout_config(cfg),
         augment=AugmentConfig() if (train and cfg.data.augment) else None, seed=cfg.seed,
+        lines=lines, line_protocol=line_protocol,
     )
 
 
 def view(cfg: RunConfig, dataset: DatasetHandle, split: str, *, train: bool,
-         dropout: DropoutConfig | None = None) -> DepthView:
-    """The view of ``split`` the run trains (``train=True``: augmented) or evaluates on."""
-    return DepthView(dataset, split=split, spec=render_spec(cfg, train=train, dropout=dropout),
-                     include_flagged=cfg.data.include_flagged)
+         dropout: DropoutConfig | None = None, lines: int | None = None,
+         line_protocol: str | None = None) -> DepthView:
+    """The view of ``split`` the run trains (``train=True``: augmented) or evaluates on
+    (:func:`render_spec`'s arguments)."""
+    spec = render_spec(cfg, train=train, dropout=dropout, lines=lines, line_protocol=line_protocol)
+    return DepthView(dataset, split=split, spec=spec, include_flagged=cfg.data.include_flagged)

@@ -19,7 +19,8 @@ from msdpn_bench.cli import options as opt
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 @click.option("--metrics", "extras", default=None, metavar="LIST",
               help="Add metric groups: bands (RMSE and REL by rows' distance from the laser's row), "
-                   "edges (iBims-1's depth-boundary errors); e.g. bands,edges.")
+                   "edges (iBims-1's depth-boundary errors), kitti-dc (the KITTI depth completion "
+                   "benchmark's RMSE, MAE, iRMSE, iMAE); e.g. bands,edges.")
 @click.option("--device", default="auto", show_default=True)
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Draw RMSE and delta1 per sequence as a PNG (default on NCLT, whose sequences are its "
@@ -37,9 +38,9 @@ def command(dataset: str, checkpoint: Path, split: str | None, per_image: bool, 
     from msdpn_bench.report.plots import plot_per_sequence
 
     handle = opt.dataset(dataset, data_root)
+    asked = (*protocol_for(handle.name).metrics, *(m.strip() for m in (extras or "").split(",") if m.strip()))
     result = evaluate(checkpoint, handle, split=split, mode="images" if per_image else "pixels",
-                      batch_size=batch_size, device=device, progress=progress,
-                      metrics=tuple(m.strip() for m in (extras or "").split(",") if m.strip()))
+                      batch_size=batch_size, device=device, progress=progress, metrics=tuple(dict.fromkeys(asked)))
     click.echo(result.to_json() if as_json else result.to_text(), nl=False)
     if plot is None and protocol_for(handle.name) is NCLT:
         plot = checkpoint.parent / f"{result.split}-per-date.png"

@@ -142,6 +142,20 @@ def _budgets(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
     return tuple(found)
 
 
+def _metrics(_ctx: click.Context, _param: click.Parameter, value: str | None) -> tuple[str, ...]:
+    from msdpn_bench.metrics import check_extras
+
+    return check_extras(tuple(dict.fromkeys(m.strip() for m in (value or "").split(",") if m.strip())))
+
+
+#: ``--metrics bands,edges``: the opt-in metric groups, as columns of an experiment's tables.
+metrics_option = click.option(
+    "--metrics", default=None, callback=_metrics, metavar="LIST",
+    help="Add metric groups to every evaluation and table: bands (RMSE by rows' distance from the laser's "
+         "row), edges (iBims-1's depth-boundary errors), kitti-dc (the KITTI depth completion benchmark's "
+         "RMSE, MAE, iRMSE, iMAE; the default on that dataset); e.g. bands,edges.")
+
+
 #: ``--budgets 1,4,10``: learning curves (see :mod:`msdpn_bench.experiments.runner`).
 budgets_option = click.option(
     "--budgets", default=None, callback=_budgets, metavar="B1,B2,...",

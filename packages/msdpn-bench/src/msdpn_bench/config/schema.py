@@ -37,10 +37,13 @@ class ConfigError(MsdpnError, ValueError):
 
 @dataclass(frozen=True)
 class DataConfig:
-    """What the model sees: the views' size and crop, splits, scan dropout, augmentation."""
+    """What the model sees: the views' size and crop, splits, scan dropout, augmentation, and
+    instead of the 2D scan, N lines of a multi-line LiDAR (``lines``, ``line_protocol``:
+    docs/concepts/views.md)."""
 
     size: tuple[int, int] = (228, 304)  # (H, W) the view resizes to (Table III's 228x304)
-    crop: tuple[int, int, int, int] | Literal["kitti", "centre"] | None = None  # (top, left, h, w) before resizing
+    # (top, left, h, w) before resizing, or a preset (msdpn_data.render.CROP_PRESETS)
+    crop: tuple[int, int, int, int] | Literal["kitti", "kitti-dc", "centre"] | None = None
     train_split: str = "train"
     eval_split: str = "test"
     keep_ratio: float = 1.0  # scan dropout: share of beams kept
@@ -51,6 +54,9 @@ class DataConfig:
     max_train_frames: int | None = None  # a fixed, seeded subset of the training split
     num_workers: int = 4
     include_flagged: bool = False  # keep the frames the store flags (too few valid beams)
+    lines: int | None = None  # proj-d from N lines of the store's multi-line LiDAR; null: the 2D scan
+    # which N (msdpn_core.lines.LINE_PROTOCOLS); null: rings, the true rings
+    line_protocol: Literal["rings", "ognidc", "depthprompting", "pitch-bins"] | None = None
 
     def __post_init__(self) -> None:
         if min(self.size) < 1:
@@ -64,6 +70,11 @@ class DataConfig:
             raise ConfigError(f"data.max_train_frames: expected a positive integer or null, got {self.max_train_frames}")
         if self.num_workers < 0:
             raise ConfigError(f"data.num_workers: expected 0 or more, got {self.num_workers}")
+        if self.lines is not None and self.lines < 1:
+            raise ConfigError(f"data.lines: expected a positive number of lines or null, got {self.lines}")
+        if self.line_protocol is not None and self.lines is None:
+            raise ConfigError(f"data.line_protocol: {self.line_protocol!r} chooses which of data.lines to keep; "
+                              "set data.lines too")
 
 
 @dataclass(frozen=True)
@@ -253,6 +264,8 @@ class RunConfig:
         ident = {k: v for k, v in self.to_dict().items() if k not in NOT_TRAINING}
         ident["model_args"] = self.model_args_for(self.model)
         ident["data"].pop("num_workers")
+        if self.data.lines is None:  # the 2D scan: the key is what it was before lines existed
+            del ident["data"]["lines"], ident["data"]["line_protocol"]
         ident["loss"]["kind"] = self.loss_kind  # refuses an unresolved "auto"
         optim = ident["optim"]
         for key in ("warmup_steps", "cooldown", "schedule") if self.optim.schedule == "epoch" else ("lr_decay",):

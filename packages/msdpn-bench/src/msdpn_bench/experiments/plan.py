@@ -100,13 +100,16 @@ class Run:
 @dataclass(frozen=True)
 class Evaluation:
     """One measurement a table or figure needs: ``run`` evaluated on its evaluation split, with
-    the run's own scan dropout or ``dropout``; ``name`` is what its progress line says, and
-    ``about`` whatever the experiment wants to know of it when it writes (a sweep's point)."""
+    the run's own scan dropout or ``dropout``, and the run's own input or ``lines`` N lines of
+    the LiDAR (by ``line_protocol``); ``name`` is what its progress line says, and ``about``
+    whatever the experiment wants to know of it when it writes (a sweep's point)."""
 
     name: str
     run: Run
     dropout: DropoutConfig | None = None
     about: Any = None
+    lines: int | None = None
+    line_protocol: str | None = None
 
 
 @dataclass(frozen=True)

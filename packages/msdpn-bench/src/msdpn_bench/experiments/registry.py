@@ -177,12 +177,15 @@ def get(name: str) -> Experiment:
 
 def context(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
             retrain: bool = False, progress: bool = True, echo: Echo = print, device: str = "auto", seeds: int = 1,
-            budgets: Sequence[float] = (), init_from: Mapping[tuple[str, str], Path] | None = None) -> Context:
+            budgets: Sequence[float] = (), init_from: Mapping[tuple[str, str], Path] | None = None,
+            metrics: Sequence[str] = ()) -> Context:
     """The context of an experiment writing into ``out`` with its runs in ``cache``, each row
-    trained with ``seeds`` seeds and evaluated at ``budgets`` (:class:`~msdpn_bench.experiments.runner.Runner`)."""
+    trained with ``seeds`` seeds and evaluated at ``budgets`` with the metric groups of the
+    dataset's protocol and ``metrics`` (:class:`~msdpn_bench.experiments.runner.Runner`)."""
+    protocol = protocol_for(dataset.name)
     runner = Runner(dataset, out, cache=cache, progress=progress, echo=echo, device=device, seeds=seeds,
-                    budgets=budgets)
-    return Context(base, runner, protocol_for(dataset.name), retrain, init_from)
+                    budgets=budgets, metrics=(*protocol.metrics, *metrics))
+    return Context(base, runner, protocol, retrain, init_from)
 
 
 def run(experiment: Experiment, ctx: Context, *, curves_prefix: str = "") -> Outcome:

@@ -46,8 +46,10 @@ from msdpn_bench.distributed import pick_device
 from msdpn_bench.estimate import learn_from_run, run_seconds
 from msdpn_bench.evaluate import EvalResult, evaluate
 from msdpn_bench.experiments.plan import Evaluation, Measured, Plan, Point, Run, Trial
+from msdpn_bench.metrics import check_extras
 from msdpn_bench.model_cost import profile
 from msdpn_bench.run_models import check_input_method
+from msdpn_bench.run_views import render_spec
 from msdpn_bench.train import kept_checkpoint, train
 
 Echo = Callable[[str], None]
@@ -66,11 +68,13 @@ class Runner:
             its configuration's ``device``.
         seeds: how many seeds each row trains with (see the module docstring).
         budgets: the training budgets each row is evaluated at (see the module docstring).
+        metrics: the metric groups every evaluation adds (``--metrics``:
+            :data:`msdpn_bench.metrics.EXTRA_METRICS`).
     """
 
     def __init__(self, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
                  progress: bool = True, echo: Echo = print, device: str = "auto", seeds: int = 1,
-                 budgets: Sequence[float] = ()) -> None:
+                 budgets: Sequence[float] = (), metrics: Sequence[str] = ()) -> None:
         if seeds < 1:
             raise MsdpnError(f"--seeds: expected 1 or more, got {seeds}")
         if any(not b > 0 for b in budgets):
@@ -80,6 +84,7 @@ class Runner:
         self.cache = Path(cache) if cache is not None else self.out / "runs"
         self.progress, self.echo, self.device = progress, echo, device
         self.seeds, self.budgets = seeds, tuple(sorted(set(budgets)))
+        self.metrics = check_extras(tuple(dict.fromkeys(metrics)))
         self._started, self._cpu_started = time.perf_counter(), time.process_time()
 
     def plan_run(self, cfg: RunConfig, *, init_from: Path | None = None) -> Run:
@@ -89,6 +94,7 @@ class Runner:
         serves no frame, before anything trains."""
         cfg = cfg.resolved()
         check_input_method(cfg.model, cfg.input_method)
+        render_spec(cfg, train=True)  # refuses what no view could render (ref-d with lines) before training
         split = cfg.data.eval_split
         if not self.dataset.served(split, cfg.data.include_flagged)[0]:
             raise MsdpnError(f"{self.dataset.path}: {cfg.model} {cfg.input_method} would be evaluated on split "
@@ -152,29 +158,40 @@ class Runner:
         return False
 
     def evaluate(self, run: Run | Trial, *, dropout: DropoutConfig | None = None,
-                 checkpoint: Path | None = None) -> EvalResult:
+                 checkpoint: Path | None = None, lines: int | None = None,
+                 line_protocol: str | None = None) -> EvalResult:
         """A checkpoint of ``run`` (default: its :attr:`~Run.checkpoint`) on its evaluation split,
-        with another scan dropout, if given.
+        with another scan dropout, or on ``lines`` N lines of the LiDAR, if given.
 
         The result is kept in ``<run>/evaluations/<key>.json``. The key hashes the checkpoint
-        file (its size and modification time), the store's identity, the dropout, the device
-        type and msdpn-bench's version. So the experiments that share a run, and a rerun after an
-        interruption, evaluate it once; a retrained or resumed run is evaluated afresh."""
+        file (its size and modification time), the store's identity, the dropout, the lines
+        and the metric groups (where given), the device type and msdpn-bench's version. So the
+        experiments that share a run, and a rerun after an interruption, evaluate it once; a
+        retrained or resumed run is evaluated afresh."""
         checkpoint = checkpoint or run.checkpoint
-        path = run.folder / "evaluations" / f"{self._evaluation_key(checkpoint, dropout)}.json"
+        key = self._evaluation_key(checkpoint, dropout, lines, line_protocol)
+        path = run.folder / "evaluations" / f"{key}.json"
         with contextlib.suppress(FileNotFoundError, ValueError, KeyError, TypeError):
             return EvalResult.from_dict(json.loads(path.read_text()))  # unreadable: evaluate again
-        result = evaluate(checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress)
+        result = evaluate(checkpoint, self.dataset, dropout=dropout, device=self.device, progress=self.progress,
+                          metrics=self.metrics, lines=lines, line_protocol=line_protocol)
         path.parent.mkdir(exist_ok=True)
         with atomic_write(path) as tmp:  # a killed or full-disk write leaves no half a file to read back
             tmp.write_text(result.to_json())
         return result
 
-    def _evaluation_key(self, checkpoint: Path, dropout: DropoutConfig | None) -> str:
+    def _evaluation_key(self, checkpoint: Path, dropout: DropoutConfig | None, lines: int | None,
+                        line_protocol: str | None) -> str:
         stat = checkpoint.stat()
-        what = {"checkpoint": [checkpoint.name, stat.st_size, stat.st_mtime_ns], "dataset": self.dataset.identity,
-                "dropout": None if dropout is None else dataclasses.asdict(dropout),
-                "device": pick_device(self.device).type, "version": __version__}
+        what: dict[str, Any] = {
+            "checkpoint": [checkpoint.name, stat.st_size, stat.st_mtime_ns], "dataset": self.dataset.identity,
+            "dropout": None if dropout is None else dataclasses.asdict(dropout),
+            "device": pick_device(self.device).type, "version": __version__}
+        # only where given: every evaluation kept before lines and metric groups keeps its key
+        if lines is not None:
+            what["lines"] = [lines, line_protocol]
+        if self.metrics:
+            what["metrics"] = list(self.metrics)
         return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
 
     def _points(self, e: Evaluation) -> tuple[Point, ...]:
@@ -183,7 +200,8 @@ class Runner:
             for trial in run.trials:
                 checkpoint = run.checkpoint_of(trial, steps)
                 meta = checkpoint_meta(checkpoint)
-                result = self.evaluate(trial, dropout=e.dropout, checkpoint=checkpoint)
+                result = self.evaluate(trial, dropout=e.dropout, checkpoint=checkpoint, lines=e.lines,
+                                       line_protocol=e.line_protocol)
                 points.append(Point(budget, trial.config.seed, int(meta["step"]), int(meta["samples"]),
                                     float(meta["train_seconds"]), result))
         return tuple(points)

@@ -26,6 +26,7 @@ class SweepPoint:
             dropped ones; ``None`` where it makes no difference.
         metrics: the evaluation at that point (units inside).
         checkpoint: the run evaluated.
+        lines: the LiDAR's lines that replaced the 2D scan (the lines sweep), else ``None``.
     """
 
     input_method: str
@@ -34,6 +35,7 @@ class SweepPoint:
     bridge: bool | None
     metrics: DepthMetrics
     checkpoint: str
+    lines: int | None = None
 
     @property
     def curve(self) -> str:
@@ -43,7 +45,8 @@ class SweepPoint:
     def as_row(self) -> dict[str, Any]:
         """The point as one flat record: its settings, every metric, the checkpoint."""
         m = self.metrics
-        return {"input_method": self.input_method, "keep_ratio": self.keep_ratio,
+        lines = {} if self.lines is None else {"lines": self.lines}
+        return {"input_method": self.input_method, **lines, "keep_ratio": self.keep_ratio,
                 "decimate_deg": self.decimate_deg, "bridge": self.bridge, "rmse": m.rmse,
                 "rmse_units": m.units, "rel": m.rel, "delta1": m.delta1, "delta2": m.delta2,
                 "delta3": m.delta3, "pixels": m.pixels, "images": m.images, "checkpoint": self.checkpoint}

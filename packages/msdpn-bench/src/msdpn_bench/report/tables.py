@@ -6,6 +6,11 @@ suffix (``47.4M``, ``30.0G``), RMSE in the dataset's unit, REL with three decima
 percent with one decimal. The best value of each numeric column (lowest params, FLOPs, RMSE and
 REL; highest deltas) is bold, judged on the value as printed so that ties are all bold; a column
 whose values are all equal has no bold.
+
+Where the rows were evaluated with the opt-in metric groups (``--metrics``), their columns follow:
+the KITTI depth completion benchmark's RMSE, MAE (mm), iRMSE and iMAE (1/km); RMSE by band of
+rows (far above, near above, on the laser's line, near below, far below); iBims-1's ε_acc and
+ε_comp (px).
 """
 
 from __future__ import annotations
@@ -14,11 +19,13 @@ import csv
 import io
 import json
 import math
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from msdpn_bench.bands import BAND_NAMES
 from msdpn_bench.metrics import SPREAD_KEYS, DepthMetrics
 from msdpn_bench.model_cost import format_count
 
@@ -58,6 +65,7 @@ class _Column:
     text: Callable[[float | None], str]
     better: str  # "low" or "high"
     metric: str = ""  # the DepthMetrics field, whose spread over seeds a cell shows
+    key: str = ""  # an opt-in column's name in the CSV
 
 
 def _fmt(digits: int) -> Callable[[float | None], str]:
@@ -79,6 +87,30 @@ def _columns(units: str) -> list[_Column]:
         _Column("δ2 [%]", lambda r: r.metrics.delta2, _fmt(1), "high", "delta2"),
         _Column("δ3 [%]", lambda r: r.metrics.delta3, _fmt(1), "high", "delta3"),
     ]
+
+
+#: How the tables write a band's name.
+BAND_LABELS = {"far_above": "far above", "near_above": "near above", "line": "line", "near_below": "near below",
+               "far_below": "far below"}
+
+
+def _extra_columns(rows: Sequence[ResultRow], units: str) -> list[_Column]:
+    """The columns of the opt-in metric groups that every row was evaluated with."""
+    rmse_digits = 0 if units == "mm" else 3
+    cols = []
+    if rows and all(r.metrics.kitti_dc is not None for r in rows):
+        for name, key, unit, digits in (("RMSE", "rmse", "mm", 1), ("MAE", "mae", "mm", 1),
+                                        ("iRMSE", "irmse", "1/km", 2), ("iMAE", "imae", "1/km", 2)):
+            cols.append(_Column(f"KITTI {name} [{unit}]", lambda r, key=key: getattr(r.metrics.kitti_dc, key),
+                                _fmt(digits), "low", key=f"kitti_dc_{key}"))
+    if rows and all(r.metrics.bands is not None for r in rows):
+        for band in BAND_NAMES:
+            cols.append(_Column(f"RMSE {BAND_LABELS[band]} [{units}]", lambda r, band=band: r.metrics.bands[band].rmse,
+                                _fmt(rmse_digits), "low", key=f"rmse_{band}"))
+    if rows and all(r.metrics.edges is not None for r in rows):
+        cols += [_Column("ε_acc [px]", lambda r: r.metrics.edges.acc, _fmt(2), "low", key="eps_acc"),
+                 _Column("ε_comp [px]", lambda r: r.metrics.edges.comp, _fmt(2), "low", key="eps_comp")]
+    return cols
 
 
 def _tex(s: str) -> str:
@@ -108,6 +140,9 @@ class ComparisonTable:
                            if r.input_method in order else len(order))
         self.caption = caption
         self.columns = _columns(self.units)
+        #: The opt-in metric groups' columns, after the paper's (:func:`_extra_columns`).
+        self.extra_columns = _extra_columns(self.rows, self.units)
+        self.columns += self.extra_columns
 
     def _cells(self) -> list[list[tuple[str, bool]]]:
         """Per row, per numeric column: (text, is_best); a mean over seeds shows ``± std``,
@@ -167,21 +202,22 @@ class ComparisonTable:
         spread = [f"{key}_std" for key in SPREAD_KEYS] + ["seeds"] if seeded else []
         writer.writerow(["input", "method", "backbone", "params", "macs", "height", "width",
                          "rmse", "rmse_units", "rel", "delta1", "delta2", "delta3", "pixels",
-                         "images", *spread])
+                         "images", *spread, *(c.key for c in self.extra_columns)])
         for r in self.rows:
             m = r.metrics
             extra = [repr(m.std(key)) for key in SPREAD_KEYS] + [max(1, len(m.seeds))] if seeded else []
             writer.writerow([r.input_method, r.method, r.backbone, r.params, r.macs,
                              r.input_size[0], r.input_size[1], repr(m.rmse), m.units,
                              repr(m.rel), repr(m.delta1), repr(m.delta2), repr(m.delta3),
-                             m.pixels, m.images, *extra])
+                             m.pixels, m.images, *extra, *(repr(c.value(r)) for c in self.extra_columns)])
         return out.getvalue()
 
     def to_latex(self) -> str:
         """A booktabs ``tabular`` shaped like the paper's Table III (needs ``\\usepackage{booktabs}``)."""
         header = self.label_headers + ["Params", "FLOPs", f"RMSE [{self.units}]",
                                        "REL", r"$\delta_{1}$ [\%]", r"$\delta_{2}$ [\%]", r"$\delta_{3}$ [\%]"]
-        lines = [r"\begin{tabular}{lllccccccc}", r"\toprule",
+        header += [re.sub(r"ε\\_(\w+)", r"$\\varepsilon_{\\mathrm{\1}}$", _tex(c.header)) for c in self.extra_columns]
+        lines = [r"\begin{tabular}{lll" + "c" * (7 + len(self.extra_columns)) + "}", r"\toprule",
                  r" & & & & & \multicolumn{2}{c}{Error \textit{(lower is better)}}"
                  r" & \multicolumn{3}{c}{Accuracy \textit{(higher is better)}} \\"
                  r" \cmidrule(lr){6-7} \cmidrule(lr){8-10}",
