@@ -11,6 +11,7 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 from msdpn_data.cli import main
+from msdpn_data.colour import COLOUR_MAPS
 from msdpn_data.store import StoreWriter
 
 W, H = 64, 48
@@ -58,8 +59,18 @@ def test_overlay_draws_each_beam_where_it_projects(tmp_path: Path) -> None:
     drawn[v, u] = True
     np.testing.assert_array_equal(img[~drawn], rgb()[:, :, ::-1][~drawn])  # untouched elsewhere
     near, far = img[v[0], u[0]], img[v[-1], u[-1]]  # BGR
-    assert near[2] > 100 and near[2] > near[0] + 80 and far[0] > 100 and far[0] > far[2] + 80
+    turbo = COLOUR_MAPS["turbo"][:, ::-1]  # the default: the nearest beam is its first colour, the farthest its last
+    np.testing.assert_array_equal(near, turbo[0])
+    np.testing.assert_array_equal(far, turbo[-1])
+    assert near[0] > near[2] and far[2] > 100 and far[2] > far[0] + 80  # dark blue, dark red
     assert (img[v, u] != rgb()[:, :, ::-1][v, u]).any(axis=1).all()
+    assert "(turbo: near = dark blue, far = dark red)" in result.output
+    # the paper's jet, reversed: near red, far blue
+    result = CliRunner().invoke(main, ["overlay", str(store), "--frame", "1", "--out", str(out), "--colour-map", "jet"])
+    assert result.exit_code == 0 and "(jet: near = red, far = blue)" in result.output, result.output
+    img = cv2.imread(str(out))
+    near, far = img[v[0], u[0]], img[v[-1], u[-1]]  # BGR
+    assert near[2] > 100 and near[2] > near[0] + 80 and far[0] > 100 and far[0] > far[2] + 80
 
 
 def test_overlay_radius_and_errors(tmp_path: Path) -> None:

@@ -1,9 +1,10 @@
 """The 2D scan drawn on the image (the paper's Fig. 2b), for ``msdpn-data overlay``.
 
 Each valid beam is projected with the stored intrinsics and laser-to-camera transform (Eq. 1-2,
-z-buffered as for ``proj-d``) and drawn as a dot coloured by its depth (near red, far blue: :mod:`msdpn_data.colour`). If the
-extrinsics are right the dots lie on the surfaces the laser hits; a shifted or tilted line shows
-at once that they are not.
+z-buffered as for ``proj-d``) and drawn as a dot coloured by its depth over the frame's own range
+(turbo by default: near = dark blue, far = dark red; the paper's jet on request: :mod:`msdpn_data.colour`).
+If the extrinsics are right the dots lie on the surfaces the laser hits; a shifted or tilted
+line shows at once that they are not.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from msdpn_core.projection import project_scan
 from msdpn_core.scan import LaserScan
 from msdpn_core.transform import RigidTransform
 
-from msdpn_data.colour import colourise_depth
+from msdpn_data.colour import DEPTH_MAP, colourise_depth
 
 
 @dataclass(frozen=True)
@@ -39,17 +40,19 @@ class Overlay:
 
 
 def render_overlay(rgb: np.ndarray, scan: LaserScan, camera: PinholeCamera,
-                   laser_to_camera: RigidTransform, *, radius: int | None = None) -> Overlay:
+                   laser_to_camera: RigidTransform, *, radius: int | None = None,
+                   colour_map: str = DEPTH_MAP) -> Overlay:
     """Draw ``scan`` on ``rgb`` (``(H, W, 3)`` uint8 RGB).
 
     Args:
         radius: dot radius in pixels (1 = single pixels); default ``max(1, W // 320)``.
+        colour_map: the dots' colours (``msdpn_data.colour.COLOUR_MAPS``), nearest to farthest.
     """
     hits = project_scan(scan, camera, laser_to_camera)
     img = np.ascontiguousarray(rgb[:, :, ::-1])
     r = max(1, camera.width // 320) if radius is None else radius
     if len(hits):
-        colors = colourise_depth(hits.depth, float(hits.depth.min()), float(hits.depth.max()))[:, ::-1]  # BGR
+        colors = colourise_depth(hits.depth, float(hits.depth.min()), float(hits.depth.max()), colour_map)[:, ::-1]  # BGR
         # Dots without a loop: write each hit's number + 1 at its pixel, grow it by a disc
         # (a max filter, so overlapping dots keep one hit's colour), then look the colours up.
         label = np.zeros(camera.size, dtype=np.float32)  # float32: exact up to 2**24 hits
