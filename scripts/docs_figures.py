@@ -1,16 +1,24 @@
-"""Generate the documentation's pictures into docs/img/ from a tiny synthetic store.
+"""Generate every picture of the documentation: docs/img/ from a tiny synthetic store, and with
+``--results`` the measured ones of docs/results/.
 
     .venv/bin/python scripts/docs_figures.py            # rewrites docs/img/*.png
     .venv/bin/python scripts/docs_figures.py --out DIR  # writes them elsewhere (tests do)
+    .venv/bin/python scripts/docs_figures.py --results  # and docs/results/: the learning curves
+                                                        # from their JSON, quick-comparison.png
+                                                        # from the main job (trains, or reuses
+                                                        # results/quick/runs: --runs DIR)
 
 Everything comes from the code the docs describe: the store is written by ``msdpn-data synth``'s
-generator, ``proj-d`` and ``ref-d`` by msdpn_core, dropout by ``msdpn_core.dropout``. The output
-is deterministic for a given matplotlib version (fixed seed, no timestamps in the PNG metadata).
+generator, ``proj-d`` and ``ref-d`` by msdpn_core, dropout by ``msdpn_core.dropout``; the learning
+curves by ``msdpn_bench.report.curves`` from the points their runs measured, the comparison by
+``msdpn-bench compare --dataset synthetic --preset quick`` itself. The output is deterministic for
+a given matplotlib version (fixed seed, no timestamps in the PNG metadata).
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -37,6 +45,9 @@ from msdpn_data.synthetic import SynthConfig, write_synthetic  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 IMG = ROOT / "docs" / "img"
+RESULTS = ROOT / "docs" / "results"
+#: The main job's output folder (docs/reproducing.md), whose runs the comparison reuses.
+MAIN_JOB = ROOT / "results" / "quick"
 
 #: The tiny store: one test sequence of a few frames at the paper's 304x228 input size.
 SYNTH = SynthConfig(frames=0, test_frames=8, seed=6, sequences_per_scene=1, min_length=8, max_length=8)
@@ -80,13 +91,13 @@ def input_methods_figure(frame: Frame, out: Path) -> None:
     ax.imshow(frame.rgb)
     hits = project_scan(frame.scan, frame.camera, frame.laser_to_camera)
     ax.scatter(hits.u, hits.v, c=hits.depth, s=3, cmap=CMAP, vmin=0, vmax=vmax, linewidths=0)
-    ax.set_title(f"RGB with the projected scan ({len(hits)} beams in view)", fontsize=9)
+    ax.set_title(f"RGB with the projected scan ({len(hits)} beams in view)", fontsize=8)
     ax.set_xticks([])
     ax.set_yticks([])
     _depth_panel(axes[0, 1], proj, f"proj-d: {np.count_nonzero(proj)} pixels", vmax, dots=True)
     _depth_panel(axes[1, 0], ref, f"ref-d: {100 * np.mean(ref > 0):.0f} % of pixels", vmax)
     im = _depth_panel(axes[1, 1], frame.depth, "ground truth (ray-cast depth)", vmax)
-    fig.colorbar(im, ax=axes, shrink=0.6, label="depth, camera z [m]")
+    fig.colorbar(im, ax=axes, shrink=0.6, label=f"depth, camera z [m] ({CMAP})")
     fig.savefig(out, dpi=110, metadata=PNG_META)
     plt.close(fig)
 
@@ -141,7 +152,7 @@ def dropout_figure(frame: Frame, out: Path) -> None:
         ref = reference_depth(scan, frame.camera, frame.laser_to_camera, gravity=frame.gravity)
         _depth_panel(axes[0, col], proj, f"proj-d, {name}: {np.count_nonzero(proj)} px", vmax, dots=True)
         im = _depth_panel(axes[1, col], ref, f"ref-d, {name}: {100 * np.mean(ref > 0):.0f} %", vmax)
-    fig.colorbar(im, ax=axes, shrink=0.7, label="depth [m]")
+    fig.colorbar(im, ax=axes, shrink=0.7, label=f"depth [m] ({CMAP})")
     fig.suptitle("full scan (0.25° steps) | random beam dropout, keep ratio 0.25 | "
                  "decimated to 1.0° (an LDS-01-like sensor)", fontsize=9)
     fig.savefig(out, dpi=100, metadata=PNG_META)
@@ -281,11 +292,48 @@ def generate(out_dir: Path) -> list[Path]:
     return written
 
 
+def learning_curves(source: Path, out_dir: Path) -> list[Path]:
+    """Every ``*-curves.png`` of ``source`` redrawn from the ``*-curves.json`` beside it."""
+    from msdpn_bench.report.curves import plot_curves, read_curves
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for found in sorted(source.glob("*-curves.json")):
+        points, title = read_curves(found)
+        plot_curves(points, out_dir / found.with_suffix(".png").name, title)
+        written.append(out_dir / found.with_suffix(".png").name)
+    return written
+
+
+def quick_comparison(out: Path, runs: Path) -> Path:
+    """``msdpn-bench compare --dataset synthetic --preset quick --out RUNS`` (the main job: its
+    cached runs are reused), its ``comparison.png`` copied to ``out``."""
+    from msdpn_bench.cli import main as bench
+
+    bench(["compare", "--dataset", "synthetic", "--preset", "quick", "--out", str(runs), "--no-progress"],
+          standalone_mode=False)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(runs / "comparison.png", out)
+    return out
+
+
+def results(out_dir: Path, runs: Path) -> list[Path]:
+    """docs/results/'s pictures into ``out_dir``: the learning curves, then the main job's comparison."""
+    written = learning_curves(RESULTS / "learning-curves", out_dir / "learning-curves")
+    return [*written, quick_comparison(out_dir / "quick-comparison.png", runs)]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=IMG, help="output folder (default: docs/img)")
+    parser.add_argument("--results", action="store_true",
+                        help="also docs/results/: the learning curves, and the main job's comparison (trains it)")
+    parser.add_argument("--runs", type=Path, default=MAIN_JOB,
+                        help="the main job's output folder, whose runs --results reuses (default: results/quick)")
     args = parser.parse_args(argv)
     for path in generate(args.out):
+        print(path)
+    for path in results(RESULTS, args.runs) if args.results else ():
         print(path)
     return 0
 

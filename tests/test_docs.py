@@ -320,6 +320,18 @@ def test_figures_regenerate_from_the_synthetic_data(tmp_path: Path) -> None:
         assert f"img/{name}" in pages, f"docs/img/{name} is shown on no page"
 
 
+def test_learning_curves_redraw_from_their_json(tmp_path: Path) -> None:
+    folder = DOCS / "results" / "learning-curves"
+    written = load_script("docs_figures").learning_curves(folder, tmp_path)
+    committed = sorted(folder.glob("*.png"))
+    assert [p.name for p in written] == [p.name for p in committed], (
+        "docs/results/learning-curves/ differs from what scripts/docs_figures.py --results draws: run it")
+    for path, mine in zip(committed, written, strict=True):
+        assert _png_size(path) == _png_size(mine), f"{path.name}: another size than its JSON draws"
+        diff = np.abs(plt_image.imread(path) - plt_image.imread(mine)).mean()
+        assert diff < 0.01, f"{path.name} is stale (mean difference {diff:.3f}): run scripts/docs_figures.py --results"
+
+
 # ---- the site --------------------------------------------------------------------------------
 
 

@@ -105,6 +105,14 @@ def test_compare_writes_four_tables_and_reuses_runs(tiny: list[str], tiny_store:
     again = runner.invoke(main, args)
     assert again.exit_code == 0 and again.stderr.count("reusing") == 2
     assert again.stdout == res.stdout
+    turbo = (tmp_path / "cmp" / "comparison.png").read_bytes()
+    # the opt-in metrics as columns, on the runs reused; the paper's jet in the picture
+    extra = runner.invoke(main, [*args, "--metrics", "bands,edges", "--colour-map", "jet"])
+    assert extra.exit_code == 0, extra.output
+    header = extra.stdout.splitlines()[2]
+    for name in ("RMSE far above [m]", "RMSE line [m]", "RMSE far below [m]", "ε_acc [px]", "ε_comp [px]"):
+        assert f"| {name} |" in header, name
+    assert (tmp_path / "cmp" / "comparison.png").read_bytes() != turbo
     one_line_error(runner.invoke(main, args[:-2] + ["--input-methods", "lidar"]), "lidar")
 
 

@@ -15,8 +15,9 @@ import torch
 from click.testing import CliRunner
 from msdpn_bench.checkpoint import load_checkpoint
 from msdpn_bench.cli import main
-from msdpn_bench.pictures import GAP, TITLE_HEIGHT
+from msdpn_bench.pictures import BAR_WIDTH, GAP, TITLE_HEIGHT
 from msdpn_core.calibration import LaserSpec, Rig, write_rig
+from msdpn_data.colour import COLOUR_MAPS
 from msdpn_data.store import open_store
 from safetensors.torch import save_file
 
@@ -65,7 +66,12 @@ def _outputs(out: Path, panels: int) -> np.ndarray:
     # millimetres rounded from the float64 product: float32's can land on the other side of a .5
     assert png.dtype == np.uint16 and np.array_equal(png, np.rint(depth.astype(np.float64) * 1000).astype(np.uint16))
     preview = cv2.imread(str(out / "preview.png"))
-    assert preview.shape == (TITLE_HEIGHT + 48, panels * 64 + (panels - 1) * GAP, 3)
+    # the depth panels and their colour bar; with ground truth (4 panels), the error and its bar
+    images, bars = (panels + 1, 2) if panels == 4 else (panels, 1)
+    assert preview.shape == (TITLE_HEIGHT + 48, images * 64 + bars * BAR_WIDTH + (images + bars - 1) * GAP, 3)
+    bar = preview[TITLE_HEIGHT:, panels * (64 + GAP) + 2]  # the depth bar's gradient, BGR: far at the top
+    np.testing.assert_array_equal(bar[5], COLOUR_MAPS["turbo"][-1, ::-1])
+    np.testing.assert_array_equal(bar[48 - 6], COLOUR_MAPS["turbo"][0, ::-1])
     meta = json.loads((out / "prediction.json").read_text())
     assert meta["input_method"] == "ref-d" and meta["size"] == [48, 64] and meta["camera"]["width"] == 64
     return depth

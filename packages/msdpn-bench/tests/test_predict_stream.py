@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main
-from msdpn_bench.pictures import GAP, TITLE_HEIGHT
+from msdpn_bench.pictures import BAR_WIDTH, GAP, TITLE_HEIGHT
 from msdpn_bench.predict.outputs import depth_to_png16
 from msdpn_core.calibration import LaserSpec, Rig, write_rig
 from msdpn_core.camera import PinholeCamera
@@ -123,7 +123,8 @@ def test_each_recording_form_gives_single_frame_depth(checkpoint: Path, tmp_path
         np.testing.assert_allclose(info.p.reshape(3, 4)[:, :3], info.k.reshape(3, 3))
         assert not info.d.any()
         picture = cv2.imdecode(np.asarray(prev.data, np.uint8), cv2.IMREAD_COLOR)
-        assert prev.format == "jpeg" and picture.shape == (TITLE_HEIGHT + 48, 3 * 64 + 2 * GAP, 3)
+        # RGB | scan | prediction | the depth's colour bar
+        assert prev.format == "jpeg" and picture.shape == (TITLE_HEIGHT + 48, 3 * 64 + BAR_WIDTH + 3 * GAP, 3)
         # the input image and scan as recorded, each with its own header
         i = [0, 1, 3, 4, 5][k]
         assert (image.width, image.height, image.encoding) == (80, 60, "rgb8")

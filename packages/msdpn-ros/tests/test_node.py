@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main as bench_main
-from msdpn_bench.pictures import GAP, TITLE_HEIGHT
+from msdpn_bench.pictures import BAR_WIDTH, GAP, TITLE_HEIGHT
 from msdpn_bench.predict import load_predictor
 from msdpn_bench.predict.sources import frame_from_files
 from msdpn_bench.testing import untrained_checkpoint
@@ -160,9 +160,9 @@ def test_depth_of_a_real_recording_equals_predict(ros_master: dict[str, str], we
         eager = predicted(weights["checkpoint"], rig, frames[:3], tmp_path / "eager")
         for stamp, depth in eager.items():
             np.testing.assert_allclose(want[stamp], depth, rtol=0, atol=1e-3)
-    # ~preview: what predict writes beside its depth (RGB | scan | prediction), as JPEG
+    # ~preview: what predict writes beside its depth (RGB | scan | prediction | colour bar), as JPEG
     assert list(data["preview_stamp"]) == sent and list(data["preview_format"]) == ["jpeg"] * len(sent)
-    assert (data["preview_size"] == (TITLE_HEIGHT + SIZE[0], 3 * SIZE[1] + 2 * GAP)).all()
+    assert (data["preview_size"] == (TITLE_HEIGHT + SIZE[0], 3 * SIZE[1] + BAR_WIDTH + 3 * GAP)).all()
     n = counts(log)
     assert (n["images"], n["scans"], n["pairs"], n["published"]) == (len(sent),) * 4
     assert n["stale"] == n["unpaired"] == n["uncalibrated"] == 0

@@ -16,11 +16,16 @@ from msdpn_bench.cli import options as opt
 @click.option("--input-methods", multiple=True, callback=opt.names, help="Input methods, comma-separated or repeated.")
 @opt.seeds_option
 @opt.budgets_option
+@opt.metrics_option
+@click.option("--colour-map", type=click.Choice(["turbo", "jet"]), default="turbo", show_default=True,
+              help="comparison.png's depth colours: turbo (near = dark blue, far = dark red) or the paper's "
+                   "jet (near = red, far = blue).")
 def command(dataset: str, preset: str, config_file: Path | None, overrides: tuple[str, ...],
             models: list[str] | None, input_methods: list[str] | None, out: Path | None,
             cache: Path | None, progress: bool, data_root: Path | None, dry_run: bool, as_json: bool,
-            seeds: int, budgets: tuple[float, ...]) -> None:
-    """Train (or reuse) every model x input method, evaluate, write the paper's Table III."""
+            seeds: int, budgets: tuple[float, ...], metrics: tuple[str, ...], colour_map: str) -> None:
+    """Train (or reuse) every model x input method, evaluate, write the paper's Table III (with
+    --metrics, the error by distance from the laser's row and at depth boundaries as columns)."""
     from msdpn_core.inputs import INPUT_METHODS
 
     from msdpn_bench.config import ConfigError
@@ -40,6 +45,7 @@ def command(dataset: str, preset: str, config_file: Path | None, overrides: tupl
         opt.echo_plan(registry.dry_run(c.Comparison(models, input_methods), ctx), as_json)
         return
     table = c.compare(cfg, handle, out, models=models, input_methods=input_methods, cache=cache,
-                      progress=progress, echo=opt.echo_err, prepare_s=prepare_s, seeds=seeds, budgets=budgets)
+                      progress=progress, echo=opt.echo_err, prepare_s=prepare_s, seeds=seeds, budgets=budgets,
+                      metrics=metrics, colour_map=colour_map)
     click.echo(table.to_json() if as_json else table.to_markdown(), nl=False)
     opt.echo_err(f"wrote {', '.join(str(out / name) for name in c.OUTPUTS)}")

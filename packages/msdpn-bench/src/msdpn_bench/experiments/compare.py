@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 from msdpn_core.inputs import LASER_INPUT_METHODS
-from msdpn_data.colour import colourise_depth, depth_range
+from msdpn_data.colour import DEPTH_MAP, depth_range
 from msdpn_data.handle import DatasetHandle
 
 from msdpn_bench import paper, run_views
@@ -22,7 +22,7 @@ from msdpn_bench.experiments.plan import Measured, Plan, flagged_note, seeds_not
 from msdpn_bench.experiments.registry import Context
 from msdpn_bench.experiments.runner import Echo
 from msdpn_bench.model_cost import profile
-from msdpn_bench.pictures import comparison_grid, scan_overlay, write_rgb_png
+from msdpn_bench.pictures import comparison_rows, scan_overlay, stack, write_rgb_png
 from msdpn_bench.predict import load_predictor
 from msdpn_bench.protocols import Protocol
 from msdpn_bench.report.beside import beside_the_paper
@@ -52,6 +52,9 @@ PICTURE = "comparison.png"
 OUTPUTS = (*table_files(STEM), PICTURE)
 #: The paper's table on each protocol, with its numbers.
 PAPER_TABLES = {"indoor": ("Table III", paper.TABLE_III), "kitti": ("Table IV", paper.TABLE_IV)}
+#: What the comparison is called on the protocols where the paper has no table.
+OTHER_TITLES = {"nclt": "the comparison (Fig. 6's runs)",
+                "kitti-dc": "KITTI depth completion, val_selection_cropped (Table IV's rows)"}
 
 
 class Comparison(registry.Experiment):
@@ -63,19 +66,24 @@ class Comparison(registry.Experiment):
         paper_rows: add the rows of the paper's table on the protocol (``reproduce`` does: its
             Table III has the baselines even where the preset compares msdpn alone).
         prepare_s: seconds spent preparing the dataset (generating synthetic data), for the log.
+        colour_map: the depth colours of ``comparison.png`` (``msdpn_data.colour.COLOUR_MAPS``:
+            turbo, or the paper's jet).
     """
 
     name = "compare"
-    protocols = ("indoor", "kitti", "nclt")
+    protocols = ("indoor", "kitti", "kitti-dc", "nclt")
     order = 10
     stem = STEM
 
     def __init__(self, models: Sequence[str] | None = None, input_methods: Sequence[str] | None = None,
-                 paper_rows: bool = False, prepare_s: float = 0.0) -> None:
+                 paper_rows: bool = False, prepare_s: float = 0.0, colour_map: str = DEPTH_MAP) -> None:
         self.models, self.input_methods, self.paper_rows, self.prepare_s = models, input_methods, paper_rows, prepare_s
+        self.colour_map = colour_map
 
     def title(self, protocol: Protocol) -> str:
-        return PAPER_TABLES[protocol.name][0] if protocol.name in PAPER_TABLES else "the comparison (Fig. 6's runs)"
+        if protocol.name in PAPER_TABLES:
+            return PAPER_TABLES[protocol.name][0]
+        return OTHER_TITLES.get(protocol.name, "the comparison")
 
     def rows(self, ctx: Context) -> list[tuple[str, str]]:
         """``(model, input method)`` of every row."""
@@ -104,7 +112,7 @@ class Comparison(registry.Experiment):
         runner = ctx.runner
         write_table(value, runner.out, STEM)
         if measured:
-            write_rgb_png(runner.path(PICTURE), qualitative(ctx.dataset, measured))
+            write_rgb_png(runner.path(PICTURE), qualitative(ctx.dataset, measured, colour_map=self.colour_map))
         runner.write_log("runs.json", [m.log() for m in measured], prepare_s=round(self.prepare_s, 1))
         return OUTPUTS
 
@@ -144,7 +152,8 @@ def _differs(row: ResultRow) -> str:
 def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models: Sequence[str] | None = None,
             input_methods: Sequence[str] | None = None, cache: str | Path | None = None,
             progress: bool = True, echo: Echo = print, prepare_s: float = 0.0, seeds: int = 1,
-            budgets: Sequence[float] = ()) -> ComparisonTable:
+            budgets: Sequence[float] = (), metrics: Sequence[str] = (),
+            colour_map: str = DEPTH_MAP) -> ComparisonTable:
     """Train or reuse every combination, evaluate each, write and return the table.
 
     Args:
@@ -160,16 +169,21 @@ def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models:
         prepare_s: seconds spent preparing the dataset (generating synthetic data), for the log.
         seeds: seeds per row (the table shows their mean ± std).
         budgets: training budgets (learning curves, ``curves.*``).
+        metrics: metric groups every evaluation adds, as the table's columns (``bands``,
+            ``edges``; ``kitti-dc`` is on by default on that dataset).
+        colour_map: the depth colours of ``comparison.png`` (turbo; ``jet``: the paper's).
     """
     ctx = registry.context(base, dataset, out, cache=cache, progress=progress, echo=echo, seeds=seeds,
-                           budgets=budgets)
-    return registry.run(Comparison(models, input_methods, prepare_s=prepare_s), ctx).value
+                           budgets=budgets, metrics=metrics)
+    return registry.run(Comparison(models, input_methods, prepare_s=prepare_s, colour_map=colour_map), ctx).value
 
 
-def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: int = 3) -> np.ndarray:
+def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: int = 3,
+                colour_map: str = DEPTH_MAP) -> np.ndarray:
     """The paper's qualitative comparison (Figs. 8 and 9) for a few test frames, evenly spread
     over the split: RGB with the scan over it, the ground truth and every row's prediction, on
-    one colour scale per frame (the ground truth's)."""
+    one depth scale per frame (the ground truth's) with its colour bar; under each prediction its
+    error, on one error scale per frame, with its bar (:func:`~msdpn_bench.pictures.comparison_rows`)."""
     runs = [m.run for m in measured]
     first = run_views.view(runs[0].config, dataset, runs[0].config.data.eval_split, train=False)
     picks = np.unique(np.linspace(0, len(first) - 1, min(frames, len(first))).round().astype(int))
@@ -178,16 +192,18 @@ def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: in
         predictor = load_predictor(checkpoint=run.checkpoint)
         view = run_views.view(run.config, dataset, run.config.data.eval_split, train=False)
         predictions.append([predictor.predict_sample(view[int(i)]) for i in picks])
+    names = [f"{r.model} {r.input_method}" for r in runs]
+    lines = runs[0].config.data.lines
+    laser = "RGB + scan" if lines is None else f"RGB + {lines} lines"
     rows = []
     for k, i in enumerate(picks):
         sample = first[int(i)]
         rgb = np.ascontiguousarray(sample["rgb"].numpy().transpose(1, 2, 0))  # (H, W, 3) uint8
         gt = sample["gt"][0].numpy()
         lo, hi = depth_range(gt, predictions[0][k])
-        rows.append([scan_overlay(rgb, sample["proj_d"][0].numpy(), lo, hi), colourise_depth(gt, lo, hi),
-                     *(colourise_depth(p[k], lo, hi) for p in predictions)])
-    titles = ["RGB + scan", "Ground truth", *(f"{r.model} {r.input_method}" for r in runs)]
-    return comparison_grid(rows, titles)
+        rows += comparison_rows(scan_overlay(rgb, sample["proj_d"][0].numpy(), lo, hi, colour_map), gt,
+                                [p[k] for p in predictions], names, (lo, hi), colour_map, laser)
+    return stack(rows)
 
 
 def losses_caption(measured: Sequence[Measured]) -> str:

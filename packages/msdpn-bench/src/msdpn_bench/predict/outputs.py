@@ -3,7 +3,7 @@
 - ``depth_mm.png``: uint16 millimetres, 0 = no value, clipped at 65535 (65.535 m);
 - ``depth_m.npy``: ``(H, W)`` float32 metres;
 - ``preview.png``: RGB | laser scan | prediction | ground truth (when known), like the paper's
-  Figs. 8 and 9;
+  Figs. 8 and 9, with a colour bar of the depth (and, with ground truth, the error and its bar);
 - ``prediction.json``: model, input method, size, the sample camera's intrinsics, units.
 """
 
@@ -14,9 +14,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from msdpn_data.colour import colourise_depth, depth_range
+from msdpn_data.colour import DEPTH_MAP, depth_range
 
-from msdpn_bench.pictures import scan_overlay, side_by_side, write_rgb_png
+from msdpn_bench.pictures import draw_row, preview_row, write_rgb_png
 from msdpn_bench.predict.frames import DepthFrame, PredictError, Sample
 from msdpn_bench.predict.predictor import Predictor
 
@@ -30,20 +30,16 @@ def depth_to_png16(depth: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(d * 1000.0), 0, 65535).astype(np.uint16)
 
 
-def preview(sample: Sample, depth: np.ndarray, scale: tuple[float, float] | None = None) -> np.ndarray:
-    """RGB | laser scan over the image | prediction | ground truth (if any), one colour range:
-    ``scale`` (metres; a stream's, the same for every frame) or the frame's own (that of the
-    ground truth if any, else of the prediction)."""
+def preview(sample: Sample, depth: np.ndarray, scale: tuple[float, float] | None = None,
+            colour_map: str = DEPTH_MAP) -> np.ndarray:
+    """RGB | laser scan over the image | prediction | ground truth (if any), one colour range,
+    then its colour bar (:func:`msdpn_bench.pictures.preview_row`): ``scale`` (metres; a
+    stream's, the same for every frame) or the frame's own (that of the ground truth if any,
+    else of the prediction); with ground truth, the error and its bar after."""
     s = sample.sample
     rgb = np.ascontiguousarray(s["rgb"].numpy().transpose(1, 2, 0))  # (H, W, 3) uint8
     gt = s["gt"][0].numpy() if sample.has_gt else None
-    lo, hi = scale or depth_range(gt, depth)
-    panels = [rgb, scan_overlay(rgb, s["proj_d"][0].numpy(), lo, hi), colourise_depth(depth, lo, hi)]
-    titles = ["RGB", "Laser scan", "Prediction"]
-    if gt is not None:
-        panels.append(colourise_depth(gt, lo, hi))
-        titles.append("Ground truth")
-    return side_by_side(panels, titles)
+    return draw_row(preview_row(rgb, s["proj_d"][0].numpy(), depth, gt, scale or depth_range(gt, depth), colour_map))
 
 
 def write_outputs(out: str | Path, predictor: Predictor, result: DepthFrame) -> list[Path]:

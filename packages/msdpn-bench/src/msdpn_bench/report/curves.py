@@ -69,11 +69,21 @@ def write_curves(points: Sequence[CurvePoint], folder: Path, prefix: str = "", t
     (folder / names[1]).write_text(json.dumps(
         {"title": title, "points": [r | {"metrics": p.metrics.as_dict()} for r, p in zip(rows, points, strict=True)]},
         indent=2) + "\n")
-    _plot(points, folder / names[2], title)
+    plot_curves(points, folder / names[2], title)
     return names
 
 
-def _plot(points: Sequence[CurvePoint], path: Path, title: str) -> None:
+def read_curves(path: str | Path) -> tuple[list[CurvePoint], str]:
+    """The points and title of a ``curves.json`` that :func:`write_curves` wrote."""
+    data = json.loads(Path(path).read_text())
+    points = [CurvePoint(p["row"], p["budget"], p["steps"], p["samples"], p["train_s"],
+                         DepthMetrics.from_dict(p["metrics"])) for p in data["points"]]
+    return points, data["title"]
+
+
+def plot_curves(points: Sequence[CurvePoint], path: Path, title: str) -> None:
+    """``curves.png``: RMSE against training samples (log x), one line per row, its seed spread
+    shaded."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.6, 3.8), dpi=120)
     for row in dict.fromkeys(p.row for p in points):
