@@ -14,7 +14,10 @@ import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.evaluate import evaluate
-from msdpn_bench.experiments.sweep import SweepError, parse_keep_ratios
+from msdpn_bench.experiments.sweep import SweepError, parse_keep_ratios, parse_lines
+from msdpn_bench.metrics import DepthMetrics
+from msdpn_bench.report.plots import plot_sweep, sweep_curves
+from msdpn_bench.report.points import SweepPoint
 from msdpn_data.catalog import open_dataset
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -31,6 +34,31 @@ def test_parse_keep_ratios() -> None:
     for bad, needle in (("1.0,x", "not a number"), ("1.5", "outside"), ("0.5,0.5", "twice")):
         with pytest.raises(SweepError, match=needle):
             parse_keep_ratios(bad)
+
+
+def test_parse_lines() -> None:
+    assert parse_lines("1, 4,16,64") == [1, 4, 16, 64]
+    for bad, needle in (("1,x", "not a number"), ("0", "outside"), ("2.5", "not a whole number"), ("4,4", "twice")):
+        with pytest.raises(SweepError, match=needle):
+            parse_lines(bad)
+
+
+def test_each_curve_is_listed_once_and_both_ref_d_lines_start_at_100(tmp_path: Path) -> None:
+    def point(method: str, ratio: float, bridge: bool | None) -> SweepPoint:
+        m = DepthMetrics(1.0 + ratio, 0.1, 90.0, 95.0, 99.0, 10, 1, "m", "pixels")
+        return SweepPoint(method, ratio, None, bridge, m, "x")
+
+    points = [point("proj-d", 1.0, None), point("proj-d", 0.5, None), point("ref-d", 1.0, None),
+              point("ref-d", 0.5, True), point("ref-d", 0.5, False), point("ref-d", 0.1, True), point("ref-d", 0.1, False)]
+    curves = sweep_curves(points)
+    assert list(curves) == ["proj-d", "ref-d (bridged)", "ref-d (not bridged)"]  # no lone "ref-d"
+    assert [p.keep_ratio for p in curves["ref-d (bridged)"]] == [1.0, 0.5, 0.1]
+    assert [p.keep_ratio for p in curves["ref-d (not bridged)"]] == [1.0, 0.5, 0.1]
+    assert curves["ref-d (bridged)"][0] is curves["ref-d (not bridged)"][0] is points[2]
+    # without dropout (the resolution study) ref-d is one line
+    assert list(sweep_curves([point("ref-d", 1.0, None), point("proj-d", 1.0, None)])) == ["ref-d", "proj-d"]
+    plot_sweep(points, tmp_path / "r.png", tmp_path / "d.png", title="t")
+    _png(tmp_path / "r.png")
 
 
 def test_sweep_dropout_end_to_end(tiny: list[str], tiny_store: Path, tmp_path: Path, one_line_error) -> None:

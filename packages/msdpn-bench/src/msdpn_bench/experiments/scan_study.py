@@ -21,6 +21,7 @@ from msdpn_bench.experiments.sweep import (
     check_decimation,
 )
 from msdpn_bench.report.claims import Claim, all_of, beats, not_run
+from msdpn_bench.report.plots import BRIDGED_CAPTION
 from msdpn_bench.report.points import SweepPoint
 
 #: The paper's two sentences on Fig. 5 (Sec. V-A), and the reading the claims take: the second
@@ -135,8 +136,9 @@ class ScanStudy(Sweep):
                     "conclusion (ref-d for dense LiDARs, proj-d for sparse ones), the first means with over 50% "
                     "of the beams kept; the claims below take that reading.\n\n")
         across = "the beams kept" if self.mode == "dropout" else "the sensor resolution"
+        caption = f"\n{BRIDGED_CAPTION}\n" if self.mode == "dropout" else ""
         return (f"## {self.heading}\n\n{said}![RMSE against {across}]({self.mode}_rmse.png) "
-                f"![δ1 against {across}]({self.mode}_delta1.png)\n")
+                f"![δ1 against {across}]({self.mode}_delta1.png)\n{caption}")
 
 
 def laser_resolution(dataset: DatasetHandle) -> float:

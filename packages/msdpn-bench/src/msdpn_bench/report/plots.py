@@ -10,6 +10,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from msdpn_bench.report.points import curve_name
+
 if TYPE_CHECKING:
     from msdpn_bench.evaluate import EvalResult
     from msdpn_bench.report.points import SweepPoint
@@ -43,31 +45,62 @@ def _save(plt: Any, fig: Any, path: str | Path) -> None:
     plt.close(fig)
 
 
+#: What the scan-study plots say of ref-d's two readings under random dropout.
+BRIDGED_CAPTION = ("ref-d bridged: the kept beams are joined across the dropped ones, as a sparser "
+                   "sensor's scan would be; not bridged (dashed): a dropped beam breaks the line like a "
+                   "no-return. At 100% no beam is dropped: one point, on both lines.")
+
+
+def sweep_curves(points: Sequence[SweepPoint]) -> dict[str, list[SweepPoint]]:
+    """The lines of a scan-study plot, each listed once: one per input method and ref-d reading.
+    A point that has no reading (``bridge`` ``None``: no beam dropped, as at 100%) belongs to
+    every reading of its input method, so both ref-d lines start from it."""
+    readings: dict[str, list[bool]] = {}
+    for p in points:
+        if p.bridge is not None and p.bridge not in readings.setdefault(p.input_method, []):
+            readings[p.input_method].append(p.bridge)
+    curves: dict[str, list[SweepPoint]] = {}
+    for p in points:
+        for bridge in ([p.bridge] if p.bridge is not None else readings.get(p.input_method) or [None]):
+            curves.setdefault(curve_name(p.input_method, bridge), []).append(p)
+    return curves
+
+
 def plot_sweep(points: Sequence[SweepPoint], rmse_path: str | Path, delta_path: str | Path, *,
                mode: str = "dropout", title: str = "") -> None:
     """Two PNGs like the paper's Fig. 5: RMSE (lower is better) and delta_1 (higher is better)
-    against the share of beams kept (``mode="dropout"``) or the degrees between beams
-    (``"resolution"``), one line per input method and ref-d reading (not bridged: dashed)."""
+    against the share of beams kept (``mode="dropout"``), the degrees between beams
+    (``"resolution"``) or the LiDAR's lines kept (``"lines"``, a log axis), one line per input
+    method and ref-d reading (:func:`sweep_curves`; not bridged: dashed), with
+    :data:`BRIDGED_CAPTION` under the axes where ref-d has both readings."""
     plt = pyplot()
     units = points[0].metrics.units if points else "m"
-    curves = list(dict.fromkeys(p.curve for p in points))
-    resolution = mode == "resolution"
-    decimated = not resolution and bool(points) and points[0].decimate_deg is not None
+    curves = sweep_curves(points)
+    decimated = mode == "dropout" and bool(points) and points[0].decimate_deg is not None
+    x_of = {"resolution": lambda p: p.decimate_deg, "lines": lambda p: p.lines}.get(mode, lambda p: 100 * p.keep_ratio)
+    bridged = any(p.bridge is not None for p in points)
     for path, (key, label) in zip((rmse_path, delta_path), _METRICS, strict=True):
-        fig, ax = plt.subplots(figsize=(4.8, 3.5), dpi=120)
-        for curve in curves:
-            mine = sorted((p for p in points if p.curve == curve),
-                          key=lambda p: p.decimate_deg if resolution else p.keep_ratio)
+        fig, ax = plt.subplots(figsize=(4.8, 3.9 if bridged else 3.5), dpi=120)
+        for curve, mine in curves.items():
+            mine = sorted(mine, key=x_of)
             colour, marker = _STYLE.get(mine[0].input_method, ("black", "x"))
-            xs = [p.decimate_deg if resolution else 100 * p.keep_ratio for p in mine]
-            ax.plot(xs, [getattr(p.metrics, key) for p in mine], "--" if mine[0].bridge is False else "-",
+            dashed = "(not bridged)" in curve
+            ax.plot([x_of(p) for p in mine], [getattr(p.metrics, key) for p in mine], "--" if dashed else "-",
                     color=colour, marker=marker, label=curve)
-        ax.set_xlabel("degrees between beams" if resolution
-                      else "beams kept after decimation [%]" if decimated else "scan beams kept [%]")
+        if mode == "lines":
+            ax.set_xscale("log", base=2)
+            ax.set_xticks(sorted({p.lines for p in points}), [str(n) for n in sorted({p.lines for p in points})])
+        ax.set_xlabel({"resolution": "degrees between beams", "lines": "LiDAR lines kept"}.get(
+            mode, "beams kept after decimation [%]" if decimated else "scan beams kept [%]"))
         _finish(ax, label.format(units=units))
         if title:
             ax.set_title(title, fontsize=8)
-        _save(plt, fig, path)
+        fig.tight_layout()
+        if bridged:
+            fig.subplots_adjust(bottom=0.3)
+            fig.text(0.02, 0.01, BRIDGED_CAPTION, fontsize=6.5, wrap=True, va="bottom", ha="left")
+        fig.savefig(path)
+        plt.close(fig)
 
 
 def plot_per_sequence(results: dict[str, EvalResult], path: str | Path, title: str = "") -> None:
