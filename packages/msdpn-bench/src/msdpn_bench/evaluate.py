@@ -148,8 +148,8 @@ def evaluate(checkpoint: str | Path, dataset: DatasetHandle, *, split: str | Non
         dropout: evaluate with another scan dropout than the run's (the dropout study).
         metrics: metric groups to add: ``"bands"``, ``"edges"``, ``"kitti-dc"``
             (``msdpn_bench.metrics.EXTRA_METRICS``).
-        lines, line_protocol: evaluate on N lines of the LiDAR (by that recipe) instead of the
-            run's input (the lines sweep).
+        lines: evaluate on N lines of the LiDAR instead of the run's input (the lines sweep).
+        line_protocol: their recipe (default: ``rings``).
     """
     restored = restore(checkpoint)
     cfg = restored.config

@@ -62,7 +62,8 @@ def kitti_dc_sums(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | Non
     """Per-image float64 sums over the pixels with ground truth.
 
     Args:
-        pred, gt: ``(B, 1, H, W)`` metres; ``gt`` 0 (or not finite) = no ground truth.
+        pred: ``(B, 1, H, W)`` predicted depth, metres.
+        gt: ``(B, 1, H, W)`` ground truth, metres; 0 (or not finite) = none.
         mask: optional ``(B, 1, H, W)`` bool; pixels outside it are left out as well.
 
     Returns:

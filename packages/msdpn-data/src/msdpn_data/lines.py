@@ -58,7 +58,8 @@ class LineInput:
         protocol: the recipe (:data:`msdpn_core.lines.LINE_PROTOCOLS`); ``None``: ``rings``.
         lidar: the rig's LiDAR; ``None`` is refused.
         camera: the rig's native camera (the stored images').
-        where, name: the store and sequence, named in error messages.
+        where: the store, named in error messages.
+        name: the sequence, named in error messages.
 
     Raises:
         LineProtocolError: no LiDAR, or a recipe or line count this LiDAR cannot take.
