@@ -20,7 +20,7 @@ from msdpn_bench.protocols import KITTI_DC, protocol_for
 from msdpn_bench.run_views import view
 from msdpn_data.catalog import open_dataset
 from msdpn_data.cli import main as data_main
-from msdpn_data.testing import kitti_dc, sweeps
+from msdpn_test_helpers import kitti_dc, sweeps
 
 _, SAMPLE = sweeps.real_samples(Path(__file__).parents[2] / "msdpn-data" / "tests" / "x.py")
 pytestmark = [pytest.mark.skipif(SAMPLE is None or not SAMPLE.is_dir(),

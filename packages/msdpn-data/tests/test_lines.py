@@ -26,9 +26,9 @@ from msdpn_data.cli import main
 from msdpn_data.converters.velodyne import SliceConfig, find_rings, finite_points
 from msdpn_data.converters.velodyne_raw import projected_rings, ring_image
 from msdpn_data.store import open_store
-from msdpn_data.testing import kitti_dc, sweeps
 from msdpn_data.testing.stores import make_store
 from msdpn_data.views import DepthView, DropoutConfig, ViewError
+from msdpn_test_helpers import kitti_dc, sweeps
 
 COMMITTED, _ = sweeps.real_samples(__file__)
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "datasets" / "kitti.md"

@@ -103,7 +103,8 @@ class Comparison(registry.Experiment):
         base = ctx.base
         h, w = base.size
         split = measured[0].result.split if measured else base.data.eval_split
-        caption = (f"{ctx.dataset.name} ({split} split{flagged_note(measured)}), preset {base.preset}, "
+        tested = "" if ctx.test_dataset is ctx.dataset else f" of {ctx.test_dataset.label}"
+        caption = (f"{ctx.dataset.name} ({split} split{tested}{flagged_note(measured)}), preset {base.preset}, "
                    f"input {h}x{w}{seeds_note(measured)}; {losses_caption(measured)}; "
                    f"FLOPs = multiply-accumulates at {h}x{w}")
         return ComparisonTable([_row(m) for m in measured], caption)
@@ -112,7 +113,7 @@ class Comparison(registry.Experiment):
         runner = ctx.runner
         write_table(value, runner.out, STEM)
         if measured:
-            write_rgb_png(runner.path(PICTURE), qualitative(ctx.dataset, measured, colour_map=self.colour_map))
+            write_rgb_png(runner.path(PICTURE), qualitative(ctx.test_dataset, measured, colour_map=self.colour_map))
         runner.write_log("runs.json", [m.log() for m in measured], prepare_s=round(self.prepare_s, 1))
         return OUTPUTS
 
@@ -131,7 +132,7 @@ class Comparison(registry.Experiment):
         parts = [f"## {self.title(protocol)}", "", value.to_markdown()]
         if protocol.name in PAPER_TABLES:
             parts.append(beside_the_paper(value, PAPER_TABLES[protocol.name][1],
-                                          lambda r: (r.info.get("model"), r.input_method), ctx.dataset.depth_units,
+                                          lambda r: (r.info.get("model"), r.input_method), ctx.test_dataset.depth_units,
                                           "m" if protocol.name == "kitti" else "mm",
                                           quoted=paper.QUOTED, differs=_differs))
         return "\n".join([*parts, f"![Qualitative comparison]({PICTURE})", ""])
@@ -152,8 +153,8 @@ def _differs(row: ResultRow) -> str:
 def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models: Sequence[str] | None = None,
             input_methods: Sequence[str] | None = None, cache: str | Path | None = None,
             progress: bool = True, echo: Echo = print, prepare_s: float = 0.0, seeds: int = 1,
-            budgets: Sequence[float] = (), metrics: Sequence[str] = (),
-            colour_map: str = DEPTH_MAP) -> ComparisonTable:
+            budgets: Sequence[float] = (), metrics: Sequence[str] = (), colour_map: str = DEPTH_MAP,
+            test_dataset: DatasetHandle | None = None) -> ComparisonTable:
     """Train or reuse every combination, evaluate each, write and return the table.
 
     Args:
@@ -172,9 +173,11 @@ def compare(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, models:
         metrics: metric groups every evaluation adds, as the table's columns (``bands``,
             ``edges``; ``kitti-dc`` is on by default on that dataset).
         colour_map: the depth colours of ``comparison.png`` (turbo; ``jet``: the paper's).
+        test_dataset: evaluate on this store's evaluation split instead of ``dataset``'s (a
+            robot's test recordings converted apart: no merge needed).
     """
     ctx = registry.context(base, dataset, out, cache=cache, progress=progress, echo=echo, seeds=seeds,
-                           budgets=budgets, metrics=metrics)
+                           budgets=budgets, metrics=metrics, test_dataset=test_dataset)
     return registry.run(Comparison(models, input_methods, prepare_s=prepare_s, colour_map=colour_map), ctx).value
 
 
@@ -207,7 +210,8 @@ def qualitative(dataset: DatasetHandle, measured: Sequence[Measured], frames: in
 
 
 def losses_caption(measured: Sequence[Measured]) -> str:
-    """Which loss each model trained with, e.g. ``"loss: L_r + L_c for liao, L_r for the others"``."""
+    """Which loss each model trained with, e.g. ``"loss: liao (L_r + L_c) for liao, l1 (L_r) for the
+    others"``."""
     kinds: dict[str, list[str]] = {}
     for m in measured:
         models = kinds.setdefault(m.run.config.loss_kind, [])

@@ -65,8 +65,13 @@ class Context:
 
     @property
     def dataset(self) -> DatasetHandle:
-        """The dataset every run trains and is evaluated on: the runner's."""
+        """The dataset every run trains on (and is evaluated on, without a test dataset): the runner's."""
         return self.runner.dataset
+
+    @property
+    def test_dataset(self) -> DatasetHandle:
+        """The dataset every run is evaluated on: the runner's test dataset, else :attr:`dataset`."""
+        return self.runner.eval_dataset
 
     def start_of(self, model: str, input_method: str) -> Path | None:
         """The checkpoint a run of ``model`` with ``input_method`` starts from, if any."""
@@ -178,13 +183,14 @@ def get(name: str) -> Experiment:
 def context(base: RunConfig, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
             retrain: bool = False, progress: bool = True, echo: Echo = print, device: str = "auto", seeds: int = 1,
             budgets: Sequence[float] = (), init_from: Mapping[tuple[str, str], Path] | None = None,
-            metrics: Sequence[str] = ()) -> Context:
+            metrics: Sequence[str] = (), test_dataset: DatasetHandle | None = None) -> Context:
     """The context of an experiment writing into ``out`` with its runs in ``cache``, each row
     trained with ``seeds`` seeds and evaluated at ``budgets`` with the metric groups of the
-    dataset's protocol and ``metrics`` (:class:`~msdpn_bench.experiments.runner.Runner`)."""
+    dataset's protocol and ``metrics``, on ``test_dataset`` if given
+    (:class:`~msdpn_bench.experiments.runner.Runner`)."""
     protocol = protocol_for(dataset.name)
     runner = Runner(dataset, out, cache=cache, progress=progress, echo=echo, device=device, seeds=seeds,
-                    budgets=budgets, metrics=(*protocol.metrics, *metrics))
+                    budgets=budgets, metrics=(*protocol.metrics, *metrics), test_dataset=test_dataset)
     return Context(base, runner, protocol, retrain, init_from)
 
 
