@@ -6,6 +6,9 @@ site_dir: site
 strict: true
 
 # Every page must be in the nav, every link and anchor must resolve: strict turns these into errors.
+# The results folders' notes are read beside their files, linked from the pages, not in the nav.
+not_in_nav: |
+  results/*/README.md
 validation:
   omitted_files: warn
   absolute_links: warn
