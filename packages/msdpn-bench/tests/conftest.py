@@ -53,6 +53,19 @@ def checkpoint(tiny: list[str], tiny_store: Path, tmp_path_factory: pytest.TempP
     return _train_tiny("ref-d", tiny, tiny_store, tmp_path_factory)
 
 
+@pytest.fixture(scope="session")
+def int8_export(checkpoint: Path, tiny_store: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """``(file, stdout)`` of ``export --quantize int8`` of :func:`checkpoint`, calibrated on 4
+    training frames of the tiny store."""
+    from msdpn_bench.cli import main
+
+    out = tmp_path_factory.mktemp("int8") / "model.int8.onnx"
+    res = CliRunner().invoke(main, ["export", "--checkpoint", str(checkpoint), "--format", "onnx", "--quantize", "int8",
+                                    "--calibrate", str(tiny_store), "--calibrate-frames", "4", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    return out, res.stdout
+
+
 @pytest.fixture(scope="module")
 def one_thread() -> Iterator[None]:
     """torch on one thread for a module: two cores shared with other jobs, and OpenMP spinning

@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import io
 import json
+import tempfile
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -88,13 +90,17 @@ class ExportResult:
         path: the file.
         inputs: the graph's input names, in order.
         max_abs_diff: metres, on a check input of ``check_shape`` (other batch and size than
-            the export's).
+            the export's); of the fp32 graph, for an INT8 file.
+        quantized: for an INT8 file, its metadata's ``quantization`` entry with ``test``, the
+            RMSE of the fp32 and INT8 graphs on the calibration store's test split
+            (:func:`msdpn_bench.quantize.test_split_rmse`).
     """
 
     path: Path
     inputs: tuple[str, ...]
     max_abs_diff: float
     check_shape: tuple[int, int, int, int]
+    quantized: dict[str, Any] | None = None
 
 
 def example_inputs(names: tuple[str, ...], batch: int, size: tuple[int, int], seed: int = 0) -> tuple[torch.Tensor, ...]:
@@ -149,9 +155,14 @@ def prepare(checkpoint: str | Path) -> tuple[Exported, tuple[str, ...], dict[str
     return Exported(model, method, mode, depth_range), names, meta, size
 
 
-def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
+def export(checkpoint: str | Path, fmt: str, out: str | Path, *, quantize: str | None = None,
+           calibrate: str | Path | None = None, calibrate_frames: int | None = None) -> ExportResult:
     """Write ``checkpoint``'s model to ``out`` as ``fmt`` (``"onnx"`` or ``"torchscript"``) and
     check the file against PyTorch on an input of another batch size and image size.
+
+    With ``quantize="int8"`` (ONNX only) the checked fp32 graph is quantized statically,
+    calibrated on ``calibrate_frames`` training frames of the store ``calibrate``
+    (:mod:`msdpn_bench.quantize`), and ``out`` is the INT8 file.
 
     Raises:
         ExportError: the file's output differs from PyTorch's by more than :data:`TOLERANCE`.
@@ -159,10 +170,13 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
     """
     if fmt not in FORMATS:
         raise ExportError(f"unknown export format {fmt!r}; use one of {', '.join(FORMATS)}")
+    _check_quantize(fmt, quantize, calibrate, calibrate_frames)
     out = Path(out)
     if out.is_dir():
         raise ExportError(f"{out}: is a folder; --out names the file to write")
     out.parent.mkdir(parents=True, exist_ok=True)
+    if quantize is not None:
+        return _export_quantized(checkpoint, out, quantize, Path(calibrate), calibrate_frames)  # type: ignore[arg-type]
     wrapped, names, meta, size = prepare(checkpoint)
     example = example_inputs(names, 1, size)
     with torch.no_grad(), _quiet_tracing():
@@ -189,6 +203,38 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> ExportResult:
                           f"(more than {allowed:.3g} m, fp32's rounding included): the model's forward depends "
                           "on the input size in a way a trace cannot record")
     return ExportResult(out, names, diff, tuple(check[0].shape))  # type: ignore[arg-type]
+
+
+def _check_quantize(fmt: str, quantize: str | None, calibrate: str | Path | None, frames: int | None) -> None:
+    """Refuse quantization options that do not go together."""
+    from msdpn_bench.quantize import TYPES
+
+    if quantize is None:
+        if calibrate is not None or frames is not None:
+            raise ExportError("--calibrate and --calibrate-frames are for --quantize int8")
+        return
+    if quantize not in TYPES:
+        raise ExportError(f"--quantize {quantize!r}: use one of {', '.join(TYPES)}")
+    if fmt != "onnx":
+        raise ExportError(f"--quantize {quantize} writes ONNX (--format onnx), not {fmt}")
+    if calibrate is None:
+        raise ExportError(f"--quantize {quantize} needs --calibrate STORE: the training frames its ranges come from")
+
+
+def _export_quantized(checkpoint: str | Path, out: Path, kind: str, store: Path, frames: int | None) -> ExportResult:
+    """The fp32 ONNX export, checked, then quantized into ``out`` (:func:`export`)."""
+    from msdpn_bench import quantize as q
+
+    with tempfile.TemporaryDirectory(prefix="msdpn-export-") as tmp:
+        fp32 = export(checkpoint, "onnx", Path(tmp) / "fp32.onnx")
+        restored = restore(checkpoint)
+        n = frames or q.DEFAULT_FRAMES
+        feeds = q.calibration_feeds(restored.config, store, fp32.inputs, n)
+        done = q.quantize(fp32.path.read_bytes(), feeds, {"store": str(store), "split": "train", "frames": len(feeds)})
+        with atomic_write(out) as part:
+            part.write_bytes(done.data)
+        test = q.test_split_rmse(fp32.path, out, restored.config, store, restored.depth_range)
+    return dataclasses.replace(fp32, path=out, quantized={**done.meta, "test": test})
 
 
 def _fp32_rounding(wrapped: Exported, inputs: tuple[torch.Tensor, ...], fp32: torch.Tensor) -> float:

@@ -241,15 +241,31 @@ def cpu_name() -> str:
 
 
 @functools.cache
-def cpu_bf16_instructions() -> tuple[str, ...]:
-    """The bf16 instruction sets this CPU has (``avx512_bf16``, ``amx_bf16``), as Linux lists its
-    flags in ``/proc/cpuinfo``; empty where it has none, or where it cannot be told."""
+def cpu_flags() -> tuple[str, ...]:
+    """This CPU's feature flags as Linux lists them in ``/proc/cpuinfo`` (``avx2``, ``fma``,
+    ``avx512_bf16``...); empty where they cannot be told."""
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("flags"):
-                flags = set(line.partition(":")[2].split())
-                return tuple(f for f in ("avx512_bf16", "amx_bf16") if f in flags)
+                return tuple(line.partition(":")[2].split())
     return ()
+
+
+#: The flags of the instruction sets that speed up what this toolkit runs: vectors, bf16, int8.
+VECTOR_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "avx512_vnni", "avx_vnni", "amx_bf16", "amx_int8")
+
+
+def cpu_summary() -> str:
+    """The CPU's model and the flags of :data:`VECTOR_FLAGS` it has, e.g. ``"AMD EPYC (avx2, fma)"``:
+    what a timing depends on, for a table's or a plot's title."""
+    found = [f for f in VECTOR_FLAGS if f in cpu_flags()]
+    return f"{cpu_name()} ({', '.join(found) or 'no AVX2'})"
+
+
+def cpu_bf16_instructions() -> tuple[str, ...]:
+    """The bf16 instruction sets this CPU has (``avx512_bf16``, ``amx_bf16``), as Linux lists its
+    flags in ``/proc/cpuinfo``; empty where it has none, or where it cannot be told."""
+    return tuple(f for f in ("avx512_bf16", "amx_bf16") if f in cpu_flags())
 
 
 def precision_verdict(row: SpeedRow) -> str | None:

@@ -32,6 +32,9 @@ _FILE = click.Path(dir_okay=False, path_type=Path)
 @click.option("--slop", type=float, default=None,
               help=f"Seconds: the largest stamp difference of an image and its scan (default {DEFAULT_SLOP}).")
 @click.option("--device", default=None, help="Where the model runs: cpu (the default), cuda or auto.")
+@click.option("--precision", default=None,
+              help="auto (the default: the fastest that agrees with fp32, timed on the first frames), fp32, "
+                   "bf16 (where the CPU has AVX512_BF16 or AMX) or int8 (an --onnx file of export --quantize int8).")
 @click.option("--preview/--no-preview", default=None, help="Also publish ~preview (CompressedImage).")
 @click.option("--base-frame", default=None,
               help="The tf frame whose -z is down, for ref-d's gravity (default base_link).")

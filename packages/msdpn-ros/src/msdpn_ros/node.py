@@ -297,10 +297,12 @@ def run(flags: dict[str, Any], argv: list[str]) -> MsdpnError | None:
     rospy.init_node("msdpn_ros", argv=argv)
     try:
         settings = resolve(flags, lambda name: rospy.get_param("~" + name, None))
-        predictor = load_predictor(settings.checkpoint, settings.onnx, device=settings.device)
+        predictor = load_predictor(settings.checkpoint, settings.onnx, device=settings.device,
+                                   precision=settings.precision, log=rospy.loginfo)
         node = DepthNode(settings, predictor)
         h, w = predictor.config.size
-        rospy.loginfo(f"msdpn-ros: {predictor.source} ({predictor.backend} on {predictor.runs_on}) at {h}x{w}; "
+        rospy.loginfo(f"msdpn-ros: {predictor.source} ({predictor.backend} on {predictor.runs_on}, precision "
+                      f"{predictor.precision}) at {h}x{w}; "
                       f"{settings.image_topic} + "
                       f"{settings.scan_topic} (slop {settings.slop:g} s), rig from {node.rig_source.name}; "
                       f"publishing {rospy.resolve_name('~depth')}")

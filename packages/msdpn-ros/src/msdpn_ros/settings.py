@@ -37,6 +37,9 @@ class NodeSettings:
         slop: seconds, the largest stamp difference of an image and its scan.
         device: ``"cpu"``, ``"cuda"`` (``"cuda:N"``) or ``"auto"``, as ``msdpn-bench predict``
             takes it.
+        precision: ``"auto"`` (the fastest variant that agrees with fp32, timed on the first
+            frames), ``"fp32"``, ``"bf16"`` or ``"int8"``, as ``msdpn-bench predict --precision``
+            takes it (:mod:`msdpn_bench.predict.precision`).
         preview: publish ``~preview`` too.
         base_frame: the tf frame whose ``-z`` is down (gravity for ``ref-d``), when in tf.
         max_failures: stop after this many frames in a row fail (``None``: never; a bad message
@@ -51,6 +54,7 @@ class NodeSettings:
     camera_info_topic: str
     slop: float = DEFAULT_SLOP
     device: str = "cpu"
+    precision: str = "auto"
     preview: bool = False
     base_frame: str = "base_link"
     max_failures: int | None = None
@@ -101,6 +105,8 @@ def resolve(flags: Mapping[str, Any], param: Callable[[str], Any]) -> NodeSettin
             raise NodeError(f"slop must be seconds >= 0 (--slop / _slop:=), got {raw['slop']!r}")
     if raw["device"] is not None:  # load_predictor says which it does not know
         out["device"] = str(raw["device"])
+    if raw["precision"] is not None:  # and which precision
+        out["precision"] = str(raw["precision"])
     if raw["preview"] is not None:
         if not isinstance(raw["preview"], bool):
             raise NodeError(f"preview must be true or false (--preview / _preview:=), got {raw['preview']!r}")

@@ -65,6 +65,10 @@ if TYPE_CHECKING:
               help="Output: a folder, or for many frames X.mcap (ROS 2) or X.bag (ROS 1).")
 @click.option("--npy", is_flag=True, help="Many frames into a folder: also depth_m/NNNNNN.npy (float32 metres).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+@click.option("--precision", type=click.Choice(["auto", "fp32", "bf16", "int8"]), default=None,
+              help="fp32, bf16 (where the CPU has AVX512_BF16 or AMX), int8 (an --onnx file of export "
+                   "--quantize int8), or auto: the fastest that agrees with fp32, timed on the first frames "
+                   "(the default for many frames; one frame: fp32).")
 @opt.progress_option
 @opt.data_root_option
 def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weights: Path | None,
@@ -73,7 +77,8 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
             scan_topic: str | None, camera_info_topic: str | None, tolerance_ms: float, strict: bool,
             store: str | None,
             frame: int | None, frames: str | None, split: str | None, render_size: tuple[int, int] | None,
-            stretch: bool, out: Path, npy: bool, device: str, progress: bool, data_root: Path | None) -> None:
+            stretch: bool, out: Path, npy: bool, device: str, precision: str | None, progress: bool,
+            data_root: Path | None) -> None:
     """Dense depth for one frame (16-bit PNG in mm, .npy in m, a side-by-side picture), or for
     every frame of a recording or a store (MCAP, ROS 1 bag or a folder, and a summary)."""
 
@@ -83,7 +88,8 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
     check_weights_source(checkpoint, model, weights, onnx)
     started = time.perf_counter()
     weights_from = {"checkpoint": checkpoint, "onnx": onnx, "model": model, "weights": weights,
-                    "input_method": input_method, "args": args, "size": render_size, "device": device}
+                    "input_method": input_method, "args": args, "size": render_size, "device": device,
+                    "precision": precision or "auto"}
     if check_stream_source(bags, store, frame, frames, split, (image, scan, gt)):
         if bags:
             from msdpn_data.ros.bag import RosbagOptions
@@ -106,6 +112,7 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
         _stream(predictor, source, out, npy, progress, started)
         return
     check_frame_source(image, scan, rig, gt, store, frame)
+    weights_from["precision"] = precision or "fp32"
     dataset = opt.dataset(store, data_root) if store is not None else None
     one = src.frame_from_store(dataset, frame) if dataset is not None else src.frame_from_files(image, scan, rig, gt)
     predictor = _predictor(weights_from, one.rig.camera.size, dataset)
@@ -123,13 +130,16 @@ def _predictor(w: dict[str, Any], native: tuple[int, int], dataset: DatasetHandl
     weights render at the frames' own size ``native`` unless ``--size`` says otherwise); bare
     weights, which record no depth range, are clamped to the store's."""
     from msdpn_bench.predict.loading import load_predictor, predictor_from_weights
+    from msdpn_bench.predict.precision import with_precision
     from msdpn_bench.run_models import check_input_size
 
     if w["model"] is None:
-        predictor = load_predictor(w["checkpoint"], w["onnx"], device=w["device"], size=w["size"])
+        predictor = load_predictor(w["checkpoint"], w["onnx"], device=w["device"], size=w["size"],
+                                   precision=w["precision"], log=opt.echo_err)
     else:
-        predictor = predictor_from_weights(w["model"], w["weights"], w["input_method"], w["size"],
-                                           opt.model_args(w["args"]), default_size=native, device=w["device"])
+        predictor = with_precision(predictor_from_weights(w["model"], w["weights"], w["input_method"], w["size"],
+                                                          opt.model_args(w["args"]), default_size=native,
+                                                          device=w["device"]), w["precision"], opt.echo_err)
     check_input_size(predictor.config.model, predictor.config.size, "--size" if w["size"] else "the render size")
     if predictor.depth_range is None and dataset is not None:
         predictor.depth_range = dataset.depth_range

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import pickle
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from msdpn_bench.checkpoint import Checkpoint, load_model_state, restore
 from msdpn_bench.config import DataConfig, RunConfig
 from msdpn_bench.predict.frames import PredictError
 from msdpn_bench.predict.onnx_runtime import OnnxModel
+from msdpn_bench.predict.precision import with_precision
 from msdpn_bench.predict.predictor import Predictor
 from msdpn_bench.run_models import card, create, default_input_method
 
@@ -32,21 +34,24 @@ def resolve_device(device: str | torch.device) -> torch.device:
 
 
 def load_predictor(checkpoint: str | Path | None = None, onnx: str | Path | None = None, *,
-                   device: str | torch.device = "cpu", size: tuple[int, int] | None = None) -> Predictor:
+                   device: str | torch.device = "cpu", size: tuple[int, int] | None = None,
+                   precision: str = "fp32", log: Callable[[str], None] | None = None) -> Predictor:
     """The :class:`Predictor` of an ``msdpn-bench train`` checkpoint, or of an ONNX file written
     by ``msdpn-bench export`` (run with onnxruntime): exactly one of the two.
 
     Args:
         checkpoint: a ``.safetensors`` checkpoint.
-        onnx: an exported ``.onnx`` file; its metadata gives the model's input method, size,
-            crop and depth range.
+        onnx: an exported ``.onnx`` file (fp32, or INT8 from ``--quantize int8``); its metadata
+            gives the model's input method, size, crop and depth range.
         device: ``"cpu"``, ``"cuda"`` (``"cuda:N"``) or ``"auto"``.
         size: render at ``(H, W)`` instead of the training size.
+        precision: ``"fp32"``, ``"bf16"``, ``"int8"`` or ``"auto"``: chosen by measurement on the
+            first frames (:mod:`~msdpn_bench.predict.precision`); ``log`` hears the choice.
     """
     if (checkpoint is None) == (onnx is None):
         raise PredictError("load_predictor: pass either checkpoint= or onnx= (one of them)")
     if checkpoint is not None:
-        return predictor_from_checkpoint(checkpoint, size, device)
+        return with_precision(predictor_from_checkpoint(checkpoint, size, device), precision, log)
     model = OnnxModel(onnx, device)  # "auto": where onnxruntime has CUDA, whatever torch has
     meta = model.meta
     crop = tuple(meta["crop"]) if isinstance(meta["crop"], list) else meta["crop"]
@@ -54,7 +59,8 @@ def load_predictor(checkpoint: str | Path | None = None, onnx: str | Path | None
                     model_args={meta["model"]: dict(meta.get("model_args") or {})},
                     data=DataConfig(size=tuple(size or meta["size"]), crop=crop))
     rng = meta.get("depth_range")
-    return Predictor(model, cfg, str(onnx), (float(rng[0]), float(rng[1])) if rng else None)
+    predictor = Predictor(model, cfg, str(onnx), (float(rng[0]), float(rng[1])) if rng else None)
+    return with_precision(predictor, precision, log)
 
 
 def predictor_from_checkpoint(path: str | Path, size: tuple[int, int] | None = None,

@@ -26,9 +26,10 @@ class OnnxModelError(MsdpnError, ValueError):
     """An ONNX file that is missing, unreadable or not an ``msdpn-bench export`` of a model."""
 
 
-def onnx_session(path: str | Path, device: str | torch.device = "cpu") -> Any:
+def onnx_session(path: str | Path, device: str | torch.device = "cpu", threads: int | None = None) -> Any:
     """An ``onnxruntime.InferenceSession`` of ``path``: on the CPU, or on CUDA (``"cuda"``; with
-    ``"auto"`` where onnxruntime has the CUDA provider)."""
+    ``"auto"`` where onnxruntime has the CUDA provider), with ``threads`` intra-op threads
+    (default: as many as eager PyTorch uses)."""
     try:
         import onnxruntime as ort
     except ImportError:
@@ -43,7 +44,7 @@ def onnx_session(path: str | Path, device: str | torch.device = "cpu") -> Any:
         raise OnnxModelError(f"{path}: device cuda, but this onnxruntime has no CUDA provider "
                              f"(it has {', '.join(available)}): pip install onnxruntime-gpu")
     options = ort.SessionOptions()
-    options.intra_op_num_threads = torch.get_num_threads()  # as many as eager PyTorch uses
+    options.intra_op_num_threads = threads or torch.get_num_threads()
     options.inter_op_num_threads = 1
     # idle threads sleep instead of spinning: a stream reads, renders and writes in threads of
     # its own beside the model, on the same cores

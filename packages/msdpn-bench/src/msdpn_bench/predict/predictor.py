@@ -18,6 +18,7 @@ from msdpn_bench.config import RunConfig
 from msdpn_bench.predict.frames import DepthFrame, PredictError, RigFrame, Sample
 from msdpn_bench.predict.onnx_runtime import OnnxModel
 from msdpn_bench.predict.pipeline import ahead
+from msdpn_bench.predict.precision import Chooser, precision_of
 from msdpn_bench.run_models import accepts_sparse, clamp_depth, model_inputs
 from msdpn_bench.run_views import render_spec
 
@@ -41,6 +42,11 @@ class Predictor:
             unknown, clamped at 0 only; :func:`~msdpn_bench.run_models.clamp_depth`).
         device: where the model's inputs are made and an eager model runs (an ONNX model's
             inputs are made on the CPU; onnxruntime's provider decides where it runs).
+        autocast: the eager model runs under autocast to this dtype (``torch.bfloat16``), or
+            not (``None``).
+        chooser: with ``--precision auto``, the trial that times every variant on the first
+            frames (:class:`~msdpn_bench.predict.precision.Chooser`); the predictor then
+            becomes the chosen variant, and ``choice`` holds the trial's report.
     """
 
     model: nn.Module | OnnxModel
@@ -48,6 +54,9 @@ class Predictor:
     source: str
     depth_range: tuple[float, float] | None = None
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
+    autocast: torch.dtype | None = None
+    chooser: Chooser | None = None
+    choice: dict[str, Any] | None = None
     _renderers: dict[Any, FrameRenderer] = field(default_factory=dict, init=False, repr=False)
 
     @property
@@ -59,6 +68,12 @@ class Predictor:
     def backend(self) -> str:
         """``"onnxruntime"`` or ``"pytorch"``."""
         return "onnxruntime" if isinstance(self.model, OnnxModel) else "pytorch"
+
+    @property
+    def precision(self) -> str:
+        """``"fp32"``, ``"bf16"`` or ``"int8"``: what the model computes in
+        (:mod:`~msdpn_bench.predict.precision`); ``"auto"`` until its trial has chosen."""
+        return "auto" if self.chooser is not None else precision_of(self.model, self.autocast)
 
     @property
     def runs_on(self) -> str:
@@ -99,10 +114,19 @@ class Predictor:
     @torch.inference_mode()
     def predict_sample(self, sample: dict[str, Any]) -> np.ndarray:
         """``(h, w)`` float32 metres, clamped to :attr:`depth_range`: the model on one rendered
-        sample (a renderer's or a view's dict of tensors, unbatched), run on :attr:`device`."""
+        sample (a renderer's or a view's dict of tensors, unbatched), run on :attr:`device`
+        (during ``auto``'s trial, fp32's depth)."""
+        if self.chooser is not None:
+            depth, chosen = self.chooser.observe(sample)
+            if chosen is not None:
+                self.model, self.source, self.device, self.autocast = (chosen.model, chosen.source, chosen.device,
+                                                                       chosen.autocast)
+                self.choice, self.chooser = self.chooser.report, None
+            return depth
         batch = {k: v[None] for k, v in sample.items() if isinstance(v, torch.Tensor)}
         args, kwargs, _ = model_inputs(batch, self.input_method, self.device, sparse=accepts_sparse(self.model))
-        pred = clamp_depth(self.model(*args, **kwargs).float(), self.depth_range)
+        with torch.autocast(self.device.type, dtype=self.autocast or torch.float32, enabled=self.autocast is not None):
+            pred = clamp_depth(self.model(*args, **kwargs).float(), self.depth_range)
         return pred[0, 0].cpu().numpy()
 
     def predict_frame(self, frame: RigFrame) -> DepthFrame:

@@ -189,6 +189,7 @@ def _summary(predictor: Predictor, source: BagFrames | StoreFrames, writer: Stre
         "out": str(writer.path), "format": writer.kind, "source": source.describe(),
         "model": {"name": cfg.model, "model_args": cfg.builder_args, "input_method": predictor.input_method,
                   "weights": predictor.source, "backend": predictor.backend, "device": predictor.runs_on,
+                  "precision": predictor.precision, "precision_choice": predictor.choice,
                   "depth_range": list(predictor.depth_range) if predictor.depth_range else None},
         "input_size": [h, w], "crop": list(cfg.data.crop) if isinstance(cfg.data.crop, tuple) else cfg.data.crop,
         "frames_total": source.total, "frames_written": len(written), "frames_skipped": len(skipped),
@@ -199,8 +200,26 @@ def _summary(predictor: Predictor, source: BagFrames | StoreFrames, writer: Stre
         "first_frame": written[0] if written else None, "last_frame": written[-1] if written else None,
         "messages": dict(getattr(writer, "counts", {})),
         "timings_ms": {k: percentiles_ms(v) for k, v in times.items()},
+        "frame_ms": frame_split(times["model"][_trial_frames(predictor):], rates["steady_frames_per_s"]),
         **rates, "setup_s": round(setup_s, 3),
     }
+
+
+def _trial_frames(predictor: Predictor) -> int:
+    """The first frames ``--precision auto`` ran every variant on (0 without a trial)."""
+    return predictor.choice["frames"] + 1 if predictor.choice else 0
+
+
+def frame_split(model_s: list[float], steady_frames_per_s: float | None) -> dict[str, float | None]:
+    """How a frame's time divides: ``period`` (ms between two frames written, at the steady
+    rate), ``model`` (the median forward, ms) and ``rest``: the period beyond the model, what
+    reading, rendering and writing add to it although they run in threads of their own (they
+    take the same cores); ``model_share`` is model over period."""
+    if not model_s or not steady_frames_per_s:
+        return {"period": None, "model": None, "rest": None, "model_share": None}
+    period, model = 1e3 / steady_frames_per_s, float(np.median(model_s)) * 1e3
+    return {"period": round(period, 3), "model": round(model, 3), "rest": round(period - model, 3),
+            "model_share": round(model / period, 4)}
 
 
 def summary_line(summary: dict[str, Any]) -> str:
@@ -213,7 +232,10 @@ def summary_line(summary: dict[str, Any]) -> str:
     if summary["interrupted"]:
         parts.append(f"interrupted by {summary['interrupted']}")
     rate = summary["frames_per_s"]
-    parts.append(f"{rate if rate is not None else 0:.2f} frames/s (model p50 {t['model']['p50']} ms)")
+    split = summary["frame_ms"]
+    share = f", {split['model_share']:.0%} of a frame's time" if split["model_share"] is not None else ""
+    parts.append(f"{rate if rate is not None else 0:.2f} frames/s ({summary['model']['precision']}; model p50 "
+                 f"{t['model']['p50']} ms{share})")
     return "; ".join(parts)
 
 
