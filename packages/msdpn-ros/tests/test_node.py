@@ -340,3 +340,31 @@ def test_max_failures_stops_the_node_and_missing_diagnostics_are_said_once(
     assert text.count("publishes no /diagnostics: diagnostic_msgs does not import") == 1, text
     n = counts(text)
     assert n["published"] == 3 and n["skipped"] == 2, text
+
+
+def test_an_int8_file_at_precision_auto(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
+    from msdpn_bench.predict.precision import TRIAL_FRAMES
+    from msdpn_data.testing.stores import make_store
+
+    store = make_store(tmp_path / "calibration.h5", frames=4, sequences=1, size=SIZE)
+    int8 = tmp_path / "msdpn.int8.onnx"
+    res = CliRunner().invoke(bench_main, ["export", "--checkpoint", str(checkpoint), "--format", "onnx", "--quantize",
+                                          "int8", "--calibrate", str(store), "--calibrate-frames", "2", "--out", str(int8)])
+    assert res.exit_code == 0, res.output
+    bag, rig, frames = real_bag(tmp_path, EXCERPT)
+    # auto, the node's default: the int8 file against the checkpoint it was exported from
+    data, log, code = play(ros_master, tmp_path, ["--onnx", str(int8), "--image-topic", fr.COLOR_TOPIC,
+                                                   "--scan-topic", "right_scan", f"_rig:={rig}", "_slop:=0.02"],
+                           "lockstep", bag, [fr.COLOR_TOPIC, "right_scan"])
+    assert code == 0, log
+    (line,) = [x for x in log.splitlines() if "precision auto: " in x]
+    chosen = re.search(r"precision auto: (\w+) ", line).group(1)
+    assert chosen in ("int8", "fp32") and "int8 " in line and "fp32 " in line, line
+    sent = [f[0] for f in frames]
+    assert list(data["depth_stamp"]) == sent
+    trial = TRIAL_FRAMES + 1  # the frames every variant ran on get fp32's depth; then the chosen one's
+    fp32 = predicted(checkpoint, rig, frames[:trial], tmp_path / "fp32")
+    after = predicted(int8 if chosen == "int8" else checkpoint, rig, frames[trial:], tmp_path / "chosen",
+                      "onnx" if chosen == "int8" else "checkpoint")
+    for stamp, values in zip(sent, data["depth_values"], strict=True):
+        np.testing.assert_allclose(values, (fp32 | after)[stamp], rtol=0, atol=1e-4)

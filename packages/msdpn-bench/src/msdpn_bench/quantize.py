@@ -89,7 +89,6 @@ def calibration_feeds(cfg: RunConfig, store: str | Path, names: tuple[str, ...],
 
     Returns a list of ``{name: (1, C, H, W) float32}`` feeds (``rgb`` in [0, 1], depths in metres).
     """
-    from msdpn_data.catalog import open_dataset
     from msdpn_data.views import DepthView
 
     from msdpn_bench.run_models import model_inputs
@@ -97,7 +96,7 @@ def calibration_feeds(cfg: RunConfig, store: str | Path, names: tuple[str, ...],
 
     if frames < 1:
         raise QuantizeError(f"--calibrate-frames {frames}: calibrate on at least one frame")
-    handle = open_dataset(store)
+    handle, owned = _opened(store)
     try:
         view = DepthView(handle, split=split, spec=render_spec(cfg, train=False, dropout=DropoutConfig(seed=cfg.seed)),
                          include_flagged=cfg.data.include_flagged)
@@ -110,10 +109,19 @@ def calibration_feeds(cfg: RunConfig, store: str | Path, names: tuple[str, ...],
             (rgb, depth), kwargs, _ = model_inputs(batch, cfg.input_method, torch.device("cpu"), sparse=True)
             given = {"rgb": rgb, "depth": depth, "sparse": kwargs["sparse"]}
             feeds.append({n: given[n].numpy().astype(np.float32) for n in names})
-        view.close()
     finally:
-        handle.close()
+        if owned:
+            handle.close()
     return feeds
+
+
+def _opened(store: Any) -> tuple[Any, bool]:
+    """The dataset handle of ``store`` (a path, a name or a handle) and whether it was opened
+    here (and is to be closed here)."""
+    from msdpn_data.catalog import open_dataset
+    from msdpn_data.handle import DatasetHandle
+
+    return open_dataset(store), not isinstance(store, DatasetHandle)
 
 
 def quantize(fp32: bytes, feeds: list[dict[str, np.ndarray]], calibration: dict[str, Any],
@@ -216,20 +224,18 @@ def test_split_rmse(fp32: Path, int8: Path, cfg: RunConfig, store: str | Path,
     "rmse_change", "rmse_between"}``; ``rmse_between`` is the RMSE of the INT8 depth against the
     fp32 depth over the same pixels. ``frames`` is 0 (and the RMSEs ``None``) for a store without
     that split."""
-    from msdpn_data.catalog import open_dataset
-
     from msdpn_bench.run_views import view as run_view
 
-    handle = open_dataset(store)
+    handle, owned = _opened(store)
     try:
         frames = run_view(cfg, handle, split, train=False)
         if len(frames) == 0:
             return {"split": split, "frames": 0, "units": handle.depth_units, "rmse_fp32": None,
                     "rmse_int8": None, "rmse_change": None, "rmse_between": None}
         scores = paired_rmse({"fp32": fp32, "int8": int8}, frames, cfg.input_method, handle.depth_units, depth_range)
-        frames.close()
     finally:
-        handle.close()
+        if owned:
+            handle.close()
     a, b = scores["fp32"], scores["int8"]
     return {"split": split, "frames": scores["frames"], "units": scores["units"], "rmse_fp32": round(a, 6),
             "rmse_int8": round(b, 6), "rmse_change": round(b / a - 1, 6) if a > 0 else None,

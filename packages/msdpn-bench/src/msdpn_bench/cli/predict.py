@@ -68,7 +68,7 @@ if TYPE_CHECKING:
 @click.option("--precision", type=click.Choice(["auto", "fp32", "bf16", "int8"]), default=None,
               help="fp32, bf16 (where the CPU has AVX512_BF16 or AMX), int8 (an --onnx file of export "
                    "--quantize int8), or auto: the fastest that agrees with fp32, timed on the first frames "
-                   "(the default for many frames; one frame: fp32).")
+                   "(the default for many frames; one frame: as the weights are).")
 @opt.progress_option
 @opt.data_root_option
 def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weights: Path | None,
@@ -112,7 +112,7 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
         _stream(predictor, source, out, npy, progress, started)
         return
     check_frame_source(image, scan, rig, gt, store, frame)
-    weights_from["precision"] = precision or "fp32"
+    weights_from["precision"] = precision
     dataset = opt.dataset(store, data_root) if store is not None else None
     one = src.frame_from_store(dataset, frame) if dataset is not None else src.frame_from_files(image, scan, rig, gt)
     predictor = _predictor(weights_from, one.rig.camera.size, dataset)

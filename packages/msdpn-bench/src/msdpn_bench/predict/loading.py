@@ -35,7 +35,7 @@ def resolve_device(device: str | torch.device) -> torch.device:
 
 def load_predictor(checkpoint: str | Path | None = None, onnx: str | Path | None = None, *,
                    device: str | torch.device = "cpu", size: tuple[int, int] | None = None,
-                   precision: str = "fp32", log: Callable[[str], None] | None = None) -> Predictor:
+                   precision: str | None = None, log: Callable[[str], None] | None = None) -> Predictor:
     """The :class:`Predictor` of an ``msdpn-bench train`` checkpoint, or of an ONNX file written
     by ``msdpn-bench export`` (run with onnxruntime): exactly one of the two.
 
@@ -46,7 +46,8 @@ def load_predictor(checkpoint: str | Path | None = None, onnx: str | Path | None
         device: ``"cpu"``, ``"cuda"`` (``"cuda:N"``) or ``"auto"``.
         size: render at ``(H, W)`` instead of the training size.
         precision: ``"fp32"``, ``"bf16"``, ``"int8"`` or ``"auto"``: chosen by measurement on the
-            first frames (:mod:`~msdpn_bench.predict.precision`); ``log`` hears the choice.
+            first frames (:mod:`~msdpn_bench.predict.precision`); ``None``: as the weights are
+            (fp32 for a checkpoint, an ONNX file's own); ``log`` hears ``auto``'s choice.
     """
     if (checkpoint is None) == (onnx is None):
         raise PredictError("load_predictor: pass either checkpoint= or onnx= (one of them)")

@@ -60,18 +60,20 @@ def bf16_missing(device: torch.device) -> str | None:
             "several times slower than fp32")
 
 
-def with_precision(predictor: Predictor, precision: str, log: Callable[[str], None] | None = None) -> Predictor:
+def with_precision(predictor: Predictor, precision: str | None,
+                   log: Callable[[str], None] | None = None) -> Predictor:
     """``predictor`` (as loaded: the eager model, or an ONNX file) set to run ``precision``
-    (:data:`PRECISIONS`); for ``"auto"``, with a :class:`Chooser` of every variant it gives.
+    (:data:`PRECISIONS`; ``None``: as loaded, an ONNX file in its own precision); for
+    ``"auto"``, with a :class:`Chooser` of every variant it gives.
 
     Raises:
         PredictError: a precision these weights or this device cannot run, in one line.
     """
-    if precision not in PRECISIONS:
+    if precision is not None and precision not in PRECISIONS:
         raise PredictError(f"--precision {precision!r}: use one of {', '.join(PRECISIONS)}")
     own = predictor.precision
     onnx = isinstance(predictor.model, OnnxModel)
-    if precision == own:
+    if precision is None or precision == own:
         return predictor
     if precision == "auto":
         candidates = _variants(predictor)
