@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import csv
 import json
+from datetime import date
 from pathlib import Path
 
 import pytest
+import torch
 from click.testing import CliRunner
 from msdpn_bench.cli import main
 from msdpn_bench.frontier import FrontierPoint, fastest_within, mark_pareto
@@ -23,10 +25,13 @@ def test_frontier_writes_its_three_files(checkpoint: Path, tiny_store: Path, tmp
                                     "--frames", "4", "--runs", "3", "--out", str(out)])
     assert res.exit_code == 0, res.output
     data = json.loads((out / "frontier.json").read_text())
-    assert cpu_name() in data["machine"]
+    # the machine the latencies hold for: the CPU with its flags, the threads, the date, the load
+    assert cpu_name() in data["cpu"] and data["machine"].startswith(data["cpu"])
+    assert data["threads"] == torch.get_num_threads() and data["date"] == date.today().isoformat()
+    assert data["load_average"] >= 0 and f"load average {data['load_average']:.1f}" in data["machine"]
     points = data["points"]
     variants = ["eager-fp32", "onnx-fp32", "onnx-int8"]
-    if bf16_missing(__import__("torch").device("cpu")) is None:
+    if bf16_missing(torch.device("cpu")) is None:
         variants.insert(1, "eager-bf16")
     # example-unet at its training size 48x64 and at half, 24x32
     assert [(tuple(p["size"]), p["variant"]) for p in points] == [(s, v) for s in ((48, 64), (24, 32)) for v in variants]
@@ -50,3 +55,5 @@ def test_the_pareto_front_and_the_fastest_point_within_a_margin() -> None:
     assert [p.pareto for p in points] == [True, True, False, True]
     assert fastest_within(points, 0.02).latency_p50_ms == 10
     assert fastest_within(points, 0.05).latency_p50_ms == 5
+    # the same network in two runtimes: fp32's rounding apart in RMSE, the slower one is off the front
+    assert [p.pareto for p in mark_pareto([_point(63, 0.727587772), _point(535, 0.727587769)])] == [True, False]

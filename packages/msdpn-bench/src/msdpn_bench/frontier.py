@@ -15,8 +15,9 @@ frames, :mod:`msdpn_bench.quantize`):
 
 A point is on the **Pareto front** when no other point is both faster (latency p50) and more
 accurate (RMSE). :func:`write` puts them in ``frontier.csv``, ``frontier.json`` and
-``frontier.png`` (RMSE against latency, the front drawn, the CPU's model and flags and the date
-in the title).
+``frontier.png`` (RMSE against latency, the front drawn, the CPU's model and flags, the threads,
+the date and the load average in the title: on a machine shared with other jobs, latencies are
+comparable within one run only).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -41,6 +43,9 @@ VARIANTS = ("eager-fp32", "eager-bf16", "onnx-fp32", "onnx-int8")
 DEFAULT_RUNS = 10
 #: The files :func:`write` writes.
 OUTPUTS = ("frontier.csv", "frontier.json", "frontier.png")
+#: RMSEs this share apart are the same accuracy on the front: the same network in eager PyTorch
+#: and onnxruntime differs by fp32's rounding (727.587769 against 727.587772 mm, measured).
+RMSE_TIE = 1e-5
 
 
 @dataclass(frozen=True)
@@ -207,10 +212,11 @@ def _stream_rate(predictor: Any, handle: Any, frames: int, out: Path) -> float |
 
 def mark_pareto(points: list[FrontierPoint]) -> list[FrontierPoint]:
     """``points`` with ``pareto`` set where no other point is at least as fast and as accurate
-    and better in one of the two (latency p50, RMSE)."""
+    and better in one of the two (latency p50, RMSE); RMSEs within :data:`RMSE_TIE` of each
+    other count as the same accuracy."""
     def dominated(p: FrontierPoint) -> bool:
-        return any(q.latency_p50_ms <= p.latency_p50_ms and q.rmse <= p.rmse
-                   and (q.latency_p50_ms < p.latency_p50_ms or q.rmse < p.rmse) for q in points)
+        return any(q.latency_p50_ms <= p.latency_p50_ms and q.rmse <= p.rmse * (1 + RMSE_TIE)
+                   and (q.latency_p50_ms < p.latency_p50_ms or q.rmse < p.rmse * (1 - RMSE_TIE)) for q in points)
 
     return [dataclasses.replace(p, pareto=not dominated(p)) for p in points]
 
@@ -223,7 +229,9 @@ def fastest_within(points: Sequence[FrontierPoint], margin: float) -> FrontierPo
 
 
 def write(points: Sequence[FrontierPoint], out: str | Path) -> list[Path]:
-    """``frontier.csv``, ``frontier.json`` and ``frontier.png`` in the folder ``out``."""
+    """``frontier.csv``, ``frontier.json`` and ``frontier.png`` in the folder ``out``; the JSON
+    holds ``machine`` (the plot's title), ``cpu``, ``threads``, ``date``, ``load_average`` and
+    ``points`` (:meth:`FrontierPoint.as_json` each)."""
     from msdpn_core.atomic import atomic_write
 
     from msdpn_bench.speed import cpu_summary
@@ -231,14 +239,16 @@ def write(points: Sequence[FrontierPoint], out: str | Path) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = [p.as_json() for p in points]
-    title = f"{cpu_summary()}, {torch.get_num_threads()} threads, {date.today().isoformat()}"
+    machine = {"cpu": cpu_summary(), "threads": torch.get_num_threads(), "date": date.today().isoformat(),
+               "load_average": round(os.getloadavg()[0], 2)}
+    title = "{cpu}, {threads} threads, {date}, load average {load_average:.1f}".format(**machine)
     paths = [out / name for name in OUTPUTS]
     with atomic_write(paths[0]) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["checkpoint"])
         writer.writeheader()
         writer.writerows([{**r, "size": f"{r['size'][0]}x{r['size'][1]}"} for r in rows])
     with atomic_write(paths[1]) as tmp:
-        tmp.write_text(json.dumps({"machine": title, "points": rows}, indent=2) + "\n")
+        tmp.write_text(json.dumps({"machine": title, **machine, "points": rows}, indent=2) + "\n")
     with atomic_write(paths[2]) as tmp:
         plot(points, tmp, title)
     return paths
@@ -271,7 +281,8 @@ def plot(points: Sequence[FrontierPoint], path: str | Path, title: str) -> None:
         if any(p.variant == name for p in points):
             ax.scatter([], [], color="grey", marker=marker, label=name)
     units = points[0].units if points else "m"
-    ax.set_xlabel("latency p50, batch 1 [ms] (lower is faster)")
+    ax.set_xscale("log")
+    ax.set_xlabel("latency p50, batch 1 [ms, log scale] (lower is faster)")
     ax.set_ylabel(f"RMSE on the test split [{units}] (lower is better)")
     ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
