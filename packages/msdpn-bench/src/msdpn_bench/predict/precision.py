@@ -3,7 +3,7 @@
 - ``fp32``: the eager PyTorch model, or an fp32 ONNX export on onnxruntime.
 - ``bf16``: the eager model under bf16 autocast, where the device computes bf16 natively (a CPU
   with AVX512_BF16 or AMX, a CUDA GPU with bf16); elsewhere it is refused, since bf16 emulated
-  in fp32 instructions is several times slower than fp32 (10x measured on an AVX2 EPYC).
+  in fp32 instructions is several times slower than fp32 (8.7x measured on an AVX2 EPYC).
 - ``int8``: an ONNX file written by ``msdpn-bench export --quantize int8``.
 - ``auto`` (the default of ``predict --bag``, ``predict --store --frames`` and ``msdpn-ros``):
   every variant the weights give is run on the first frames, one after another on the same
