@@ -7,7 +7,7 @@ images and 1081-beam scans, through a real roscore on 127.0.0.1, eager (``--chec
 scratch store) against the checkpoint it came from: there the client first sends the frames of
 auto's trial, reads the variant the node chose from its log, and then times the latency against
 that variant's bare forward (the INT8 file's session, or the eager model). The client
-(:mod:`msdpn_ros.testing.client`, ``latency``) publishes a scan and an image stamped now, waits
+(:mod:`msdpn_test_helpers.ros.client`, ``latency``) publishes a scan and an image stamped now, waits
 for the depth, and between two frames times the same backend's bare forward in its own process
 (eager: ``model(rgb, depth)`` under ``inference_mode``; ONNX: the onnxruntime session the node
 runs; torch's and onnxruntime's default threads in both): the two alternate, so both see the
@@ -40,7 +40,7 @@ from msdpn_core.camera import PinholeCamera
 from msdpn_core.transform import RigidTransform
 from msdpn_data.scratch import make_store
 from msdpn_data.testing import bags as fr
-from msdpn_ros.testing.processes import client, node, ros_unavailable, roscore
+from msdpn_test_helpers.ros.processes import client, node, ros_unavailable, roscore
 
 NO_ROS = ros_unavailable()
 TARGET = 1.3

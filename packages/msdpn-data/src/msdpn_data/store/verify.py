@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 from msdpn_core.errors import one_line
 
 from msdpn_data.depth_encoding import depth_encoding
@@ -49,19 +48,9 @@ def _check_root(store: Store) -> list[str]:
 
 
 def _check_sequence(store: Store, name: str) -> list[str]:
-    h = store._reader()
+    h = store._reader()  # the arrays' dtypes and shapes were checked at open
     group, p = f"sequences/{name}", []
-    depth_dtype = np.dtype(store.attrs_all["depth_encoding"]["dtype"])
     lidar = store.sequences[name].lidar
-    arrays = [("rgb", np.dtype(np.uint8)), ("depth", depth_dtype), ("scan_ranges", np.dtype(np.float32))]
-    if lidar is not None:
-        arrays += [(schema.LIDAR_DEPTH, depth_dtype)] + ([(schema.LIDAR_RING, np.dtype(np.uint8))] if lidar["rings"] else [])
-    for array, dtype in arrays:
-        got = h.dtype(f"{group}/{array}")
-        if got != dtype:
-            p.append(f"sequence {name}: {array} is {got}, expected {dtype}")
-    if p:
-        return p
     beams, params = store.scan_meta(name)
     width = h.shape(f"{group}/scan_ranges")[1]
     idx = store.indices(sequence=name)
@@ -82,9 +71,8 @@ def _check_sequence(store: Store, name: str) -> list[str]:
         except Exception as exc:  # a damaged chunk: report it and go on
             p.append(f"{where}: unreadable: {one_line(exc)}")
             continue
-        got = schema.frame_checksum(rgb, mm, ranges, params[j],
-                                    float(store.table.timestamp[i]), store.table.split[i], keys[j])
-        bad = [part for part, a, b in zip(schema.CHECKSUM_PARTS, stored[j], got, strict=True) if a != b]
+        bad = schema.mismatched_parts(stored[j], rgb, mm, ranges, params[j],
+                                      float(store.table.timestamp[i]), store.table.split[i], keys[j])
         if stored_lidar is not None:
             try:
                 ring = h.frame(f"{group}/{schema.LIDAR_RING}", j) if lidar["rings"] else None
