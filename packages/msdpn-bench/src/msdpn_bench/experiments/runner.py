@@ -56,9 +56,11 @@ from msdpn_bench.distributed import pick_device
 from msdpn_bench.estimate import BUDGET_ENV, budget_s, learn_from_run, run_estimate, timings_dir
 from msdpn_bench.evaluate import EvalResult, evaluate
 from msdpn_bench.experiments.plan import Cooldown, Evaluation, Measured, Plan, Point, Run, Trial
+from msdpn_bench.metrics import check_extras
 from msdpn_bench.model_cost import profile
 from msdpn_bench.report.tables import LOSS_LABELS
 from msdpn_bench.run_models import check_input_method
+from msdpn_bench.run_views import render_spec
 from msdpn_bench.schedule import cooldown_start
 from msdpn_bench.train import kept_checkpoint, train
 
@@ -78,6 +80,8 @@ class Runner:
             its configuration's ``device``.
         seeds: how many seeds each row trains with (see the module docstring).
         budgets: the training budgets each row is evaluated at (see the module docstring).
+        metrics: the metric groups every evaluation adds (``--metrics``:
+            :data:`msdpn_bench.metrics.EXTRA_METRICS`).
         test_dataset: another store every run is evaluated on (its evaluation split), for
             training and test frames recorded apart (``compare --test-dataset``); ``None``:
             ``dataset``'s.
@@ -85,7 +89,8 @@ class Runner:
 
     def __init__(self, dataset: DatasetHandle, out: str | Path, *, cache: str | Path | None = None,
                  progress: bool = True, echo: Echo = print, device: str = "auto", seeds: int = 1,
-                 budgets: Sequence[float] = (), test_dataset: DatasetHandle | None = None) -> None:
+                 budgets: Sequence[float] = (), metrics: Sequence[str] = (),
+                 test_dataset: DatasetHandle | None = None) -> None:
         if seeds < 1:
             raise MsdpnError(f"--seeds: expected 1 or more, got {seeds}")
         if any(not b > 0 for b in budgets):
@@ -99,6 +104,7 @@ class Runner:
         self.cache = Path(cache) if cache is not None else self.out / "runs"
         self.progress, self.echo, self.device = progress, echo, device
         self.seeds, self.budgets = seeds, tuple(sorted(set(budgets)))
+        self.metrics = check_extras(tuple(dict.fromkeys(metrics)))
         self._started, self._cpu_started = time.perf_counter(), time.process_time()
 
     def plan_run(self, cfg: RunConfig, *, init_from: Path | None = None) -> Run:
@@ -108,6 +114,7 @@ class Runner:
         serves no frame, before anything trains."""
         cfg = cfg.resolved()
         check_input_method(cfg.model, cfg.input_method)
+        render_spec(cfg, train=True)  # refuses what no view could render (ref-d with lines) before training
         split, tested = cfg.data.eval_split, self.eval_dataset
         if not tested.served(split, cfg.data.include_flagged)[0]:
             raise MsdpnError(f"{tested.path}: {cfg.model} {cfg.input_method} would be evaluated on split "
@@ -229,29 +236,40 @@ class Runner:
         learn_from_run(cfg, result.steps, result.seconds)
 
     def evaluate(self, run: Run | Trial, *, dropout: DropoutConfig | None = None,
-                 checkpoint: Path | None = None) -> EvalResult:
+                 checkpoint: Path | None = None, lines: int | None = None,
+                 line_protocol: str | None = None) -> EvalResult:
         """A checkpoint of ``run`` (default: its :attr:`~Run.checkpoint`) on its evaluation split,
-        with another scan dropout, if given.
+        with another scan dropout, or on ``lines`` N lines of the LiDAR, if given.
 
         The result is kept in ``<run>/evaluations/<key>.json``. The key hashes the checkpoint
-        file (its size and modification time), the store's identity, the dropout, the device
-        type and msdpn-bench's version. So the experiments that share a run, and a rerun after an
-        interruption, evaluate it once; a retrained or resumed run is evaluated afresh."""
+        file (its size and modification time), the store's identity, the dropout, the lines
+        and the metric groups (where given), the device type and msdpn-bench's version. So the
+        experiments that share a run, and a rerun after an interruption, evaluate it once; a
+        retrained or resumed run is evaluated afresh."""
         checkpoint = checkpoint or run.checkpoint
-        path = run.folder / "evaluations" / f"{self._evaluation_key(checkpoint, dropout)}.json"
+        key = self._evaluation_key(checkpoint, dropout, lines, line_protocol)
+        path = run.folder / "evaluations" / f"{key}.json"
         with contextlib.suppress(FileNotFoundError, ValueError, KeyError, TypeError):
             return EvalResult.from_dict(json.loads(path.read_text()))  # unreadable: evaluate again
-        result = evaluate(checkpoint, self.eval_dataset, dropout=dropout, device=self.device, progress=self.progress)
+        result = evaluate(checkpoint, self.eval_dataset, dropout=dropout, device=self.device, progress=self.progress,
+                          metrics=self.metrics, lines=lines, line_protocol=line_protocol)
         path.parent.mkdir(exist_ok=True)
         with atomic_write(path) as tmp:  # a killed or full-disk write leaves no half a file to read back
             tmp.write_text(result.to_json())
         return result
 
-    def _evaluation_key(self, checkpoint: Path, dropout: DropoutConfig | None) -> str:
+    def _evaluation_key(self, checkpoint: Path, dropout: DropoutConfig | None, lines: int | None,
+                        line_protocol: str | None) -> str:
         stat = checkpoint.stat()
-        what = {"checkpoint": [checkpoint.name, stat.st_size, stat.st_mtime_ns], "dataset": self.eval_dataset.identity,
-                "dropout": None if dropout is None else dataclasses.asdict(dropout),
-                "device": pick_device(self.device).type, "version": __version__}
+        what: dict[str, Any] = {
+            "checkpoint": [checkpoint.name, stat.st_size, stat.st_mtime_ns], "dataset": self.eval_dataset.identity,
+            "dropout": None if dropout is None else dataclasses.asdict(dropout),
+            "device": pick_device(self.device).type, "version": __version__}
+        # only where given: every evaluation kept before lines and metric groups keeps its key
+        if lines is not None:
+            what["lines"] = [lines, line_protocol]
+        if self.metrics:
+            what["metrics"] = list(self.metrics)
         return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
 
     def _points(self, e: Evaluation) -> tuple[Point, ...]:
@@ -260,7 +278,8 @@ class Runner:
             for trial in run.trials:
                 checkpoint = run.checkpoint_of(trial, steps)
                 meta = checkpoint_meta(checkpoint)
-                result = self.evaluate(run.trial_at(trial, steps), dropout=e.dropout, checkpoint=checkpoint)
+                result = self.evaluate(run.trial_at(trial, steps), dropout=e.dropout, checkpoint=checkpoint,
+                                       lines=e.lines, line_protocol=e.line_protocol)
                 points.append(Point(budget, trial.config.seed, int(meta["step"]), int(meta["samples"]),
                                     float(meta["train_seconds"]), result))
         return tuple(points)
