@@ -4,7 +4,7 @@ recording, a range or split of a store)."""
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -69,6 +69,10 @@ if TYPE_CHECKING:
               help="Output: a folder, or for many frames X.mcap (ROS 2) or X.bag (ROS 1).")
 @click.option("--npy", is_flag=True, help="Many frames into a folder: also depth_m/NNNNNN.npy (float32 metres).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+@click.option("--precision", type=click.Choice(["auto", "fp32", "bf16", "int8"]), default=None,
+              help="fp32, bf16 (where the CPU has AVX512_BF16 or AMX), int8 (an --onnx file of export "
+                   "--quantize int8), or auto: the fastest that agrees with fp32, timed on the first frames "
+                   "(the default for many frames; one frame: as the weights are).")
 @opt.progress_option
 @opt.data_root_option
 def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weights: Path | None,
@@ -77,7 +81,8 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
             scan_topic: str | None, camera_info_topic: str | None, tolerance_ms: float, clock: str, strict: bool,
             store: str | None,
             frame: int | None, frames: str | None, split: str | None, render_size: tuple[int, int] | None,
-            output_size: str | None, stretch: bool, out: Path, npy: bool, device: str, progress: bool,
+            output_size: str | None, stretch: bool, out: Path, npy: bool, device: str, precision: str | None,
+            progress: bool,
             data_root: Path | None) -> None:
     """Dense depth for one frame (16-bit PNG in mm, .npy in m, a side-by-side picture), or for
     every frame of a recording or a store (MCAP, ROS 1 bag or a folder, and a summary)."""
@@ -89,7 +94,8 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
     output_size = output_size or "camera"
     started = time.perf_counter()
     weights_from = {"checkpoint": checkpoint, "onnx": onnx, "model": model, "weights": weights,
-                    "input_method": input_method, "args": args, "size": render_size, "device": device}
+                    "input_method": input_method, "args": args, "size": render_size, "device": device,
+                    "precision": precision or "auto"}
     if check_stream_source(bags, store, frame, frames, split, (image, scan, gt)):
         if bags:
             from msdpn_data.ros.bag import RosbagOptions
@@ -105,15 +111,18 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
             dataset = opt.dataset(store, data_root)
             source = src.StoreFrames(dataset, parse_frames(frames) if frames else None, split)
             notes = []
-        predictor = _predictor(weights_from, source.camera_size, dataset)
+        held = HeldLines()  # auto's line, until every check has passed
+        predictor = _predictor(weights_from, source.camera_size, dataset, held)
         if render_size is not None and not stretch and predictor.config.data.crop is None:
             opt.check_aspect_of_size(source.camera_size, render_size)
-        _stream(predictor, source, out, npy, output_size, progress, started, [*notes, *size_warning(predictor)])
+        _stream(predictor, source, out, npy, output_size, progress, started,
+                [*notes, *held.release(), *size_warning(predictor)])
         return
     check_frame_source(image, scan, rig, gt, store, frame)
+    weights_from["precision"] = precision
     dataset = opt.dataset(store, data_root) if store is not None else None
     one = src.frame_from_store(dataset, frame) if dataset is not None else src.frame_from_files(image, scan, rig, gt)
-    predictor = _predictor(weights_from, one.rig.camera.size, dataset)
+    predictor = _predictor(weights_from, one.rig.camera.size, dataset, opt.echo_err)
     result = predictor.predict_frame(one)
     if render_size is not None and not stretch:
         opt.check_aspect(one.rig.camera, result.camera)
@@ -127,22 +136,46 @@ def command(checkpoint: Path | None, onnx: Path | None, model: str | None, weigh
                f"{float(depth.min()):.3f}..{float(depth.max()):.3f} m; wrote {', '.join(map(str, paths))}")
 
 
-def _predictor(w: dict[str, Any], native: tuple[int, int], dataset: DatasetHandle | None) -> Predictor:
+def _predictor(w: dict[str, Any], native: tuple[int, int], dataset: DatasetHandle | None,
+               log: Callable[[str], None]) -> Predictor:
     """The predictor of ``--checkpoint``, ``--onnx`` or ``--model`` with ``--weights`` (bare
     weights render at the frames' own size ``native`` unless ``--size`` says otherwise); bare
-    weights, which record no depth range, are clamped to the store's."""
+    weights, which record no depth range, are clamped to the store's; ``log`` gets
+    ``--precision auto``'s lines."""
     from msdpn_bench.predict.loading import load_predictor, predictor_from_weights
+    from msdpn_bench.predict.precision import with_precision
     from msdpn_bench.run_models import check_input_size
 
     if w["model"] is None:
-        predictor = load_predictor(w["checkpoint"], w["onnx"], device=w["device"], size=w["size"])
+        predictor = load_predictor(w["checkpoint"], w["onnx"], device=w["device"], size=w["size"],
+                                   precision=w["precision"], log=log)
     else:
-        predictor = predictor_from_weights(w["model"], w["weights"], w["input_method"], w["size"],
-                                           opt.model_args(w["args"]), default_size=native, device=w["device"])
+        predictor = with_precision(predictor_from_weights(w["model"], w["weights"], w["input_method"], w["size"],
+                                                          opt.model_args(w["args"]), default_size=native,
+                                                          device=w["device"]), w["precision"], log)
     check_input_size(predictor.config.model, predictor.config.size, "--size" if w["size"] else "the render size")
     if predictor.depth_range is None and dataset is not None:
         predictor.depth_range = dataset.depth_range
     return predictor
+
+
+class HeldLines:
+    """A log that holds its lines until :meth:`release` (so that an error before then stays one
+    line), then says each line at once on stderr."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] | None = []
+
+    def __call__(self, line: str) -> None:
+        if self.lines is None:
+            opt.echo_err(line)
+        else:
+            self.lines.append(line)
+
+    def release(self) -> list[str]:
+        """The lines held; from now on each is said as it comes."""
+        lines, self.lines = self.lines or [], None
+        return lines
 
 
 def size_warning(predictor: Predictor) -> list[str]:
