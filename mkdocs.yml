@@ -6,9 +6,6 @@ site_dir: site
 strict: true
 
 # Every page must be in the nav, every link and anchor must resolve: strict turns these into errors.
-# The results folders' notes are read beside their files, linked from the pages, not in the nav.
-not_in_nav: |
-  results/*/README.md
 validation:
   omitted_files: warn
   absolute_links: warn
@@ -94,7 +91,9 @@ nav:
       - Cheng et al. (CSPN): models/cheng-cspn.md
       - Building blocks and losses: models/building-blocks.md
       - Params and FLOPs: models/profile.md
-  - Reproducing the paper: reproducing.md
+  - Reproducing the paper:
+      - reproducing.md
+      - The recipe study: results/recipe-study/README.md
   - Writing a model plugin: plugins.md
   - Architecture of this repository: architecture.md
   - API reference:
