@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 import torch
 from msdpn_bench.export import export
-from msdpn_bench.predict.loading import load_predictor
-from msdpn_bench.predict.precision import bf16_missing, difference, with_precision
+from msdpn_bench.predict.loading import load_predictor, with_precision
+from msdpn_bench.predict.precision import bf16_missing, difference
 from msdpn_bench.predict.sources import StoreFrames
 from msdpn_bench.speed import cpu_summary
 from msdpn_bench.testing import untrained_checkpoint

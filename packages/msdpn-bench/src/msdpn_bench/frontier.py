@@ -127,8 +127,8 @@ def _at_size(ckpt: Path, restored: Any, handle: Any, size: tuple[int, int], fram
              calibrate_frames: int | None, echo: Callable[[str], None]) -> list[FrontierPoint]:
     from msdpn_bench import quantize as q
     from msdpn_bench.export import export
-    from msdpn_bench.predict.loading import load_predictor
-    from msdpn_bench.predict.precision import bf16_missing, with_precision
+    from msdpn_bench.predict.loading import load_predictor, with_precision
+    from msdpn_bench.predict.precision import bf16_missing
     from msdpn_bench.run_models import describe
 
     cfg = restored.config

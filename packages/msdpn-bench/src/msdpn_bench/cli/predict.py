@@ -142,8 +142,7 @@ def _predictor(w: dict[str, Any], native: tuple[int, int], dataset: DatasetHandl
     weights render at the frames' own size ``native`` unless ``--size`` says otherwise); bare
     weights, which record no depth range, are clamped to the store's; ``log`` gets
     ``--precision auto``'s lines."""
-    from msdpn_bench.predict.loading import load_predictor, predictor_from_weights
-    from msdpn_bench.predict.precision import with_precision
+    from msdpn_bench.predict.loading import load_predictor, predictor_from_weights, with_precision
     from msdpn_bench.run_models import check_input_size
 
     if w["model"] is None:

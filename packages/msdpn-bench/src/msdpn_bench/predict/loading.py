@@ -18,7 +18,7 @@ from msdpn_bench.checkpoint import Checkpoint, load_model_state, restore
 from msdpn_bench.config import DataConfig, RunConfig
 from msdpn_bench.predict.frames import PredictError
 from msdpn_bench.predict.onnx_runtime import OnnxModel
-from msdpn_bench.predict.precision import with_precision
+from msdpn_bench.predict.precision import PRECISIONS, Chooser, bf16_missing
 from msdpn_bench.predict.predictor import Predictor
 from msdpn_bench.run_models import card, create, default_input_method
 
@@ -131,3 +131,76 @@ def _on(predictor: Predictor, device: torch.device) -> Predictor:
     predictor.model.to(device)
     predictor.device = device
     return predictor
+
+
+def with_precision(predictor: Predictor, precision: str | None,
+                   log: Callable[[str], None] | None = None) -> Predictor:
+    """``predictor`` (as loaded: the eager model, or an ONNX file) set to run ``precision``
+    (:data:`~msdpn_bench.predict.precision.PRECISIONS`; ``None``: as loaded, an ONNX file in its own precision); for
+    ``"auto"``, with a :class:`~msdpn_bench.predict.precision.Chooser` of every variant it gives.
+
+    Raises:
+        PredictError: a precision these weights or this device cannot run, in one line.
+    """
+    if precision is not None and precision not in PRECISIONS:
+        raise PredictError(f"--precision {precision!r}: use one of {', '.join(PRECISIONS)}")
+    own = predictor.precision
+    onnx = isinstance(predictor.model, OnnxModel)
+    if precision is None or precision == own:
+        return predictor
+    if precision == "auto":
+        candidates = _variants(predictor)
+        if len(candidates) == 1:
+            if log is not None:
+                log(f"precision auto: {own} ({predictor.backend}), the only variant here{_why_alone(predictor)}")
+            return predictor
+        predictor.chooser = Chooser(candidates, log=log)
+        return predictor
+    if onnx:
+        raise PredictError(f"{predictor.source}: an {own} ONNX file runs as {own}; --precision {precision} "
+                           f"runs {'a checkpoint (--checkpoint)' if precision != 'int8' else 'an INT8 export'}")
+    if precision == "int8":
+        raise PredictError("--precision int8 runs an INT8 ONNX file: write one with msdpn-bench export --format onnx "
+                           "--quantize int8 --calibrate STORE, and pass it with --onnx")
+    why = bf16_missing(predictor.device)
+    if why is not None:
+        raise PredictError(f"--precision bf16: {why}; use --precision fp32 or auto")
+    return dataclasses.replace(predictor, autocast=torch.bfloat16)
+
+
+def _variants(predictor: Predictor) -> dict[str, Predictor]:
+    """Every variant ``predictor``'s weights give, by precision, fp32 first where there is one."""
+    out: dict[str, Predictor] = {}
+    eager = dataclasses.replace(predictor)  # a variant of its own: the chooser goes on ``predictor``
+    if isinstance(predictor.model, OnnxModel):
+        if predictor.precision == "fp32":
+            return {"fp32": predictor}
+        reference = _reference_checkpoint(predictor)
+        if reference is None:
+            return {predictor.precision: predictor}
+        eager = reference
+    out["fp32"] = eager
+    if bf16_missing(eager.device) is None:
+        out["bf16"] = dataclasses.replace(eager, autocast=torch.bfloat16)
+    if isinstance(predictor.model, OnnxModel):
+        out[predictor.precision] = dataclasses.replace(predictor)
+    return out
+
+
+def _reference_checkpoint(predictor: Predictor) -> Predictor | None:
+    """The fp32 eager predictor of the checkpoint an ONNX file was exported from, rendering as
+    the file does; ``None`` where that checkpoint is not there."""
+    path = predictor.model.meta.get("checkpoint")  # type: ignore[union-attr]
+    if not path or not Path(path).is_file():
+        return None
+    return predictor_from_checkpoint(path, predictor.config.size)
+
+
+def _why_alone(predictor: Predictor) -> str:
+    if isinstance(predictor.model, OnnxModel):
+        if predictor.precision == "fp32":
+            return " (an fp32 ONNX file)"
+        return (f" (the checkpoint it was exported from, {predictor.model.meta.get('checkpoint')}, is not here, "
+                "so there is no fp32 to check it against)")
+    why = bf16_missing(predictor.device)
+    return f" (no bf16: {why})" if why else ""

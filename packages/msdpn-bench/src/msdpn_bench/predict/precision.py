@@ -9,27 +9,21 @@
   every variant the weights give is run on the first frames, one after another on the same
   frame (their order turning), after one untimed warm-up frame each; the fastest whose depth
   stays within :data:`TOLERANCE` of fp32's on every one of those frames is kept, and the choice,
-  the times and the differences are logged (:class:`Chooser`). Those first frames get fp32's
+  the times and the differences are logged (:class:`Chooser`; the variants are made in :mod:`~msdpn_bench.predict.loading`). Those first frames get fp32's
   depth. An INT8 file's fp32 variant is the checkpoint its metadata names (when it is there);
   a checkpoint's are fp32 and, where the device has it, bf16.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
-from msdpn_bench.predict.frames import PredictError
 from msdpn_bench.predict.onnx_runtime import OnnxModel
-
-if TYPE_CHECKING:
-    from msdpn_bench.predict.predictor import Predictor
 
 #: What ``--precision`` takes.
 PRECISIONS = ("auto", "fp32", "bf16", "int8")
@@ -38,6 +32,15 @@ TRIAL_FRAMES = 3
 #: A variant agrees with fp32 when, on every trial frame, the RMS of its depth's difference from
 #: fp32's is at most this share of the RMS of fp32's depth.
 TOLERANCE = 0.02
+
+
+class Variant(Protocol):
+    """What :class:`Chooser` runs: a :class:`~msdpn_bench.predict.predictor.Predictor`."""
+
+    @property
+    def backend(self) -> str: ...
+
+    def predict_sample(self, sample: dict[str, Any]) -> np.ndarray: ...
 
 
 def precision_of(model: Any, autocast: torch.dtype | None = None) -> str:
@@ -58,81 +61,6 @@ def bf16_missing(device: torch.device) -> str | None:
         return None
     return (f"this CPU ({cpu_name()}) has no AVX512_BF16 or AMX instructions: bf16 would be emulated, "
             "several times slower than fp32")
-
-
-def with_precision(predictor: Predictor, precision: str | None,
-                   log: Callable[[str], None] | None = None) -> Predictor:
-    """``predictor`` (as loaded: the eager model, or an ONNX file) set to run ``precision``
-    (:data:`PRECISIONS`; ``None``: as loaded, an ONNX file in its own precision); for
-    ``"auto"``, with a :class:`Chooser` of every variant it gives.
-
-    Raises:
-        PredictError: a precision these weights or this device cannot run, in one line.
-    """
-    if precision is not None and precision not in PRECISIONS:
-        raise PredictError(f"--precision {precision!r}: use one of {', '.join(PRECISIONS)}")
-    own = predictor.precision
-    onnx = isinstance(predictor.model, OnnxModel)
-    if precision is None or precision == own:
-        return predictor
-    if precision == "auto":
-        candidates = _variants(predictor)
-        if len(candidates) == 1:
-            if log is not None:
-                log(f"precision auto: {own} ({predictor.backend}), the only variant here{_why_alone(predictor)}")
-            return predictor
-        predictor.chooser = Chooser(candidates, log=log)
-        return predictor
-    if onnx:
-        raise PredictError(f"{predictor.source}: an {own} ONNX file runs as {own}; --precision {precision} "
-                           f"runs {'a checkpoint (--checkpoint)' if precision != 'int8' else 'an INT8 export'}")
-    if precision == "int8":
-        raise PredictError("--precision int8 runs an INT8 ONNX file: write one with msdpn-bench export --format onnx "
-                           "--quantize int8 --calibrate STORE, and pass it with --onnx")
-    why = bf16_missing(predictor.device)
-    if why is not None:
-        raise PredictError(f"--precision bf16: {why}; use --precision fp32 or auto")
-    return dataclasses.replace(predictor, autocast=torch.bfloat16)
-
-
-def _variants(predictor: Predictor) -> dict[str, Predictor]:
-    """Every variant ``predictor``'s weights give, by precision, fp32 first where there is one."""
-    out: dict[str, Predictor] = {}
-    eager = dataclasses.replace(predictor)  # a variant of its own: the chooser goes on ``predictor``
-    if isinstance(predictor.model, OnnxModel):
-        if predictor.precision == "fp32":
-            return {"fp32": predictor}
-        reference = _reference_checkpoint(predictor)
-        if reference is None:
-            return {predictor.precision: predictor}
-        eager = reference
-    out["fp32"] = eager
-    if bf16_missing(eager.device) is None:
-        out["bf16"] = dataclasses.replace(eager, autocast=torch.bfloat16)
-    if isinstance(predictor.model, OnnxModel):
-        out[predictor.precision] = dataclasses.replace(predictor)
-    return out
-
-
-def _reference_checkpoint(predictor: Predictor) -> Predictor | None:
-    """The fp32 eager predictor of the checkpoint an ONNX file was exported from, rendering as
-    the file does; ``None`` where that checkpoint is not there."""
-    from msdpn_bench.predict.loading import predictor_from_checkpoint
-
-    path = predictor.model.meta.get("checkpoint")  # type: ignore[union-attr]
-    if not path or not Path(path).is_file():
-        return None
-    return predictor_from_checkpoint(path, predictor.config.size)
-
-
-def _why_alone(predictor: Predictor) -> str:
-    if isinstance(predictor.model, OnnxModel):
-        if predictor.precision == "fp32":
-            return " (an fp32 ONNX file)"
-        return (f" (the checkpoint it was exported from, {predictor.model.meta.get('checkpoint')}, is not here, "
-                "so there is no fp32 to check it against)")
-    why = bf16_missing(predictor.device)
-    return f" (no bf16: {why})" if why else ""
 
 
 def measure(name: str, run: Callable[[], np.ndarray]) -> tuple[np.ndarray, float]:
@@ -165,7 +93,7 @@ class Chooser:
             difference: its largest :func:`difference` from fp32's depth); ``None`` before.
     """
 
-    def __init__(self, candidates: dict[str, Predictor], frames: int = TRIAL_FRAMES, tolerance: float = TOLERANCE,
+    def __init__(self, candidates: dict[str, Variant], frames: int = TRIAL_FRAMES, tolerance: float = TOLERANCE,
                  log: Callable[[str], None] | None = None) -> None:
         self.candidates = candidates
         self.frames, self.tolerance, self.log = frames, tolerance, log
@@ -174,7 +102,7 @@ class Chooser:
         self.seen = 0
         self.report: dict[str, Any] | None = None
 
-    def observe(self, sample: dict[str, Any]) -> tuple[np.ndarray, Predictor | None]:
+    def observe(self, sample: dict[str, Any]) -> tuple[np.ndarray, Variant | None]:
         """Run every variant on ``sample``; returns fp32's depth, and the chosen variant once
         this was the last trial frame (else ``None``)."""
         names = list(self.candidates)
@@ -189,7 +117,7 @@ class Chooser:
         self.seen += 1
         return depths["fp32"], (self._choose() if self.seen > self.frames else None)
 
-    def _choose(self) -> Predictor:
+    def _choose(self) -> Variant:
         median = {k: float(np.median(v)) for k, v in self.times.items()}
         worst = {k: max(v) for k, v in self.differences.items()}
         agrees = {k: worst[k] <= self.tolerance for k in self.candidates}
