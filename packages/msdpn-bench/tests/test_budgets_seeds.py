@@ -22,7 +22,9 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 #: msdpn at 32x48; budget 1 = 4 frames x 1 epoch = 1 step of 4 (the store has 8 training frames:
 #: 2 steps an epoch, so budget 3 stops mid-epoch)
 TINY = ("data.size=[32, 48]", "optim.batch_size=4", "optim.epochs=1", "data.max_train_frames=4",
-        "data.num_workers=0", "data.augment=false")
+        "data.num_workers=0", "data.augment=false",
+        # Table III's ResNet-50 baselines with ResNet-18 encoders: the same code, a quarter the time
+        "model_args.ma-karaman.backbone=resnet18", "model_args.liao.backbone=resnet18")
 
 
 def _args(store: Path, out: Path, *extra: str) -> list[str]:

@@ -20,7 +20,9 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 
 #: msdpn at 32x48, one step of 4 frames per run
 TINY = ("data.size=[32, 48]", "optim.batch_size=4", "optim.epochs=1", "data.max_train_frames=4",
-        "data.num_workers=0", "data.augment=false")
+        "data.num_workers=0", "data.augment=false",
+        # Table III's ResNet-50 baselines with ResNet-18 encoders: the same code, a quarter the time
+        "model_args.ma-karaman.backbone=resnet18", "model_args.liao.backbone=resnet18")
 
 
 def _metrics(rmse: float, delta1: float = 50.0) -> DepthMetrics:
