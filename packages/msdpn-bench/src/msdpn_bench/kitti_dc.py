@@ -58,24 +58,23 @@ class KittiDcMetrics:
                    per_seed[0].images)
 
 
-def kitti_dc_sums(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None) -> np.ndarray:
+def kitti_dc_sums(p: torch.Tensor, g: torch.Tensor, valid: torch.Tensor, g_safe: torch.Tensor) -> np.ndarray:
     """Per-image float64 sums over the pixels with ground truth.
 
+    The four arguments are :func:`msdpn_bench.metrics.scored_pixels` of a ``(B, 1, H, W)``
+    prediction and its ground truth.
+
     Args:
-        pred: ``(B, 1, H, W)`` predicted depth, metres.
-        gt: ``(B, 1, H, W)`` ground truth, metres; 0 (or not finite) = none.
-        mask: optional ``(B, 1, H, W)`` bool; pixels outside it are left out as well.
+        p: ``(B, H*W)`` float64 predicted depth, metres.
+        g: ``(B, H*W)`` float64 ground truth, metres.
+        valid: ``(B, H*W)`` bool, the pixels with ground truth.
+        g_safe: ``g`` with 1 where there is none.
 
     Returns:
         ``(B, 5)``: pixels, sum of ``|e|`` (m), of ``e^2`` (m^2), of ``|1/gt - 1/pred|`` (1/m)
         and of its square.
     """
-    p = pred.detach().to("cpu", torch.float64).flatten(1).clamp_min(MIN_PREDICTION)
-    g = gt.detach().to("cpu", torch.float64).flatten(1)
-    valid = torch.isfinite(g) & (g > 0)
-    if mask is not None:
-        valid &= mask.detach().to("cpu", torch.bool).flatten(1)
-    g_safe = torch.where(valid, g, torch.ones_like(g))
+    p = p.clamp_min(MIN_PREDICTION)
     err = torch.where(valid, p - g_safe, torch.zeros_like(g))
     inv = torch.where(valid, 1.0 / g_safe - 1.0 / p, torch.zeros_like(g))
     sums = [valid.sum(1, dtype=torch.float64), err.abs().sum(1), (err * err).sum(1), inv.abs().sum(1),

@@ -146,6 +146,19 @@ def check_units(units: str) -> str:
     return units
 
 
+def scored_pixels(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The pixels a metric scores: ``pred`` and ``gt`` as ``(B, H*W)`` float64 on the CPU, the
+    ``(B, H*W)`` bool of pixels with finite ground truth > 0 (and inside ``mask``), and ``gt``
+    with 1 elsewhere, safe to divide by."""
+    p = pred.detach().to("cpu", torch.float64).flatten(1)
+    g = gt.detach().to("cpu", torch.float64).flatten(1)
+    valid = torch.isfinite(g) & (g > 0)
+    if mask is not None:
+        valid &= mask.detach().to("cpu", torch.bool).flatten(1)
+    return p, g, valid, torch.where(valid, g, torch.ones_like(g))
+
+
 def image_sums(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = None) -> np.ndarray:
     """Per-image float64 sums of the metrics' numerators.
 
@@ -160,12 +173,7 @@ def image_sums(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None =
     """
     if pred.shape != gt.shape:
         raise MsdpnError(f"prediction shape {tuple(pred.shape)} != ground truth {tuple(gt.shape)}")
-    p = pred.detach().to("cpu", torch.float64).flatten(1)
-    g = gt.detach().to("cpu", torch.float64).flatten(1)
-    valid = torch.isfinite(g) & (g > 0)
-    if mask is not None:
-        valid &= mask.detach().to("cpu", torch.bool).flatten(1)
-    g_safe = torch.where(valid, g, torch.ones_like(g))
+    p, g, valid, g_safe = scored_pixels(pred, gt, mask)
     err = torch.where(valid, p - g, torch.zeros_like(g))
     positive = valid & (p > 0)
     p_safe = torch.where(positive, p, torch.ones_like(p))
@@ -251,7 +259,7 @@ class MetricAccumulator:
         if "edges" in self.extras:
             self._edges.append(edge_errors(pred, gt, mask))
         if "kitti-dc" in self.extras:
-            self._kitti_dc.append(kitti_dc_sums(pred, gt, mask))
+            self._kitti_dc.append(kitti_dc_sums(*scored_pixels(pred, gt, mask)))
         self._sums.append(sums)
         self._sequences.extend(names)
 

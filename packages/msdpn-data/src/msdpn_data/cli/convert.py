@@ -19,7 +19,6 @@ from msdpn_data.cli.options import (
     parse_groups,
     slice_options,
     split_option,
-    store_options,
     topic_options,
 )
 from msdpn_data.cli.resume import resume_command
@@ -56,7 +55,6 @@ def write_jobs(ctx: click.Context, *, out: Path, backend: str | None, batch_fram
 
 @command.command("kitti")
 @click.argument("source", type=click.Path(path_type=Path))
-@store_options
 @conversion_options
 @click.option("--layout", type=click.Choice(["auto", "odometry", "raw"]), default="auto", show_default=True,
               help="Source layout; auto finds dataset/sequences (odometry) or DATE/calib_cam_to_cam.txt (raw).")
@@ -88,7 +86,6 @@ def kitti_command(ctx: click.Context, source: Path, out: Path, backend: str | No
 
 @command.command("kitti-dc")
 @click.argument("source", type=click.Path(path_type=Path))
-@store_options
 @conversion_options
 @click.option("--splits", default=None, metavar="LIST",
               help="The benchmark's splits to convert (train,val,val_selection_cropped); default every one found.")
@@ -119,7 +116,6 @@ def kitti_dc_command(ctx: click.Context, source: Path, out: Path, backend: str |
 
 @command.command("nclt")
 @click.argument("source", type=click.Path(path_type=Path))
-@store_options
 @conversion_options
 @click.option("--dates", default=None, metavar="LIST",
               help="Dates to convert, e.g. 2012-01-08,2012-01-15; default the paper's seven that are present.")
@@ -158,7 +154,6 @@ def nclt_command(ctx: click.Context, source: Path, out: Path, backend: str | Non
 
 @command.command("rosbag")
 @click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
-@store_options
 @conversion_options
 @click.option("--preset", type=click.Choice(["realsense-hokuyo", "kaist"]), default=None,
               help="Topic names of a known rig (RealSense colour + aligned depth, Hokuyo /scan); flags override.")
@@ -216,7 +211,6 @@ def rosbag_command(ctx: click.Context, bags: tuple[Path, ...], out: Path, backen
 
 @command.command("kaist")
 @click.argument("source", type=click.Path(path_type=Path))
-@store_options
 @conversion_options
 @click.option("--scenes", default=None, metavar="LIST", help="Scenes to convert (comma separated); default all.")
 @split_option

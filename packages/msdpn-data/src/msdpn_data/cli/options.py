@@ -34,7 +34,8 @@ def store_options(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def conversion_options(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """The options of every ``convert`` subcommand: parallel sequences, and the scan threshold."""
+    """The options of every ``convert`` subcommand: the store's (:func:`store_options`), parallel
+    sequences, and the scan threshold."""
     for option in reversed([
         click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
                      callback=_start_workers,
@@ -46,7 +47,7 @@ def conversion_options(fn: Callable[..., Any]) -> Callable[..., Any]:
                           "and training views leave them out (0 flags none)."),
     ]):
         fn = option(fn)
-    return fn
+    return store_options(fn)
 
 
 def _start_workers(ctx: click.Context, _param: click.Parameter, value: int) -> int:
