@@ -26,7 +26,7 @@ from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
 from msdpn_test_helpers import compare as cm
 from msdpn_test_helpers import resume as rc
-from msdpn_test_helpers.real import shared_data_dir
+from msdpn_test_helpers.real import real_hokuyo_bags
 
 
 def convert(*args: str) -> tuple[int, str]:
@@ -347,11 +347,7 @@ def test_a_worker_opens_the_bag_without_indexing_it_again(tmp_path: Path, monkey
     assert (again.camera, again.provenance) == (job.camera, job.provenance)
 
 
-REAL_EXCERPT = Path(__file__).parent / "data" / fr.HOKUYO_EXCERPT
-_SHARED = shared_data_dir(Path(__file__))
-REAL_BAGS = [pytest.param(REAL_EXCERPT, id="committed-excerpt"),
-             pytest.param(_SHARED / fr.REAL_HOKUYO if _SHARED else None, id="shared-243-scans",
-                          marks=pytest.mark.skipif(_SHARED is None, reason="no shared real data folder"))]
+REAL_BAGS = real_hokuyo_bags()
 
 
 @pytest.mark.parametrize("real", REAL_BAGS)

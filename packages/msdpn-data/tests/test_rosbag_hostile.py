@@ -16,13 +16,10 @@ from msdpn_data.store import open_store
 from msdpn_data.testing import bags as fr
 from msdpn_data.testing.image_bombs import BOMBED, bombed_bag, bombs
 from msdpn_test_helpers.compare import files_holding
-from msdpn_test_helpers.real import shared_data_dir
+from msdpn_test_helpers.real import real_hokuyo_bags
 
 REAL_EXCERPT = Path(__file__).parent / "data" / fr.HOKUYO_EXCERPT
-_SHARED = shared_data_dir(Path(__file__))
-REAL_BAGS = [pytest.param(REAL_EXCERPT, id="committed-excerpt"),
-             pytest.param(_SHARED / fr.REAL_HOKUYO if _SHARED else None, id="shared-243-scans",
-                          marks=pytest.mark.skipif(_SHARED is None, reason="no shared real data folder"))]
+REAL_BAGS = real_hokuyo_bags()
 
 
 @pytest.mark.parametrize("real", REAL_BAGS)

@@ -16,3 +16,18 @@ def shared_data_dir(start: Path) -> Path | None:
     root = next((p for p in Path(start).resolve().parents if (p / ".git").exists()), None)
     cand = root.parent / "shared" / "data" if root is not None else None
     return cand if cand is not None and cand.is_dir() else None
+
+
+
+def real_hokuyo_bags() -> list:
+    """A ``pytest.param`` for each real Hokuyo bag: the committed excerpt (24 scans, in
+    msdpn-data's test data) and all 243 scans of the shared recording, skipped, saying so, where
+    the shared data folder is absent."""
+    import pytest
+    from msdpn_data.testing.bags import HOKUYO_EXCERPT, REAL_HOKUYO
+
+    shared = shared_data_dir(Path(__file__))
+    excerpt = Path(__file__).resolve().parents[4] / "packages" / "msdpn-data" / "tests" / "data" / HOKUYO_EXCERPT
+    return [pytest.param(excerpt, id="committed-excerpt"),
+            pytest.param(shared / REAL_HOKUYO if shared else None, id="shared-243-scans",
+                         marks=pytest.mark.skipif(shared is None, reason="no shared real data folder"))]
