@@ -2,11 +2,13 @@
 
 Models are built on the ``meta`` device, so profiling even the ResNet-50 baselines allocates no
 weights and computes nothing; the counts come from torch's FlopCounterMode
-(:func:`msdpn_models.complexity.profile_model`).
+(:func:`msdpn_models.complexity.profile_model`). Each count is made once per process: tracing a
+model costs about half a second, and a comparison or a dry run asks for the same ones again.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -16,6 +18,7 @@ import msdpn_models
 import torch
 from msdpn_core.camera import size_text
 from msdpn_models.complexity import executed_macs, profile_model
+from msdpn_models.registry import default_registry
 
 from msdpn_bench.run_models import card, check_input_size, create, default_input_method
 
@@ -41,9 +44,9 @@ def profile(name: str, input_size: tuple[int, int] = (228, 304), input_method: s
             args: dict[str, Any] | None = None) -> ModelProfile:
     """Profile one registered model at ``input_size`` ``(H, W)`` pixels, batch 1."""
     method = input_method or default_input_method(name)
-    model, counts = _count(profile_model, name, input_size, method, args)
+    backbone, counts = _count(profile_model, name, input_size, method, args)
     return ModelProfile(name, method, int(counts.params), int(counts.macs), tuple(input_size),
-                        backbone_of(model) or card(name).backbone)
+                        backbone or card(name).backbone)
 
 
 def executed(name: str, input_size: tuple[int, int] = (228, 304), input_method: str | None = None,
@@ -56,18 +59,29 @@ def executed(name: str, input_size: tuple[int, int] = (228, 304), input_method: 
     return int(_count(executed_macs, name, input_size, method, args)[1])
 
 
+#: The counts made so far, by counter, builder (a plugin re-registering a name builds another
+#: network), model, size, input method and arguments.
+_COUNTED: dict[tuple[Any, ...], tuple[str, Any]] = {}
+
+
 def _count(counter: Callable[..., Any], name: str, input_size: tuple[int, int], method: str,
-           args: dict[str, Any] | None) -> tuple[torch.nn.Module, Any]:
-    """``(model, counter(model, input_size, method))``, the model built on the ``meta`` device."""
+           args: dict[str, Any] | None) -> tuple[str, Any]:
+    """``(backbone_of(model), counter(model, input_size, method))``, the model built on the
+    ``meta`` device; made once per process for each key of :data:`_COUNTED`."""
     check_input_size(name, input_size)
-    with torch.device("meta"):
-        model = create(name, method, args)
-    try:
-        return model, counter(model, input_size, method)
-    except (RuntimeError, NotImplementedError):
-        # a plugin whose forward cannot run on meta tensors: count on the CPU instead
-        model = create(name, method, args)
-        return model, counter(model, input_size, method)
+    key = (counter, default_registry().entry(name).builder, name, tuple(input_size), method,
+           json.dumps(args or {}, sort_keys=True, default=str))
+    if key not in _COUNTED:
+        with torch.device("meta"):
+            model = create(name, method, args)
+        try:
+            counts = counter(model, input_size, method)
+        except (RuntimeError, NotImplementedError):
+            # a plugin whose forward cannot run on meta tensors: count on the CPU instead
+            model = create(name, method, args)
+            counts = counter(model, input_size, method)
+        _COUNTED[key] = backbone_of(model), counts
+    return _COUNTED[key]
 
 
 def backbone_of(model: torch.nn.Module) -> str:
