@@ -232,7 +232,8 @@ def test_every_command_block_is_marked(page: str) -> None:
             assert block.arg, f"{block.where}: shown needs a reason (why it cannot run here)"
 
 
-@pytest.mark.parametrize("page", RUN_PAGES)
+@pytest.mark.parametrize("page", [pytest.param(p, marks=pytest.mark.slow) if p == "your-robot.md" else p
+                                  for p in RUN_PAGES])  # your-robot.md trains, exports and predicts
 def test_page_commands_run(page: str, tmp_path: Path) -> None:
     assert run_page(page, tmp_path) > 0, f"docs/{page}: no docs-test: run block"
 

@@ -11,11 +11,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 from msdpn_bench.cli import main as bench
 from msdpn_data.cli import main as data
 
 
+@pytest.mark.slow
 def test_a_model_given_the_laser_beats_rgb_alone(tmp_path: Path) -> None:
     store = tmp_path / "synthetic.h5"
     runner = CliRunner()

@@ -19,7 +19,7 @@ from msdpn_bench.report import claims as c
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
-#: msdpn at 32x48; budget 1 = 4 frames x 1 epoch = 1 step of 4 (the store has 8 training frames:
+#: 32x48; budget 1 = 4 frames x 1 epoch = 1 step of 4 (the store has 8 training frames:
 #: 2 steps an epoch, so budget 3 stops mid-epoch)
 TINY = ("data.size=[32, 48]", "optim.batch_size=4", "optim.epochs=1", "data.max_train_frames=4",
         "data.num_workers=0", "data.augment=false",
@@ -28,12 +28,13 @@ TINY = ("data.size=[32, 48]", "optim.batch_size=4", "optim.epochs=1", "data.max_
 
 
 def _args(store: Path, out: Path, *extra: str) -> list[str]:
+    # the example plugin's small U-Net: budgets and seeds are the runner's, whatever the model
     return ["compare", "--dataset", str(store), "--preset", "quick", "--out", str(out), "--no-progress",
-            "--input-methods", "proj-d,ref-d", *[a for s in TINY for a in ("--set", s)], *extra]
+            "--models", "example-unet", "--input-methods", "proj-d,ref-d", *[a for s in TINY for a in ("--set", s)], *extra]
 
 
 def _kept(out: Path, method: str) -> dict[str, int]:
-    [folder] = [f for f in (out / "runs").iterdir() if f.name.startswith(f"msdpn-{method}-")]
+    [folder] = [f for f in (out / "runs").iterdir() if f.name.startswith(f"example-unet-{method}-")]
     return {p.name: p.stat().st_mtime_ns for p in (folder / "steps").iterdir()}
 
 
@@ -44,7 +45,8 @@ def test_curves_and_a_longer_budget_extends_the_cached_run(tiny_store: Path, tmp
     assert res.exit_code == 0, res.output
     rows = list(csv.DictReader(io.StringIO((out / "curves.csv").read_text())))
     assert [(r["row"], float(r["budget"]), int(r["steps"]), int(r["samples"])) for r in rows] == [
-        ("msdpn proj-d", 1.0, 1, 4), ("msdpn proj-d", 2.0, 2, 8), ("msdpn ref-d", 1.0, 1, 4), ("msdpn ref-d", 2.0, 2, 8)]
+        ("example-unet proj-d", 1.0, 1, 4), ("example-unet proj-d", 2.0, 2, 8),
+        ("example-unet ref-d", 1.0, 1, 4), ("example-unet ref-d", 2.0, 2, 8)]
     assert all(float(r["train_s"]) > 0 and float(r["rmse"]) > 0 for r in rows)
     assert len(json.loads((out / "curves.json").read_text())["points"]) == 4
     assert (out / "curves.png").stat().st_size > 1000
@@ -61,7 +63,7 @@ def test_curves_and_a_longer_budget_extends_the_cached_run(tiny_store: Path, tmp
     # ... to the weights a run trained straight to budget 5 has, bit for bit
     res = runner.invoke(main, _args(tiny_store, tmp_path / "straight", "--budgets", "5"))
     assert res.exit_code == 0, res.output
-    [extended, straight] = [next((o / "runs").glob("msdpn-ref-d-*/steps/step-000005.safetensors"))
+    [extended, straight] = [next((o / "runs").glob("example-unet-ref-d-*/steps/step-000005.safetensors"))
                             for o in (out, tmp_path / "straight")]
     a, b = load_checkpoint(extended).model_state, load_checkpoint(straight).model_state
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
@@ -115,6 +117,7 @@ def test_a_claim_over_budgets_holds_from_the_first_budget_it_keeps_holding() -> 
     assert "✓ agrees from budget 4x" in table and "1x ✗ 4x ✓ 10x ✓" in table and "within seed spread" in table
 
 
+@pytest.mark.slow
 def test_reproduce_judges_every_claim_at_every_budget(tiny_store: Path, tmp_path: Path) -> None:
     out = tmp_path / "rep"
     res = CliRunner().invoke(main, ["reproduce", "--dataset", str(tiny_store), "--preset", "quick", "--out", str(out),

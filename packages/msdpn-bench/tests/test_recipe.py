@@ -51,8 +51,9 @@ def test_the_epoch_schedule_is_exponential_lr_bit_for_bit() -> None:
 
 def test_wsd_warms_up_holds_and_cools_down_through_the_cli(tiny_store: Path, tmp_path: Path) -> None:
     # 5 epochs of 2 steps; warmup over 4 steps; the cooldown is the last 40%: steps 6-9
-    log = _train(tiny_store, tmp_path / "wsd", "optim.schedule=wsd", "optim.warmup_steps=4", "optim.cooldown=0.4",
-                 "optim.epochs=5")
+    # the example plugin's small U-Net: the schedule is the trainer's, whatever the model
+    log = _train(tiny_store, tmp_path / "wsd", "model=example-unet", "optim.schedule=wsd", "optim.warmup_steps=4",
+                 "optim.cooldown=0.4", "optim.epochs=5")
     cfg = build_config("quick", overrides=[*TINY, "optim.schedule=wsd", "optim.warmup_steps=4",
                                            "optim.cooldown=0.4"]).optim
     want = [learning_rate(s, cfg, 2, 10) for s in range(10)]
@@ -61,7 +62,7 @@ def test_wsd_warms_up_holds_and_cools_down_through_the_cli(tiny_store: Path, tmp
     # each epoch logs the rate of its last step
     assert [r["lr"] for r in log] == pytest.approx([want[s] for s in (1, 3, 5, 7, 9)])
     # the epoch schedule (the default) is unchanged: x lr_decay after every epoch
-    log = _train(tiny_store, tmp_path / "epoch", "optim.epochs=3", "optim.lr_decay=0.5")
+    log = _train(tiny_store, tmp_path / "epoch", "model=example-unet", "optim.epochs=3", "optim.lr_decay=0.5")
     assert [r["lr"] for r in log] == [1e-3, 5e-4, 2.5e-4]
 
 
@@ -72,14 +73,17 @@ def _weights(path: Path) -> dict[str, torch.Tensor]:
 def test_wsd_budgets_are_cooldowns_branched_from_the_stable_phase(tiny_store: Path, tmp_path: Path) -> None:
     """Each budget's point is a cooldown from the stable phase, bit for bit the wsd run trained
     straight to it; a longer budget resumes the stable phase, not a cooled copy."""
+    # the example plugin's small U-Net (the budgets are the runner's, whatever the model);
     # budget 1 = optim.steps = 5 steps; the cooldown is the last 40%: budget 1 branches at step 3,
     # budget 2 (10 steps) at 6, budget 3 (15 steps) at 9; 2 steps an epoch, so 3 and 9 are mid-epoch
-    wsd = (*TINY, "optim.schedule=wsd", "optim.warmup_steps=2", "optim.cooldown=0.4", "optim.steps=5")
+    wsd = (*TINY, "model=example-unet", "optim.schedule=wsd", "optim.warmup_steps=2", "optim.cooldown=0.4",
+           "optim.steps=5")
     out = tmp_path / "curves"
 
     def compare(budgets: str, *extra: str) -> Result:
         res = CliRunner().invoke(main, [
-            "compare", "--dataset", str(tiny_store), "--preset", "quick", "--input-methods", "ref-d", "--out",
+            "compare", "--dataset", str(tiny_store), "--preset", "quick", "--models", "example-unet",
+            "--input-methods", "ref-d", "--out",
             str(out), "--no-progress", "--budgets", budgets, *extra, *[a for s in wsd for a in ("--set", s)]])
         assert res.exit_code == 0, res.output
         return res

@@ -56,6 +56,7 @@ def test_claims_follow_the_numbers() -> None:
     assert verdicts["ref-d beats proj-d (MSDPN)"] == c.DISAGREES
 
 
+@pytest.mark.slow
 def test_reproduce_quick_on_a_tiny_store(tiny_store: Path, tmp_path: Path) -> None:
     runner = CliRunner()
     out = tmp_path / "rep"

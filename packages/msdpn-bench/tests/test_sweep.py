@@ -105,6 +105,7 @@ def test_sweep_dropout_end_to_end(tiny: list[str], tiny_store: Path, tmp_path: P
     one_line_error(runner.invoke(main, [*args, "--input-methods", "lidar"]), "lidar")
 
 
+@pytest.mark.slow
 def test_retrain_and_resolution_protocols(tiny: list[str], tiny_store: Path, tmp_path: Path,
                                           one_line_error) -> None:
     runner = CliRunner()

@@ -91,6 +91,7 @@ def test_ddp_on_two_gloo_processes_equals_one_process(tiny: list[str], tiny_stor
     _one_and_two_processes(tiny, tiny_store, tmp_path)
 
 
+@pytest.mark.slow
 def test_ddp_trains_a_model_whose_loss_leaves_a_parameter_out(tiny: list[str], tiny_store: Path,
                                                               tmp_path: Path) -> None:
     # 2-stage msdpn fed stage 1's features, the last stage supervised alone: stage 1's head gets

@@ -34,8 +34,9 @@ def test_msdpn_models_alone_loads_a_safetensors_encoder(tmp_path: Path) -> None:
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     python = venv / "bin" / "python"
     # msdpn-core is not on a registry: it is installed from its folder with msdpn-models; torch is
-    # the lock's (its CPU build on local disk)
-    subprocess.run([str(python), "-m", "pip", "install", "--quiet", "-c", str(ROOT / "constraints.txt"),
+    # the lock's (its CPU build on local disk); --no-compile: the test imports a fraction of torch,
+    # which Python compiles as it goes, where compiling all of it took 20 s
+    subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--no-compile", "-c", str(ROOT / "constraints.txt"),
                     str(ROOT / "packages/msdpn-core"), str(ROOT / "packages/msdpn-models")], check=True)
     result = subprocess.run([str(python), "-c", LOAD, str(tmp_path / "resnet18.safetensors")],
                             capture_output=True, text=True)

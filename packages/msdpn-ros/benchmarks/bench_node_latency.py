@@ -49,6 +49,7 @@ MEASURED = ((228, 304), (480, 640), 40, 3)
 SMOKE = ((48, 64), (96, 128), 2, 1)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(NO_ROS is not None, reason=f"ROS 1 is not installed: {NO_ROS}")
 @pytest.mark.parametrize("kind", ["checkpoint", "onnx", "auto"], ids=["eager", "onnx", "auto-int8"])
 def test_node_latency_against_the_bare_forward(benchmark, tmp_path: Path, kind: str) -> None:  # noqa: ANN001

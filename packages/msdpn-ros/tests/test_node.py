@@ -144,6 +144,7 @@ def check_published(data: dict[str, np.ndarray], want: dict[int, np.ndarray], ca
     assert list(data["info_distortion_model"]) == ["plumb_bob"] * len(stamps)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("real", "kind"), REAL_BAGS)
 def test_depth_of_a_real_recording_equals_predict(ros_master: dict[str, str], weights: dict[str, Path],
                                                   tmp_path: Path, real: Path, kind: str) -> None:
@@ -285,6 +286,7 @@ def _one_error_line(log: str, *needles: str) -> None:
         assert needle in lines[0], lines[0]
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
     scene = fr.Scene(width=SCENE.width, height=SCENE.height, frames=2)
     bag = fr.write_bag(tmp_path / "robot.bag", fr.BagSpec(fmt="ros1", depth=None, scene=scene))
@@ -400,6 +402,7 @@ def test_max_failures_stops_the_node_and_missing_diagnostics_are_said_once(
     assert n["published"] == 3 and n["skipped"] == 2, text
 
 
+@pytest.mark.slow
 def test_an_int8_file_at_precision_auto(ros_master: dict[str, str], checkpoint: Path, tmp_path: Path) -> None:
     from msdpn_bench.predict.precision import TRIAL_FRAMES
     from msdpn_data.testing.stores import make_store

@@ -43,7 +43,7 @@ class CurvePoint:
         """The point as one flat record: where it is, every metric (and its spread over seeds)."""
         m = self.metrics
         record: dict[str, Any] = {"row": self.row, "budget": self.budget, "steps": self.steps,
-                                  "samples": self.samples, "train_s": round(self.train_s, 1)}
+                                  "samples": self.samples, "train_s": round(self.train_s, 3)}
         record |= {key: getattr(m, key) for key in SPREAD_KEYS}
         record |= {f"{key}_std": m.std(key) for key in SPREAD_KEYS}
         return record | {"rmse_units": m.units, "seeds": max(1, len(m.seeds))}
