@@ -75,3 +75,22 @@ def test_refuses_foreign_files_and_other_models(tmp_path: Path) -> None:
         load_checkpoint(pickle)
     with pytest.raises(CheckpointError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "missing.safetensors")
+
+
+def test_restore_builds_without_drawing_and_fills_every_tensor(tmp_path: Path) -> None:
+    from msdpn_bench.checkpoint import restore
+    from msdpn_bench.testing import untrained_checkpoint
+
+    path = untrained_checkpoint(tmp_path / "two.safetensors", model_args={"stages": 2}, seed=3)
+    fills = {name: getattr(torch.nn.init, name) for name in ("kaiming_normal_", "uniform_")}
+    torch.manual_seed(11)
+    drawn_after = torch.rand(3)
+    torch.manual_seed(11)
+    restored = restore(path)
+    assert torch.equal(torch.rand(3), drawn_after)  # nothing drawn: torch's generator is where it was
+    assert {name: getattr(torch.nn.init, name) for name in fills} == fills  # the fills are torch's again
+    saved = load_checkpoint(path).model_state
+    state = restored.model.state_dict()
+    assert state.keys() == saved.keys() and all(torch.equal(state[k], saved[k]) for k in saved)
+    # the constants a model does not save are built as ever (ImageNet's mean and spread)
+    assert torch.allclose(restored.model.rgb_mean.flatten(), torch.tensor([0.485, 0.456, 0.406]))

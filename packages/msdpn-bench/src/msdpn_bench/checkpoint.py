@@ -33,7 +33,7 @@ from safetensors.torch import save_file
 from torch import nn
 
 from msdpn_bench.config import RunConfig
-from msdpn_bench.run_models import create
+from msdpn_bench.run_models import create_to_fill
 
 FORMAT = "msdpn-checkpoint"
 VERSION = 1
@@ -358,7 +358,7 @@ def restore(path: str | Path) -> Restored:
     if "config" not in ckpt.meta:
         raise CheckpointError(f"{path}: records no run configuration (not written by msdpn-bench train)")
     config = RunConfig.from_json(json.dumps(ckpt.meta["config"]), ckpt.meta.get("preset", "paper"))
-    model = create(ckpt.model, ckpt.input_method, ckpt.meta.get("model_args", {}))
+    model = create_to_fill(ckpt.model, ckpt.input_method, ckpt.meta.get("model_args", {}))
     load_model_state(model, ckpt, path)
     saved = ckpt.meta.get("depth_range")
     depth_range = (float(saved[0]), float(saved[1])) if saved else None

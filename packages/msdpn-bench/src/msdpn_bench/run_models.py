@@ -79,6 +79,31 @@ def create(name: str, input_method: str, args: dict[str, Any] | None = None) -> 
         raise BenchModelError(context + one_line(exc)) from None
 
 
+#: torch.nn.init's random fills, which building a network calls for every layer.
+_RANDOM_INITS = ("uniform_", "normal_", "trunc_normal_", "kaiming_uniform_", "kaiming_normal_",
+                 "xavier_uniform_", "xavier_normal_", "orthogonal_", "sparse_")
+
+
+def create_to_fill(name: str, input_method: str, args: dict[str, Any] | None = None) -> nn.Module:
+    """:func:`create` without drawing the initial weights, for a state dict that fills every
+    parameter and buffer the model saves (a checkpoint's, loaded strictly): a 2-stage MSDPN builds
+    in 0.02 s instead of 0.3. A buffer that a model draws at random and does not save (no
+    built-in model has one) is left as allocated. torch.nn.init's fills are swapped out for the
+    process while the model is built: not to be called while another thread builds a model."""
+    saved = {fill: getattr(nn.init, fill) for fill in _RANDOM_INITS}
+    try:
+        for fill in saved:
+            setattr(nn.init, fill, _left_as_allocated)
+        return create(name, input_method, args)
+    finally:
+        for fill, function in saved.items():
+            setattr(nn.init, fill, function)
+
+
+def _left_as_allocated(tensor: torch.Tensor, *args: Any, **kwargs: Any) -> torch.Tensor:
+    return tensor
+
+
 def build_model(cfg: RunConfig) -> nn.Module:
     """The run's model, freshly initialised (seed torch first for a repeatable init); a
     ``data.size`` its card does not accept is refused first."""
