@@ -1,5 +1,5 @@
-"""Gather the recipe study's runs (issue 35) into study.csv, study.json and study.png, with the
-paired verdicts of docs/reproducing.md's rule (msdpn_bench.report.claims).
+"""Gather the recipe study's runs (issue 35) into study.csv, study.json, study.md and study.png,
+with the paired verdicts of docs/reproducing.md's rule (msdpn_bench.report.claims).
 
 usage: .venv/bin/python docs/results/recipe-study/collect.py OUT_ROOT RESULTS_FOLDER
 
@@ -107,7 +107,24 @@ def main(root: Path, results: Path) -> None:
     (results / "study.csv").write_text(buf.getvalue())
     (results / "study.json").write_text(json.dumps({"recipes": SITTINGS, "runs": records, "verdicts": verdicts},
                                                    indent=2) + "\n")
+    (results / "study.md").write_text(_markdown(records, verdicts))
     _plot(found, results / "study.png")
+
+
+def _markdown(records: list[dict[str, Any]], verdicts: list[dict[str, Any]]) -> str:
+    """Each recipe's runs (RMSE [mm] per seed, and the mean) and the paired verdicts, as Markdown."""
+    seeds = sorted({r["seed"] for r in records})
+    lines = ["| recipe | row | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |",
+             "|---|---|" + "---:|" * (len(seeds) + 1)]
+    for (sitting, row) in dict.fromkeys((r["sitting"], r["row"]) for r in records):
+        got = {r["seed"]: r["rmse"] for r in records if (r["sitting"], r["row"]) == (sitting, row)}
+        cells = [f"{got[s]:.0f}" if s in got else "-" for s in seeds]
+        lines.append(f"| {sitting} | {row} | " + " | ".join(cells) + f" | {sum(got.values()) / len(got):.0f} |")
+    lines += ["", "| recipe | claim | metric | seeds | verdict | evidence |", "|---|---|---|---:|---|---|"]
+    for v in verdicts:
+        lines.append(f"| {v['sitting']} | {v['claim']} | {v['metric']} | {v['seeds']} | {v['verdict']} | "
+                     f"{v['evidence']} |")
+    return "\n".join(lines) + "\n"
 
 
 def _plot(found: dict[str, dict[str, dict[int, tuple[DepthMetrics, dict[str, Any]]]]], path: Path) -> None:
