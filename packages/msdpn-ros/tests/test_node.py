@@ -9,6 +9,8 @@ image, scan and rig, within 1e-4 m, with the image's stamp and frame.
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import time
 import xmlrpc.client
 from pathlib import Path
@@ -315,6 +317,28 @@ def test_bad_input_is_one_line(ros_master: dict[str, str], checkpoint: Path, tmp
         with node(ros_master, [*args, f"__name:=msdpn_ros_{k}"], tmp_path / "start.log") as proc:
             assert proc.wait(120) == 1
         _one_error_line((tmp_path / "start.log").read_text(), *needles)
+
+
+#: msdpn-ros's command in a process of its own: its exit code, and whether torch was imported.
+REFUSED = """
+import sys
+from msdpn_ros.system import add_debian_fallback
+add_debian_fallback()
+from msdpn_ros.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit as exc:
+    print(exc.code, "torch" in sys.modules)
+"""
+
+
+def test_parameters_are_refused_before_the_model_is_imported(ros_master: dict[str, str], tmp_path: Path) -> None:
+    # the start checks them first (msdpn_ros.startup): torch and the predictor take seconds to import
+    done = subprocess.run([sys.executable, "-c", REFUSED, "--checkpoint", str(tmp_path / "c.safetensors"),
+                           "--image-topic", fr.COLOR_TOPIC], env=ros_master, capture_output=True, text=True,
+                          timeout=120)
+    assert done.stdout.split() == ["1", "False"], done.stdout + done.stderr
+    _one_error_line(done.stderr, "no scan topic")
 
 
 def bag_depths(weights: Path, rig: Path, bag: Path, image_topic: str, tmp: Path) -> dict[int, np.ndarray]:

@@ -54,9 +54,12 @@ def command(**flags: Any) -> None:
     why = missing_ros()
     if why is not None:
         raise NodeError(why)
+    from msdpn_ros.startup import start
+
+    settings = start(flags, click.get_current_context().obj)  # refused here before torch is imported
     from msdpn_ros import node
 
-    failure = node.run(flags, click.get_current_context().obj)
+    failure = node.run(settings)
     if failure is not None:
         raise failure
 

@@ -20,7 +20,6 @@ This module imports rospy: load it after :func:`msdpn_ros.system.missing_ros` fo
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -31,7 +30,6 @@ from msdpn_bench.predict import Predictor, RigFrame, load_predictor
 from msdpn_bench.predict import ros_messages as ro
 from msdpn_core.errors import MsdpnError
 from msdpn_data.ros.messages import decode_color, decode_scan, image_size, ros1_type, stamp_ns
-from msdpn_data.ros.topics import transported
 from rospy.msg import AnyMsg
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import Header
@@ -40,7 +38,7 @@ from msdpn_ros.calibration import FileRig, NotYet, TfRig, no_returns
 from msdpn_ros.health import Health, Skipped, skipped
 from msdpn_ros.messages import CAMERA_INFO_TYPES, IMAGE_TYPES, SCAN_TYPES, ros1_fields
 from msdpn_ros.pairing import LatestPair, Pair, PairCounts, StampPairer
-from msdpn_ros.settings import NodeError, NodeSettings, resolve
+from msdpn_ros.settings import NodeError, NodeSettings
 
 #: ROS 1 type name -> message class, for what the node deserialises.
 MESSAGE_CLASSES = {"sensor_msgs/Image": Image, "sensor_msgs/CompressedImage": CompressedImage,
@@ -290,29 +288,10 @@ def _diagnostics_publisher() -> Any:
     return rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=2)
 
 
-def on_transport(settings: NodeSettings) -> NodeSettings:
-    """``settings`` with the image topic the master lists: the one given, or, where only that is
-    published, its image_transport child ``/compressed`` (said in the log); the one given where
-    neither is published yet (a camera that starts later)."""
-    given = rospy.resolve_name(settings.image_topic)
-    found, note = transported(given, "image", {topic for topic, _ in rospy.get_published_topics()})
-    if note is None:
-        return settings
-    rospy.loginfo(f"msdpn-ros: {note}")
-    return dataclasses.replace(settings, image_topic=found)
-
-
-def run(flags: dict[str, Any], argv: list[str]) -> MsdpnError | None:
-    """Start the node (``argv`` may hold ROS remappings and ``_name:=value`` parameters), run it
-    until shutdown, print the counts; returns the failure that stopped it, if any.
-
-    Args:
-        flags: the command line's flags by parameter name (``None``: not given).
-        argv: the whole command line, as rospy reads it.
-    """
-    rospy.init_node("msdpn_ros", argv=argv)
+def run(settings: NodeSettings) -> MsdpnError | None:
+    """Run the node :func:`msdpn_ros.startup.start` started, with its settings, until shutdown;
+    print the counts; returns the failure that stopped it, if any."""
     try:
-        settings = on_transport(resolve(flags, lambda name: rospy.get_param("~" + name, None)))
         predictor = load_predictor(settings.checkpoint, settings.onnx, device=settings.device,
                                    precision=settings.precision, log=rospy.loginfo)
         node = DepthNode(settings, predictor)
