@@ -120,9 +120,11 @@ def _markdown(records: list[dict[str, Any]], verdicts: list[dict[str, Any]]) -> 
         got = {r["seed"]: r["rmse"] for r in records if (r["sitting"], r["row"]) == (sitting, row)}
         cells = [f"{got[s]:.0f}" if s in got else "-" for s in seeds]
         lines.append(f"| {sitting} | {row} | " + " | ".join(cells) + f" | {sum(got.values()) / len(got):.0f} |")
-    lines += ["", "| recipe | claim | metric | seeds | verdict | evidence |", "|---|---|---|---:|---|---|"]
-    for v in verdicts:
-        lines.append(f"| {v['sitting']} | {v['claim']} | {v['metric']} | {v['seeds']} | {v['verdict']} | "
+    lines += ["", "| recipe | claim | metric | seeds | paired difference | verdict | evidence |",
+              "|---|---|---|---:|---:|---|---|"]
+    for v in verdicts:  # the difference in the claim's favour, to 3 significant digits (REL's too)
+        diff = "-" if v["difference"] is None else f"{v['difference']:.3g}"
+        lines.append(f"| {v['sitting']} | {v['claim']} | {v['metric']} | {v['seeds']} | {diff} | {v['verdict']} | "
                      f"{v['evidence']} |")
     return "\n".join(lines) + "\n"
 
