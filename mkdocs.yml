@@ -94,6 +94,7 @@ nav:
   - Reproducing the paper:
       - reproducing.md
       - The recipe study: results/recipe-study/README.md
+      - "The recipe study: runs and verdicts": results/recipe-study/study.md
   - Writing a model plugin: plugins.md
   - Architecture of this repository: architecture.md
   - API reference:

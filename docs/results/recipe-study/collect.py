@@ -114,7 +114,9 @@ def main(root: Path, results: Path) -> None:
 def _markdown(records: list[dict[str, Any]], verdicts: list[dict[str, Any]]) -> str:
     """Each recipe's runs (RMSE [mm] per seed, and the mean) and the paired verdicts, as Markdown."""
     seeds = sorted({r["seed"] for r in records})
-    lines = ["| recipe | row | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |",
+    lines = ["# The recipe study: runs and verdicts", "",
+             "Written by `collect.py` from the runs ([how they ran](README.md)); RMSE in mm at budget 4.", "",
+             "| recipe | row | " + " | ".join(f"seed {s}" for s in seeds) + " | mean |",
              "|---|---|" + "---:|" * (len(seeds) + 1)]
     for (sitting, row) in dict.fromkeys((r["sitting"], r["row"]) for r in records):
         got = {r["seed"]: r["rmse"] for r in records if (r["sitting"], r["row"]) == (sitting, row)}
